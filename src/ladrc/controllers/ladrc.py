@@ -1,0 +1,190 @@
+"""Per-joint linear active disturbance rejection control (LADRC).
+
+Each joint ``j`` is treated as ``q̈_j = f_j + b0_j tau_j`` (the paper's eq. 8):
+``f_j`` lumps the nonlinear dynamics, the coupling of the other joints, friction,
+external torques and the error of the nominal gain ``b0_j``. A third-order linear
+extended state observer (LESO) estimates ``z = [q_j, q̇_j, f_j]`` and the control
+law cancels the estimate.
+
+Discretization: the LESO is the zero-order-hold *current* observer of
+Miklosovic, Radke & Gao (2006). With ``Φ`` and ``Γ`` the exact ZOH discretization
+of the double integrator plus extended state, one sample is
+
+    predict:  z̄ = Φ ẑ(k-1) + Γ u(k-1)
+    correct:  ẑ(k) = z̄ + L (y(k) - z̄_1)
+
+with ``L = [1 - β³, 3(1-β)²(1+β)/(2h), (1-β)³/h²]`` and ``β = exp(-ω_o h)``,
+so the estimation error obeys ``e(k) = (I - L C) Φ e(k-1)`` whose three
+eigenvalues are all ``β`` (observer poles at ``exp(-ω_o h)``).
+
+Control laws (the 1/b0 that the paper's eq. 12 omits is restored):
+
+* paper (default): ``tau = (K_p (q_ref - ẑ1) - K_d ẑ2 - ẑ3) / b0``
+* tracking (``feedforward=True``):
+  ``tau = (a_ref + K_p (q_ref - ẑ1) + K_d (v_ref - ẑ2) - ẑ3) / b0``
+
+with ``K_p = ω_c²`` and ``K_d = 2 ξ ω_c``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ._arrays import joint_vector
+
+
+def leso_gains(wo: np.ndarray, sample_time: float) -> np.ndarray:
+    """Current-form discrete LESO gains.
+
+    Parameters
+    ----------
+    wo : ndarray, shape (n,), rad/s
+        Observer bandwidths ``ω_o``.
+    sample_time : float, s
+
+    Returns
+    -------
+    L : ndarray, shape (3, n)
+        Corrector gains; the error-dynamics poles are ``exp(-ω_o h)`` (triple).
+    """
+    h = float(sample_time)
+    beta = np.exp(-np.asarray(wo, dtype=float) * h)
+    return np.array([1.0 - beta**3,
+                     1.5 * (1.0 - beta) ** 2 * (1.0 + beta) / h,
+                     (1.0 - beta) ** 3 / h**2])
+
+
+def leso_matrices(b0: float, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH discretization ``(Φ, Γ)`` of ``[z1, z2, z3]' = [z2, z3 + b0 u, 0]``.
+
+    Returns
+    -------
+    Phi : ndarray, shape (3, 3)
+    Gamma : ndarray, shape (3,)
+    """
+    h = float(sample_time)
+    Phi = np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+    Gamma = np.array([0.5 * b0 * h * h, b0 * h, 0.0])
+    return Phi, Gamma
+
+
+class LADRC:
+    """Per-joint LADRC with a discrete current-form LESO.
+
+    Parameters
+    ----------
+    sample_time : float, s
+        Controller period ``h``.
+    wc : array_like, shape (n,), rad/s
+        Closed-loop bandwidths ``ω_c`` (the length fixes the number of joints ``n``).
+    b0 : array_like, shape (n,), 1/(kg·m²)
+        Nominal input gains (``q̈ ≈ b0 tau``); a scalar applies to every joint.
+    wo : array_like, shape (n,), rad/s, optional
+        Observer bandwidths ``ω_o``. Give either ``wo`` or ``wo_ratio``.
+    wo_ratio : float or array_like, optional
+        ``ω_o = wo_ratio · ω_c``; default 5 when ``wo`` is not given.
+    xi : float or array_like, shape (n,)
+        Closed-loop damping ratio ``ξ`` (default 1, critically damped).
+    feedforward : bool
+        ``False``: the paper's law; ``True``: the reference feed-forward (tracking) law.
+
+    Notes
+    -----
+    State (read-only properties): ``z`` (shape (3, n): ``ẑ1`` rad, ``ẑ2`` rad/s,
+    ``ẑ3`` rad/s²), ``u_prev`` (shape (n,), N·m, the torque fed to the observer's
+    next prediction). ``reset`` must be called before the first ``update``.
+    """
+
+    def __init__(self, sample_time: float, wc, b0, wo=None, wo_ratio=None, xi=1.0,
+                 feedforward: bool = False) -> None:
+        if not (np.isfinite(sample_time) and sample_time > 0):
+            raise InputError(f"sample_time: must be > 0, got {sample_time!r}")
+        self.sample_time = float(sample_time)
+        self.wc = joint_vector(wc, None, "wc", positive=True)
+        n = self.wc.size
+        if wo is not None and wo_ratio is not None:
+            raise InputError("wo, wo_ratio: give one of them, not both")
+        if wo is None:
+            ratio = joint_vector(5.0 if wo_ratio is None else wo_ratio, n, "wo_ratio", positive=True)
+            wo = ratio * self.wc
+        self.wo = joint_vector(wo, n, "wo", positive=True)
+        self.b0 = joint_vector(b0, n, "b0", positive=True)
+        self.xi = joint_vector(xi, n, "xi", positive=True)
+        self.feedforward = bool(feedforward)
+        self.kp = self.wc**2
+        self.kd = 2.0 * self.xi * self.wc
+        self.L = leso_gains(self.wo, self.sample_time)
+        h = self.sample_time
+        self._g1 = 0.5 * h * h * self.b0
+        self._g2 = h * self.b0
+        self._z = np.zeros((3, n))
+        self._u_prev = np.zeros(n)
+        self._started = False
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.wc.size
+
+    @property
+    def z(self) -> np.ndarray:
+        """Observer state after the last update, shape (3, n) (a copy)."""
+        return self._z.copy()
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        """Torque of the last update, shape (n,), N·m (a copy)."""
+        return self._u_prev.copy()
+
+    def reset(self, q0: np.ndarray, v0: np.ndarray | None = None) -> None:
+        """Start the observer at the measured state: ``ẑ = [q0, v0, 0]`` (no peaking).
+
+        Parameters
+        ----------
+        q0 : ndarray, shape (n,), rad
+        v0 : ndarray, shape (n,), rad/s, optional (default zero)
+        """
+        n = self.n
+        self._z[0] = joint_vector(q0, n, "q0")
+        self._z[1] = 0.0 if v0 is None else joint_vector(v0, n, "v0")
+        self._z[2] = 0.0
+        self._u_prev[:] = 0.0
+        self._started = False
+
+    def update(self, t: float, q: np.ndarray, q_ref: np.ndarray, v_ref: np.ndarray | None = None,
+               a_ref: np.ndarray | None = None) -> np.ndarray:
+        """One controller sample.
+
+        Parameters
+        ----------
+        t : float, s
+            Sample time (unused by the law; part of the controller contract).
+        q : ndarray, shape (n,), rad
+            Measured joint angles.
+        q_ref, v_ref, a_ref : ndarray, shape (n,)
+            Reference angle (rad), velocity (rad/s) and acceleration (rad/s²);
+            ``v_ref`` and ``a_ref`` are used by the tracking law only (default zero).
+
+        Returns
+        -------
+        tau : ndarray, shape (n,), N·m
+        """
+        z = self._z
+        if self._started:
+            h = self.sample_time
+            z0, z1, z2 = z[0].copy(), z[1].copy(), z[2]
+            z[0] = z0 + h * z1 + 0.5 * h * h * z2 + self._g1 * self._u_prev
+            z[1] = z1 + h * z2 + self._g2 * self._u_prev
+        self._started = True
+        innovation = np.asarray(q, dtype=float) - z[0]
+        z += self.L * innovation
+        u0 = self.kp * (q_ref - z[0]) - self.kd * z[1]
+        if self.feedforward:
+            if v_ref is not None:
+                u0 += self.kd * v_ref
+            if a_ref is not None:
+                u0 += a_ref
+        tau = (u0 - z[2]) / self.b0
+        self._u_prev[:] = tau
+        return tau

@@ -1,0 +1,228 @@
+"""Robot models: loading a URDF into a constant :class:`Robot`.
+
+A :class:`Robot` is immutable structure (kinematics, inertias, friction,
+limits). Dynamics are free functions in :mod:`ladrc.robot.dynamics` that take
+the robot and return fresh arrays.
+
+Only serial chains of revolute joints are accepted (URDF ``revolute`` or
+``continuous``; ``fixed`` joints are merged). ``continuous`` joints are read as
+revolute joints without position limits, so that every joint has one angle
+``q_j`` (rad) and one velocity ``v_j`` (rad/s). Geometry (``<visual>``,
+``<collision>``, mesh references such as ``package://``) is never loaded.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import RobotModelError
+
+#: Built-in models shipped inside the package, by name.
+BUILTIN_MODELS: dict[str, str] = {"paper-arm": "paper_arm.urdf"}
+
+_MOVING = {"revolute", "continuous"}
+_ACCEPTED = _MOVING | {"fixed"}
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A fixed-base serial arm with ``n`` revolute joints.
+
+    Attributes
+    ----------
+    name : str
+        Model name (the URDF ``<robot name>`` or the built-in name).
+    model : pinocchio.Model
+        Rigid-body model, gravity ``[0, 0, -9.81]`` m/s². Treat as read-only.
+    joint_names : tuple of str, length n
+        Moving joints in chain order.
+    viscous_friction : ndarray, shape (n,), N·m·s/rad
+        Viscous friction applied by the plant, ``tau_f = -viscous_friction * v``.
+    armature : ndarray, shape (n,), kg·m²
+        Reflected rotor inertia added to each joint's diagonal of ``D(q)``
+        (``gear_ratio² · motor_inertia`` of a rigid geared joint; 0 for bare links).
+    effort_limit : ndarray, shape (n,), N·m
+        The URDF ``<limit effort>`` (``inf`` where absent or zero).
+    velocity_limit : ndarray, shape (n,), rad/s
+        The URDF ``<limit velocity>`` (``inf`` where absent or zero).
+    source : str
+        Path of the URDF, or ``builtin:<name>``.
+    """
+
+    name: str
+    model: pin.Model
+    joint_names: tuple[str, ...]
+    viscous_friction: np.ndarray
+    effort_limit: np.ndarray
+    velocity_limit: np.ndarray
+    source: str
+    armature: np.ndarray = None
+    _data: pin.Data = field(repr=False, compare=False, default=None)
+
+    def __post_init__(self) -> None:
+        model = pin.Model(self.model)  # private copy: the armature lives in the model
+        arm = np.zeros(model.nv) if self.armature is None else np.array(self.armature, dtype=float)
+        model.armature = arm
+        object.__setattr__(self, "model", model)
+        object.__setattr__(self, "armature", arm)
+        object.__setattr__(self, "_data", model.createData())
+        for name in ("viscous_friction", "effort_limit", "velocity_limit", "armature"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return int(self.model.nv)
+
+    def replace(self, *, viscous_friction: np.ndarray | None = None,
+                armature: np.ndarray | None = None) -> "Robot":
+        """Return a copy with some joint parameters replaced.
+
+        Parameters
+        ----------
+        viscous_friction : array_like, shape (n,), N·m·s/rad, optional
+        armature : array_like, shape (n,), kg·m², optional
+        """
+        new = {}
+        for key, value in (("viscous_friction", viscous_friction), ("armature", armature)):
+            current = getattr(self, key)
+            if value is None:
+                new[key] = current.copy()
+                continue
+            arr = np.array(value, dtype=float).reshape(-1)
+            if arr.shape != (self.n,):
+                raise RobotModelError(f"robot.{key}: expected {self.n} values, got {arr.size}")
+            if np.any(arr < 0) or not np.all(np.isfinite(arr)):
+                raise RobotModelError(f"robot.{key}: must be finite and >= 0, got {arr.tolist()}")
+            new[key] = arr
+        return Robot(self.name, self.model, self.joint_names, new["viscous_friction"], self.effort_limit.copy(),
+                     self.velocity_limit.copy(), self.source, new["armature"])
+
+
+def _float_attr(elem: ET.Element | None, key: str, where: str, default: float) -> float:
+    if elem is None or elem.get(key) is None:
+        return default
+    raw = elem.get(key)
+    try:
+        return float(raw)
+    except ValueError:
+        raise RobotModelError(f"{where}: {key} must be a number, got {raw!r}") from None
+
+
+def _prepare_urdf(text: str, source: str) -> tuple[str, list[str], np.ndarray, np.ndarray, np.ndarray, str]:
+    """Check the joints, turn ``continuous`` into unlimited ``revolute``, read damping/limits."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise RobotModelError(f"{source}: not valid XML ({exc})") from None
+    if root.tag != "robot":
+        raise RobotModelError(f"{source}: root element must be <robot>, got <{root.tag}>")
+    names: list[str] = []
+    damping: list[float] = []
+    effort: list[float] = []
+    velocity: list[float] = []
+    for joint in root.findall("joint"):
+        jname = joint.get("name", "?")
+        jtype = joint.get("type", "")
+        where = f"{source}: joint {jname!r}"
+        if jtype not in _ACCEPTED:
+            raise RobotModelError(
+                f"{where}: type {jtype!r} is not supported (only revolute, continuous and fixed joints)")
+        if joint.find("mimic") is not None:
+            raise RobotModelError(f"{where}: mimic joints are not supported")
+        if jtype not in _MOVING:
+            continue
+        limit = joint.find("limit")
+        if jtype == "continuous":
+            joint.set("type", "revolute")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit")
+            limit.set("lower", "-1e10")
+            limit.set("upper", "1e10")
+            limit.set("effort", limit.get("effort", "0"))
+            limit.set("velocity", limit.get("velocity", "0"))
+        elif limit is None:
+            raise RobotModelError(f"{where}: a revolute joint needs a <limit> element")
+        dyn = joint.find("dynamics")
+        d = _float_attr(dyn, "damping", where, 0.0)
+        e = _float_attr(limit, "effort", where, 0.0)
+        v = _float_attr(limit, "velocity", where, 0.0)
+        names.append(jname)
+        damping.append(d)
+        effort.append(e if e > 0 else np.inf)
+        velocity.append(v if v > 0 else np.inf)
+    if not names:
+        raise RobotModelError(f"{source}: no revolute or continuous joint found")
+    return (ET.tostring(root, encoding="unicode"), names, np.array(damping), np.array(effort),
+            np.array(velocity), root.get("name", "robot"))
+
+
+def load_urdf_string(text: str, source: str = "<string>", name: str | None = None) -> Robot:
+    """Build a :class:`Robot` from URDF text.
+
+    Parameters
+    ----------
+    text : str
+        URDF XML.
+    source : str
+        Where the text came from, used in error messages.
+    name : str, optional
+        Overrides the URDF's robot name.
+
+    Raises
+    ------
+    RobotModelError
+        Unsupported joint types, branching chains, malformed XML or numbers.
+    """
+    xml, names, damping, effort, velocity, urdf_name = _prepare_urdf(text, source)
+    try:
+        model = pin.buildModelFromXML(xml)
+    except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
+        raise RobotModelError(f"{source}: Pinocchio could not build the model ({exc})") from None
+    if model.nq != model.nv or model.nv != len(names):
+        raise RobotModelError(f"{source}: expected {len(names)} one-angle joints, Pinocchio built nq={model.nq}, nv={model.nv}")
+    # Serial chain: joint i's parent is joint i-1.
+    parents = list(model.parents)[1:]
+    if parents != list(range(len(names))):
+        raise RobotModelError(f"{source}: the moving joints must form one serial chain (parents {parents})")
+    order = [model.names[i] for i in range(1, model.njoints)]
+    idx = [names.index(jn) for jn in order]
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0]))
+    return Robot(name or urdf_name, model, tuple(order), damping[idx], effort[idx], velocity[idx], source)
+
+
+def load_urdf(path: str | Path, name: str | None = None) -> Robot:
+    """Load a URDF file (see :func:`load_urdf_string`).
+
+    Parameters
+    ----------
+    path : str or Path
+        URDF file. Mesh references in it are ignored.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise RobotModelError(f"robot.urdf: cannot read {str(p)!r} ({exc.strerror})") from None
+    return load_urdf_string(text, source=str(p), name=name)
+
+
+def builtin_urdf_text(name: str) -> str:
+    """Return the URDF text of a built-in model (see :data:`BUILTIN_MODELS`)."""
+    if name not in BUILTIN_MODELS:
+        raise RobotModelError(
+            f"robot.model: unknown built-in model {name!r} (available: {', '.join(sorted(BUILTIN_MODELS))})")
+    return resources.files("ladrc.robot").joinpath("data", BUILTIN_MODELS[name]).read_text()
+
+
+def load_builtin(name: str) -> Robot:
+    """Load a built-in model by name, e.g. ``"paper-arm"``."""
+    return load_urdf_string(builtin_urdf_text(name), source=f"builtin:{name}", name=name)

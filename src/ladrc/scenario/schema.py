@@ -1,0 +1,193 @@
+"""The scenario schema: what a scenario TOML file may contain.
+
+Pydantic models with ``extra="forbid"`` (unknown keys are errors) and strict
+types (no string-to-number coercion). Per-joint quantities are typed
+``Vec`` (a number, applied to every joint, or a list); their lengths are
+checked against the robot when the scenario is built (:mod:`.build`), because
+the number of joints is only known once the robot is loaded.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
+
+
+def _number(x: object) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise ValueError(f"expected a finite number or a list of numbers, got {x!r}")
+    return float(x)
+
+
+def _vec(x: object) -> float | list[float]:
+    if isinstance(x, (list, tuple)):
+        if not x:
+            raise ValueError("expected a number or a non-empty list of numbers, got []")
+        return [_number(e) for e in x]
+    return _number(x)
+
+
+def _b0(x: object) -> str | float | list[float]:
+    if x == "model":
+        return "model"
+    if isinstance(x, str):
+        raise ValueError(f"expected \"model\" or a list of numbers, got {x!r}")
+    return _vec(x)
+
+
+#: A per-joint quantity: one number (every joint) or a list with one value per joint.
+Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
+B0 = Annotated[object, PlainValidator(_b0), PlainSerializer(lambda v: v)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class JointsSpec(_Strict):
+    """``[robot.joints]``: drive parameters per joint (a scalar applies to every joint).
+
+    A rigid geared joint adds its reflected rotor inertia ``gear_ratio² ·
+    motor_inertia`` (kg·m², link side) to the joint's diagonal of ``D(q)``.
+    """
+
+    gear_ratio: Vec = 1.0
+    motor_inertia: Vec = 0.0  # kg·m², motor side
+
+
+class RobotSpec(_Strict):
+    """``[robot]``: a built-in ``model`` or a ``urdf`` file (relative to the scenario file)."""
+
+    model: str | None = None
+    urdf: str | None = None
+    viscous_friction: Vec | None = None  # N·m·s/rad; default: URDF damping (Table 1 for the paper arm)
+    joints: JointsSpec = JointsSpec()
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "RobotSpec":
+        if self.model is not None and self.urdf is not None:
+            raise ValueError("give either model or urdf, not both")
+        return self
+
+
+class InitialSpec(_Strict):
+    """``[initial]``: initial joint angles (rad) and velocities (rad/s)."""
+
+    q: Vec = 0.0
+    v: Vec = 0.0
+
+
+class StepReferenceSpec(_Strict):
+    kind: Literal["step"]
+    value: Vec
+
+
+class SineReferenceSpec(_Strict):
+    kind: Literal["sine"]
+    offset: Vec = 0.0
+    amplitude: Vec = 0.0
+    omega: Vec
+    phase: Vec = 0.0
+
+
+class CsvReferenceSpec(_Strict):
+    kind: Literal["csv"]
+    file: str
+
+
+ReferenceSpec = Annotated[Union[StepReferenceSpec, SineReferenceSpec, CsvReferenceSpec],
+                          Field(discriminator="kind")]
+
+
+class NoDisturbanceSpec(_Strict):
+    kind: Literal["none"] = "none"
+
+
+class ConstantDisturbanceSpec(_Strict):
+    kind: Literal["constant"]
+    value: Vec
+
+
+class StepDisturbanceSpec(_Strict):
+    kind: Literal["step"]
+    value: Vec
+    time: Vec = 0.0
+
+
+class SineDisturbanceSpec(_Strict):
+    kind: Literal["sine"]
+    offset: Vec = 0.0
+    amplitude: Vec
+    omega: Vec
+    phase: Vec = 0.0
+
+
+class CsvDisturbanceSpec(_Strict):
+    kind: Literal["csv"]
+    file: str
+
+
+DisturbanceSpec = Annotated[Union[NoDisturbanceSpec, ConstantDisturbanceSpec, StepDisturbanceSpec,
+                                  SineDisturbanceSpec, CsvDisturbanceSpec], Field(discriminator="kind")]
+
+
+class LadrcSpec(_Strict):
+    """``[controllers.NAME]`` with ``type = "ladrc"``."""
+
+    type: Literal["ladrc"]
+    wc: Vec
+    wo: Vec | None = None
+    wo_ratio: Vec | None = None
+    xi: Vec = 1.0
+    b0: B0 = "model"
+    feedforward: bool = False
+
+    @model_validator(mode="after")
+    def _one_wo(self) -> "LadrcSpec":
+        if self.wo is not None and self.wo_ratio is not None:
+            raise ValueError("give either wo or wo_ratio, not both")
+        return self
+
+
+class PidSpec(_Strict):
+    """``[controllers.NAME]`` with ``type = "pid"``."""
+
+    type: Literal["pid"]
+    kp: Vec
+    ki: Vec = 0.0
+    kd: Vec = 0.0
+    derivative: Literal["error", "measurement"] = "error"
+    integral_limit: Vec | None = None
+
+
+ControllerSpec = Annotated[Union[LadrcSpec, PidSpec], Field(discriminator="type")]
+
+
+class SimulationSpec(_Strict):
+    """``[simulation]`` (optional): integrator and divergence settings."""
+
+    substeps: int = Field(1, ge=1, le=1000)
+    max_speed: float = Field(100.0, gt=0)  # rad/s
+
+
+class Scenario(_Strict):
+    """A whole scenario file."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    duration: float = Field(gt=0)
+    sample_time: float = Field(gt=0)
+    robot: RobotSpec = RobotSpec()
+    initial: InitialSpec = InitialSpec()
+    reference: ReferenceSpec
+    disturbance: DisturbanceSpec = NoDisturbanceSpec()
+    controllers: dict[str, ControllerSpec] = Field(min_length=1)
+    simulation: SimulationSpec = SimulationSpec()
+
+    @model_validator(mode="after")
+    def _sampling(self) -> "Scenario":
+        if self.sample_time > self.duration:
+            raise ValueError(f"sample_time {self.sample_time} is longer than duration {self.duration}")
+        return self

@@ -1,0 +1,128 @@
+"""Joint references ``q_ref(t)`` with their derivatives.
+
+Every reference is an object with ``evaluate(t) -> (q, v, a)``, each of shape
+(n,): angle (rad), velocity (rad/s) and acceleration (rad/s²). The derivatives
+feed the tracking (feed-forward) law.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class StepReference:
+    """Constant target ``q_ref = value`` from ``t = 0`` (v = a = 0).
+
+    Parameters
+    ----------
+    value : ndarray, shape (n,), rad
+    """
+
+    value: np.ndarray
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` (s): ``(q, v, a)``, each shape (n,)."""
+        z = np.zeros_like(self.value)
+        return self.value.copy(), z, z.copy()
+
+
+@dataclass(frozen=True)
+class SineReference:
+    """``q_ref = offset + amplitude·sin(omega·t + phase)`` per joint.
+
+    Parameters
+    ----------
+    offset, amplitude : ndarray, shape (n,), rad
+    omega : ndarray, shape (n,), rad/s
+    phase : ndarray, shape (n,), rad
+    """
+
+    offset: np.ndarray
+    amplitude: np.ndarray
+    omega: np.ndarray
+    phase: np.ndarray
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` (s): ``(q, v, a)``, each shape (n,)."""
+        arg = self.omega * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        return (self.offset + self.amplitude * s, self.amplitude * self.omega * c,
+                -self.amplitude * self.omega**2 * s)
+
+
+def read_time_table(path: str | Path, n: int, field: str, prefix: str) -> tuple[np.ndarray, np.ndarray]:
+    """Read a CSV of ``t, <prefix>_1..<prefix>_n`` (header row required).
+
+    Parameters
+    ----------
+    path : str or Path
+    n : int
+        Number of joints expected.
+    field : str
+        Scenario field (for error messages), e.g. ``"reference.file"``.
+    prefix : str
+        Column prefix, ``"q"`` or ``"tau"``.
+
+    Returns
+    -------
+    t : ndarray, shape (m,), s, strictly increasing
+    values : ndarray, shape (m, n)
+    """
+    p = Path(path)
+    try:
+        with open(p) as fh:
+            header = [h.strip() for h in fh.readline().strip().split(",")]
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except OSError as exc:
+        raise InputError(f"{field}: cannot read {str(p)!r} ({exc.strerror})") from None
+    except ValueError as exc:
+        raise InputError(f"{field}: {str(p)!r} is not a numeric CSV ({exc})") from None
+    expected = ["t"] + [f"{prefix}_{j}" for j in range(1, n + 1)]
+    if header != expected:
+        raise InputError(f"{field}: {str(p)!r} must have the header {','.join(expected)}, got {','.join(header)}")
+    if data.shape[0] < 2 or data.shape[1] != n + 1:
+        raise InputError(f"{field}: {str(p)!r} needs at least 2 rows of {n + 1} columns, got shape {data.shape}")
+    t = data[:, 0]
+    if not np.all(np.isfinite(data)):
+        raise InputError(f"{field}: {str(p)!r} contains non-finite values")
+    if np.any(np.diff(t) <= 0):
+        raise InputError(f"{field}: {str(p)!r}: column t must be strictly increasing")
+    return t, data[:, 1:]
+
+
+class CsvReference:
+    """A reference read from a CSV file ``t, q_1..q_n``, interpolated by a cubic spline.
+
+    The spline (SciPy ``CubicSpline``, not-a-knot ends) gives continuous ``q``,
+    ``v`` and ``a``. Outside the file's time range the end values are held
+    (``v = a = 0``).
+
+    Parameters
+    ----------
+    path : str or Path
+    n : int
+        Number of joints.
+    """
+
+    def __init__(self, path: str | Path, n: int, field: str = "reference.file") -> None:
+        from scipy.interpolate import CubicSpline
+
+        t, q = read_time_table(path, n, field, "q")
+        self.path = str(path)
+        self._t0, self._t1 = float(t[0]), float(t[-1])
+        self._spline = CubicSpline(t, q, axis=0)
+        self._d1 = self._spline.derivative(1)
+        self._d2 = self._spline.derivative(2)
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at time ``t`` (s): ``(q, v, a)``, each shape (n,)."""
+        if t <= self._t0 or t >= self._t1:
+            q = self._spline(min(max(t, self._t0), self._t1))
+            return q, np.zeros_like(q), np.zeros_like(q)
+        return self._spline(t), self._d1(t), self._d2(t)

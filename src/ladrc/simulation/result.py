@@ -1,0 +1,97 @@
+"""The result of one closed-loop simulation, and its CSV form."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class SimulationResult:
+    """Logged samples of one controller on one plant, one row per controller sample.
+
+    Attributes
+    ----------
+    controller : str
+        Controller name (the scenario table name, e.g. ``"LADRC"``).
+    kind : {"ladrc", "pid"}
+        Controller type.
+    t : ndarray, shape (N,), s
+        Sample times, from 0.
+    q_ref : ndarray, shape (N, n), rad
+    q : ndarray, shape (N, n), rad
+        True joint angles at the samples.
+    v : ndarray, shape (N, n), rad/s
+    tau : ndarray, shape (N, n), N·m
+        Torque applied (held) from each sample to the next.
+    z : ndarray, shape (N, 3, n) or None
+        LADRC observer state after each update (``z1`` rad, ``z2`` rad/s, ``z3`` rad/s²).
+    f : ndarray, shape (N, n) or None, rad/s²
+        LADRC only: the true total disturbance ``q̈ - b0·tau`` at each sample.
+    b0 : ndarray, shape (n,) or None
+        LADRC nominal input gains used.
+    reference_kind : str
+        ``"step"``, ``"sine"`` or ``"csv"`` (metrics use it for settling/overshoot).
+    diverged : str or None
+        ``None`` for a complete run, else the divergence message; the arrays then
+        hold the rows simulated before it.
+    """
+
+    controller: str
+    kind: str
+    t: np.ndarray
+    q_ref: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    z: np.ndarray | None = None
+    f: np.ndarray | None = None
+    b0: np.ndarray | None = None
+    reference_kind: str = "step"
+    diverged: str | None = None
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.q.shape[1]
+
+    def truncated(self, rows: int) -> "SimulationResult":
+        """A copy holding only the first ``rows`` samples."""
+        cut = lambda a: None if a is None else a[:rows].copy()  # noqa: E731
+        return SimulationResult(self.controller, self.kind, cut(self.t), cut(self.q_ref), cut(self.q),
+                                cut(self.v), cut(self.tau), cut(self.z), cut(self.f),
+                                None if self.b0 is None else self.b0.copy(), self.reference_kind, self.diverged)
+
+    def columns(self) -> tuple[list[str], np.ndarray]:
+        """CSV column names and the matching (N, columns) table.
+
+        Columns: ``t``, then ``q_ref_j, q_j, v_j, tau_j`` for j = 1..n, and for
+        LADRC ``z1_j, z2_j, z3_j`` and ``f_j``.
+        """
+        n = self.n
+        names = ["t"]
+        blocks = [self.t[:, None]]
+        for label, arr in (("q_ref", self.q_ref), ("q", self.q), ("v", self.v), ("tau", self.tau)):
+            names += [f"{label}_{j}" for j in range(1, n + 1)]
+            blocks.append(arr)
+        if self.z is not None:
+            for i in range(3):
+                names += [f"z{i + 1}_{j}" for j in range(1, n + 1)]
+                blocks.append(self.z[:, i, :])
+        if self.f is not None:
+            names += [f"f_{j}" for j in range(1, n + 1)]
+            blocks.append(self.f)
+        return names, np.hstack(blocks)
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write the samples as CSV; numbers use ``%.17g`` so they read back as the same doubles."""
+        names, table = self.columns()
+        np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+
+    def plot(self, joints=None, ax=None):
+        """Plot ``q`` against ``q_ref`` per joint (see :func:`ladrc.report.plots.plot_tracking`)."""
+        from ..report.plots import plot_tracking
+
+        return plot_tracking(self, joints=joints, axes=ax)

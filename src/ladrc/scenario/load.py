@@ -70,10 +70,11 @@ def format_validation_error(exc: ValidationError, source: str) -> str:
     if typ == "union_tag_invalid":
         ctx = err.get("ctx", {})
         key = ctx.get("discriminator", "kind").strip("'")
-        return f"{_field_path(loc + ('_',))[:-1]}{key}: expected one of {ctx.get('expected_tags')}, got {ctx.get('tag')!r}"
+        where = ".".join(str(x) for x in loc + (key,))
+        return f"{where}: expected one of {ctx.get('expected_tags')}, got {ctx.get('tag')!r}"
     if typ == "union_tag_not_found":
         key = err.get("ctx", {}).get("discriminator", "kind").strip("'")
-        return f"{_field_path(loc)}.{key}: field required"
+        return f"{'.'.join(str(x) for x in loc + (key,))}: field required"
     path = _field_path(loc)
     if typ == "missing":
         return f"{path}: field required"

@@ -8,13 +8,15 @@ from ..simulation import SimulationResult, simulate
 from .build import Setup
 
 
-def run_setup(setup: Setup, *, on_divergence: str = "return",
+def run_setup(setup: Setup, *, controllers: list[str] | None = None, on_divergence: str = "return",
               progress: Callable[[str, float], None] | None = None) -> dict[str, SimulationResult]:
     """Simulate each controller of the scenario on the same plant and reference.
 
     Parameters
     ----------
     setup : Setup
+    controllers : list of str, optional
+        Names of the controllers to run (default: all, in scenario order).
     on_divergence : {"return", "raise"}
         ``"return"`` (default) keeps going with the other controllers and marks
         the diverged result (``result.diverged``); ``"raise"`` stops at the first.
@@ -27,7 +29,9 @@ def run_setup(setup: Setup, *, on_divergence: str = "return",
     """
     sc = setup.scenario
     out: dict[str, SimulationResult] = {}
-    for name in sc.controllers:
+    for name in (list(sc.controllers) if controllers is None else controllers):
+        if name not in sc.controllers:
+            raise KeyError(f"no controller named {name!r} in scenario {sc.name!r}")
         cb = None if progress is None else (lambda frac, _n=name: progress(_n, frac))
         out[name] = simulate(setup.robot, setup.make_controller(name), setup.reference, setup.disturbance,
                              setup.q0, setup.v0, sc.duration, sc.sample_time, name=name,

@@ -10,6 +10,7 @@ the number of joints is only known once the robot is loaded.
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
@@ -36,6 +37,8 @@ def _b0(x: object) -> str | float | list[float]:
         raise ValueError(f"expected \"model\" or a list of numbers, got {x!r}")
     return _vec(x)
 
+
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 #: A per-joint quantity: one number (every joint) or a list with one value per joint.
 Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
@@ -188,6 +191,9 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _sampling(self) -> "Scenario":
+        for cname in self.controllers:
+            if not _NAME.fullmatch(cname):
+                raise ValueError(f"controllers: name {cname!r} must use only letters, digits, '_', '-' and '.'")
         if self.sample_time > self.duration:
             raise ValueError(f"sample_time {self.sample_time} is longer than duration {self.duration}")
         return self

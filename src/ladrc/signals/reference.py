@@ -122,7 +122,7 @@ class CsvReference:
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference at time ``t`` (s): ``(q, v, a)``, each shape (n,)."""
-        if t <= self._t0 or t >= self._t1:
+        if t < self._t0 or t > self._t1:
             q = self._spline(min(max(t, self._t0), self._t1))
             return q, np.zeros_like(q), np.zeros_like(q)
         return self._spline(t), self._d1(t), self._d2(t)

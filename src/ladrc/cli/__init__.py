@@ -1,0 +1,1 @@
+"""The ``ladrc`` command line (argparse; see :mod:`.main`)."""

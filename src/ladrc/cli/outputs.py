@@ -1,0 +1,80 @@
+"""Writing a run's files: the only place (with the CLI) that touches the disk."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import tomli_w
+
+from ..analysis import METRIC_NAMES, Metrics, compute_metrics
+from ..scenario import Setup
+from ..simulation import SimulationResult
+
+
+def metrics_of(results: dict[str, SimulationResult]) -> dict[str, Metrics | None]:
+    """Metrics per controller; ``None`` for a controller whose run diverged."""
+    return {name: (None if r.diverged else compute_metrics(r)) for name, r in results.items()}
+
+
+def metrics_json(results: dict[str, SimulationResult], metrics: dict[str, Metrics | None]) -> dict:
+    """The ``metrics.json`` object: ``{controller: {metric: [per joint, null where undefined]}}``.
+
+    A diverged controller has every metric ``null``.
+    """
+    out = {}
+    for name, r in results.items():
+        m = metrics[name]
+        out[name] = ({k: [None] * r.n for k in METRIC_NAMES} if m is None else m.to_dict())
+    return out
+
+
+def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
+              metrics: dict[str, Metrics | None]) -> list[Path]:
+    """Write ``scenario.toml`` (resolved), ``metrics.json`` and one ``<controller>.csv`` each."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    p = out_dir / "scenario.toml"
+    p.write_text("# Resolved scenario: defaults filled, one value per joint, b0 evaluated.\n"
+                 + tomli_w.dumps(setup.resolved()))
+    written.append(p)
+    p = out_dir / "metrics.json"
+    p.write_text(json.dumps(metrics_json(results, metrics), indent=2) + "\n")
+    written.append(p)
+    for name, r in results.items():
+        p = out_dir / f"{name}.csv"
+        r.to_csv(p)
+        written.append(p)
+    return written
+
+
+def write_run_figures(out_dir: Path, results: dict[str, SimulationResult], dpi: int = 110) -> list[Path]:
+    """Figures of one run: every controller per joint, and each LADRC's disturbance estimate."""
+    from matplotlib.figure import Figure
+
+    from ..report.plots import plot_disturbance_estimate, plot_joint_comparison
+
+    written = []
+    n = next(iter(results.values())).n
+    fig = Figure(figsize=(11, 2.6 * ((n + 1) // 2)), layout="constrained")
+    axes = fig.subplots((n + 1) // 2, 2, squeeze=False).ravel()
+    for j in range(1, n + 1):
+        plot_joint_comparison(results, j, ax=axes[j - 1])
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    p = out_dir / "tracking.png"
+    fig.savefig(p, dpi=dpi)
+    written.append(p)
+    for name, r in results.items():
+        if r.z is None:
+            continue
+        fig = Figure(figsize=(11, 2.6 * ((n + 1) // 2)), layout="constrained")
+        axes = fig.subplots((n + 1) // 2, 2, squeeze=False).ravel()
+        for j in range(1, n + 1):
+            plot_disturbance_estimate(r, j, ax=axes[j - 1])
+        for ax in axes[n:]:
+            ax.set_visible(False)
+        p = out_dir / f"{name}_leso.png"
+        fig.savefig(p, dpi=dpi)
+        written.append(p)
+    return written

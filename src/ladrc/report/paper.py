@@ -1,0 +1,475 @@
+"""The paper's figures and a markdown report of the three paper scenarios.
+
+The three built-in scenarios ``paper-tracking`` (Figs 3–8), ``paper-disturbance``
+(Figs 9–14 and 15–20) and ``paper-experiment`` (Figs 22–27, Table 2) are run,
+measured (:func:`ladrc.analysis.compute_metrics`) and turned into figures
+(:func:`paper_figures`) and a report (:func:`paper_report_markdown`). Every
+statement of the report is computed from the metrics and results passed in;
+only the paper's own Table 2 numbers are quoted.
+
+This module makes figures and text but writes no files, except
+:func:`save_figures`, a small utility for the command-line layer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics
+from ..scenario import Setup, run_setup
+from ..scenario.schema import LadrcSpec
+from ..simulation import SimulationResult
+from .plots import (divergence_note, plot_disturbance_estimate, plot_joint_comparison, plot_overview,
+                    plot_step_response)
+
+#: The paper scenarios, in the paper's order.
+PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment")
+
+#: Qiao et al. Table 2 (real arm), joints 1..6: settling time (s), overshoot (%), static error (rad).
+PAPER_TABLE2: dict[str, list[float]] = {
+    "settling_time": [9.8, 8.9, 7.3, 8.1, 5.5, 5.8],
+    "overshoot_pct": [1.69, 1.32, 2.86, 1.93, 1.78, 1.16],
+    "static_error": [0, 0, 0, 0, 0, 0],
+}
+
+#: Units of each metric, for table row labels.
+METRIC_UNITS = {"rms_error": "rad", "max_error": "rad", "iae": "rad·s", "steady_state_error": "rad",
+                "settling_time": "s", "overshoot_pct": "%", "max_torque": "N·m", "rms_torque": "N·m"}
+
+#: Threshold of the disturbance scenario's steady-state statement (rad).
+STEADY_STATE_TOLERANCE = 1e-3
+
+#: Paper figures per scenario: (first figure number, file label, kind of figure).
+_GROUPS: dict[str, tuple[tuple[int, str, str], ...]] = {
+    "paper-tracking": ((3, "tracking", "comparison"),),
+    "paper-disturbance": ((9, "disturbance", "step"), (15, "leso_estimate", "leso")),
+    "paper-experiment": ((22, "experiment", "step"),),
+}
+
+#: The paper's figures cover six joints; joints beyond get a name without a figure number.
+_PAPER_JOINTS = 6
+
+
+@dataclass(frozen=True)
+class PaperRun:
+    """One scenario run: its setup, each controller's result and metrics.
+
+    Attributes
+    ----------
+    setup : Setup
+    results : dict of str to SimulationResult
+        Controller name to result, in the scenario's order.
+    metrics : dict of str to Metrics
+        Controller name to its metrics (same keys as ``results``).
+    """
+
+    setup: Setup
+    results: dict[str, SimulationResult]
+    metrics: dict[str, Metrics]
+
+    @classmethod
+    def from_setup(cls, setup: Setup, results: dict[str, SimulationResult] | None = None) -> "PaperRun":
+        """Measure ``results`` (simulating every controller of ``setup`` when ``None``)."""
+        if results is None:
+            results = run_setup(setup)
+        return cls(setup, dict(results), {name: compute_metrics(r) for name, r in results.items()})
+
+
+def _figure_name(first: int, label: str, joint: int) -> str:
+    if joint <= _PAPER_JOINTS:
+        return f"fig{first + joint - 1:02d}_{label}_joint{joint}.png"
+    return f"{label}_joint{joint}.png"
+
+
+def overview_name(scenario: str) -> str:
+    """File name of a scenario's overview figure, ``overview_<scenario>.png``."""
+    return f"overview_{scenario}.png"
+
+
+def _leso_results(run: PaperRun) -> dict[str, SimulationResult]:
+    return {name: r for name, r in run.results.items() if r.z is not None and r.f is not None}
+
+
+def _scenario_figure_names(scenario: str, run: PaperRun) -> list[str]:
+    """Names :func:`paper_figures` makes for one scenario, in order."""
+    names: list[str] = []
+    n = run.setup.n
+    for first, label, kind in _GROUPS.get(scenario, ()):
+        if kind == "leso" and not _leso_results(run):
+            continue
+        names += [_figure_name(first, label, j) for j in range(1, n + 1)]
+    return names + [overview_name(scenario)]
+
+
+def paper_figure_names(runs: dict[str, PaperRun]) -> list[str]:
+    """The file names :func:`paper_figures` returns for ``runs``, without drawing anything.
+
+    Parameters
+    ----------
+    runs : dict of str to PaperRun
+        Scenario name to run.
+
+    Returns
+    -------
+    list of str
+    """
+    return [name for scenario in _ordered(runs) for name in _scenario_figure_names(scenario, runs[scenario])]
+
+
+def _ordered(runs: dict[str, PaperRun]) -> list[str]:
+    """Paper scenarios in the paper's order, then any others in the order given."""
+    return [s for s in PAPER_SCENARIOS if s in runs] + [s for s in runs if s not in PAPER_SCENARIOS]
+
+
+def _side_by_side(results: dict[str, SimulationResult], joint: int, draw, title: str) -> Figure:
+    """One panel per result, side by side, each drawn by ``draw(result, joint, ax=, title=)``."""
+    k = len(results)
+    fig = Figure(figsize=(7.5 * k if k > 1 else 7.5, 4.2), layout="constrained")
+    axes = fig.subplots(1, k, squeeze=False)[0]
+    for i, (ax, (name, r)) in enumerate(zip(axes, results.items())):
+        panel = f"({chr(ord('a') + i)}) {name}" if k > 1 else name
+        draw(r, joint, ax=ax, title=f"{title} — {panel}")
+    return fig
+
+
+def paper_figures(runs: dict[str, PaperRun]) -> dict[str, Figure]:
+    """The paper's figures for the scenarios present in ``runs``, keyed by file name.
+
+    Keys (joints ``j = 1..6``; a scenario not in ``runs`` contributes none):
+
+    * ``paper-tracking``: ``fig03_tracking_joint1.png`` … ``fig08_tracking_joint6.png``,
+      every controller's ``q`` and tracking error on joint j;
+    * ``paper-disturbance``: ``fig09_disturbance_joint1.png`` … ``fig14_…``, step responses,
+      and ``fig15_leso_estimate_joint1.png`` … ``fig20_…``, LESO ``z3`` against the true ``f``
+      (only when the run has an LADRC result);
+    * ``paper-experiment``: ``fig22_experiment_joint1.png`` … ``fig27_…``, step responses;
+    * every scenario, paper or not: ``overview_<scenario>.png``, all joints.
+
+    A scenario with several controllers gets one panel per controller, side by side, in the
+    step-response and LESO figures.
+
+    Parameters
+    ----------
+    runs : dict of str to PaperRun
+        Scenario name (``"paper-tracking"``, ``"paper-disturbance"``, ``"paper-experiment"``) to run.
+
+    Returns
+    -------
+    dict of str to Figure
+        In the order of :func:`paper_figure_names`.
+    """
+    figures: dict[str, Figure] = {}
+    for scenario in _ordered(runs):
+        run = runs[scenario]
+        n = run.setup.n
+        for first, label, kind in _GROUPS.get(scenario, ()):
+            for j in range(1, n + 1):
+                number = f"Fig. {first + j - 1}" if j <= _PAPER_JOINTS else "Joint"
+                name = _figure_name(first, label, j)
+                if kind == "comparison":
+                    figures[name] = plot_joint_comparison(run.results, j,
+                                                          title=f"{number} ({scenario}): joint {j} tracking")
+                elif kind == "step":
+                    figures[name] = _side_by_side(run.results, j, plot_step_response,
+                                                  f"{number} ({scenario}): joint {j} step")
+                else:
+                    leso = _leso_results(run)
+                    if not leso:
+                        break
+                    figures[name] = _side_by_side(leso, j, plot_disturbance_estimate,
+                                                  f"{number} ({scenario}): joint {j} LESO $z_3$ vs $f$")
+        figures[overview_name(scenario)] = plot_overview(
+            run.results, title=f"{scenario}: joint angles q (rad) against the reference")
+    return figures
+
+
+def save_figures(figures: dict[str, Figure], out_dir: Path, dpi: int = 110) -> list[Path]:
+    """Write each figure to ``out_dir / name`` (for the command-line layer; the library never calls it).
+
+    Parameters
+    ----------
+    figures : dict of str to Figure
+        File name (its suffix picks the format) to figure.
+    out_dir : Path
+        Created if missing.
+    dpi : int
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of ``figures``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in figures.items():
+        path = out_dir / name
+        fig.savefig(path, dpi=dpi)
+        paths.append(path)
+    return paths
+
+
+# --------------------------------------------------------------------------- markdown
+
+
+def fmt(x: float | None) -> str:
+    """A number for the report: 4 significant digits, ``"—"`` for ``None`` or non-finite."""
+    if x is None or not np.isfinite(x):
+        return "—"
+    x = float(x)
+    if x == 0.0:
+        return "0"
+    a = abs(x)
+    if a >= 1e5 or a < 1e-3:
+        return f"{x:.3e}"
+    if a >= 1e3:
+        return f"{x:.0f}"
+    return f"{x:.4g}"
+
+
+def _table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+def metrics_table(metrics: Metrics) -> list[str]:
+    """Markdown lines of a metric table: one row per :data:`METRIC_NAMES` entry, one column per joint."""
+    n = len(metrics.rms_error)
+    rows = [[f"{m} ({METRIC_UNITS.get(m, '')})"] + [fmt(x) for x in getattr(metrics, m)] for m in METRIC_NAMES]
+    return _table(["metric"] + [f"joint {j}" for j in range(1, n + 1)], rows)
+
+
+def _law(run: PaperRun, name: str) -> str | None:
+    """``"paper"`` or ``"feedforward"`` for an LADRC controller of the scenario, else ``None``."""
+    spec = run.setup.controller_specs.get(name)
+    if isinstance(spec, LadrcSpec):
+        return "feedforward" if spec.feedforward else "paper"
+    return None
+
+
+def _describe_controller(run: PaperRun, name: str) -> str:
+    r = run.results[name]
+    law = _law(run, name)
+    if r.kind == "pid":
+        return f"{name} (PID)"
+    if law == "paper":
+        return f"{name} (LADRC, the paper's law, no reference feed-forward)"
+    if law == "feedforward":
+        return f"{name} (LADRC, tracking law with reference feed-forward, not in the paper)"
+    return f"{name} ({r.kind})"
+
+
+def _joints_text(joints: Sequence[int]) -> str:
+    return ", ".join(str(j) for j in joints)
+
+
+def _tracking_section(run: PaperRun) -> list[str]:
+    """Computed comparison of the controllers of the tracking scenario."""
+    res, met = run.results, run.metrics
+    names = list(res)
+    n = run.setup.n
+    ok = [c for c in names if res[c].diverged is None]
+    lines = ["### Comparison", ""]
+    sums = ", ".join(f"{c} {fmt(float(np.sum(met[c].rms_error)))} rad"
+                     + (" (diverged: partial run)" if res[c].diverged is not None else "") for c in names)
+    lines += [f"Sum over the {n} joints of rms_error: {sums}.", ""]
+    if ok:
+        ranking = sorted(ok, key=lambda c: float(np.sum(met[c].rms_error)))
+        lines += [f"Lowest summed rms_error among the controllers that completed the run: {ranking[0]}.", ""]
+    rows = []
+    for j in range(n):
+        vals = {c: float(met[c].rms_error[j]) for c in ok if np.isfinite(met[c].rms_error[j])}
+        best = min(vals, key=vals.get) if vals else "—"
+        rows.append([str(j + 1)] + [fmt(float(met[c].rms_error[j])) for c in names] + [best])
+    lines += ["rms_error (rad) per joint, and the controller with the lowest (diverged runs excluded):", ""]
+    lines += _table(["joint"] + names + ["lowest"], rows) + [""]
+
+    paper_laws = [c for c in names if _law(run, c) == "paper"]
+    ffs = [c for c in names if _law(run, c) == "feedforward"]
+    pids = [c for c in names if res[c].kind == "pid"]
+    for pid in pids:
+        for lad in paper_laws:
+            if res[pid].diverged is not None or res[lad].diverged is not None:
+                gone = [c for c in (pid, lad) if res[c].diverged is not None]
+                lines += [f"{pid} against {lad} (the paper's law): not compared, "
+                          f"{' and '.join(gone)} diverged.", ""]
+                continue
+            e_pid, e_lad = met[pid].rms_error, met[lad].rms_error
+            wins = [j + 1 for j in range(n) if e_pid[j] < e_lad[j]]
+            if not wins:
+                ratio = e_pid / np.where(e_lad > 0, e_lad, np.nan)
+                span = (f" (rms_error ratio {pid}/{lad} from {fmt(float(np.nanmin(ratio)))} to "
+                        f"{fmt(float(np.nanmax(ratio)))})") if np.isfinite(ratio).any() else ""
+                lines += [f"{pid} does not beat {lad} (the paper's law) on any joint: {lad} has the lower "
+                          f"rms_error on all {n} joints{span}.", ""]
+                continue
+            lines += [f"{pid} beats {lad} (the paper's law) on joint(s) {_joints_text(wins)}:", ""]
+            for j in wins:
+                line = (f"- Joint {j}: {pid} beats {lad} (the paper's law), rms_error {fmt(float(e_pid[j - 1]))} rad "
+                        f"against {fmt(float(e_lad[j - 1]))} rad.")
+                for ff in ffs:
+                    if res[ff].diverged is None:
+                        e_ff = float(met[ff].rms_error[j - 1])
+                        verdict = "below" if e_ff < e_pid[j - 1] else "not below"
+                        line += f" {ff} reaches {fmt(e_ff)} rad, {verdict} {pid}'s."
+                lines.append(line)
+            reason = (f"The paper's law `u0 = K_p (q_d − ẑ1) − K_d ẑ2` has no reference feed-forward, "
+                      f"so it lags a moving reference")
+            reason += (f"; {', '.join(ffs)} (same gains, tracking law "
+                       "`u0 = q̈_d + K_p (q_d − ẑ1) + K_d (q̇_d − ẑ2)`) shows what the feed-forward recovers."
+                       if ffs else ".")
+            lines += ["", reason, ""]
+    return lines
+
+
+def _disturbance_section(run: PaperRun) -> list[str]:
+    """Steady-state error under the disturbance, and how well the LESO follows ``f``."""
+    lines = ["### Disturbance rejection", ""]
+    for name, r in run.results.items():
+        sse = run.metrics[name].steady_state_error
+        if r.diverged is not None:
+            lines += [f"{name} diverged; its steady-state error is not meaningful.", ""]
+            continue
+        if not np.isfinite(sse).any():
+            lines += [f"{name}: no steady-state error available.", ""]
+            continue
+        j = int(np.nanargmax(sse))
+        below = "below" if sse[j] < STEADY_STATE_TOLERANCE else "not below"
+        lines += [f"{name}: the largest steady-state error over the joints is {fmt(float(sse[j]))} rad "
+                  f"(joint {j + 1}), {below} {STEADY_STATE_TOLERANCE:g} rad.", ""]
+        ov = run.metrics[name].overshoot_pct
+        if np.isfinite(ov).any():
+            k = int(np.nanargmax(ov))
+            lines += [f"{name}: the largest overshoot is {fmt(float(ov[k]))} % (joint {k + 1}).", ""]
+    leso = _leso_results(run)
+    if leso:
+        lines += ["LESO estimate against the true total disturbance over the second half of the run "
+                  "(rad/s²; rms of `z3 − f` and rms of `f`):", ""]
+        for name, r in leso.items():
+            half = r.t.size // 2
+            err = np.sqrt(np.mean((r.z[half:, 2, :] - r.f[half:]) ** 2, axis=0))
+            mag = np.sqrt(np.mean(r.f[half:] ** 2, axis=0))
+            lines += [f"#### {name}", ""]
+            lines += _table(["quantity"] + [f"joint {j}" for j in range(1, r.n + 1)],
+                            [["rms(z3 − f)"] + [fmt(float(x)) for x in err],
+                             ["rms(f)"] + [fmt(float(x)) for x in mag]]) + [""]
+    return lines
+
+
+def _table2_section(run: PaperRun) -> list[str]:
+    """Our settling time, overshoot and static error beside the paper's Table 2."""
+    lines = ["### Table 2 comparison", "",
+             "Static error is our steady_state_error (mean |e| over the last 10 % of the run). "
+             "The paper's values were measured on the real arm.", ""]
+    paper_st, paper_ov, paper_se = (PAPER_TABLE2[k] for k in ("settling_time", "overshoot_pct", "static_error"))
+    for name, r in run.results.items():
+        m = run.metrics[name]
+        n = len(m.settling_time)
+        lines += [f"#### {name}", ""]
+        if r.diverged is not None:
+            lines += [f"{name} diverged: {r.diverged}", ""]
+        paper = lambda vals, j: fmt(vals[j]) if j < len(vals) else "—"  # noqa: E731
+        rows = [[str(j + 1), fmt(float(m.settling_time[j])), paper(paper_st, j),
+                 fmt(float(m.overshoot_pct[j])), paper(paper_ov, j),
+                 fmt(float(m.steady_state_error[j])), paper(paper_se, j)] for j in range(n)]
+        lines += _table(["joint", "settling time (s), ours", "settling time (s), paper", "overshoot (%), ours",
+                         "overshoot (%), paper", "static error (rad), ours", "static error (rad), paper"],
+                        rows) + [""]
+        k = min(n, len(paper_st))
+        st, ov, se = m.settling_time[:k], m.overshoot_pct[:k], m.steady_state_error[:k]
+        facts = []
+        if np.isfinite(st).any():
+            shorter = int(np.sum(st < np.asarray(paper_st[:k])))
+            facts.append(f"settling time shorter than the paper's on {shorter} of {k} joints "
+                         f"(ours {fmt(float(np.nanmin(st)))}–{fmt(float(np.nanmax(st)))} s, "
+                         f"paper {fmt(min(paper_st[:k]))}–{fmt(max(paper_st[:k]))} s)")
+        unsettled = [j + 1 for j in range(k) if not np.isfinite(st[j])]
+        if unsettled:
+            facts.append(f"no settling within the run on joint(s) {_joints_text(unsettled)}")
+        if np.isfinite(ov).any():
+            larger = int(np.sum(ov > np.asarray(paper_ov[:k])))
+            facts.append(f"overshoot larger than the paper's on {larger} of {k} joints "
+                         f"(ours up to {fmt(float(np.nanmax(ov)))} %, paper up to {fmt(max(paper_ov[:k]))} %)")
+        if np.isfinite(se).any():
+            facts.append(f"largest static error {fmt(float(np.nanmax(se)))} rad (paper: {fmt(max(paper_se[:k]))})")
+        if facts:
+            lines += [f"{name}: " + "; ".join(facts) + ".", ""]
+    return lines
+
+
+def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str]) -> list[str]:
+    sc = run.setup.scenario
+    lines = [f"## {scenario}", ""]
+    if sc.description:
+        lines += [sc.description, ""]
+    controllers = "; ".join(_describe_controller(run, c) for c in run.results)
+    lines += [f"Duration {fmt(sc.duration)} s, sample time {fmt(sc.sample_time)} s, "
+              f"{sc.reference.kind} reference, {run.setup.n} joints. Controllers: {controllers}.", ""]
+    for name, r in run.results.items():
+        if r.diverged is not None:
+            lines += [f"**{divergence_note(r)}**: {r.diverged} Its metrics cover only the samples before "
+                      "the divergence.", ""]
+    if scenario == "paper-tracking":
+        lines += _tracking_section(run)
+    elif scenario == "paper-disturbance":
+        lines += _disturbance_section(run)
+    elif scenario == "paper-experiment":
+        lines += _table2_section(run)
+    lines += ["### Metrics", ""]
+    for name, m in run.metrics.items():
+        lines += [f"#### {name}", ""] + metrics_table(m) + [""]
+        b0 = run.results[name].b0
+        if b0 is not None:
+            lines += [f"b0 = [{', '.join(fmt(float(x)) for x in b0)}]", ""]
+    mine = set(_scenario_figure_names(scenario, run))
+    figs = [f for f in figure_names if f in mine]
+    if figs:
+        lines += ["### Figures", ""]
+        overview = overview_name(scenario)
+        if overview in figs:
+            lines += [f"![{overview}]({overview})", ""]
+        lines += [f"- [{f}]({f})" for f in figs] + [""]
+    return lines
+
+
+def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str]) -> str:
+    """The text of ``report.md`` for the scenarios in ``runs``.
+
+    Per scenario: its description, the controllers, any divergence with its message, a
+    computed comparison (paper-tracking: summed and per-joint rms_error and where PID beats
+    the paper's LADRC law; paper-disturbance: largest steady-state error against
+    :data:`STEADY_STATE_TOLERANCE`; paper-experiment: Table 2 beside ours), a metric table per
+    controller and links to its figures.
+
+    Parameters
+    ----------
+    runs : dict of str to PaperRun
+        Scenario name to run.
+    figure_names : list of str
+        File names of the figures written next to the report (e.g. the keys of
+        :func:`paper_figures`); each is linked under its scenario, unknown ones at the end.
+
+    Returns
+    -------
+    str
+        Markdown text.
+    """
+    lines = ["# Reproduction of Qiao et al., LADRC trajectory tracking of a 6-DOF arm", "",
+             "Every number and statement below is computed from the simulation results; only the "
+             "paper's Table 2 values are quoted from the paper. Joints are numbered from 1. Metrics: "
+             "`e = q_ref − q`; steady_state_error is mean |e| over the last 10 % of the run; settling "
+             "time uses a ±2 % band; overshoot and settling time are defined for step references only.", ""]
+    claimed: set[str] = set()
+    for scenario in _ordered(runs):
+        lines += _scenario_section(scenario, runs[scenario], figure_names)
+        claimed |= set(_scenario_figure_names(scenario, runs[scenario]))
+    others = [f for f in figure_names if f not in claimed]
+    if others:
+        lines += ["## Other figures", ""] + [f"- [{f}]({f})" for f in others] + [""]
+    return "\n".join(lines).rstrip() + "\n"

@@ -1,0 +1,387 @@
+"""Figures of simulation results.
+
+Every function draws on Matplotlib ``Figure`` objects made directly (no
+``pyplot``, no global state), takes an optional axes to draw into and returns
+the figure. Nothing here shows or saves a figure: the command-line layer does.
+
+Joints are numbered from 1 in every argument, title and label.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from ..analysis.metrics import SETTLING_BAND, overshoot_pct, settling_time
+from ..simulation import SimulationResult
+
+#: Line style of the reference in every figure.
+REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "zorder": 3}
+#: Colour of the divergence note.
+DIVERGED_COLOR = "tab:red"
+
+
+def _joint_index(n: int, joint: int) -> int:
+    """0-based index of the 1-based ``joint`` of an ``n``-joint result; ValueError if out of range."""
+    if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) or not 1 <= joint <= n:
+        raise ValueError(f"joint: expected an integer in 1..{n}, got {joint!r}")
+    return int(joint) - 1
+
+
+def _joint_list(n: int, joints: Sequence[int] | int | None) -> list[int]:
+    """The 1-based joints to draw (all for ``None``), validated."""
+    if joints is None:
+        return list(range(1, n + 1))
+    if isinstance(joints, (int, np.integer)) and not isinstance(joints, bool):
+        joints = [int(joints)]
+    out = [_joint_index(n, j) + 1 for j in joints]
+    if not out:
+        raise ValueError("joints: expected at least one joint, got none")
+    return out
+
+
+def _axes_list(axes: Axes | Sequence[Axes] | np.ndarray, count: int, name: str = "axes") -> list[Axes]:
+    """``axes`` as a flat list of ``count`` Axes; ValueError if the number differs."""
+    if isinstance(axes, Axes):
+        flat = [axes]
+    else:
+        flat = list(np.asarray(axes, dtype=object).ravel())
+    if len(flat) != count:
+        raise ValueError(f"{name}: expected {count} axes, got {len(flat)}")
+    return flat
+
+
+def divergence_note(result: SimulationResult) -> str | None:
+    """A short note for a diverged result (``None`` for a complete one).
+
+    Returns
+    -------
+    str or None
+        ``"<controller> diverged at t = <last logged time> s"``.
+    """
+    if result.diverged is None:
+        return None
+    if result.t.size == 0:
+        return f"{result.controller} diverged before the first sample"
+    return f"{result.controller} diverged at t = {float(result.t[-1]):.3f} s"
+
+
+def _mark_diverged(ax: Axes, results: Sequence[SimulationResult]) -> None:
+    """Write a red note in the axes for each diverged result."""
+    notes = [note for note in (divergence_note(r) for r in results) if note is not None]
+    if notes:
+        ax.text(0.02, 0.04, "\n".join(notes), transform=ax.transAxes, color=DIVERGED_COLOR,
+                fontweight="bold", ha="left", va="bottom",
+                bbox={"facecolor": "white", "edgecolor": DIVERGED_COLOR, "alpha": 0.85})
+
+
+def _new_figure(rows: int, cols: int = 1, *, width: float = 8.0, row_height: float = 2.4,
+                sharex: bool = True, height_ratios: Sequence[float] | None = None) -> tuple[Figure, np.ndarray]:
+    fig = Figure(figsize=(width, max(3.0, row_height * rows)), layout="constrained")
+    axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False, height_ratios=height_ratios)
+    return fig, axes
+
+
+def plot_tracking(result: SimulationResult, joints: Sequence[int] | int | None = None,
+                  axes: Axes | Sequence[Axes] | None = None) -> Figure:
+    """Joint angle against its reference, one subplot per joint.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        ``t`` shape (N,) s; ``q_ref`` and ``q`` shape (N, n) rad.
+    joints : int or sequence of int, optional
+        1-based joints to draw (default: all ``n``).
+    axes : Axes or sequence of Axes, optional
+        One axes per joint to draw into; default: a new figure with a column of subplots.
+
+    Returns
+    -------
+    Figure
+        Each axes holds two lines: ``q_ref`` (dashed) and ``q``.
+
+    Raises
+    ------
+    ValueError
+        A joint outside 1..n, or a number of axes different from the number of joints.
+    """
+    js = _joint_list(result.n, joints)
+    if axes is None:
+        fig, grid = _new_figure(len(js), row_height=2.2)
+        ax_list = list(grid[:, 0])
+    else:
+        ax_list = _axes_list(axes, len(js))
+        fig = ax_list[0].figure
+    for ax, j in zip(ax_list, js):
+        ax.plot(result.t, result.q_ref[:, j - 1], label="reference $q_{ref}$", **REFERENCE_STYLE)
+        ax.plot(result.t, result.q[:, j - 1], label=f"{result.controller} $q$")
+        ax.set_ylabel(f"joint {j} (rad)")
+        ax.grid(True, alpha=0.3)
+        _mark_diverged(ax, [result])
+    ax_list[0].set_title(f"{result.controller}: joint angle vs reference")
+    ax_list[0].legend(loc="upper right", fontsize="small")
+    ax_list[-1].set_xlabel("time t (s)")
+    return fig
+
+
+def plot_joint_comparison(results: dict[str, SimulationResult], joint: int, ax: Axes | None = None,
+                          title: str | None = None) -> Figure:
+    """One joint under several controllers: reference and each ``q``, then the tracking errors.
+
+    The style of Qiao et al. Figs 3–8, with all controllers on shared axes.
+
+    Parameters
+    ----------
+    results : dict of str to SimulationResult
+        Controller name to result, all of the same reference (``q_ref``, ``q`` shape (N, n), rad).
+    joint : int
+        1-based joint.
+    ax : Axes, optional
+        Draw only the angle panel into it. Default: a new figure with the angle panel on top
+        and the tracking error ``e = q_ref - q`` (rad) of each controller below.
+    title : str, optional
+        Title of the angle panel (default ``"Joint <j>: tracking"``).
+
+    Returns
+    -------
+    Figure
+        Angle panel: ``1 + len(results)`` lines (reference first); error panel: ``len(results)`` lines.
+
+    Raises
+    ------
+    ValueError
+        No results, or a joint outside 1..n.
+    """
+    if not results:
+        raise ValueError("results: expected at least one result, got none")
+    first = next(iter(results.values()))
+    j = _joint_index(first.n, joint)
+    for r in results.values():
+        _joint_index(r.n, joint)
+    if ax is None:
+        fig, grid = _new_figure(2, width=8.5, row_height=2.6, height_ratios=[2.0, 1.2])
+        top, bottom = grid[0, 0], grid[1, 0]
+    else:
+        fig, top, bottom = ax.figure, ax, None
+    longest = max(results.values(), key=lambda r: r.t.size)
+    top.plot(longest.t, longest.q_ref[:, j], label="reference $q_{ref}$", **REFERENCE_STYLE)
+    for name, r in results.items():
+        line, = top.plot(r.t, r.q[:, j], label=name, linewidth=1.3)
+        if bottom is not None:
+            bottom.plot(r.t, r.q_ref[:, j] - r.q[:, j], label=name, color=line.get_color(), linewidth=1.1)
+    top.set_title(title if title is not None else f"Joint {joint}: tracking")
+    top.set_ylabel(f"$q_{{{joint}}}$ (rad)")
+    top.grid(True, alpha=0.3)
+    top.legend(loc="upper right", fontsize="small")
+    _mark_diverged(top, list(results.values()))
+    if bottom is not None:
+        bottom.set_ylabel(f"error $e_{{{joint}}}$ (rad)")
+        bottom.set_xlabel("time t (s)")
+        bottom.grid(True, alpha=0.3)
+        bottom.legend(loc="upper right", fontsize="small")
+    else:
+        top.set_xlabel("time t (s)")
+    return fig
+
+
+def plot_step_response(result: SimulationResult, joint: int, ax: Axes | None = None,
+                       title: str | None = None) -> Figure:
+    """Step target against ``q`` for one joint, with the ±2 % band and the settling time.
+
+    The band is ``q_ref(end) ± 2 % · |q_ref(end) - q(0)|`` and the settling time is
+    :func:`ladrc.analysis.metrics.settling_time`, as in the metrics. The style of
+    Qiao et al. Figs 9–14 and 22–27.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        ``t`` shape (N,) s; ``q_ref``, ``q`` shape (N, n) rad.
+    joint : int
+        1-based joint.
+    ax : Axes, optional
+        Axes to draw into (default: a new figure).
+    title : str, optional
+        Default ``"<controller>, joint <j>: step response"``.
+
+    Returns
+    -------
+    Figure
+        The axes holds the target (dashed), ``q``, and a dotted vertical line at the
+        settling time when the response settles; the band is a shaded patch.
+
+    Raises
+    ------
+    ValueError
+        A joint outside 1..n.
+    """
+    j = _joint_index(result.n, joint)
+    if ax is None:
+        fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
+    t, q, q_ref = result.t, result.q[:, j], result.q_ref[:, j]
+    ax.plot(t, q_ref, label="target $q_{ref}$", **REFERENCE_STYLE)
+    ax.plot(t, q, label=f"{result.controller} $q$", linewidth=1.4)
+    info = []
+    falling = bool(t.size) and q_ref[-1] < q[0]  # put the note where the response is not
+    if t.size:
+        target, step = float(q_ref[-1]), abs(float(q_ref[-1] - q[0]))
+        if step > 0.0:
+            half = SETTLING_BAND * step
+            ax.axhspan(target - half, target + half, color="tab:green", alpha=0.18,
+                       label=f"±{100 * SETTLING_BAND:g} % band")
+            ts = settling_time(t, q, q_ref)
+            if np.isfinite(ts):
+                ax.axvline(ts, color="tab:green", linestyle=":", linewidth=1.5,
+                           label=f"settling time {ts:.3g} s")
+                info.append(f"settling time {ts:.3g} s")
+            else:
+                info.append("does not settle within the run")
+            info.append(f"overshoot {overshoot_pct(q, q_ref):.3g} %")
+        else:
+            info.append("zero step: no band")
+    if info:
+        ax.text(0.98, 0.96 if falling else 0.04, "\n".join(info), transform=ax.transAxes, ha="right",
+                va="top" if falling else "bottom", fontsize="small",
+                bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.85})
+    ax.set_title(title if title is not None else f"{result.controller}, joint {joint}: step response")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(f"$q_{{{joint}}}$ (rad)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="center right", fontsize="small")
+    _mark_diverged(ax, [result])
+    return fig
+
+
+def _robust_limits(values: np.ndarray, spread: float = 3.0) -> tuple[float, float] | None:
+    """Y-limits that ignore a short initial peak, or ``None`` when the full range is readable.
+
+    The limits are the 0.5–99.5 percentile range with a 15 % margin, used only when the
+    full range exceeds ``spread`` times it.
+    """
+    finite = values[np.isfinite(values)]
+    if finite.size < 10:
+        return None
+    lo, hi = np.percentile(finite, [0.5, 99.5])
+    span = max(hi - lo, 1e-12)
+    lo, hi = lo - 0.15 * span, hi + 0.15 * span
+    if finite.max() - finite.min() <= spread * (hi - lo):
+        return None
+    return float(lo), float(hi)
+
+
+def plot_disturbance_estimate(result: SimulationResult, joint: int, ax: Axes | None = None,
+                              title: str | None = None) -> Figure:
+    """LESO estimate ``z3_j`` against the true total disturbance ``f_j`` (Qiao et al. Figs 15–20).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        An LADRC result: ``z`` shape (N, 3, n) and ``f`` shape (N, n), rad/s².
+    joint : int
+        1-based joint.
+    ax : Axes, optional
+        Axes to draw into (default: a new figure).
+    title : str, optional
+        Default ``"<controller>, joint <j>: LESO disturbance estimate"``.
+
+    Returns
+    -------
+    Figure
+        The axes holds two lines: ``f_j`` (true) and ``z3_j`` (estimate). When a short
+        peak (e.g. the start-up transient) would flatten the rest, the y-axis is limited
+        to the bulk of the data and a note gives the peak value.
+
+    Raises
+    ------
+    ValueError
+        ``result.z`` or ``result.f`` is ``None`` (not an LADRC result), or a joint outside 1..n.
+    """
+    if result.z is None or result.f is None:
+        raise ValueError(f"result: {result.controller!r} ({result.kind}) has no LESO state z or "
+                         "disturbance f; only LADRC results do")
+    j = _joint_index(result.n, joint)
+    if ax is None:
+        fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
+    t, f, z3 = result.t, result.f[:, j], result.z[:, 2, j]
+    ax.plot(t, f, label=f"true total disturbance $f_{{{joint}}}$", color="black", linewidth=1.6)
+    ax.plot(t, z3, label=f"LESO estimate $z_{{3,{joint}}}$", color="tab:orange", linestyle="--", linewidth=1.3)
+    both = np.concatenate([f, z3])
+    limits = _robust_limits(both)
+    if limits is not None:
+        ax.set_ylim(*limits)
+        at = int(np.nanargmax(np.abs(both)))
+        peak, k = both[at], at % t.size
+        ax.text(0.98, 0.04, f"y-axis clipped: peak {peak:.3g} rad/s² at t = {t[k]:.3g} s", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize="small",
+                bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.85})
+    ax.set_title(title if title is not None else f"{result.controller}, joint {joint}: LESO disturbance estimate")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("disturbance (rad/s²)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+    _mark_diverged(ax, [result])
+    return fig
+
+
+def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | int | None = None,
+                  axes: Axes | Sequence[Axes] | None = None, title: str | None = None) -> Figure:
+    """Every joint at a glance: reference and each controller's ``q``, one subplot per joint.
+
+    Parameters
+    ----------
+    results : dict of str to SimulationResult
+        Controller name to result (``q_ref``, ``q`` shape (N, n), rad).
+    joints : int or sequence of int, optional
+        1-based joints (default: all).
+    axes : Axes or sequence of Axes, optional
+        One axes per joint; default: a new figure, two columns of subplots.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    Figure
+        Each joint's axes holds ``1 + len(results)`` lines (reference first).
+    """
+    if not results:
+        raise ValueError("results: expected at least one result, got none")
+    first = next(iter(results.values()))
+    js = _joint_list(first.n, joints)
+    if axes is None:
+        cols = 1 if len(js) == 1 else 2
+        rows = -(-len(js) // cols)
+        fig, grid = _new_figure(rows, cols, width=11.0, row_height=2.5)
+        ax_list = list(grid.ravel())
+        for extra in ax_list[len(js):]:
+            extra.set_visible(False)
+        ax_list = ax_list[:len(js)]
+    else:
+        ax_list = _axes_list(axes, len(js))
+        fig = ax_list[0].figure
+    longest = max(results.values(), key=lambda r: r.t.size)
+    for ax, j in zip(ax_list, js):
+        ax.plot(longest.t, longest.q_ref[:, j - 1], label="reference", **REFERENCE_STYLE)
+        for name, r in results.items():
+            ax.plot(r.t, r.q[:, j - 1], label=name, linewidth=1.2)
+        ax.set_title(f"joint {j}", fontsize="medium")
+        ax.set_ylabel(f"$q_{{{j}}}$ (rad)")
+        ax.grid(True, alpha=0.3)
+        _mark_diverged(ax, list(results.values()))
+    for ax in ax_list[-2:] if len(ax_list) > 1 else ax_list:
+        ax.set_xlabel("time t (s)")
+    if axes is None:  # our constrained-layout figure: one legend below all panels
+        handles, labels = ax_list[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize="small")
+    else:
+        ax_list[0].legend(loc="upper right", fontsize="small")
+    if title is not None:
+        fig.suptitle(title)
+    return fig

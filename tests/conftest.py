@@ -1,0 +1,39 @@
+"""Shared fixtures."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+SHORT = textwrap.dedent("""
+    name = "short"
+    duration = 0.2
+    sample_time = 0.001
+    [robot]
+    model = "paper-arm"
+    [robot.joints]
+    gear_ratio = 160
+    motor_inertia = 2e-4
+    [initial]
+    q = [0.1, 0.2, 0.3, 0.1, 0.0, 0.0]
+    [reference]
+    kind = "step"
+    value = [0.2, 0.3, 0.4, 0.2, 0.1, 0.1]
+    [controllers.LADRC]
+    type = "ladrc"
+    wc = 10
+    [controllers.PID]
+    type = "pid"
+    kp = 200
+    kd = 20
+""")
+
+
+@pytest.fixture
+def short_scenario(tmp_path: Path) -> Path:
+    """A 0.2 s scenario with both controllers on the paper arm, as a file."""
+    p = tmp_path / "short.toml"
+    p.write_text(SHORT)
+    return p

@@ -1,0 +1,303 @@
+"""LADRC (discrete LESO and control laws) and PID.
+
+The closed-loop checks use the 1-DOF rotor fixture (tests/data/rotor.urdf):
+``J q̈ = tau + tau_d`` with ``J = 0.05`` kg·m², no gravity, no friction. Under a
+torque held constant over each sample, the rotor's exact motion is a quadratic
+in time, which RK4 integrates exactly, so the sampled plant *is* the
+zero-order-hold double integrator the LESO assumes. With ``b0 = 1/J`` the
+observer model is then exact, and steady states are reached to rounding error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from ladrc.analysis import settling_time
+from ladrc.controllers import LADRC, PID, leso_gains, leso_matrices, model_b0
+from ladrc.errors import InputError
+from ladrc.robot import Robot, inverse_inertia_diagonal, load_builtin, load_urdf
+from ladrc.signals import ConstantDisturbance, SineReference, StepReference
+from ladrc.simulation import simulate
+
+DATA = Path(__file__).parent / "data"
+J = 0.05  # rotor inertia, kg·m² (rotor.urdf izz)
+H = 1e-3  # sample time, s
+# Critically damped double pole: the step error (1 + w t) e^{-w t} falls to 2 % at w t = 5.834.
+SETTLE_WT = 5.834
+
+
+@pytest.fixture(scope="module")
+def rotor() -> Robot:
+    return load_urdf(DATA / "rotor.urdf")
+
+
+def run_rotor(rotor, controller, *, q_ref=1.0, d=0.0, duration=3.0, q0=0.0, v0=0.0, reference=None,
+              kind="step"):
+    ref = StepReference(np.array([q_ref])) if reference is None else reference
+    return simulate(rotor, controller, ref, ConstantDisturbance(np.array([d])), np.array([q0]), np.array([v0]),
+                    duration, H, reference_kind=kind)
+
+
+def test_second_order_settling_constant():
+    # Sanity of the constant the closed-loop test relies on.
+    wt = SETTLE_WT
+    assert (1 + wt) * np.exp(-wt) == pytest.approx(0.02, rel=1e-3)
+
+
+def test_rotor_fixture_is_a_pure_inertia(rotor):
+    assert rotor.n == 1
+    np.testing.assert_allclose(inverse_inertia_diagonal(rotor, [0.3]), [1 / J], rtol=1e-14)
+    np.testing.assert_allclose(model_b0(rotor, [2.0]), [1 / J], rtol=1e-14)
+
+
+def test_model_b0_is_the_inverse_inertia_diagonal():
+    arm = load_builtin("paper-arm").replace(armature=np.full(6, 0.2))
+    q = np.array([0.6, 0.5, 0.8, 0.7, 0.0, 0.0])
+    np.testing.assert_array_equal(model_b0(arm, q), inverse_inertia_diagonal(arm, q))
+
+
+# --------------------------------------------------------------------------- LESO
+
+
+@pytest.mark.parametrize("wo, h", [(50.0, 1e-3), (350.0, 1e-3), (20.0, 1e-2), (1000.0, 1e-4), (5.0, 0.05)])
+def test_observer_characteristic_polynomial_is_triple_pole(wo, h):
+    L = leso_gains(np.array([wo]), h)[:, 0]
+    Phi, _ = leso_matrices(1.0, h)
+    C = np.array([[1.0, 0.0, 0.0]])
+    A = (np.eye(3) - np.outer(L, C)) @ Phi
+    beta = np.exp(-wo * h)
+    # A triple eigenvalue is ill conditioned (perturbation ~ eps^(1/3)); its polynomial is not.
+    np.testing.assert_allclose(np.poly(A), np.poly([beta, beta, beta]), rtol=0, atol=1e-12)
+
+
+def test_leso_matrices_are_the_zoh_discretization():
+    b0, h = 7.0, 2e-3
+    # Continuous extended state: z' = Ac z + Bc u; ZOH: expm([[Ac, Bc], [0, 0]] h).
+    Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    Bc = np.array([0.0, b0, 0.0])
+    big = np.zeros((4, 4))
+    big[:3, :3], big[:3, 3] = Ac, Bc
+    E = expm(big * h)
+    Phi, Gamma = leso_matrices(b0, h)
+    np.testing.assert_allclose(Phi, E[:3, :3], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(Gamma, E[:3, 3], rtol=0, atol=1e-15)
+
+
+def test_update_runs_the_current_observer_error_recursion():
+    # Drive the controller with the exact ZOH plant x(k+1) = Phi x(k) + Gamma u(k) whose third state
+    # is a constant disturbance. Then e = x - z obeys e(0) = (I - L C) e_reset and
+    # e(k) = (I - L C) Phi e(k-1) for every k: the update implements exactly leso_gains/leso_matrices.
+    b0, h, wc = 4.0, 1e-3, np.array([10.0])
+    c = LADRC(h, wc, b0)
+    Phi, Gamma = leso_matrices(b0, h)
+    A0 = np.eye(3) - np.outer(c.L[:, 0], [1.0, 0.0, 0.0])
+    A = A0 @ Phi
+    x = np.array([0.3, -0.2, 2.5])  # true [q, v, f]
+    c.reset(np.array([0.0]), np.array([0.0]))
+    e = A0 @ (x - np.array([0.0, 0.0, 0.0]))
+    e_start = np.abs(e).max()
+    for k in range(600):
+        u = c.update(k * h, x[:1], np.array([1.0]))
+        np.testing.assert_allclose(x - c.z[:, 0], e, rtol=0, atol=1e-9 * max(1.0, np.abs(e).max()))
+        np.testing.assert_array_equal(c.u_prev, u)
+        x = Phi @ x + Gamma * u[0]
+        e = A @ e
+    # The error decays like k² beta^k (triple pole): by k = 600, (600)² e^{-30} ~ 3e-8.
+    assert np.abs(e).max() < 1e-6 * e_start
+
+
+def test_reset_starts_the_observer_at_the_measured_state():
+    c = LADRC(H, [10.0, 20.0], [3.0, 4.0])
+    c.reset(np.array([0.5, -1.0]), np.array([0.2, 0.3]))
+    np.testing.assert_array_equal(c.z, [[0.5, -1.0], [0.2, 0.3], [0.0, 0.0]])
+    np.testing.assert_array_equal(c.u_prev, [0.0, 0.0])
+    c.update(0.0, np.array([0.7, -0.4]), np.array([1.0, 1.0]))
+    c.reset(np.array([0.1, 0.2]))  # v0 defaults to zero; state from the previous run is forgotten
+    np.testing.assert_array_equal(c.z, [[0.1, 0.2], [0.0, 0.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(c.u_prev, [0.0, 0.0])
+
+
+def test_first_update_has_no_peaking(rotor):
+    wc, b0 = 10.0, 1 / J
+    c = LADRC(H, [wc], b0)
+    q0, v0, q_ref = 0.2, 0.4, 1.0
+    c.reset(np.array([q0]), np.array([v0]))
+    tau = c.update(0.0, np.array([q0]), np.array([q_ref]))
+    # Zero innovation: the estimate does not move, and the torque is the law at the true state.
+    np.testing.assert_array_equal(c.z, [[q0], [v0], [0.0]])
+    assert tau[0] == pytest.approx((wc**2 * (q_ref - q0) - 2 * wc * v0) / b0, rel=1e-15)
+    # Closed loop from rest: for the continuous double pole the control effort q̈ = Kp·step·(1 - w t)e^{-w t}
+    # peaks at t = 0, so the largest torque of the whole run is the first one (1 % for sampling).
+    res = run_rotor(rotor, LADRC(H, [wc], b0), q_ref=q_ref, q0=q0, duration=1.0)
+    tau0 = wc**2 * (q_ref - q0) / b0
+    assert res.tau[0, 0] == pytest.approx(tau0, rel=1e-15)
+    assert np.abs(res.tau).max() <= 1.01 * tau0
+
+
+# --------------------------------------------------------------------------- LADRC closed loop on the rotor
+
+
+@pytest.mark.parametrize("d", [0.0, 0.2, -0.2])
+@pytest.mark.parametrize("wc", [10.0, 20.0])
+def test_ladrc_rotor_settles_like_a_critically_damped_double_pole(rotor, wc, d):
+    res = run_rotor(rotor, LADRC(H, [wc], 1 / J), d=d, duration=3.0)
+    ts = settling_time(res.t, res.q[:, 0], res.q_ref[:, 0])
+    # d = 0: the observer error is exactly zero, only sampling (w_c h <= 2 %) differs from the closed form.
+    # d != 0: the observer learns f = d/J = ±4 rad/s² during the step (4 % of Kp·step at w_c = 10).
+    assert ts * wc == pytest.approx(SETTLE_WT, rel=0.01 if d == 0 else 0.03)
+    # Zero static error and exact disturbance estimate (the loop is exact; error decays as e^{-w t}).
+    assert abs(res.q[-1, 0] - 1.0) < 1e-9
+    assert res.z[-1, 2, 0] == pytest.approx(d / J, rel=1e-9, abs=1e-9)
+    np.testing.assert_allclose(res.f[:, 0], d / J, rtol=0, atol=1e-12)  # the true total disturbance
+    assert res.tau[-1, 0] == pytest.approx(-d, rel=1e-9, abs=1e-9)  # the torque cancels the disturbance
+
+
+def test_tracking_law_removes_the_paper_laws_lag(rotor):
+    wc, A, w = 10.0, 0.5, 2.0
+    ref = SineReference(np.zeros(1), np.array([A]), np.array([w]), np.zeros(1))
+    runs = {}
+    for ff in (False, True):
+        res = run_rotor(rotor, LADRC(H, [wc], 1 / J, feedforward=ff), reference=ref, v0=A * w, duration=5.0,
+                        kind="sine")
+        runs[ff] = np.abs(res.q_ref[2000:, 0] - res.q[2000:, 0]).max()  # after the transient (t >= 2 s)
+    # Paper law: q/q_ref = wc²/(s + wc)², so the error amplitude is A |1 - T(jw)|
+    # = A w sqrt(w² + 4 wc²) / (wc² + w²); 2 % for sampling.
+    expected = A * w * np.sqrt(w**2 + 4 * wc**2) / (wc**2 + w**2)
+    assert runs[False] == pytest.approx(expected, rel=0.02)
+    # Tracking law: ideally no error; what remains comes from sampling (O(h)).
+    assert runs[True] < 1e-3
+    assert runs[True] < 0.01 * runs[False]
+
+
+def test_gains_follow_bandwidth_parametrization():
+    c = LADRC(H, [10.0, 15.0], [2.0, 3.0], xi=[1.0, 0.7])
+    np.testing.assert_array_equal(c.wo, [50.0, 75.0])  # default wo = 5 wc
+    np.testing.assert_array_equal(c.kp, [100.0, 225.0])
+    np.testing.assert_allclose(c.kd, [20.0, 21.0], rtol=1e-15)
+    np.testing.assert_array_equal(LADRC(H, [10.0, 15.0], 2.0, wo_ratio=8).wo, [80.0, 120.0])
+    np.testing.assert_array_equal(LADRC(H, [10.0, 15.0], 2.0, wo=[30.0, 40.0]).wo, [30.0, 40.0])
+    np.testing.assert_array_equal(LADRC(H, [10.0, 15.0], 2.0).b0, [2.0, 2.0])  # scalar b0 for every joint
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(wc=[10.0, 10.0], b0=[1.0, 1.0, 1.0]), "b0"),
+    (dict(wc=[10.0, 10.0], b0=1.0, wo=[50.0]), "wo"),
+    (dict(wc=[10.0, 10.0], b0=1.0, xi=[1.0, 1.0, 1.0]), "xi"),
+    (dict(wc=[10.0, -10.0], b0=1.0), "wc"),
+    (dict(wc=[10.0, 10.0], b0=[1.0, -1.0]), "b0"),
+    (dict(wc=[10.0, 10.0], b0=0.0), "b0"),
+    (dict(wc=[10.0, 10.0], b0=1.0, wo=[-50.0, 50.0]), "wo"),
+    (dict(wc=[10.0, 10.0], b0=1.0, wo_ratio=-5.0), "wo_ratio"),
+    (dict(wc=[10.0, 10.0], b0=1.0, wo=[50.0, 50.0], wo_ratio=5.0), "wo_ratio"),
+    (dict(wc=[10.0, np.nan], b0=1.0), "wc"),
+    (dict(wc=[], b0=1.0), "wc"),
+])
+def test_ladrc_input_errors(kwargs, field):
+    with pytest.raises(InputError, match=field) as info:
+        LADRC(H, **kwargs)
+    assert isinstance(info.value, ValueError)
+
+
+def test_ladrc_sample_time_and_reset_errors():
+    for h in (0.0, -1e-3, np.inf):
+        with pytest.raises(InputError, match="sample_time"):
+            LADRC(h, [10.0], 1.0)
+    c = LADRC(H, [10.0, 10.0], 1.0)
+    with pytest.raises(InputError, match="q0: expected 2 values, got 3"):
+        c.reset(np.zeros(3))
+
+
+# --------------------------------------------------------------------------- PID
+
+
+def test_pid_steady_state_error_without_integral_is_d_over_kp(rotor):
+    # Kp = 20, Kd = 2 on J = 0.05: J s² + Kd s + Kp has a double root at -20 (settled by t = 2 s).
+    kp, kd = 20.0, 2.0
+    for d in (0.5, -1.0):
+        res = run_rotor(rotor, PID(H, [kp], kd=[kd]), d=d, duration=3.0)
+        # Equilibrium: Kp (q_ref - q) + d = 0.
+        e_final = res.q_ref[-1, 0] - res.q[-1, 0]
+        assert e_final == pytest.approx(-d / kp, rel=1e-9)
+        assert res.tau[-1, 0] == pytest.approx(-d, rel=1e-9)
+
+
+def test_pid_integral_action_removes_the_error(rotor):
+    # J s³ + Kd s² + Kp s + Ki with Ki = 100: roots -28.4, -5.8 ± 6.1j, so e^{-5.8·6} ~ 1e-15 by t = 6 s.
+    d = 0.5
+    c = PID(H, [20.0], ki=[100.0], kd=[2.0])
+    res = run_rotor(rotor, c, d=d, duration=6.0)
+    assert abs(res.q_ref[-1, 0] - res.q[-1, 0]) < 1e-9
+    # The integral term alone holds the disturbance.
+    assert 100.0 * c.integral[0] == pytest.approx(-d, rel=1e-6)
+
+
+def test_pid_integral_clamp_bounds_the_integral_torque():
+    ki, limit = np.array([4.0, 0.0, 2.0]), np.array([0.5, 1.0, 20.0])
+    c = PID(H, [1.0, 1.0, 1.0], ki=ki, integral_limit=limit)
+    c.reset(np.zeros(3))
+    q_ref = np.array([1.0, -1.0, -2.0])
+    for k in range(3000):  # a constant error of 1, 1, 2 rad integrates to 3, 3, 6 rad·s unclamped
+        tau = c.update(k * H, np.zeros(3), q_ref)
+        assert np.all(np.abs(ki * c.integral) <= limit * (1 + 1e-15))
+    np.testing.assert_allclose(ki[0] * c.integral[0], 0.5, rtol=1e-15)   # clamped at the limit
+    np.testing.assert_allclose(c.integral[1], -3.0, rtol=1e-9)          # ki = 0: nothing to clamp
+    np.testing.assert_allclose(c.integral[2], -6.0, rtol=1e-9)          # ki·I = 12 N·m never reached the 20 N·m limit
+    np.testing.assert_allclose(tau, q_ref + ki * c.integral, rtol=1e-15)
+    # Without a limit the integral is unbounded.
+    free = PID(H, [1.0], ki=[4.0])
+    free.reset(np.zeros(1))
+    for k in range(3000):
+        free.update(k * H, np.zeros(1), np.ones(1))
+    assert free.integral[0] == pytest.approx(3.0, rel=1e-9)
+
+
+def test_pid_derivative_on_measurement_differs_only_for_a_moving_reference():
+    kp, kd = np.array([3.0, 5.0]), np.array([0.7, 1.1])
+    on_error = PID(H, kp, ki=[0.5, 0.2], kd=kd)
+    on_meas = PID(H, kp, ki=[0.5, 0.2], kd=kd, derivative="measurement")
+    rng = np.random.default_rng(0)
+    qs = np.cumsum(rng.normal(0, 1e-3, (200, 2)), axis=0)
+    v0 = np.array([0.3, -0.1])
+    # Constant reference: identical torques (up to rounding of (r - q) - (r - q_prev) vs q_prev - q).
+    for c in (on_error, on_meas):
+        c.reset(qs[0], v0)
+    for k, q in enumerate(qs):
+        a = on_error.update(k * H, q, np.array([0.5, -0.5]), np.zeros(2))
+        b = on_meas.update(k * H, q, np.array([0.5, -0.5]), np.zeros(2))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    # Moving reference: they differ by exactly Kd (r(k) - r(k-1)) / h, and by Kd v_ref(0) at the first sample.
+    for c in (on_error, on_meas):
+        c.reset(qs[0], v0)
+    t = np.arange(len(qs)) * H
+    r = np.stack([np.sin(3 * t), 0.2 * t], axis=1)
+    v_ref0 = np.array([3.0, 0.2])
+    for k, q in enumerate(qs):
+        a = on_error.update(t[k], q, r[k], v_ref0 if k == 0 else np.zeros(2))
+        b = on_meas.update(t[k], q, r[k], v_ref0 if k == 0 else np.zeros(2))
+        expected = kd * (v_ref0 if k == 0 else (r[k] - r[k - 1]) / H)
+        np.testing.assert_allclose(a - b, expected, rtol=1e-6, atol=1e-9)
+
+
+def test_pid_first_sample_has_no_derivative_kick():
+    c = PID(H, [2.0], kd=[0.5])
+    c.reset(np.array([0.4]), np.array([0.3]))
+    tau = c.update(0.0, np.array([0.4]), np.array([1.0]), np.array([0.1]))
+    assert tau[0] == pytest.approx(2.0 * 0.6 + 0.5 * (0.1 - 0.3), rel=1e-15)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(kp=[-1.0]), "kp"),
+    (dict(kp=[1.0, 1.0], ki=[1.0]), "ki"),
+    (dict(kp=[1.0], kd=[-0.1]), "kd"),
+    (dict(kp=[1.0], integral_limit=[1.0, 2.0]), "integral_limit"),
+    (dict(kp=[1.0], derivative="velocity"), "derivative"),
+])
+def test_pid_input_errors(kwargs, field):
+    with pytest.raises(InputError, match=field):
+        PID(H, **kwargs)
+    with pytest.raises(InputError, match="sample_time"):
+        PID(0.0, [1.0])

@@ -21,6 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics
+from ..robot.dynamics import gravity_torque
 from ..scenario import Setup, run_setup
 from ..scenario.schema import LadrcSpec
 from ..simulation import SimulationResult
@@ -325,7 +326,45 @@ def _tracking_section(run: PaperRun) -> list[str]:
                        "`u0 = q̈_d + K_p (q_d − ẑ1) + K_d (q̇_d − ẑ2)`) shows what the feed-forward recovers."
                        if ffs else ".")
             lines += ["", reason, ""]
+    for pid in pids:
+        lines += _pid_gravity_note(run, pid)
     return lines
+
+
+def _pid_gravity_note(run: PaperRun, pid: str) -> list[str]:
+    """Why a weak PID falls behind on a gravity-loaded arm: the static error ``|G|/K_p`` it needs."""
+    res = run.results[pid]
+    if res.diverged is not None:
+        return []
+    ctrl = run.setup.make_controller(pid)
+    q_bar = res.q_ref.mean(axis=0)
+    g = np.abs(gravity_torque(run.setup.robot, q_bar))
+    with np.errstate(divide="ignore"):
+        deflection = np.where(ctrl.kp > 0, g / np.where(ctrl.kp > 0, ctrl.kp, 1.0), np.inf)
+    vec = lambda a: "[" + ", ".join(fmt(float(x)) for x in a) + "]"  # noqa: E731
+    return [f"{pid} and gravity: at the reference's mean configuration gravity alone loads the joints with "
+            f"|G| = {vec(g)} N·m. With K_p = {vec(ctrl.kp)} N·m/rad, a proportional loop holds that load "
+            f"only at a static error |G|/K_p = {vec(deflection)} rad; the integral term "
+            f"(K_i = {vec(ctrl.ki)}) removes it only slowly. {pid}'s largest torque was "
+            f"{fmt(float(np.max(run.metrics[pid].max_torque)))} N·m.", ""]
+
+
+def _assumptions_section(runs: dict[str, PaperRun]) -> list[str]:
+    """What the simulations assume beyond the paper, read off the runs themselves."""
+    first = runs[_ordered(runs)[0]]
+    robot = first.setup.robot
+    arm = ", ".join(fmt(float(a)) for a in robot.armature)
+    return ["## What these simulations assume", "",
+            f"- Plant: `{robot.name}` ({robot.n} revolute joints), the reconstruction of Table 1 described in "
+            "`docs/paper-arm.md`; viscous friction "
+            f"[{', '.join(fmt(float(x)) for x in robot.viscous_friction)}] N·m·s/rad.",
+            f"- Reflected rotor inertia (armature) per joint: [{arm}] kg·m², an assumption about the paper's "
+            "harmonic-drive joints (the paper gives none); `docs/paper-arm.md` shows how the results "
+            "depend on it.",
+            "- `b0 = \"model\"`: `b0_j = [D(q0)⁻¹]_jj` at each scenario's initial configuration.",
+            "- The paper's gains, initial states and references, unchanged; no torque limit, so "
+            "`max_torque` shows what the gains ask for.",
+            "- Rigid joints everywhere, including the experiment (the real arm's joints are flexible).", ""]
 
 
 def _disturbance_section(run: PaperRun) -> list[str]:
@@ -465,6 +504,8 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str]) ->
              "paper's Table 2 values are quoted from the paper. Joints are numbered from 1. Metrics: "
              "`e = q_ref − q`; steady_state_error is mean |e| over the last 10 % of the run; settling "
              "time uses a ±2 % band; overshoot and settling time are defined for step references only.", ""]
+    if runs:
+        lines += _assumptions_section(runs)
     claimed: set[str] = set()
     for scenario in _ordered(runs):
         lines += _scenario_section(scenario, runs[scenario], figure_names)

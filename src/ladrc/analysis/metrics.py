@@ -11,6 +11,10 @@ With ``e = q_ref - q`` sampled at the controller samples:
   it never does, or if the step is zero
 * ``overshoot_pct`` (step references only):
   ``100·max(0, max_t (q - q_ref)·sign(q_ref - q(0))) / |q_ref - q(0)|``
+
+  In both, ``q_ref`` is the step's final target (the last sample of ``q_ref``),
+  so a step smoothed by ``ramp_time`` is judged against where it ends, as a
+  step-response test on hardware would be.
 * ``max_torque``, ``rms_torque``: of the applied torque (N·m)
 """
 
@@ -64,10 +68,11 @@ def settling_time(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray, band: float =
     -------
     float, s (``nan`` if it never settles or the step is zero)
     """
-    step = abs(q_ref[-1] - q[0])
+    target = q_ref[-1]
+    step = abs(target - q[0])
     if step == 0.0:
         return float("nan")
-    outside = np.abs(q - q_ref) > band * step
+    outside = np.abs(q - target) > band * step
     if not outside.any():
         return float(t[0])
     last = int(np.flatnonzero(outside)[-1])
@@ -81,10 +86,11 @@ def overshoot_pct(q: np.ndarray, q_ref: np.ndarray) -> float:
     ----------
     q, q_ref : ndarray, shape (N,), rad
     """
-    delta = q_ref[-1] - q[0]
+    target = q_ref[-1]
+    delta = target - q[0]
     if delta == 0.0:
         return float("nan")
-    return float(100.0 * max(0.0, float(np.max((q - q_ref) * np.sign(delta)))) / abs(delta))
+    return float(100.0 * max(0.0, float(np.max((q - target) * np.sign(delta)))) / abs(delta))
 
 
 def compute_metrics(result: SimulationResult) -> Metrics:

@@ -8,7 +8,7 @@ from ..errors import InputError
 
 
 def joint_vector(value: object, n: int | None, name: str, *, positive: bool = False,
-                 nonnegative: bool = False) -> np.ndarray:
+                 nonnegative: bool = False, allow_inf: bool = False) -> np.ndarray:
     """Return ``value`` as a float vector of ``n`` joints (a scalar applies to every joint).
 
     Parameters
@@ -16,6 +16,8 @@ def joint_vector(value: object, n: int | None, name: str, *, positive: bool = Fa
     value : float or sequence of float
     n : int or None
         Expected length; ``None`` accepts any length >= 1 (a scalar then gives length 1).
+    allow_inf : bool
+        Accept ``+inf`` (e.g. "no limit").
     name : str
         Field name used in error messages.
 
@@ -32,7 +34,7 @@ def joint_vector(value: object, n: int | None, name: str, *, positive: bool = Fa
         raise InputError(f"{name}: expected a number or a list of numbers, got {value!r}")
     if n is not None and arr.size != n:
         raise InputError(f"{name}: expected {n} values, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
+    if not np.all(np.isfinite(arr) | (allow_inf & (arr == np.inf))):
         raise InputError(f"{name}: values must be finite, got {arr.tolist()}")
     if positive and np.any(arr <= 0):
         raise InputError(f"{name}: values must be > 0, got {arr.tolist()}")

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..errors import InputError
 from ._arrays import joint_vector
+from .limits import make_limits
 
 
 def leso_gains(wo: np.ndarray, sample_time: float) -> np.ndarray:
@@ -88,6 +89,14 @@ class LADRC:
         Closed-loop damping ratio ``ξ`` (default 1, critically damped).
     feedforward : bool
         ``False``: the paper's law; ``True``: the reference feed-forward (tracking) law.
+    torque_limit : array_like, shape (n,), N·m, optional
+        Output saturation ``|tau| <= torque_limit`` (see :mod:`.limits`).
+    torque_rate_limit : array_like, shape (n,), N·m/s, optional
+        Output rate limit.
+    anti_windup : bool
+        ``True`` (default): the observer is fed the torque actually applied (after
+        the limits). ``False``: it is fed the unlimited command, which winds up its
+        disturbance estimate under saturation (for comparison only).
 
     Notes
     -----
@@ -97,7 +106,8 @@ class LADRC:
     """
 
     def __init__(self, sample_time: float, wc, b0, wo=None, wo_ratio=None, xi=1.0,
-                 feedforward: bool = False) -> None:
+                 feedforward: bool = False, torque_limit=None, torque_rate_limit=None,
+                 anti_windup: bool = True) -> None:
         if not (np.isfinite(sample_time) and sample_time > 0):
             raise InputError(f"sample_time: must be > 0, got {sample_time!r}")
         self.sample_time = float(sample_time)
@@ -118,8 +128,12 @@ class LADRC:
         h = self.sample_time
         self._g1 = 0.5 * h * h * self.b0
         self._g2 = h * self.b0
+        self.limits = make_limits(n, torque_limit, torque_rate_limit)
+        self.anti_windup = bool(anti_windup)
         self._z = np.zeros((3, n))
         self._u_prev = np.zeros(n)
+        self._tau = np.zeros(n)
+        self._tau_cmd = np.zeros(n)
         self._started = False
 
     @property
@@ -134,8 +148,13 @@ class LADRC:
 
     @property
     def u_prev(self) -> np.ndarray:
-        """Torque of the last update, shape (n,), N·m (a copy)."""
+        """Torque the observer's next prediction uses, shape (n,), N·m (a copy)."""
         return self._u_prev.copy()
+
+    @property
+    def tau_cmd(self) -> np.ndarray:
+        """Torque the control law asked for at the last update, before limits, shape (n,), N·m."""
+        return self._tau_cmd.copy()
 
     def reset(self, q0: np.ndarray, v0: np.ndarray | None = None) -> None:
         """Start the observer at the measured state: ``ẑ = [q0, v0, 0]`` (no peaking).
@@ -150,6 +169,8 @@ class LADRC:
         self._z[1] = 0.0 if v0 is None else joint_vector(v0, n, "v0")
         self._z[2] = 0.0
         self._u_prev[:] = 0.0
+        self._tau[:] = 0.0
+        self._tau_cmd[:] = 0.0
         self._started = False
 
     def update(self, t: float, q: np.ndarray, q_ref: np.ndarray, v_ref: np.ndarray | None = None,
@@ -169,6 +190,7 @@ class LADRC:
         Returns
         -------
         tau : ndarray, shape (n,), N·m
+            The applied torque (after the limits, if any).
         """
         z = self._z
         if self._started:
@@ -185,6 +207,9 @@ class LADRC:
                 u0 += self.kd * v_ref
             if a_ref is not None:
                 u0 += a_ref
-        tau = (u0 - z[2]) / self.b0
-        self._u_prev[:] = tau
+        tau_cmd = (u0 - z[2]) / self.b0
+        tau = tau_cmd if self.limits is None else self.limits.apply(tau_cmd, self._tau, self.sample_time)
+        self._tau_cmd[:] = tau_cmd
+        self._tau[:] = tau
+        self._u_prev[:] = tau if self.anti_windup else tau_cmd
         return tau

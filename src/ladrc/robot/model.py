@@ -38,41 +38,66 @@ class Robot:
     ----------
     name : str
         Model name (the URDF ``<robot name>`` or the built-in name).
-    model : pinocchio.Model
-        Rigid-body model, gravity ``[0, 0, -9.81]`` m/s². Treat as read-only.
+    urdf_model : pinocchio.Model
+        The rigid-body model as loaded from the URDF. Treat as read-only.
     joint_names : tuple of str, length n
         Moving joints in chain order.
     viscous_friction : ndarray, shape (n,), N·m·s/rad
         Viscous friction applied by the plant, ``tau_f = -viscous_friction * v``.
-    armature : ndarray, shape (n,), kg·m²
-        Reflected rotor inertia added to each joint's diagonal of ``D(q)``
-        (``gear_ratio² · motor_inertia`` of a rigid geared joint; 0 for bare links).
     effort_limit : ndarray, shape (n,), N·m
         The URDF ``<limit effort>`` (``inf`` where absent or zero).
     velocity_limit : ndarray, shape (n,), rad/s
         The URDF ``<limit velocity>`` (``inf`` where absent or zero).
     source : str
         Path of the URDF, or ``builtin:<name>``.
+    armature : ndarray, shape (n,), kg·m²
+        Reflected rotor inertia added to each joint's diagonal of ``D(q)``
+        (``gear_ratio² · motor_inertia`` of a rigid geared joint; 0 for bare links).
+    payload_mass : float, kg
+        A point mass carried at the tool point (see :attr:`payload_point`).
+    model : pinocchio.Model
+        The effective model used by the dynamics: ``urdf_model`` with the armature
+        and the payload. Gravity ``[0, 0, -9.81]`` m/s². Treat as read-only.
+    payload_point : ndarray, shape (3,), m
+        Where the payload sits, in the last joint's frame: the origin of the last
+        frame attached to the last joint (a fixed tool/flange link), else the
+        last link's centre of mass.
     """
 
     name: str
-    model: pin.Model
+    urdf_model: pin.Model
     joint_names: tuple[str, ...]
     viscous_friction: np.ndarray
     effort_limit: np.ndarray
     velocity_limit: np.ndarray
     source: str
     armature: np.ndarray = None
-    _data: pin.Data = field(repr=False, compare=False, default=None)
+    payload_mass: float = 0.0
+    model: pin.Model = field(init=False, repr=False)
+    payload_point: np.ndarray = field(init=False, repr=False)
+    _data: pin.Data = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        model = pin.Model(self.model)  # private copy: the armature lives in the model
+        base = self.urdf_model
+        model = pin.Model(base)  # private copy: armature and payload live in it
         arm = np.zeros(model.nv) if self.armature is None else np.array(self.armature, dtype=float)
         model.armature = arm
+        last = model.njoints - 1
+        point = np.array(model.inertias[last].lever)
+        for frame in model.frames:
+            if frame.parentJoint == last and frame.type in (pin.FrameType.BODY, pin.FrameType.FIXED_JOINT):
+                point = np.array(frame.placement.translation)
+        if not (np.isfinite(self.payload_mass) and self.payload_mass >= 0):
+            raise RobotModelError(f"robot.payload_mass: must be finite and >= 0, got {self.payload_mass!r}")
+        if self.payload_mass > 0:
+            model.inertias[last] = model.inertias[last] + pin.Inertia(float(self.payload_mass), point,
+                                                                       np.zeros((3, 3)))
         object.__setattr__(self, "model", model)
+        object.__setattr__(self, "payload_point", point)
         object.__setattr__(self, "armature", arm)
+        object.__setattr__(self, "payload_mass", float(self.payload_mass))
         object.__setattr__(self, "_data", model.createData())
-        for name in ("viscous_friction", "effort_limit", "velocity_limit", "armature"):
+        for name in ("viscous_friction", "effort_limit", "velocity_limit", "armature", "payload_point"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -82,14 +107,15 @@ class Robot:
         """Number of joints."""
         return int(self.model.nv)
 
-    def replace(self, *, viscous_friction: np.ndarray | None = None,
-                armature: np.ndarray | None = None) -> "Robot":
+    def replace(self, *, viscous_friction: np.ndarray | None = None, armature: np.ndarray | None = None,
+                payload_mass: float | None = None) -> "Robot":
         """Return a copy with some joint parameters replaced.
 
         Parameters
         ----------
         viscous_friction : array_like, shape (n,), N·m·s/rad, optional
         armature : array_like, shape (n,), kg·m², optional
+        payload_mass : float, kg, optional
         """
         new = {}
         for key, value in (("viscous_friction", viscous_friction), ("armature", armature)):
@@ -103,8 +129,9 @@ class Robot:
             if np.any(arr < 0) or not np.all(np.isfinite(arr)):
                 raise RobotModelError(f"robot.{key}: must be finite and >= 0, got {arr.tolist()}")
             new[key] = arr
-        return Robot(self.name, self.model, self.joint_names, new["viscous_friction"], self.effort_limit.copy(),
-                     self.velocity_limit.copy(), self.source, new["armature"])
+        return Robot(self.name, self.urdf_model, self.joint_names, new["viscous_friction"],
+                     self.effort_limit.copy(), self.velocity_limit.copy(), self.source, new["armature"],
+                     self.payload_mass if payload_mass is None else payload_mass)
 
 
 def _float_attr(elem: ET.Element | None, key: str, where: str, default: float) -> float:

@@ -18,15 +18,16 @@ from ..errors import InputError, ScenarioError
 from ..robot import Robot, load_builtin, load_urdf
 from ..signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDisturbance, SineReference,
                        StepDisturbance, StepReference)
+from ..simulation import Drives, Plant, SensorSpec
 from .load import LoadedScenario
 from .schema import LadrcSpec, PidSpec, Scenario
 
 
 def per_joint(value: object, n: int, field_name: str, *, positive: bool = False,
-              nonnegative: bool = False) -> np.ndarray:
+              nonnegative: bool = False, allow_inf: bool = False) -> np.ndarray:
     """A scenario value as a vector of ``n`` joints, with errors naming ``field_name``."""
     try:
-        return joint_vector(value, n, field_name, positive=positive, nonnegative=nonnegative)
+        return joint_vector(value, n, field_name, positive=positive, nonnegative=nonnegative, allow_inf=allow_inf)
     except InputError as exc:
         raise ScenarioError(str(exc)) from None
 
@@ -40,12 +41,19 @@ class Setup:
     scenario : Scenario
         The validated scenario.
     robot : Robot
+        The rigid-equivalent arm (links, payload, every joint's rotor inertia as
+        armature): the controller designer's model, used for ``b0 = "model"``.
     q0, v0 : ndarray, shape (n,)
         Initial state (rad, rad/s).
     reference, disturbance : objects with ``evaluate(t)``
     controller_specs : dict of str to LadrcSpec or PidSpec
     b0 : dict of str to ndarray
         The resolved ``b0`` of each LADRC controller, shape (n,).
+    plant : Plant
+        What is simulated: links, drives (rigid or flexible), friction.
+    sensor : SensorSpec
+    torque_limit, torque_rate_limit : ndarray, shape (n,) or None
+        Actuator limits given to every controller (N·m, N·m/s; ``inf`` = none).
     """
 
     scenario: Scenario
@@ -57,6 +65,10 @@ class Setup:
     controller_specs: dict[str, LadrcSpec | PidSpec]
     b0: dict[str, np.ndarray] = field(default_factory=dict)
     base_dir: Path = Path(".")
+    plant: Plant | None = None
+    sensor: SensorSpec = SensorSpec()
+    torque_limit: np.ndarray | None = None
+    torque_rate_limit: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -75,12 +87,15 @@ class Setup:
                 ratio = None if spec.wo_ratio is None else per_joint(spec.wo_ratio, n, f"{where}.wo_ratio",
                                                                      positive=True)
                 xi = per_joint(spec.xi, n, f"{where}.xi", positive=True)
-                return LADRC(h, wc, self.b0[name], wo=wo, wo_ratio=ratio, xi=xi, feedforward=spec.feedforward)
+                return LADRC(h, wc, self.b0[name], wo=wo, wo_ratio=ratio, xi=xi, feedforward=spec.feedforward,
+                             torque_limit=self.torque_limit, torque_rate_limit=self.torque_rate_limit,
+                             anti_windup=spec.anti_windup)
             return PID(h, per_joint(spec.kp, n, f"{where}.kp", nonnegative=True),
                        per_joint(spec.ki, n, f"{where}.ki", nonnegative=True),
                        per_joint(spec.kd, n, f"{where}.kd", nonnegative=True), derivative=spec.derivative,
                        integral_limit=None if spec.integral_limit is None else
-                       per_joint(spec.integral_limit, n, f"{where}.integral_limit", nonnegative=True))
+                       per_joint(spec.integral_limit, n, f"{where}.integral_limit", nonnegative=True),
+                       torque_limit=self.torque_limit, torque_rate_limit=self.torque_rate_limit)
         except InputError as exc:
             raise ScenarioError(str(exc)) from None
 
@@ -96,19 +111,25 @@ class Setup:
         else:
             rob["model"] = rob.get("model", "paper-arm")
         rob["viscous_friction"] = self.robot.viscous_friction.tolist()
-        for key in ("gear_ratio", "motor_inertia"):
-            rob["joints"][key] = per_joint(rob["joints"][key], n, f"robot.joints.{key}").tolist()
+        joints = rob["joints"]
+        for key, value in list(joints.items()):
+            if key in ("friction_side", "friction_smoothing"):
+                continue
+            if key == "torque_limit":
+                joints[key] = self.torque_limit.tolist()
+            else:
+                joints[key] = per_joint(value, n, f"robot.joints.{key}", allow_inf=True).tolist()
         d["initial"] = {"q": self.q0.tolist(), "v": self.v0.tolist()}
         for section in ("reference", "disturbance"):
             sec = d[section]
             for key, value in list(sec.items()):
                 if key == "file":
                     sec[key] = str((self.base_dir / value).resolve())
-                elif key != "kind":
+                elif key not in ("kind", "ramp_time"):
                     sec[key] = per_joint(value, n, f"{section}.{key}").tolist()
         for name, c in d["controllers"].items():
             for key, value in list(c.items()):
-                if key in ("type", "feedforward", "derivative"):
+                if isinstance(value, (bool, str)) and key != "b0":
                     continue
                 c[key] = per_joint(value, n, f"controllers.{name}.{key}").tolist() if key != "b0" else None
             if c["type"] == "ladrc":
@@ -116,22 +137,48 @@ class Setup:
         return d
 
 
-def _load_robot(spec, base_dir: Path) -> Robot:
+def _load_plant(spec, base_dir: Path) -> tuple[Plant, np.ndarray | None, np.ndarray | None]:
+    """The plant and the actuator limits (torque, rate) from ``[robot]``."""
     if spec.urdf is not None:
-        robot = load_urdf((base_dir / spec.urdf))
+        links = load_urdf((base_dir / spec.urdf))
     else:
-        robot = load_builtin(spec.model or "paper-arm")
-    n = robot.n
-    vf = None if spec.viscous_friction is None else per_joint(spec.viscous_friction, n, "robot.viscous_friction",
-                                                                nonnegative=True)
-    ratio = per_joint(spec.joints.gear_ratio, n, "robot.joints.gear_ratio", positive=True)
-    jm = per_joint(spec.joints.motor_inertia, n, "robot.joints.motor_inertia", nonnegative=True)
-    return robot.replace(viscous_friction=vf, armature=ratio**2 * jm)
+        links = load_builtin(spec.model or "paper-arm")
+    n = links.n
+    vf = (links.viscous_friction if spec.viscous_friction is None
+          else per_joint(spec.viscous_friction, n, "robot.viscous_friction", nonnegative=True))
+    links = links.replace(viscous_friction=vf, payload_mass=spec.payload_mass)
+    j = spec.joints
+    vec = lambda key, **kw: per_joint(getattr(j, key), n, f"robot.joints.{key}", **kw)  # noqa: E731
+    ratio = vec("gear_ratio", positive=True)
+    jm = vec("motor_inertia", nonnegative=True)
+    stiffness = np.full(n, np.inf) if j.stiffness is None else vec("stiffness", positive=True, allow_inf=True)
+    flexible = np.isfinite(stiffness)
+    if np.any(flexible & (jm <= 0)):
+        bad = [i + 1 for i in np.flatnonzero(flexible & (jm <= 0))]
+        raise ScenarioError(f"robot.joints.motor_inertia: must be > 0 on flexible joints (joints {bad} have "
+                            f"a stiffness but motor_inertia {jm.tolist()})")
+    drives = Drives(rotor_inertia=ratio**2 * jm, stiffness=stiffness, damping=vec("damping", nonnegative=True),
+                    viscous=vf.copy(), coulomb=vec("coulomb_friction", nonnegative=True),
+                    stribeck=vec("stribeck_friction", nonnegative=True),
+                    stribeck_velocity=vec("stribeck_velocity", positive=True),
+                    friction_smoothing=j.friction_smoothing, friction_side=j.friction_side)
+    if j.torque_limit == "urdf":
+        limit = links.effort_limit.copy()
+    elif j.torque_limit is None:
+        limit = None
+    else:
+        limit = vec("torque_limit", positive=True, allow_inf=True)
+    rate = None if j.torque_rate_limit is None else vec("torque_rate_limit", positive=True, allow_inf=True)
+    if rate is not None and limit is None:
+        limit = np.full(n, np.inf)
+    if limit is not None and rate is None:
+        rate = np.full(n, np.inf)
+    return Plant(links, drives), limit, rate
 
 
-def _reference(spec, n: int, base_dir: Path):
+def _reference(spec, n: int, base_dir: Path, q0: np.ndarray):
     if spec.kind == "step":
-        return StepReference(per_joint(spec.value, n, "reference.value"))
+        return StepReference(per_joint(spec.value, n, "reference.value"), q0.copy(), spec.ramp_time)
     if spec.kind == "sine":
         return SineReference(per_joint(spec.offset, n, "reference.offset"),
                              per_joint(spec.amplitude, n, "reference.amplitude"),
@@ -166,7 +213,8 @@ def build(loaded: LoadedScenario) -> Setup:
 
     ``b0 = "model"`` resolves to ``b0_j = [D(q0)^{-1}]_jj``: the diagonal of the
     inverse inertia matrix at the initial configuration, i.e. the input gain
-    ``b_jj`` of the paper's eq. 6 (armature included).
+    ``b_jj`` of the paper's eq. 6, on the rigid-equivalent arm (every joint's
+    rotor inertia included, flexible or not; the payload included).
 
     Raises
     ------
@@ -174,7 +222,8 @@ def build(loaded: LoadedScenario) -> Setup:
     """
     sc: Scenario = loaded.scenario
     base = loaded.base_dir
-    robot = _load_robot(sc.robot, base)
+    plant, limit, rate = _load_plant(sc.robot, base)
+    robot = plant.rigid_equivalent
     n = robot.n
     q0 = per_joint(sc.initial.q, n, "initial.q")
     v0 = per_joint(sc.initial.v, n, "initial.v")
@@ -183,8 +232,13 @@ def build(loaded: LoadedScenario) -> Setup:
         if isinstance(spec, LadrcSpec):
             b0[name] = (model_b0(robot, q0) if spec.b0 == "model"
                         else per_joint(spec.b0, n, f"controllers.{name}.b0", positive=True))
-    setup = Setup(sc, robot, q0, v0, _reference(sc.reference, n, base), _disturbance(sc.disturbance, n, base),
-                  dict(sc.controllers), b0, base)
+    sens = sc.sensors
+    sensor = SensorSpec(sens.encoder_counts, sens.noise_std, sens.delay_samples, sens.seed, sens.measure)
+    if sens.measure == "motor" and not plant.any_flexible:
+        raise ScenarioError("sensors.measure: 'motor' needs flexible joints (robot.joints.stiffness); "
+                            "on rigid joints the motor angle is the link angle")
+    setup = Setup(sc, robot, q0, v0, _reference(sc.reference, n, base, q0), _disturbance(sc.disturbance, n, base),
+                  dict(sc.controllers), b0, base, plant, sensor, limit, rate)
     for name in sc.controllers:  # validate every controller's vectors now, not mid-run
         setup.make_controller(name)
     return setup

@@ -33,8 +33,9 @@ def run_setup(setup: Setup, *, controllers: list[str] | None = None, on_divergen
         if name not in sc.controllers:
             raise KeyError(f"no controller named {name!r} in scenario {sc.name!r}")
         cb = None if progress is None else (lambda frac, _n=name: progress(_n, frac))
-        out[name] = simulate(setup.robot, setup.make_controller(name), setup.reference, setup.disturbance,
+        out[name] = simulate(setup.plant, setup.make_controller(name), setup.reference, setup.disturbance,
                              setup.q0, setup.v0, sc.duration, sc.sample_time, name=name,
-                             reference_kind=sc.reference.kind, substeps=sc.simulation.substeps,
+                             reference_kind=sc.reference.kind, sensor=setup.sensor,
+                             substeps=sc.simulation.substeps,
                              max_speed=sc.simulation.max_speed, on_divergence=on_divergence, progress=cb)
     return out

@@ -30,6 +30,28 @@ def _vec(x: object) -> float | list[float]:
     return _number(x)
 
 
+def _number_or_inf(x: object) -> float:
+    if isinstance(x, float) and x == math.inf:
+        return x
+    return _number(x)
+
+
+def _vec_inf(x: object) -> float | list[float]:
+    if isinstance(x, (list, tuple)):
+        if not x:
+            raise ValueError("expected a number or a non-empty list of numbers, got []")
+        return [_number_or_inf(e) for e in x]
+    return _number_or_inf(x)
+
+
+def _limit(x: object) -> str | float | list[float]:
+    if x == "urdf":
+        return "urdf"
+    if isinstance(x, str):
+        raise ValueError(f"expected \"urdf\" or a list of numbers, got {x!r}")
+    return _vec_inf(x)
+
+
 def _b0(x: object) -> str | float | list[float]:
     if x == "model":
         return "model"
@@ -43,6 +65,9 @@ _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 #: A per-joint quantity: one number (every joint) or a list with one value per joint.
 Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
 B0 = Annotated[object, PlainValidator(_b0), PlainSerializer(lambda v: v)]
+#: Like ``Vec``, and ``inf`` is allowed (e.g. "rigid", "no limit").
+VecInf = Annotated[object, PlainValidator(_vec_inf), PlainSerializer(lambda v: v)]
+Limit = Annotated[object, PlainValidator(_limit), PlainSerializer(lambda v: v)]
 
 
 class _Strict(BaseModel):
@@ -50,14 +75,35 @@ class _Strict(BaseModel):
 
 
 class JointsSpec(_Strict):
-    """``[robot.joints]``: drive parameters per joint (a scalar applies to every joint).
+    """``[robot.joints]``: drive, transmission, friction and limits per joint (scalar = every joint).
 
-    A rigid geared joint adds its reflected rotor inertia ``gear_ratio² ·
-    motor_inertia`` (kg·m², link side) to the joint's diagonal of ``D(q)``.
+    Link-side units throughout. A rigid geared joint adds its reflected rotor
+    inertia ``gear_ratio² · motor_inertia`` (kg·m²) to the joint's diagonal of
+    ``D(q)``; a joint with a (finite) ``stiffness`` is flexible (see
+    :mod:`ladrc.simulation.plant`).
     """
 
     gear_ratio: Vec = 1.0
     motor_inertia: Vec = 0.0  # kg·m², motor side
+    stiffness: VecInf | None = None  # N·m/rad; absent or inf = rigid
+    damping: Vec = 0.0  # N·m·s/rad, transmission
+    coulomb_friction: Vec = 0.0  # N·m
+    stribeck_friction: Vec = 0.0  # N·m, extra static friction at rest
+    stribeck_velocity: Vec = 0.05  # rad/s
+    friction_side: Literal["link", "motor"] = "motor"
+    friction_smoothing: float = Field(1e-2, gt=0)  # rad/s, ε of the smooth sign
+    torque_limit: Limit | None = None  # N·m, or "urdf"
+    torque_rate_limit: VecInf | None = None  # N·m/s
+
+
+class SensorsSpec(_Strict):
+    """``[sensors]``: what the controller measures, and how well."""
+
+    encoder_counts: int | None = Field(None, gt=0)  # counts per revolution
+    noise_std: float = Field(0.0, ge=0)  # rad
+    delay_samples: int = Field(0, ge=0, le=1000)
+    seed: int = 0
+    measure: Literal["link", "motor"] = "link"
 
 
 class RobotSpec(_Strict):
@@ -66,6 +112,7 @@ class RobotSpec(_Strict):
     model: str | None = None
     urdf: str | None = None
     viscous_friction: Vec | None = None  # N·m·s/rad; default: URDF damping (Table 1 for the paper arm)
+    payload_mass: float = Field(0.0, ge=0)  # kg, a point mass at the tool point
     joints: JointsSpec = JointsSpec()
 
     @model_validator(mode="after")
@@ -85,6 +132,7 @@ class InitialSpec(_Strict):
 class StepReferenceSpec(_Strict):
     kind: Literal["step"]
     value: Vec
+    ramp_time: float = Field(0.0, ge=0)  # s; > 0 smooths the step into a minimum-jerk move
 
 
 class SineReferenceSpec(_Strict):
@@ -146,6 +194,7 @@ class LadrcSpec(_Strict):
     xi: Vec = 1.0
     b0: B0 = "model"
     feedforward: bool = False
+    anti_windup: bool = True
 
     @model_validator(mode="after")
     def _one_wo(self) -> "LadrcSpec":
@@ -171,7 +220,7 @@ ControllerSpec = Annotated[Union[LadrcSpec, PidSpec], Field(discriminator="type"
 class SimulationSpec(_Strict):
     """``[simulation]`` (optional): integrator and divergence settings."""
 
-    substeps: int = Field(1, ge=1, le=1000)
+    substeps: Union[Annotated[int, Field(ge=1, le=1000)], Literal["auto"]] = "auto"
     max_speed: float = Field(100.0, gt=0)  # rad/s
 
 
@@ -187,6 +236,7 @@ class Scenario(_Strict):
     reference: ReferenceSpec
     disturbance: DisturbanceSpec = NoDisturbanceSpec()
     controllers: dict[str, ControllerSpec] = Field(min_length=1)
+    sensors: SensorsSpec = SensorsSpec()
     simulation: SimulationSpec = SimulationSpec()
 
     @model_validator(mode="after")

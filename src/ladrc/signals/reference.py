@@ -17,19 +17,43 @@ from ..errors import InputError
 
 @dataclass(frozen=True)
 class StepReference:
-    """Constant target ``q_ref = value`` from ``t = 0`` (v = a = 0).
+    """Step to ``value`` at ``t = 0``, optionally smoothed into a minimum-jerk move.
+
+    With ``ramp_time = 0`` (default): ``q_ref = value`` from ``t = 0`` (v = a = 0).
+    With ``ramp_time = T > 0``: ``q_ref`` moves from ``start`` to ``value`` along the
+    quintic ``s(τ) = 10τ³ - 15τ⁴ + 6τ⁵``, ``τ = t/T`` (zero velocity and acceleration
+    at both ends), then holds ``value``.
 
     Parameters
     ----------
     value : ndarray, shape (n,), rad
+        Target.
+    start : ndarray, shape (n,), rad, optional
+        Where the move starts (the initial angle); needed when ``ramp_time > 0``.
+    ramp_time : float, s
     """
 
     value: np.ndarray
+    start: np.ndarray | None = None
+    ramp_time: float = 0.0
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference at time ``t`` (s): ``(q, v, a)``, each shape (n,)."""
-        z = np.zeros_like(self.value)
-        return self.value.copy(), z, z.copy()
+        T = self.ramp_time
+        if T <= 0.0 or t >= T:
+            z = np.zeros_like(self.value)
+            return self.value.copy(), z, z.copy()
+        tau = max(t, 0.0) / T
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
+        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / T**2
+        delta = self.value - self.start
+        return self.start + s * delta, ds * delta, dds * delta
+
+    @property
+    def target(self) -> np.ndarray:
+        """The final value, shape (n,), rad."""
+        return self.value
 
 
 @dataclass(frozen=True)

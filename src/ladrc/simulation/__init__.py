@@ -1,6 +1,9 @@
 """Sampled-data closed-loop simulation of an arm under a joint controller."""
 
+from .plant import DEFAULT_FRICTION_SMOOTHING, Drives, Plant, auto_substeps
 from .result import SimulationResult
-from .simulate import DEFAULT_MAX_SPEED, rk4_interval, simulate
+from .sensors import Sensor, SensorSpec
+from .simulate import DEFAULT_MAX_SPEED, as_plant, rk4_interval, simulate
 
-__all__ = ["simulate", "rk4_interval", "SimulationResult", "DEFAULT_MAX_SPEED"]
+__all__ = ["simulate", "rk4_interval", "as_plant", "SimulationResult", "DEFAULT_MAX_SPEED", "Plant", "Drives",
+           "auto_substeps", "Sensor", "SensorSpec", "DEFAULT_FRICTION_SMOOTHING"]

@@ -37,6 +37,14 @@ class SimulationResult:
     diverged : str or None
         ``None`` for a complete run, else the divergence message; the arrays then
         hold the rows simulated before it.
+    tau_cmd : ndarray, shape (N, n) or None, N·m
+        The controller's command before its torque limits (when it has limits).
+    theta : ndarray, shape (N, n) or None, rad
+        Motor angles, link side (plants with flexible joints).
+    tau_sensor : ndarray, shape (N, n) or None, N·m
+        Joint torque sensor reading (plants with flexible joints).
+    substeps : int
+        RK4 steps per controller sample used.
     """
 
     controller: str
@@ -51,6 +59,10 @@ class SimulationResult:
     b0: np.ndarray | None = None
     reference_kind: str = "step"
     diverged: str | None = None
+    tau_cmd: np.ndarray | None = None
+    theta: np.ndarray | None = None
+    tau_sensor: np.ndarray | None = None
+    substeps: int = 1
 
     @property
     def n(self) -> int:
@@ -62,18 +74,23 @@ class SimulationResult:
         cut = lambda a: None if a is None else a[:rows].copy()  # noqa: E731
         return SimulationResult(self.controller, self.kind, cut(self.t), cut(self.q_ref), cut(self.q),
                                 cut(self.v), cut(self.tau), cut(self.z), cut(self.f),
-                                None if self.b0 is None else self.b0.copy(), self.reference_kind, self.diverged)
+                                None if self.b0 is None else self.b0.copy(), self.reference_kind, self.diverged,
+                                cut(self.tau_cmd), cut(self.theta), cut(self.tau_sensor), self.substeps)
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """CSV column names and the matching (N, columns) table.
 
-        Columns: ``t``, then ``q_ref_j, q_j, v_j, tau_j`` for j = 1..n, and for
-        LADRC ``z1_j, z2_j, z3_j`` and ``f_j``.
+        Columns: ``t``, then ``q_ref_j, q_j, v_j, tau_j`` for j = 1..n; then, when
+        present, ``tau_cmd_j`` (command before limits), ``theta_j`` and
+        ``tau_sensor_j`` (flexible joints); and for LADRC ``z1_j, z2_j, z3_j`` and ``f_j``.
         """
         n = self.n
         names = ["t"]
         blocks = [self.t[:, None]]
-        for label, arr in (("q_ref", self.q_ref), ("q", self.q), ("v", self.v), ("tau", self.tau)):
+        for label, arr in (("q_ref", self.q_ref), ("q", self.q), ("v", self.v), ("tau", self.tau),
+                           ("tau_cmd", self.tau_cmd), ("theta", self.theta), ("tau_sensor", self.tau_sensor)):
+            if arr is None:
+                continue
             names += [f"{label}_{j}" for j in range(1, n + 1)]
             blocks.append(arr)
         if self.z is not None:

@@ -1,0 +1,217 @@
+"""The plant: rigid multibody links, geared drives (rigid or flexible), friction.
+
+Everything is in link-side units: ``tau`` is the joint torque (the motor torque
+is ``tau / gear_ratio``), the rotor inertia is reflected as ``B_m = gear_ratio² ·
+motor_inertia`` and the motor angle is reported as ``theta = motor angle /
+gear_ratio``.
+
+* **Rigid joint** (no stiffness): the rotor inertia is added to the link's
+  (armature), ``theta = q``.
+* **Flexible joint** (Spong's reduced model): the transmission is a spring
+  ``k`` and damper ``d`` between motor and link,
+
+      D(q) q̈ + B(q, q̇) q̇ + G(q) = tau_J + tau_d - F_link
+      B_m θ̈ + tau_J = tau - F_motor,      tau_J = k (θ - q) + d (θ̇ - q̇)
+
+  and ``tau_J`` is what a joint torque sensor reads.
+
+Friction (on the side chosen by ``friction_side``; on a rigid joint both sides
+move together) is
+
+    F(w) = F_v w + (F_c + F_s exp(-(w / w_s)²)) · tanh(w / ε)
+
+with viscous ``F_v``, Coulomb ``F_c``, Stribeck ``F_s`` (extra friction at rest),
+Stribeck velocity ``w_s`` and regularization velocity ``ε`` (the smooth sign keeps
+the right-hand side Lipschitz, so RK4 handles it; :func:`auto_substeps` accounts
+for its slope ``(F_c + F_s)/ε``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ..robot import Robot
+from ..robot.dynamics import forward_dynamics, mass_matrix
+
+FrictionSide = Literal["link", "motor"]
+
+#: Default regularization velocity ε of the smooth sign in Coulomb/Stribeck friction, rad/s.
+DEFAULT_FRICTION_SMOOTHING = 1e-2
+
+
+@dataclass(frozen=True)
+class Drives:
+    """Per-joint drive, transmission and friction parameters (link-side units).
+
+    Attributes
+    ----------
+    rotor_inertia : ndarray, shape (n,), kg·m²
+        ``gear_ratio² · motor_inertia``.
+    stiffness : ndarray, shape (n,), N·m/rad
+        Transmission stiffness; ``inf`` for a rigid joint.
+    damping : ndarray, shape (n,), N·m·s/rad
+        Transmission damping (flexible joints only).
+    viscous, coulomb, stribeck : ndarray, shape (n,)
+        Friction coefficients (N·m·s/rad, N·m, N·m).
+    stribeck_velocity : ndarray, shape (n,), rad/s
+    friction_smoothing : float, rad/s
+    friction_side : {"link", "motor"}
+    """
+
+    rotor_inertia: np.ndarray
+    stiffness: np.ndarray
+    damping: np.ndarray
+    viscous: np.ndarray
+    coulomb: np.ndarray
+    stribeck: np.ndarray
+    stribeck_velocity: np.ndarray
+    friction_smoothing: float = DEFAULT_FRICTION_SMOOTHING
+    friction_side: FrictionSide = "motor"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_viscous_only", not (np.any(self.coulomb) or np.any(self.stribeck)))
+
+    @classmethod
+    def rigid(cls, robot: Robot) -> "Drives":
+        """Drives of a rigid arm: the robot's armature and viscous friction, nothing else."""
+        n = robot.n
+        z = np.zeros(n)
+        return cls(robot.armature.copy(), np.full(n, np.inf), z.copy(), robot.viscous_friction.copy(), z.copy(),
+                   z.copy(),
+                   np.ones(n), DEFAULT_FRICTION_SMOOTHING, "link")
+
+    @property
+    def flexible(self) -> np.ndarray:
+        """Mask of flexible joints, shape (n,) bool."""
+        return np.isfinite(self.stiffness)
+
+    def friction(self, w: np.ndarray) -> np.ndarray:
+        """Friction torque opposing velocity ``w`` (rad/s), shape (n,), N·m (positive along ``w``)."""
+        if self._viscous_only:
+            return self.viscous * w
+        smooth = np.tanh(w / self.friction_smoothing)
+        ws = self.stribeck_velocity
+        return self.viscous * w + (self.coulomb + self.stribeck * np.exp(-(w / ws) ** 2)) * smooth
+
+
+class Plant:
+    """Links plus drives: the equations of motion the simulator integrates.
+
+    Parameters
+    ----------
+    links : Robot
+        The multibody arm *without* armature (it is added here on rigid joints).
+    drives : Drives
+
+    Notes
+    -----
+    The state is ``(q, v, theta, w)``: link angles and velocities, motor angles
+    and velocities (link side). On rigid joints ``theta = q`` and ``w = v``.
+    """
+
+    def __init__(self, links: Robot, drives: Drives) -> None:
+        self.drives = drives
+        self.flexible = drives.flexible
+        self.any_flexible = bool(self.flexible.any())
+        rigid = ~self.flexible
+        # The rigid-body model integrates the links; rigid joints carry their rotor inertia,
+        # viscous friction is handled here (friction_side), so the model's own is zeroed.
+        self.robot = links.replace(armature=np.where(rigid, drives.rotor_inertia, 0.0),
+                                   viscous_friction=np.zeros(links.n))
+        self.rigid_equivalent = links.replace(armature=drives.rotor_inertia)
+        self.n = links.n
+        self._motor_side = drives.friction_side == "motor"
+
+    def transmission_torque(self, q, v, theta, w) -> np.ndarray:
+        """``tau_J = k (θ - q) + d (θ̇ - q̇)`` on flexible joints (0 elsewhere), shape (n,), N·m."""
+        d = self.drives
+        return np.where(self.flexible, np.where(self.flexible, d.stiffness, 0.0) * (theta - q)
+                        + d.damping * (w - v), 0.0)
+
+    def accelerations(self, q: np.ndarray, v: np.ndarray, theta: np.ndarray, w: np.ndarray, tau: np.ndarray,
+                      tau_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Link and motor accelerations.
+
+        Parameters
+        ----------
+        q, v : ndarray, shape (n,)
+            Link angles (rad) and velocities (rad/s).
+        theta, w : ndarray, shape (n,)
+            Motor angles and velocities, link side (ignored on rigid joints).
+        tau : ndarray, shape (n,), N·m
+            Applied joint torque.
+        tau_d : ndarray, shape (n,), N·m
+            External disturbance torque on the links.
+
+        Returns
+        -------
+        a : ndarray, shape (n,), rad/s²
+        alpha : ndarray, shape (n,), rad/s² (equals ``a`` on rigid joints)
+        """
+        if not self.any_flexible:
+            a = forward_dynamics(self.robot, q, v, tau + tau_d - self.drives.friction(v))
+            return a, a
+        flex = self.flexible
+        tj = self.transmission_torque(q, v, theta, w)
+        if self._motor_side:
+            f_link = np.where(flex, 0.0, self.drives.friction(v))
+            f_motor = self.drives.friction(w)
+        else:
+            f_link = self.drives.friction(v)
+            f_motor = np.zeros(self.n)
+        link_in = np.where(flex, tj, tau) + tau_d - f_link
+        a = forward_dynamics(self.robot, q, v, link_in)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            alpha = np.where(flex, (tau - tj - f_motor) / np.where(flex, self.drives.rotor_inertia, 1.0), a)
+        return a, alpha
+
+    def sensor_torque(self, q, v, theta, w, tau, a) -> np.ndarray:
+        """What a joint torque sensor between drive and link reads, shape (n,), N·m.
+
+        Flexible joints: ``tau_J``. Rigid joints: the torque the drive passes to the
+        link, ``tau - B_m q̈`` less the motor-side friction.
+        """
+        rigid_out = tau - self.drives.rotor_inertia * a
+        if self._motor_side:
+            rigid_out = rigid_out - self.drives.friction(v)
+        return np.where(self.flexible, self.transmission_torque(q, v, theta, w), rigid_out)
+
+    def fastest_rate(self, q: np.ndarray) -> float:
+        """An estimate of the fastest local rate of the dynamics at ``q`` (1/s).
+
+        Flexible joints: the largest root magnitude of ``M s² + d s + k`` with the
+        reduced inertia ``M = B_m D_jj / (B_m + D_jj)``. Friction: the smooth sign's
+        slope ``F_v + (F_c + F_s)/ε`` over the inertia it acts on.
+        """
+        d = self.drives
+        Dd = np.diag(mass_matrix(self.robot, q))
+        rate = 0.0
+        for j in range(self.n):
+            slope = d.viscous[j] + (d.coulomb[j] + d.stribeck[j]) / d.friction_smoothing
+            if self.flexible[j]:
+                bm = d.rotor_inertia[j]
+                m = bm * Dd[j] / (bm + Dd[j])
+                roots = np.roots([m, d.damping[j], d.stiffness[j]])
+                rate = max(rate, float(np.max(np.abs(roots))))
+                inertia = bm if self._motor_side else Dd[j]
+            else:
+                inertia = Dd[j]
+            rate = max(rate, slope / inertia)
+        return rate
+
+
+#: RK4 steps are chosen so that ``fastest_rate · step <= AUTO_STEP_TARGET``.
+AUTO_STEP_TARGET = 0.2
+
+
+def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float) -> int:
+    """RK4 steps per controller sample for ``plant``: 1 for a rigid, lightly damped arm.
+
+    Chooses ``ceil(fastest_rate · h / AUTO_STEP_TARGET)`` (at least 1), the rate
+    being :meth:`Plant.fastest_rate` at ``q0``.
+    """
+    return max(1, int(math.ceil(plant.fastest_rate(np.asarray(q0, dtype=float)) * sample_time / AUTO_STEP_TARGET)))

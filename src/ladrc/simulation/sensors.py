@@ -1,0 +1,84 @@
+"""Joint position sensing: delay, encoder quantization, additive noise.
+
+The controller at sample ``k`` sees
+
+    y(k) = quantize(x(k - delay_samples)) + noise(k)
+
+where ``x`` is the measured coordinate (link angle, or motor angle on the link
+side), ``quantize`` rounds to the nearest encoder step ``2π / encoder_counts``
+(a mid-tread quantizer, so a perfect encoder has no bias) and ``noise`` is
+Gaussian with standard deviation ``noise_std``. Before ``t = 0`` the arm is taken
+to have rested at its initial angle, so the first ``delay_samples`` readings are
+of ``x(0)``. The noise comes from ``numpy.random.default_rng(seed)``, restarted
+at every :meth:`Sensor.reset`: the same seed gives the same noise sequence to
+every controller of a scenario.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+Measure = Literal["link", "motor"]
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Sensor parameters.
+
+    Attributes
+    ----------
+    encoder_counts : int or None
+        Counts per revolution (``None``: no quantization).
+    noise_std : float, rad
+    delay_samples : int
+    seed : int
+    measure : {"link", "motor"}
+        The joint encoder (link angle, default) or the motor encoder (motor angle, link side).
+    """
+
+    encoder_counts: int | None = None
+    noise_std: float = 0.0
+    delay_samples: int = 0
+    seed: int = 0
+    measure: Measure = "link"
+
+    @property
+    def ideal(self) -> bool:
+        """True when the sensor returns the exact angle."""
+        return self.encoder_counts is None and self.noise_std == 0.0 and self.delay_samples == 0
+
+
+class Sensor:
+    """Stateful sensor: call :meth:`reset` with the initial angle, then :meth:`read` once per sample."""
+
+    def __init__(self, spec: SensorSpec, n: int) -> None:
+        self.spec = spec
+        self.n = n
+        self._step = None if spec.encoder_counts is None else 2.0 * np.pi / spec.encoder_counts
+        self._buffer = np.zeros((spec.delay_samples + 1, n))
+        self._k = 0
+        self._rng = np.random.default_rng(spec.seed)
+
+    def reset(self, x0: np.ndarray) -> None:
+        """Start at rest at angle ``x0`` (shape (n,), rad); restart the noise sequence."""
+        self._buffer[:] = x0
+        self._k = 0
+        self._rng = np.random.default_rng(self.spec.seed)
+
+    def read(self, x: np.ndarray) -> np.ndarray:
+        """Store the true angle of this sample and return the measurement, shape (n,), rad."""
+        d = self.spec.delay_samples
+        if d:
+            self._buffer[self._k % (d + 1)] = x
+            self._k += 1
+            y = self._buffer[self._k % (d + 1)].copy()
+        else:
+            y = np.array(x, dtype=float)
+        if self._step is not None:
+            y = self._step * np.round(y / self._step)
+        if self.spec.noise_std > 0:
+            y = y + self.spec.noise_std * self._rng.standard_normal(self.n)
+        return y

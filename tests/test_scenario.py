@@ -59,7 +59,13 @@ def test_paper_numbers_are_exact():
     np.testing.assert_allclose(dist.reference.evaluate(3.0)[0], [1.2, 1.8, 0.9, 1, 1.5, 1.2])
     np.testing.assert_allclose(dist.disturbance.evaluate(2.0), 0.2 * np.sin(0.5 * 2.0) * np.ones(6))
     exp = build(load_scenario("paper-experiment"))
-    np.testing.assert_allclose(exp.reference.evaluate(1.0)[0], [1.6, 0.9, -1.5, 1, 0.6, -1.2])
+    np.testing.assert_allclose(exp.reference.evaluate(10.0)[0], [1.6, 0.9, -1.5, 1, 0.6, -1.2])
+    # The smoothed move (our assumption, docs/paper-arm.md) starts at rest at q0 and ends at the targets.
+    q, v, a = exp.reference.evaluate(0.0)
+    np.testing.assert_array_equal(q, np.zeros(6))
+    np.testing.assert_array_equal(v, np.zeros(6))
+    q, v, a = exp.reference.evaluate(exp.scenario.reference.ramp_time)
+    np.testing.assert_allclose(q, [1.6, 0.9, -1.5, 1, 0.6, -1.2])
     np.testing.assert_array_equal(exp.q0, np.zeros(6))
 
 

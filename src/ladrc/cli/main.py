@@ -104,9 +104,18 @@ def cmd_paper(args) -> int:
         setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name)
         runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
         print(f"{name}:\n{_summary(results, metrics)}")
+    from ..report.robustness import FIGURE_NAME, plot_robustness
+    from ..studies import run_robustness
+
+    progress = _Progress(1, "robustness")
+    try:
+        study = run_robustness("paper-tracking", progress=lambda label, frac: progress("paper-tracking variants", frac))
+    finally:
+        progress.close()
     figures = paper_figures(runs)
+    figures[FIGURE_NAME] = plot_robustness(study)
     save_figures(figures, out)
-    (out / "report.md").write_text(paper_report_markdown(runs, list(figures)))
+    (out / "report.md").write_text(paper_report_markdown(runs, list(figures), robustness=study))
     print(f"paper: {len(figures)} figures and report.md in {out}/ ({time.perf_counter() - t0:.1f} s)")
     diverged = [r.diverged for run in runs.values() for r in run.results.values() if r.diverged]
     for msg in diverged:

@@ -362,9 +362,14 @@ def _assumptions_section(runs: dict[str, PaperRun]) -> list[str]:
             "harmonic-drive joints (the paper gives none); `docs/paper-arm.md` shows how the results "
             "depend on it.",
             "- `b0 = \"model\"`: `b0_j = [D(q0)⁻¹]_jj` at each scenario's initial configuration.",
-            "- The paper's gains, initial states and references, unchanged; no torque limit, so "
-            "`max_torque` shows what the gains ask for.",
-            "- Rigid joints everywhere, including the experiment (the real arm's joints are flexible).", ""]
+            "- The paper's gains, initial states and references"
+            + (" (the experiment's steps smoothed, see its section)" if any(
+                getattr(r.setup.scenario.reference, "ramp_time", 0.0) for r in runs.values()) else "")
+            + ". Torque limits: " + "; ".join(
+                f"{name}: {'none, so max_torque shows what the gains ask for' if run.setup.torque_limit is None else 'the drives saturate'}"
+                for name, run in runs.items()) + ".",
+            "- Joints: " + "; ".join(f"{name}: {'flexible' if run.setup.plant is not None and run.setup.plant.any_flexible else 'rigid'}"
+                                      for name, run in runs.items()) + ".", ""]
 
 
 def _disturbance_section(run: PaperRun) -> list[str]:
@@ -401,9 +406,50 @@ def _disturbance_section(run: PaperRun) -> list[str]:
     return lines
 
 
+def _hardware_note(run: PaperRun) -> list[str]:
+    """What the experiment's simulated hardware is, read off its setup, and what it implies."""
+    setup = run.setup
+    plant, sc = setup.plant, setup.scenario
+    if plant is None:
+        return []
+    vec = lambda a: "[" + ", ".join(fmt(float(x)) for x in a) + "]"  # noqa: E731
+    d = plant.drives
+    facts = []
+    if plant.any_flexible:
+        facts.append(f"flexible joints, stiffness {vec(d.stiffness)} N·m/rad, transmission damping "
+                     f"{vec(d.damping)} N·m·s/rad, rotor inertia {vec(d.rotor_inertia)} kg·m² (link side)")
+    else:
+        facts.append("rigid joints")
+    if np.any(d.coulomb) or np.any(d.stribeck):
+        facts.append(f"Coulomb friction {vec(d.coulomb)} N·m and Stribeck friction {vec(d.stribeck)} N·m "
+                     f"on the {d.friction_side} side")
+    if setup.torque_limit is not None:
+        facts.append(f"torque limits {vec(setup.torque_limit)} N·m, rate limits {vec(setup.torque_rate_limit)} N·m/s")
+    sens = setup.sensor
+    facts.append(f"feedback from the {sens.measure} encoder"
+                 + (f" ({sens.encoder_counts} counts/rev)" if sens.encoder_counts else "")
+                 + (f", noise {fmt(sens.noise_std)} rad" if sens.noise_std else "")
+                 + (f", {sens.delay_samples} sample(s) of delay" if sens.delay_samples else ""))
+    ramp = getattr(sc.reference, "ramp_time", 0.0)
+    if ramp:
+        facts.append(f"the targets approached along a {fmt(ramp)} s minimum-jerk move (our assumption: the "
+                     "paper does not describe its reference)")
+    lines = ["Simulated hardware (assumptions, see `docs/paper-arm.md`): " + "; ".join(facts) + ".", ""]
+    if plant.any_flexible and sens.measure == "motor":
+        for name, r in run.results.items():
+            if r.diverged is not None or r.tau_sensor is None:
+                continue
+            k = np.where(np.isfinite(d.stiffness), d.stiffness, np.inf)
+            deflection = np.abs(r.tau_sensor[-1]) / k
+            lines += [f"{name}: with motor-side feedback the controller cannot see the transmission's deflection; "
+                      f"at the end of the run the joint torques |tau_J| / k give a deflection of {vec(deflection)} rad, "
+                      f"against a static link error of {vec(run.metrics[name].steady_state_error)} rad.", ""]
+    return lines
+
+
 def _table2_section(run: PaperRun) -> list[str]:
     """Our settling time, overshoot and static error beside the paper's Table 2."""
-    lines = ["### Table 2 comparison", "",
+    lines = ["### Table 2 comparison", ""] + _hardware_note(run) + [
              "Static error is our steady_state_error (mean |e| over the last 10 % of the run). "
              "The paper's values were measured on the real arm.", ""]
     paper_st, paper_ov, paper_se = (PAPER_TABLE2[k] for k in ("settling_time", "overshoot_pct", "static_error"))
@@ -477,7 +523,7 @@ def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str])
     return lines
 
 
-def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str]) -> str:
+def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], robustness=None) -> str:
     """The text of ``report.md`` for the scenarios in ``runs``.
 
     Per scenario: its description, the controllers, any divergence with its message, a
@@ -493,6 +539,8 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str]) ->
     figure_names : list of str
         File names of the figures written next to the report (e.g. the keys of
         :func:`paper_figures`); each is linked under its scenario, unknown ones at the end.
+    robustness : RobustnessStudy, optional
+        Adds the robustness section (its figure is ``robustness.png``).
 
     Returns
     -------
@@ -510,6 +558,11 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str]) ->
     for scenario in _ordered(runs):
         lines += _scenario_section(scenario, runs[scenario], figure_names)
         claimed |= set(_scenario_figure_names(scenario, runs[scenario]))
+    if robustness is not None:
+        from .robustness import FIGURE_NAME, robustness_markdown
+
+        lines += robustness_markdown(robustness)
+        claimed.add(FIGURE_NAME)
     others = [f for f in figure_names if f not in claimed]
     if others:
         lines += ["## Other figures", ""] + [f"- [{f}]({f})" for f in others] + [""]

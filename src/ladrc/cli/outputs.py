@@ -48,32 +48,35 @@ def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
     return written
 
 
-def write_run_figures(out_dir: Path, results: dict[str, SimulationResult], dpi: int = 110) -> list[Path]:
-    """Figures of one run: every controller per joint, and each LADRC's disturbance estimate."""
+def _joint_grid(n: int):
+    """A Figure with one axes per joint on two columns (spare axes hidden)."""
     from matplotlib.figure import Figure
 
+    fig = Figure(figsize=(11, 2.6 * ((n + 1) // 2)), layout="constrained")
+    axes = fig.subplots((n + 1) // 2, 2, squeeze=False).ravel()
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes[:n]
+
+
+def write_run_figures(out_dir: Path, results: dict[str, SimulationResult], dpi: int = 110) -> list[Path]:
+    """Figures of one run: every controller per joint, and each LADRC's disturbance estimate."""
     from ..report.plots import plot_disturbance_estimate, plot_joint_comparison
 
     written = []
     n = next(iter(results.values())).n
-    fig = Figure(figsize=(11, 2.6 * ((n + 1) // 2)), layout="constrained")
-    axes = fig.subplots((n + 1) // 2, 2, squeeze=False).ravel()
-    for j in range(1, n + 1):
-        plot_joint_comparison(results, j, ax=axes[j - 1])
-    for ax in axes[n:]:
-        ax.set_visible(False)
+    fig, axes = _joint_grid(n)
+    for j, ax in enumerate(axes, start=1):
+        plot_joint_comparison(results, j, ax=ax)
     p = out_dir / "tracking.png"
     fig.savefig(p, dpi=dpi)
     written.append(p)
     for name, r in results.items():
         if r.z is None:
             continue
-        fig = Figure(figsize=(11, 2.6 * ((n + 1) // 2)), layout="constrained")
-        axes = fig.subplots((n + 1) // 2, 2, squeeze=False).ravel()
-        for j in range(1, n + 1):
-            plot_disturbance_estimate(r, j, ax=axes[j - 1])
-        for ax in axes[n:]:
-            ax.set_visible(False)
+        fig, axes = _joint_grid(n)
+        for j, ax in enumerate(axes, start=1):
+            plot_disturbance_estimate(r, j, ax=ax)
         p = out_dir / f"{name}_leso.png"
         fig.savefig(p, dpi=dpi)
         written.append(p)

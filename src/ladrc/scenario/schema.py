@@ -16,58 +16,43 @@ from typing import Annotated, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
 
 
-def _number(x: object) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-        raise ValueError(f"expected a finite number or a list of numbers, got {x!r}")
+def _number(x: object, allow_inf: bool = False) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise ValueError(f"expected a number or a list of numbers, got {x!r}")
+    if not (math.isfinite(x) or (allow_inf and x == math.inf)):
+        raise ValueError(f"expected a finite number{' or inf' if allow_inf else ''}, got {x!r}")
     return float(x)
 
 
-def _vec(x: object) -> float | list[float]:
+def _vec(x: object, allow_inf: bool = False) -> float | list[float]:
     if isinstance(x, (list, tuple)):
         if not x:
             raise ValueError("expected a number or a non-empty list of numbers, got []")
-        return [_number(e) for e in x]
-    return _number(x)
+        return [_number(e, allow_inf) for e in x]
+    return _number(x, allow_inf)
 
 
-def _number_or_inf(x: object) -> float:
-    if isinstance(x, float) and x == math.inf:
-        return x
-    return _number(x)
+def _keyword_or_vec(keyword: str, allow_inf: bool):
+    """A validator accepting the string ``keyword`` or a per-joint vector."""
 
+    def check(x: object) -> str | float | list[float]:
+        if x == keyword:
+            return keyword
+        if isinstance(x, str):
+            raise ValueError(f"expected \"{keyword}\" or a list of numbers, got {x!r}")
+        return _vec(x, allow_inf)
 
-def _vec_inf(x: object) -> float | list[float]:
-    if isinstance(x, (list, tuple)):
-        if not x:
-            raise ValueError("expected a number or a non-empty list of numbers, got []")
-        return [_number_or_inf(e) for e in x]
-    return _number_or_inf(x)
-
-
-def _limit(x: object) -> str | float | list[float]:
-    if x == "urdf":
-        return "urdf"
-    if isinstance(x, str):
-        raise ValueError(f"expected \"urdf\" or a list of numbers, got {x!r}")
-    return _vec_inf(x)
-
-
-def _b0(x: object) -> str | float | list[float]:
-    if x == "model":
-        return "model"
-    if isinstance(x, str):
-        raise ValueError(f"expected \"model\" or a list of numbers, got {x!r}")
-    return _vec(x)
+    return check
 
 
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 #: A per-joint quantity: one number (every joint) or a list with one value per joint.
 Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
-B0 = Annotated[object, PlainValidator(_b0), PlainSerializer(lambda v: v)]
+B0 = Annotated[object, PlainValidator(_keyword_or_vec("model", False)), PlainSerializer(lambda v: v)]
 #: Like ``Vec``, and ``inf`` is allowed (e.g. "rigid", "no limit").
-VecInf = Annotated[object, PlainValidator(_vec_inf), PlainSerializer(lambda v: v)]
-Limit = Annotated[object, PlainValidator(_limit), PlainSerializer(lambda v: v)]
+VecInf = Annotated[object, PlainValidator(lambda x: _vec(x, True)), PlainSerializer(lambda v: v)]
+Limit = Annotated[object, PlainValidator(_keyword_or_vec("urdf", True)), PlainSerializer(lambda v: v)]
 
 
 class _Strict(BaseModel):

@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+from . import embedded
+
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED = 0, 2, 3
 PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment")
 
@@ -159,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     sh = sub.add_parser("show", help="print a built-in scenario (to copy and edit)")
     sh.add_argument("name", metavar="NAME")
     sh.set_defaults(func=cmd_show)
+    embedded.add_parsers(sub)
     return p
 
 

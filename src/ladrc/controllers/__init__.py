@@ -5,7 +5,7 @@ Every controller has gains fixed at construction and the contract
 """
 
 from .b0 import model_b0
-from .ladrc import LADRC, leso_gains, leso_matrices
+from .ladrc import LADRC, bandwidth_pd_gains, leso_gains, leso_matrices
 from .pid import PID
 
-__all__ = ["LADRC", "PID", "leso_gains", "leso_matrices", "model_b0"]
+__all__ = ["LADRC", "PID", "leso_gains", "leso_matrices", "bandwidth_pd_gains", "model_b0"]

@@ -23,16 +23,60 @@ Control laws (the 1/b0 that the paper's eq. 12 omits is restored):
 * tracking (``feedforward=True``):
   ``tau = (a_ref + K_p (q_ref - ẑ1) + K_d (v_ref - ẑ2) - ẑ3) / b0``
 
-with ``K_p = ω_c²`` and ``K_d = 2 ξ ω_c``.
+with ``K_p = ω_c²`` and ``K_d = 2 ξ ω_c`` (``pd_gains="paper"``, the default).
+Sampled at ``h``, those gains put the loop's pair of poles at ``exp(s h)`` of
+``(s² + 2ξω_c s + ω_c²)`` only to first order in ``ω_c h``;
+``pd_gains="exact"`` (:func:`bandwidth_pd_gains`) chooses ``K_p, K_d`` so that the ZOH
+double integrator under state feedback has exactly those poles.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from typing import Literal
+
 from ..errors import InputError
 from ._arrays import joint_vector
 from .limits import make_limits
+
+PdGains = Literal["paper", "exact"]
+
+
+def bandwidth_pd_gains(wc: np.ndarray, xi: np.ndarray, sample_time: float, design: PdGains = "paper"
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The PD gains ``(K_p, K_d)`` of the LADRC law.
+
+    Parameters
+    ----------
+    wc : ndarray, shape (n,), rad/s
+    xi : ndarray, shape (n,)
+    sample_time : float, s
+    design : {"paper", "exact"}
+        ``"paper"``: ``K_p = ω_c²``, ``K_d = 2ξω_c``. ``"exact"``: the gains for which
+        ``z² - (2 - K_p h²/2 - K_d h) z + (1 - K_d h + K_p h²/2)``, the characteristic
+        polynomial of the ZOH double integrator under ``u = -(K_p x1 + K_d x2)``, equals
+        ``(z - exp(s1 h))(z - exp(s2 h))`` with ``s1, s2`` the roots of ``s² + 2ξω_c s + ω_c²``.
+
+    Returns
+    -------
+    kp : ndarray, shape (n,), 1/s²
+    kd : ndarray, shape (n,), 1/s
+    """
+    wc = np.asarray(wc, dtype=float)
+    xi = np.asarray(xi, dtype=float)
+    if design == "paper":
+        return wc**2, 2.0 * xi * wc
+    if design != "exact":
+        raise InputError(f"pd_gains: expected 'paper' or 'exact', got {design!r}")
+    h = float(sample_time)
+    s1 = -xi * wc + wc * np.sqrt((xi**2 - 1.0).astype(complex))
+    s2 = -xi * wc - wc * np.sqrt((xi**2 - 1.0).astype(complex))
+    z1, z2 = np.exp(s1 * h), np.exp(s2 * h)
+    trace = np.real(z1 + z2)
+    det = np.real(z1 * z2)
+    return (1.0 - trace + det) / h**2, (3.0 - trace - det) / (2.0 * h)
+
 
 
 def leso_gains(wo: np.ndarray, sample_time: float) -> np.ndarray:
@@ -97,6 +141,8 @@ class LADRC:
         ``True`` (default): the observer is fed the torque actually applied (after
         the limits). ``False``: it is fed the unlimited command, which winds up its
         disturbance estimate under saturation (for comparison only).
+    pd_gains : {"paper", "exact"}
+        How ``K_p, K_d`` follow from ``ω_c, ξ`` (see :func:`bandwidth_pd_gains`).
 
     Notes
     -----
@@ -107,7 +153,7 @@ class LADRC:
 
     def __init__(self, sample_time: float, wc, b0, wo=None, wo_ratio=None, xi=1.0,
                  feedforward: bool = False, torque_limit=None, torque_rate_limit=None,
-                 anti_windup: bool = True) -> None:
+                 anti_windup: bool = True, pd_gains: PdGains = "paper") -> None:
         if not (np.isfinite(sample_time) and sample_time > 0):
             raise InputError(f"sample_time: must be > 0, got {sample_time!r}")
         self.sample_time = float(sample_time)
@@ -122,8 +168,8 @@ class LADRC:
         self.b0 = joint_vector(b0, n, "b0", positive=True)
         self.xi = joint_vector(xi, n, "xi", positive=True)
         self.feedforward = bool(feedforward)
-        self.kp = self.wc**2
-        self.kd = 2.0 * self.xi * self.wc
+        self.pd_gains = pd_gains
+        self.kp, self.kd = bandwidth_pd_gains(self.wc, self.xi, self.sample_time, pd_gains)
         self.L = leso_gains(self.wo, self.sample_time)
         h = self.sample_time
         self._g1 = 0.5 * h * h * self.b0

@@ -89,7 +89,7 @@ class Setup:
                 xi = per_joint(spec.xi, n, f"{where}.xi", positive=True)
                 return LADRC(h, wc, self.b0[name], wo=wo, wo_ratio=ratio, xi=xi, feedforward=spec.feedforward,
                              torque_limit=self.torque_limit, torque_rate_limit=self.torque_rate_limit,
-                             anti_windup=spec.anti_windup)
+                             anti_windup=spec.anti_windup, pd_gains=spec.pd_gains)
             return PID(h, per_joint(spec.kp, n, f"{where}.kp", nonnegative=True),
                        per_joint(spec.ki, n, f"{where}.ki", nonnegative=True),
                        per_joint(spec.kd, n, f"{where}.kd", nonnegative=True), derivative=spec.derivative,

@@ -180,6 +180,7 @@ class LadrcSpec(_Strict):
     b0: B0 = "model"
     feedforward: bool = False
     anti_windup: bool = True
+    pd_gains: Literal["paper", "exact"] = "paper"
 
     @model_validator(mode="after")
     def _one_wo(self) -> "LadrcSpec":

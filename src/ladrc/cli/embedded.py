@@ -1,0 +1,103 @@
+"""``ladrc export-c`` and ``ladrc analyze``: from a tuned scenario to a controller on the target.
+
+``add_parsers(subparsers)`` adds both commands to the ``ladrc`` parser of :mod:`.main`;
+:func:`main` runs them on their own (same exit statuses: 0 success, 2 invalid input).
+This is the only place these commands touch the disk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_INPUT = 0, 2
+
+
+def cmd_export_c(args) -> int:
+    """Write ``<prefix>.h`` and ``<prefix>.c`` for one controller of a scenario."""
+    from ..export import c_module_for
+    from ..scenario import build, load_scenario
+
+    setup = build(load_scenario(args.scenario))
+    precision = "float" if args.single else "double"
+    module = c_module_for(setup, args.controller, precision=precision)
+    out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "c" / args.controller
+    out.mkdir(parents=True, exist_ok=True)
+    for fname, text in module.files.items():
+        (out / fname).write_text(text)
+    p = module.kind
+    print(f"{setup.scenario.name}: controller {args.controller!r} ({p.upper()}, {setup.n} joints, "
+          f"h = {setup.scenario.sample_time:g} s, {precision}) -> {out / module.header_name}, "
+          f"{out / module.source_name}")
+    print(f"  API: {p}_reset(&s, q0, v0) once, then {p}_step(&s, q, q_ref, v_ref, a_ref, tau) every "
+          f"{p.upper()}_SAMPLE_TIME s; compile with e.g. cc -std=c99 -O2 -c {module.source_name}")
+    return EXIT_OK
+
+
+def cmd_analyze(args) -> int:
+    """Print the linear read-out of a LADRC controller, write its plots, optionally its JSON."""
+    from ..analysis.linear import analyze_setup, plot_bode, plot_stability_range
+    from ..scenario import build, load_scenario
+
+    setup = build(load_scenario(args.scenario))
+    analysis = analyze_setup(setup, args.controller)
+    print(analysis.table())
+    if not args.no_plots:
+        out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "analysis"
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for fname, fig in (("bode.png", plot_bode(analysis)), ("stability_range.png", plot_stability_range(analysis))):
+            fig.savefig(out / fname, dpi=110)
+            written.append(fname)
+        (out / "analysis.json").write_text(json.dumps(analysis.to_dict(), indent=2) + "\n")
+        print(f"wrote {', '.join(written)} and analysis.json in {out}/")
+    if args.json:
+        print(json.dumps(analysis.to_dict()))
+    return EXIT_OK
+
+
+def add_parsers(subparsers) -> None:
+    """Add ``export-c`` and ``analyze`` to the ``ladrc`` command's subparsers."""
+    e = subparsers.add_parser("export-c", help="write a controller as a C99 module (one header, one source)",
+                              description="Write the scenario's controller NAME (LADRC or PID) as C99, its gains, "
+                              "sample time and actuator limits baked in: <prefix>.h and <prefix>.c with "
+                              "<prefix>_reset and <prefix>_step (prefix ladrc or pid).")
+    e.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
+    e.add_argument("--controller", required=True, metavar="NAME", help="the controller's table name")
+    e.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default results/<name>/c/<controller>/)")
+    e.add_argument("--float", dest="single", action="store_true",
+                   help="single precision (float) instead of double")
+    e.set_defaults(func=cmd_export_c)
+    a = subparsers.add_parser("analyze", help="linear analysis of a LADRC controller: poles, b/b0 range, margins",
+                              description="For each joint of a LADRC controller, the sampled single-joint loop "
+                              "q'' = b u: observer and closed-loop poles, the stable range of b/b0, gain and "
+                              "phase margins and crossover at the plant input, and the noise gain at Nyquist.")
+    a.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
+    a.add_argument("--controller", default=None, metavar="NAME",
+                   help="a LADRC controller of the scenario (default: the first)")
+    a.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="folder for bode.png, stability_range.png, analysis.json (default results/<name>/analysis/)")
+    a.add_argument("--no-plots", action="store_true", help="print only, write nothing")
+    a.add_argument("--json", action="store_true", help="print the analysis as one JSON object on the last line")
+    a.set_defaults(func=cmd_analyze)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``export-c`` or ``analyze`` on their own (``python -m ladrc.cli.embedded ...``)."""
+    from ..errors import InputError
+
+    parser = argparse.ArgumentParser(prog="ladrc")
+    add_parsers(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"ladrc: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,388 @@
+"""The exported C controllers are the Python controllers: compiled, driven with the inputs a
+Python run fed its controller (recorded by wrapping it, so sensor noise, quantization and delay
+are in them), they give the same torques.
+
+Criterion, per sample k and joint j: ``|tau_C - tau_py| <= rtol·(|tau_py| + T_j)`` with
+``T_j = max_k |tau_py|`` the joint's full-scale torque in that run, ``rtol = 1e-12`` for
+``double`` and ``1e-4`` for ``float``. The full-scale term only matters where the torque
+crosses zero: there a per-sample relative error means nothing, and single precision has an
+absolute floor (the angle itself is held to 6e-8 relative, and the controller's high-frequency
+gain turns that into torque). The ``float`` comparison replays the first ``FLOAT_SAMPLES``
+samples: in an open-loop replay the LADRC's integrator (its controller has a pole at z = 1)
+lets the float-vs-double rounding differences random-walk, about as the square root of the
+number of samples, which the feedback of a real loop removes. Measured: ``double`` is
+bit-for-bit equal on x86-64 (asserted there); ``float`` stays below 6e-5 of full scale.
+"""
+
+from __future__ import annotations
+
+import platform
+import re
+import shutil
+import subprocess
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ladrc import build, simulate
+from ladrc.errors import InputError
+from ladrc.export import c_module, c_module_for
+from ladrc.scenario import load_scenario
+
+CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on PATH")
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-O2"]
+RTOL = {"double": 1e-12, "float": 1e-4}
+FLOAT_SAMPLES = 300
+BIT_EXACT = platform.machine().lower() in ("x86_64", "amd64")  # no FMA contraction without -mfma
+
+_COMMON = """
+    duration = 1.0
+    sample_time = 0.001
+    [robot]
+    model = "paper-arm"
+    [robot.joints]
+    gear_ratio = 160
+    motor_inertia = 2e-4
+    {limits}
+    [sensors]
+    encoder_counts = 262144
+    noise_std = 1e-5
+    delay_samples = 1
+    seed = 3
+    [initial]
+    q = [0.1, 0.2, 0.3, 0.1, 0.0, -0.1]
+    v = [0.2, -0.1, 0.0, 0.3, 0.1, 0.0]
+    [reference]
+    kind = "sine"
+    offset = [0.3, 0.5, 0.6, 0.2, 0.2, 0.1]
+    amplitude = [0.2, 0.1, 0.2, 0.1, 0.3, 0.2]
+    omega = 3.0
+    phase = [0.0, 1.0, 2.0, 0.5, 0.0, 1.5]
+"""
+
+FREE = textwrap.dedent('name = "export-free"' + _COMMON.format(limits="") + """
+    [controllers.LADRC]
+    type = "ladrc"
+    wc = [30, 15, 10, 10, 10, 10]
+    [controllers.LADRC-FF]
+    type = "ladrc"
+    wc = [20, 15, 12, 10, 10, 8]
+    wo_ratio = [8, 6, 5, 5, 4, 5]
+    xi = [0.9, 1.0, 1.1, 1.0, 0.8, 1.0]
+    b0 = [0.05, 0.08, 0.12, 0.15, 0.2, 0.2]
+    feedforward = true
+    [controllers.PID]
+    type = "pid"
+    kp = [200, 150, 120, 100, 80, 60]
+    ki = [50, 30, 20, 10, 5, 0]
+    kd = [20, 15, 10, 8, 6, 5]
+    [controllers.PID-M]
+    type = "pid"
+    kp = 150
+    ki = 20
+    kd = 12
+    derivative = "measurement"
+""")
+
+LIMITED = textwrap.dedent('name = "export-limited"' + _COMMON.format(limits="""
+    torque_limit = [150, 400, 200, 60, 40, 30]
+    torque_rate_limit = [2e4, 2e4, 2e4, 1e4, 1e4, 1e4]
+""") + """
+    [controllers.LADRC]
+    type = "ladrc"
+    wc = [30, 15, 10, 10, 10, 10]
+    [controllers.LADRC-FF]
+    type = "ladrc"
+    wc = 20
+    feedforward = true
+    [controllers.LADRC-NAW]
+    type = "ladrc"
+    wc = 20
+    feedforward = true
+    anti_windup = false
+    [controllers.PID]
+    type = "pid"
+    kp = [400, 300, 200, 150, 100, 80]
+    ki = [400, 400, 300, 200, 100, 0]
+    kd = [30, 25, 20, 15, 10, 8]
+    integral_limit = [10, 10, 8, 4, 2, 1]
+    [controllers.PID-M]
+    type = "pid"
+    kp = 300
+    ki = 200
+    kd = 20
+    derivative = "measurement"
+    integral_limit = 3
+""")
+
+SCENARIOS = {"free": FREE, "limited": LIMITED}
+CASES = [("free", "LADRC"), ("free", "LADRC-FF"), ("free", "PID"), ("free", "PID-M"),
+         ("limited", "LADRC"), ("limited", "LADRC-FF"), ("limited", "LADRC-NAW"), ("limited", "PID"),
+         ("limited", "PID-M")]
+
+DRIVER = r"""
+/* Test driver: replays logged controller inputs through the exported module and writes, per
+ * sample, the applied torque and the state's command before the limits. */
+#include <stdio.h>
+#include "{p}.h"
+
+#define NJ {P}_NJ
+
+static int read_row(FILE *f, {real} *dst, int count)
+{{
+    double buf[4 * NJ];
+    int i;
+    if (fread(buf, sizeof(double), (size_t)count, f) != (size_t)count) {{
+        return 0;
+    }}
+    for (i = 0; i < count; ++i) {{
+        dst[i] = ({real})buf[i];
+    }}
+    return 1;
+}}
+
+int main(int argc, char **argv)
+{{
+    FILE *in, *out;
+    double rows_d;
+    long rows, k;
+    {real} q0[NJ], v0[NJ], x[4 * NJ], tau[NJ];
+    double tau_d[2 * NJ];
+    {p}_state s;
+    int j;
+    if (argc != 3 || (in = fopen(argv[1], "rb")) == NULL || (out = fopen(argv[2], "wb")) == NULL) {{
+        return 2;
+    }}
+    if (fread(&rows_d, sizeof(double), 1, in) != 1 || !read_row(in, q0, NJ) || !read_row(in, v0, NJ)) {{
+        return 3;
+    }}
+    rows = (long)rows_d;
+    {p}_reset(&s, q0, v0);
+    for (k = 0; k < rows; ++k) {{
+        if (!read_row(in, x, 4 * NJ)) {{
+            return 4;
+        }}
+        {p}_step(&s, x, x + NJ, x + 2 * NJ, x + 3 * NJ, tau);
+        for (j = 0; j < NJ; ++j) {{
+            tau_d[j] = (double)tau[j];
+            tau_d[NJ + j] = (double)s.tau_cmd[j];
+        }}
+        fwrite(tau_d, sizeof(double), 2 * NJ, out);
+    }}
+    fclose(in);
+    fclose(out);
+    return 0;
+}}
+"""
+
+
+class _Recorder:
+    """Wraps a controller and records exactly what the simulator fed it, and what it returned."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.inputs: list[np.ndarray] = []  # (q, q_ref, v_ref, a_ref) per sample
+        self.log_tau: list[np.ndarray] = []
+        self.log_cmd: list[np.ndarray] = []
+        self.log_integral: list[np.ndarray] = []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def reset(self, q0, v0) -> None:
+        self.q0, self.v0 = np.array(q0, dtype=float), np.array(v0, dtype=float)
+        self.inner.reset(q0, v0)
+
+    def update(self, t, q, q_ref, v_ref, a_ref):
+        tau = self.inner.update(t, q, q_ref, v_ref, a_ref)
+        self.inputs.append(np.concatenate([q, q_ref, v_ref, a_ref]).astype(float))
+        self.log_tau.append(np.array(tau, dtype=float))
+        self.log_cmd.append(self.inner.tau_cmd)
+        if hasattr(self.inner, "integral"):
+            self.log_integral.append(self.inner.integral)
+        return tau
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("export_c")
+
+
+_SETUPS: dict[str, object] = {}
+_LOGS: dict[tuple[str, str], _Recorder] = {}
+
+
+def _setup(key: str, workdir: Path):
+    if key not in _SETUPS:
+        path = workdir / f"{key}.toml"
+        path.write_text(SCENARIOS[key])
+        _SETUPS[key] = build(load_scenario(path))
+    return _SETUPS[key]
+
+
+def _log(key: str, name: str, workdir: Path) -> _Recorder:
+    """Run the Python controller in closed loop and record its inputs and torques."""
+    if (key, name) not in _LOGS:
+        setup = _setup(key, workdir)
+        sc = setup.scenario
+        rec = _Recorder(setup.make_controller(name))
+        res = simulate(setup.plant, rec, setup.reference, setup.disturbance, setup.q0, setup.v0, sc.duration,
+                       sc.sample_time, name=name, sensor=setup.sensor, substeps=sc.simulation.substeps)
+        assert res.diverged is None
+        np.testing.assert_array_equal(np.array(rec.log_tau), res.tau)  # the recorder saw what the plant got
+        _LOGS[key, name] = rec
+    return _LOGS[key, name]
+
+
+def _compile(module, workdir: Path, tag: str, main_text: str) -> Path:
+    d = workdir / tag
+    d.mkdir(exist_ok=True)
+    for fname, text in module.files.items():
+        (d / fname).write_text(text)
+    (d / "main.c").write_text(main_text)
+    exe = d / "run"
+    proc = subprocess.run([CC, *CFLAGS, "-o", str(exe), str(d / module.source_name), str(d / "main.c"), "-lm"],
+                          capture_output=True, text=True, cwd=d)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "", f"compiler warnings:\n{proc.stderr}"
+    return exe
+
+
+def _replay(exe: Path, rec: _Recorder, rows: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The C module's (tau, tau_cmd), each shape (rows, n), for the recorded inputs."""
+    inputs = np.array(rec.inputs)[:rows]
+    n = rec.q0.size
+    blob = np.concatenate([[float(len(inputs))], rec.q0, rec.v0, inputs.ravel()])
+    src, dst = exe.parent / "inputs.bin", exe.parent / "tau.bin"
+    blob.astype("<f8").tofile(src)
+    proc = subprocess.run([str(exe), str(src), str(dst)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    out = np.fromfile(dst, dtype="<f8").reshape(len(inputs), 2, n)
+    return out[:, 0], out[:, 1]
+
+
+def _errors(tau_c: np.ndarray, tau_py: np.ndarray, precision: str) -> tuple[float, float]:
+    """(largest error relative to full scale, largest error over the allowance)."""
+    err = np.abs(tau_c - tau_py)
+    full = np.abs(tau_py).max(axis=0)
+    full = np.where(full > 0, full, 1.0)
+    return float((err / full).max()), float((err / (RTOL[precision] * (np.abs(tau_py) + full))).max())
+
+
+@needs_cc
+@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("key,name", CASES)
+def test_exported_c_reproduces_the_python_torques(key, name, precision, workdir):
+    setup = _setup(key, workdir)
+    rec = _log(key, name, workdir)
+    module = c_module_for(setup, name, precision=precision)
+    p = module.kind
+    exe = _compile(module, workdir, f"{key}-{name}-{precision}",
+                   DRIVER.format(p=p, P=p.upper(), real=precision))
+    rows = FLOAT_SAMPLES if precision == "float" else None
+    tau_c, cmd_c = _replay(exe, rec, rows)
+    tau_py, cmd_py = np.array(rec.log_tau)[:rows], np.array(rec.log_cmd)[:rows]
+    for label, c_val, py_val in (("tau", tau_c, tau_py), ("tau_cmd", cmd_c, cmd_py)):
+        rel, worst = _errors(c_val, py_val, precision)
+        print(f"{key}/{name}/{precision}: {label} max error {rel:.3g} of full scale")
+        assert worst <= 1.0, f"{label}: max error {rel:.3g} of full scale, {worst:.3g} times the allowance"
+        if precision == "double" and BIT_EXACT:  # the same operations in the same order
+            np.testing.assert_array_equal(c_val, py_val)
+
+
+def test_the_limited_runs_exercise_every_branch(workdir):
+    """Saturation, rate limit, windup of the unprotected observer, integral clamp, frozen integral."""
+    setup = _setup("limited", workdir)
+    lim, rate, h = setup.torque_limit, setup.torque_rate_limit, setup.scenario.sample_time
+    for name in ("LADRC", "LADRC-NAW", "PID", "PID-M"):
+        rec = _log("limited", name, workdir)
+        tau, cmd = np.array(rec.log_tau), np.array(rec.log_cmd)
+        assert (np.abs(tau) == lim).any(), f"{name}: never saturates"
+        steps = np.abs(np.diff(np.vstack([np.zeros(tau.shape[1]), tau]), axis=0))
+        assert np.isclose(steps, rate * h, rtol=1e-9).any(), f"{name}: never rate-limited"
+        assert (tau != cmd).any()
+    rec = _log("limited", "PID", workdir)
+    pid = setup.make_controller("PID")
+    integral = np.array(rec.log_integral)
+    clamp = np.where(pid.ki > 0, pid.integral_limit / np.where(pid.ki > 0, pid.ki, 1.0), np.inf)
+    assert (np.abs(integral) == clamp).any(), "PID: the integral clamp is never reached"
+    frozen = 0
+    for k in range(1, len(integral)):
+        e = rec.inputs[k][6:12] - rec.inputs[k][:6]
+        moved = integral[k] - integral[k - 1]
+        frozen += int(((moved == 0) & (e != 0) & (np.abs(integral[k]) < clamp)).sum())
+    assert frozen > 0, "PID: conditional integration never freezes the integral"
+
+
+def test_generated_code_is_readable_and_self_contained():
+    setup = build(load_scenario("paper-experiment"))
+    module = c_module_for(setup, "LADRC")
+    h, c = module.header, module.source
+    assert "#define LADRC_NJ 6" in h and "#define LADRC_SAMPLE_TIME 0.001" in h
+    assert "typedef struct" in h and "} ladrc_state;" in h
+    assert re.search(r"void ladrc_reset\(ladrc_state \*s, const double q0\[LADRC_NJ\], "
+                     r"const double v0\[LADRC_NJ\]\);", h)
+    assert re.search(r"void ladrc_step\(ladrc_state \*s, const double q\[LADRC_NJ\],\s+const double "
+                     r"q_ref\[LADRC_NJ\], const double v_ref\[LADRC_NJ\],\s+const double a_ref\[LADRC_NJ\], "
+                     r"double tau\[LADRC_NJ\]\);", h)
+    for name in ("LADRC_KP", "LADRC_KD", "LADRC_B0", "LADRC_L1", "LADRC_L2", "LADRC_L3", "LADRC_TORQUE_LIMIT",
+                 "LADRC_RATE_LIMIT"):
+        assert f"static const double {name}[LADRC_NJ]" in c
+    assert "paper-experiment" in h and 'b0 = "model"' in h and "wc [rad/s]" in h
+    assert "malloc" not in c and "#include <stdio.h>" not in c
+    assert re.findall(r"#include <(\w+)\.h>", c) == ["stddef"]  # finite limits: no <math.h> needed
+    pid = c_module_for(build(load_scenario("paper-tracking")), "PID", precision="float")
+    assert "void pid_step(pid_state *s, const float q[PID_NJ]," in pid.header
+    assert "double" not in pid.header + pid.source
+    assert pid.files.keys() == {"pid.h", "pid.c"}
+
+
+@needs_cc
+def test_infinite_limits_use_math_h(workdir):
+    from ladrc import LADRC
+
+    ctrl = LADRC(0.001, [10, 10], [1.0, 2.0], torque_limit=[5.0, np.inf], torque_rate_limit=None)
+    for precision, huge in (("double", "HUGE_VAL"), ("float", "HUGE_VALF")):
+        module = c_module(ctrl, precision=precision)
+        assert "#include <math.h>" in module.source and f"{{5.0{'f' if precision == 'float' else ''}, {huge}}}" \
+            in module.source
+        exe = _compile(module, workdir, f"inf-{precision}", DRIVER.format(p="ladrc", P="LADRC", real=precision))
+        assert exe.exists()
+
+
+def test_unknown_controller_is_an_input_error():
+    setup = build(load_scenario("paper-tracking"))
+    with pytest.raises(InputError, match="no controller named 'nope'.*LADRC, LADRC-FF, PID"):
+        c_module_for(setup, "nope")
+    with pytest.raises(InputError, match="precision"):
+        c_module_for(setup, "PID", precision="half")
+
+
+def test_cli_export_c_writes_the_module(tmp_path, capsys):
+    from ladrc.cli.embedded import main
+
+    out = tmp_path / "c"
+    assert main(["export-c", "paper-tracking", "--controller", "LADRC-FF", "--out", str(out), "--float"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["ladrc.c", "ladrc.h"]
+    assert "const float q_ref[LADRC_NJ]" in (out / "ladrc.h").read_text()
+    assert main(["export-c", "paper-tracking", "--controller", "nope", "--out", str(out)]) == 2
+    assert "no controller named 'nope'" in capsys.readouterr().err
+
+
+@needs_cc
+def test_docs_example_main_compiles_and_tracks(tmp_path):
+    """The minimal C main of docs/embedded.md, compiled against an exported module, runs and tracks."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "embedded.md").read_text()
+    block = re.search(r"<!-- example-main -->\s*```c\n(.*?)```", doc, re.S)
+    assert block, "docs/embedded.md: the example main (marked <!-- example-main -->) is missing"
+    setup = build(load_scenario("paper-tracking"))
+    module = c_module_for(setup, "LADRC-FF")
+    exe = _compile(module, tmp_path, "doc", block.group(1))
+    proc = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith("max |q - q_ref| over the last second:"), proc.stdout
+    assert float(last.split(":")[1].split()[0]) < 1e-2

@@ -31,6 +31,10 @@ class ConstantDisturbance:
         """Disturbance torque at ``t`` (s), shape (n,), N·m."""
         return self.value.copy()
 
+    def evaluate_many(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`evaluate` at every time of ``times`` (shape (m,), s): shape (m, n), N·m."""
+        return np.tile(self.value, (np.asarray(times).size, 1)).astype(float)
+
 
 @dataclass(frozen=True)
 class StepDisturbance:
@@ -48,6 +52,11 @@ class StepDisturbance:
     def evaluate(self, t: float) -> np.ndarray:
         """Disturbance torque at ``t`` (s), shape (n,), N·m."""
         return np.where(t >= self.time, self.value, 0.0)
+
+    def evaluate_many(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`evaluate` at every time of ``times`` (shape (m,), s): shape (m, n), N·m."""
+        times = np.asarray(times, dtype=float).reshape(-1, 1)
+        return np.where(times >= self.time, self.value, 0.0)
 
 
 @dataclass(frozen=True)
@@ -69,6 +78,11 @@ class SineDisturbance:
     def evaluate(self, t: float) -> np.ndarray:
         """Disturbance torque at ``t`` (s), shape (n,), N·m."""
         return self.offset + self.amplitude * np.sin(self.omega * t + self.phase)
+
+    def evaluate_many(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`evaluate` at every time of ``times`` (shape (m,), s), bit for bit: shape (m, n), N·m."""
+        times = np.asarray(times, dtype=float).reshape(-1, 1)
+        return self.offset + self.amplitude * np.sin(self.omega * times + self.phase)
 
 
 class CsvDisturbance:
@@ -97,3 +111,19 @@ class CsvDisturbance:
             return self._values[-1].copy()
         w = (t - tt[k]) / (tt[k + 1] - tt[k])
         return (1.0 - w) * self._values[k] + w * self._values[k + 1]
+
+    def evaluate_many(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`evaluate` at every time of ``times`` (shape (m,), s), bit for bit: shape (m, n), N·m."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        tt, vals = self._t, self._values
+        k = np.searchsorted(tt, times, side="right") - 1
+        out = np.empty((times.size, vals.shape[1]))
+        low = k < 0
+        high = k >= tt.size - 1
+        mid = ~(low | high)
+        out[low] = vals[0]
+        out[high] = vals[-1]
+        km = k[mid]
+        w = ((times[mid] - tt[km]) / (tt[km + 1] - tt[km]))[:, None]
+        out[mid] = (1.0 - w) * vals[km] + w * vals[km + 1]
+        return out

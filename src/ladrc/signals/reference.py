@@ -55,6 +55,38 @@ class StepReference:
         """The final value, shape (n,), rad."""
         return self.value
 
+    def evaluate_many(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`evaluate` at every time of ``times`` (shape (m,), s), bit for bit.
+
+        Returns
+        -------
+        q, v, a : ndarray, shape (m, n) each (rad, rad/s, rad/s²)
+        """
+        times = np.asarray(times, dtype=float).reshape(-1)
+        m, n = times.size, self.value.size
+        q = np.tile(self.value, (m, 1))
+        v = np.zeros((m, n))
+        a = np.zeros((m, n))
+        T = self.ramp_time
+        if T <= 0.0:
+            return q, v, a
+        moving = np.flatnonzero(times < T)
+        if moving.size:
+            # The polynomial in Python floats, exactly as evaluate() does (numpy's power differs in the last bit).
+            s = np.empty(moving.size)
+            ds = np.empty(moving.size)
+            dds = np.empty(moving.size)
+            for i, t in enumerate(times[moving].tolist()):
+                tau = max(t, 0.0) / T
+                s[i] = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+                ds[i] = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
+                dds[i] = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / T**2
+            delta = self.value - self.start
+            q[moving] = self.start + s[:, None] * delta
+            v[moving] = ds[:, None] * delta
+            a[moving] = dds[:, None] * delta
+        return q, v, a
+
 
 @dataclass(frozen=True)
 class SineReference:
@@ -75,6 +107,19 @@ class SineReference:
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference at time ``t`` (s): ``(q, v, a)``, each shape (n,)."""
         arg = self.omega * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        return (self.offset + self.amplitude * s, self.amplitude * self.omega * c,
+                -self.amplitude * self.omega**2 * s)
+
+    def evaluate_many(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`evaluate` at every time of ``times`` (shape (m,), s), bit for bit.
+
+        Returns
+        -------
+        q, v, a : ndarray, shape (m, n) each (rad, rad/s, rad/s²)
+        """
+        times = np.asarray(times, dtype=float).reshape(-1, 1)
+        arg = self.omega * times + self.phase
         s, c = np.sin(arg), np.cos(arg)
         return (self.offset + self.amplitude * s, self.amplitude * self.omega * c,
                 -self.amplitude * self.omega**2 * s)
@@ -150,3 +195,19 @@ class CsvReference:
             q = self._spline(min(max(t, self._t0), self._t1))
             return q, np.zeros_like(q), np.zeros_like(q)
         return self._spline(t), self._d1(t), self._d2(t)
+
+    def evaluate_many(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`evaluate` at every time of ``times`` (shape (m,), s), bit for bit.
+
+        Returns
+        -------
+        q, v, a : ndarray, shape (m, n) each (rad, rad/s, rad/s²)
+        """
+        times = np.asarray(times, dtype=float).reshape(-1)
+        outside = (times < self._t0) | (times > self._t1)
+        q = np.asarray(self._spline(np.clip(times, self._t0, self._t1)))
+        v = np.asarray(self._d1(times))
+        a = np.asarray(self._d2(times))
+        v[outside] = 0.0
+        a[outside] = 0.0
+        return q, v, a

@@ -1,7 +1,8 @@
 """The ``ladrc`` command line.
 
-Exit status: 0 success, 2 invalid input (one line on stderr, no traceback),
-3 a simulation diverged (the rows before it are still written).
+Exit status: 0 success, 1 a sweep left samples unrun (run it again), 2 invalid
+input (one line on stderr, no traceback), 3 a simulation diverged (the rows
+before it are still written).
 """
 
 from __future__ import annotations
@@ -162,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("name", metavar="NAME")
     sh.set_defaults(func=cmd_show)
     embedded.add_parsers(sub)
+    from .sweep import add_parsers as add_sweep_parsers
+
+    add_sweep_parsers(sub)
     return p
 
 

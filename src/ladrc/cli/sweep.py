@@ -1,0 +1,248 @@
+"""``ladrc sweep``, ``ladrc sweep-report`` and ``ladrc tune``.
+
+Wired into the ``ladrc`` command by :func:`add_parsers`; :func:`main` runs the
+three commands on their own (``python -m ladrc.cli.sweep sweep STUDY --out DIR``).
+
+Exit status: 0 success (diverged samples are results, not failures), 2 invalid
+input (one line on stderr), 1 an incomplete sweep (a chunk was lost with its
+worker; running the same command again runs what is missing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK, EXIT_INCOMPLETE, EXIT_INPUT = 0, 1, 2
+
+
+class _SweepBar:
+    """A tqdm bar in samples, with rate and time remaining, and the divergence/error counts."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self._bar = None
+
+    def __call__(self, done: int, total: int, diverged: int, errors: int) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=self.label, unit="sample", file=sys.stderr, disable=None,
+                             dynamic_ncols=True, smoothing=0.05)
+        self._bar.set_postfix(diverged=diverged, errors=errors, refresh=False)
+        self._bar.update(done - self._bar.n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _names(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    if not names:
+        from ..errors import InputError
+
+        raise InputError(f"--controllers: expected names separated by commas, got {text!r}")
+    return names
+
+
+def _floats(text: str, option: str) -> list[float]:
+    from ..errors import InputError
+
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"{option}: expected numbers separated by commas, got {text!r}") from None
+    if not values:
+        raise InputError(f"{option}: expected numbers separated by commas, got {text!r}")
+    return values
+
+
+def _write_report(results, out_dir: Path, plots: bool) -> list[str]:
+    from ..report.sweep import summary_markdown, summary_text, sweep_figures
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    print(summary_text(results))
+    (out_dir / "summary.md").write_text(summary_markdown(results))
+    names = ["summary.md"]
+    if plots:
+        from ..report.paper import save_figures
+
+        figures = sweep_figures(results)
+        save_figures(figures, out_dir)
+        names += list(figures)
+    return names
+
+
+def cmd_sweep(args) -> int:
+    from ..errors import InputError
+    from ..studies.runner import run_sweep, summary_line
+    from ..studies.store import load_results
+    from ..studies.sweep import load_study
+
+    if args.workers is not None and args.workers < 0:
+        raise InputError(f"--workers: must be >= 0, got {args.workers}")
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise InputError(f"--chunk-size: must be >= 1, got {args.chunk_size}")
+    if args.samples is not None and args.samples < 1:
+        raise InputError(f"--samples: must be >= 1, got {args.samples}")
+    study = load_study(args.study, controllers=_names(args.controllers), samples=args.samples, engine=args.engine)
+    grid = f" × {study.grid_points} grid points" if study.grid_points > 1 else ""
+    print(f"{study.name}: {study.total} samples ({study.samples} draws{grid}) × {len(study.controllers)} "
+          f"controller(s) ({', '.join(study.controllers)}), {study.nominal['duration']:g} s each -> {args.out}/",
+          file=sys.stderr)
+    bar = _SweepBar(study.name)
+    try:
+        run = run_sweep(study, args.out, workers=args.workers, scheduler=args.scheduler, chunk_size=args.chunk_size,
+                        progress=bar)
+    finally:
+        bar.close()
+    names = _write_report(load_results(args.out), args.out, not args.no_plots)
+    print(f"\nwrote {', '.join(['results.sqlite', *names])} in {args.out}/")
+    print(summary_line(run))
+    if not run.complete:
+        print(f"ladrc: sweep incomplete: {run.lost} samples lost ({run.lost_reason}); run the same command again",
+              file=sys.stderr)
+        return EXIT_INCOMPLETE
+    return EXIT_OK
+
+
+def cmd_sweep_report(args) -> int:
+    from ..studies.store import load_results
+
+    out = args.out if args.out is not None else args.dir
+    names = _write_report(load_results(args.dir), out, not args.no_plots)
+    print(f"\nwrote {', '.join(names)} in {out}/")
+    return EXIT_OK
+
+
+def cmd_tune(args) -> int:
+    from ..studies.runner import open_client
+    from ..studies.tune import DEFAULT_WC_GRID, DEFAULT_WO_RATIOS, fragment, tune
+
+    t0 = time.perf_counter()
+    wc_grid = DEFAULT_WC_GRID if args.wc_grid is None else _floats(args.wc_grid, "--wc-grid")
+    ratios = DEFAULT_WO_RATIOS if args.wo_ratios is None else _floats(args.wo_ratios, "--wo-ratios")
+    limit = None if args.torque_limit is None else _floats(args.torque_limit, "--torque-limit")
+    noise_bound = None if args.max_torque_noise is None else _floats(args.max_torque_noise, "--max-torque-noise")
+    client = cluster = None
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, desc="tune", unit="candidate", file=sys.stderr, disable=None, leave=False)
+        bar.update(done - bar.n)
+
+    if args.workers is not None and args.workers < 0:
+        from ..errors import InputError
+
+        raise InputError(f"--workers: must be >= 0, got {args.workers}")
+    try:
+        map_fn = None
+        if args.workers != 0:
+            client, cluster, _ = open_client(args.workers, args.scheduler)
+            map_fn = lambda fn, items: client.gather(client.map(fn, items, pure=False))  # noqa: E731
+        result = tune(args.scenario, controller=args.controller, plants=args.plants, seed=args.seed,
+                      duration=args.duration, wc_grid=wc_grid, wo_ratios=ratios, passes=args.passes,
+                      torque_limit=None if limit is None else (limit[0] if len(limit) == 1 else limit),
+                      noise_std=args.noise_std,
+                      max_torque_noise=None if noise_bound is None else
+                      (noise_bound[0] if len(noise_bound) == 1 else noise_bound),
+                      engine=args.engine, map_fn=map_fn, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    sys.stdout.write(fragment(result))
+    print(f"# {result.evaluations} candidates × {len(result.plants)} plants in {time.perf_counter() - t0:.1f} s",
+          file=sys.stderr)
+    if not result.best.feasible:
+        print("ladrc: tune: no candidate met every limit (the fragment exceeds them least)", file=sys.stderr)
+    return EXIT_OK
+
+
+def add_parsers(sub) -> None:
+    """Add ``sweep``, ``sweep-report`` and ``tune`` to the ``ladrc`` sub-command parsers."""
+    s = sub.add_parser("sweep", help="run a Monte Carlo / gain sweep (a study file or a built-in study)",
+                       description="Run every sample of a study (a scenario plus a [sweep] table, docs/sweeps.md) "
+                       "and record each one as it finishes in DIR/results.sqlite. Run again after an interruption: "
+                       "only the missing samples run.")
+    s.add_argument("study", metavar="STUDY", help="a study .toml path or a built-in study name")
+    s.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (results, table, figures)")
+    s.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the number of cores; 0: no Dask, in this process); "
+                   "with --scheduler, the workers to wait for (default 1)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running Dask scheduler, e.g. tcp://host:8786 (default: $DASK_SCHEDULER_ADDRESS, "
+                   "else a local cluster)")
+    s.add_argument("--controllers", default=None, metavar="A,B",
+                   help="run only these controllers (default: sweep.controllers, else all)")
+    s.add_argument("--samples", type=int, default=None, metavar="N",
+                   help="random draws (overrides sweep.samples; the first draws stay the same)")
+    s.add_argument("--engine", choices=("auto", "compiled", "pinocchio"), default=None,
+                   help="simulator path (default: sweep.engine, else auto: compiled when available)")
+    s.add_argument("--chunk-size", type=int, default=None, metavar="N", help="samples per Dask task (default: auto)")
+    s.add_argument("--no-plots", action="store_true", help="table only, no figures")
+    s.set_defaults(func=cmd_sweep)
+    r = sub.add_parser("sweep-report", help="redraw a sweep's table and figures from its saved results")
+    r.add_argument("dir", type=Path, metavar="DIR", help="the folder given to ladrc sweep --out")
+    r.add_argument("--out", type=Path, default=None, metavar="DIR2", help="write them here instead of DIR")
+    r.add_argument("--no-plots", action="store_true", help="table only, no figures")
+    r.set_defaults(func=cmd_sweep_report)
+    t = sub.add_parser("tune", help="search wc and wo_ratio per joint within torque and noise limits",
+                       description="Coordinate search of a LADRC controller's wc and wo_ratio per joint over a "
+                       "few sampled plants, minimizing the mean summed rms_error with the peak commanded torque "
+                       "and the torque noise within limits. Prints a scenario fragment.")
+    t.add_argument("scenario", metavar="SCENARIO", help="a scenario (path or built-in name) or a study file")
+    t.add_argument("--controller", default=None, metavar="NAME", help="the LADRC controller (default: the first)")
+    t.add_argument("--plants", type=int, default=3, metavar="K", help="sampled plants per candidate (default 3)")
+    t.add_argument("--seed", type=int, default=None, help="seed of the plant draws (default: the study's, or 0)")
+    t.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="seconds per run (default: the scenario's, at most 4)")
+    t.add_argument("--torque-limit", default=None, metavar="N·m",
+                   help="bound on max |tau_cmd|, one value or one per joint (default: the scenario's "
+                   "torque_limit, else the URDF effort)")
+    t.add_argument("--noise-std", type=float, default=None, metavar="RAD",
+                   help="measurement noise of the runs (default: the scenario's sensors.noise_std)")
+    t.add_argument("--max-torque-noise", default=None, metavar="N·m",
+                   help="bound on rms(Δtau)/√2, one value or one per joint (default: 5%% of the torque limit)")
+    t.add_argument("--wc-grid", default=None, metavar="A,B,...", help="candidate wc values (rad/s)")
+    t.add_argument("--wo-ratios", default=None, metavar="A,B,...", help="candidate wo_ratio values")
+    t.add_argument("--passes", type=int, default=1, metavar="P", help="sweeps over the joints (default 1)")
+    t.add_argument("--engine", choices=("auto", "compiled", "pinocchio"), default=None,
+                   help="simulator path (default: the study's sweep.engine, else auto)")
+    t.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the number of cores; 0: in this process)")
+    t.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a running Dask scheduler")
+    t.set_defaults(func=cmd_tune)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``sweep``, ``sweep-report`` or ``tune`` without the rest of the ``ladrc`` command."""
+    from ..errors import InputError
+
+    p = argparse.ArgumentParser(prog="ladrc")
+    add_parsers(p.add_subparsers(dest="command", required=True, metavar="COMMAND"))
+    args = p.parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"ladrc: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("ladrc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

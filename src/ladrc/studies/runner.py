@@ -1,0 +1,287 @@
+"""Running a study's samples on Dask: a local cluster by default, or a running one.
+
+* Default: ``distributed.LocalCluster(n_workers=os.cpu_count(), threads_per_worker=1,
+  processes=True)`` started inside this process and closed at the end.
+* ``scheduler="tcp://host:8786"`` (or the standard ``DASK_SCHEDULER_ADDRESS``
+  environment variable): ``distributed.Client(address)`` on a cluster started
+  elsewhere (``dask scheduler`` + ``dask worker``); the workers need this package
+  installed and the study's files (a URDF given by path) at the same paths.
+* ``workers=0``: no Dask; the samples run one after another in this process
+  (for debugging and profiling).
+
+The samples still to run (those not yet in the results database) are sent in
+chunks (:func:`run_samples` is the task); results come back with
+``as_completed`` and the client process is the only writer. A chunk that fails
+as a whole (a worker process died) is not recorded: running the same command
+again runs it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+
+from .store import ResultStore
+from .sweep import SampleOutcome, Study, StudyError, engine_runner, run_samples, sample_table
+
+#: Name of the copy of the study file written next to the results.
+STUDY_COPY = "study.toml"
+
+#: ``progress(done, total, diverged, errors)``: samples finished so far in this run.
+ProgressFn = Callable[[int, int, int, int], None]
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """What one invocation of :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    total : int
+        Samples in the study.
+    reused : int
+        Samples already recorded before this run (not run again).
+    ran : int
+        Samples run and recorded by this run.
+    lost : int
+        Samples whose chunk failed as a whole (not recorded; a rerun retries them).
+    wall_s : float
+        Wall time of this run, cluster start included (s).
+    compute_s : float
+        Wall time from the first chunk sent to the last one received (s).
+    workers : int
+        Worker processes (0: in this process).
+    where : str
+        ``"LocalCluster"``, the scheduler's address, or ``"in-process"``.
+    engine : str
+        The simulator path used (``"compiled"`` or ``"pinocchio"``).
+    busy_cores : float or None
+        Worker CPU time over ``compute_s``: how many cores the workers kept busy.
+    diverged, errors : int
+        Samples of this run with at least one diverged (failed) controller.
+    lost_reason : str or None
+    """
+
+    total: int
+    reused: int
+    ran: int
+    lost: int
+    wall_s: float
+    compute_s: float
+    workers: int
+    where: str
+    engine: str
+    busy_cores: float | None
+    diverged: int
+    errors: int
+    lost_reason: str | None = None
+
+    @property
+    def samples_per_s(self) -> float:
+        """Samples of this run per second of wall time (``nan`` when none ran)."""
+        return self.ran / self.wall_s if self.ran and self.wall_s > 0 else math.nan
+
+    @property
+    def complete(self) -> bool:
+        """True when every sample of the study is recorded."""
+        return self.lost == 0
+
+
+def scheduler_address(scheduler: str | None) -> str | None:
+    """The scheduler to use: ``scheduler``, else ``DASK_SCHEDULER_ADDRESS`` (Dask's own setting), else ``None``."""
+    if scheduler:
+        return scheduler
+    env = os.environ.get("DASK_SCHEDULER_ADDRESS")
+    if env:
+        return env
+    try:
+        import dask
+
+        return dask.config.get("scheduler-address", None) or None
+    except ImportError:  # pragma: no cover
+        return None
+
+
+def open_client(workers: int | None = None, scheduler: str | None = None, *, timeout_s: float = 60.0):
+    """A Dask client and, for the default local cluster, the cluster it owns.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes of the local cluster (default ``os.cpu_count()``). With a
+        scheduler, the number of workers to wait for (default 1).
+    scheduler : str, optional
+        Address of a running scheduler (default: ``DASK_SCHEDULER_ADDRESS`` if set).
+
+    Returns
+    -------
+    (client, cluster_or_None, where)
+    """
+    from distributed import Client, LocalCluster
+
+    address = scheduler_address(scheduler)
+    if address:
+        try:
+            client = Client(address, timeout=f"{timeout_s}s")
+        except (OSError, TimeoutError) as exc:
+            raise StudyError(f"scheduler {address!r}: cannot connect ({type(exc).__name__}: {exc})") from None
+        try:
+            client.wait_for_workers(max(1, workers or 1), timeout=timeout_s)
+        except (OSError, TimeoutError) as exc:
+            client.close()
+            raise StudyError(f"scheduler {address!r}: no worker joined within {timeout_s:g} s ({exc})") from None
+        return client, None, address
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    client = Client(cluster)
+    return client, cluster, "LocalCluster"
+
+
+def _cpu_seconds() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def default_chunk_size(todo: int, workers: int) -> int:
+    """Samples per task: at least 8 tasks per worker, at most 10 samples a task."""
+    return int(min(10, max(1, todo // max(1, 8 * workers))))
+
+
+def pending_samples(study: Study, store: ResultStore) -> list[int]:
+    """Samples with at least one selected controller not yet recorded, in order."""
+    done = store.done()
+    return [s for s in range(study.total) if any((s, c) not in done for c in study.controllers)]
+
+
+def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, scheduler: str | None = None,
+              chunk_size: int | None = None, progress: ProgressFn | None = None) -> SweepRun:
+    """Run every sample of ``study`` not yet recorded in ``out_dir``, recording each chunk as it finishes.
+
+    Parameters
+    ----------
+    study : Study
+    out_dir : Path
+        Output folder: ``results.sqlite`` (:mod:`.store`) and a copy of the study file.
+    workers : int, optional
+        Local worker processes (default ``os.cpu_count()``); ``0`` runs in this process. With a
+        scheduler: the number of workers to wait for before starting (default 1).
+    scheduler : str, optional
+        A running Dask scheduler (default: ``DASK_SCHEDULER_ADDRESS`` if set, else a local cluster).
+    chunk_size : int, optional
+        Samples per task (default :func:`default_chunk_size`).
+    progress : callable, optional
+        ``progress(done, total, diverged, errors)`` after each chunk.
+
+    Returns
+    -------
+    SweepRun
+    """
+    t0 = time.perf_counter()
+    out_dir = Path(out_dir)
+    store = ResultStore.open(out_dir, study)
+    try:
+        if study.source.startswith("builtin:") or not Path(study.source).is_file():
+            (out_dir / STUDY_COPY).write_text(study.text)
+        elif Path(study.source).resolve() != (out_dir / STUDY_COPY).resolve():
+            shutil.copyfile(study.source, out_dir / STUDY_COPY)
+        _, engine = engine_runner(study.engine)
+        todo = pending_samples(study, store)
+        reused = study.total - len(todo)
+        counts = {"done": 0, "diverged": 0, "errors": 0}
+
+        def record(outcomes: list[SampleOutcome], n_samples: int) -> None:
+            store.write(outcomes)
+            by_sample: dict[int, set[str]] = {}
+            for o in outcomes:
+                by_sample.setdefault(o.sample, set()).add(o.status)
+            counts["done"] += n_samples
+            counts["diverged"] += sum("diverged" in s for s in by_sample.values())
+            counts["errors"] += sum("error" in s for s in by_sample.values())
+            if progress is not None:
+                progress(counts["done"], len(todo), counts["diverged"], counts["errors"])
+
+        if not todo:
+            return SweepRun(study.total, reused, 0, 0, time.perf_counter() - t0, 0.0, 0, "nothing to run", engine,
+                            None, 0, 0)
+        values = sample_table(study, todo)
+        if workers == 0:
+            if progress is not None:
+                progress(0, len(todo), 0, 0)
+            size = chunk_size or 1
+            t1, c1 = time.perf_counter(), _cpu_seconds()
+            for i in range(0, len(todo), size):
+                record(run_samples(study, todo[i:i + size], values[i:i + size]), len(todo[i:i + size]))
+            compute = time.perf_counter() - t1
+            busy = (_cpu_seconds() - c1) / compute if compute > 0 else None
+            return SweepRun(study.total, reused, counts["done"], 0, time.perf_counter() - t0, compute, 0,
+                            "in-process", engine, busy, counts["diverged"], counts["errors"])
+        return _run_on_dask(study, todo, values, reused, counts, record, t0, engine, workers, scheduler,
+                            chunk_size, progress)
+    finally:
+        store.close()
+
+
+def _run_on_dask(study, todo, values, reused, counts, record, t0, engine, workers, scheduler, chunk_size, progress):
+    from distributed import as_completed
+
+    client, cluster, where = open_client(workers, scheduler)
+    lost, reason = 0, None
+    try:
+        n_workers = len(client.nthreads())
+        size = chunk_size or default_chunk_size(len(todo), n_workers)
+        study_f = client.scatter(study, broadcast=True, hash=False)
+        cpu0 = client.run(_cpu_seconds)
+        if progress is not None:  # the bar starts once the cluster is up
+            progress(0, len(todo), 0, 0)
+        t1 = time.perf_counter()
+        tag = f"ladrc-sweep-{study.fingerprint[:12]}-{os.getpid()}-{time.monotonic_ns()}"
+        chunks, futures = {}, []
+        for i in range(0, len(todo), size):
+            idx = todo[i:i + size]
+            fut = client.submit(run_samples, study_f, idx, values[i:i + size], pure=False,
+                                key=f"{tag}-{idx[0]}")
+            chunks[fut.key] = len(idx)
+            futures.append(fut)
+        for fut in as_completed(futures):
+            n = chunks[fut.key]
+            try:
+                outcomes = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a lost chunk is retried by the next run
+                lost += n
+                reason = f"{type(exc).__name__}: {exc}"
+                fut.release()
+                continue
+            record(outcomes, n)
+            fut.release()
+        compute = time.perf_counter() - t1
+        cpu1 = client.run(_cpu_seconds)
+        busy = sum(cpu1[w] - cpu0[w] for w in cpu1 if w in cpu0) / compute if compute > 0 else None
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return SweepRun(study.total, reused, counts["done"], lost, time.perf_counter() - t0, compute, n_workers, where,
+                    engine, busy, counts["diverged"], counts["errors"], reason)
+
+
+def summary_line(run: SweepRun) -> str:
+    """The closing note: wall time, samples per second, where and how it ran."""
+    if run.ran == 0 and run.lost == 0:
+        return f"all {run.total} samples were already recorded; nothing to run"
+    busy = "" if run.busy_cores is None else f", workers busy {run.busy_cores:.2f} cores"
+    where = {"in-process": "in this process", "LocalCluster": f"LocalCluster, {run.workers} worker process(es)"}.get(
+        run.where, f"scheduler {run.where}, {run.workers} worker(s)")
+    text = (f"{run.ran} samples in {run.wall_s:.1f} s ({run.samples_per_s:.2f} samples/s; "
+            f"{run.compute_s:.1f} s computing) on {where}, engine {run.engine}{busy}; "
+            f"{run.reused} already recorded, {run.diverged} with a divergence, {run.errors} with an error")
+    if run.lost:
+        text += f"; {run.lost} samples LOST ({run.lost_reason}): run the same command again to run them"
+    return text

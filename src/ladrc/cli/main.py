@@ -16,6 +16,9 @@ from . import embedded
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED = 0, 2, 3
 PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment")
+ENGINES = ("compiled", "pinocchio")
+ENGINE_HELP = ("compiled (default): the closed loop as one compiled kernel; pinocchio: the Python loop on "
+               "Pinocchio (the reference)")
 
 
 class _Progress:
@@ -54,7 +57,11 @@ def _error(msg: str) -> int:
     return EXIT_INPUT
 
 
-def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None):
+def _note(msg: str) -> None:
+    print(f"ladrc: {msg}", file=sys.stderr, flush=True)
+
+
+def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled"):
     """Load, build, simulate and write one scenario. Returns (setup, results, metrics, out_dir)."""
     from ..scenario import build, load_scenario, run_setup
     from .outputs import metrics_of, write_run, write_run_figures
@@ -62,11 +69,17 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None)
     setup = build(load_scenario(spec))
     name = setup.scenario.name
     out_dir = out if out is not None else Path("results") / name
-    progress = _Progress(len(setup.scenario.controllers), label or name)
-    try:
-        results = run_setup(setup, progress=progress)
-    finally:
-        progress.close()
+    if engine == "compiled":  # a run takes a fraction of a second: no progress bar (tqdm costs 70 ms to import)
+        from ..compiled.engine import ensure_aot
+
+        ensure_aot(_note)  # says so when it compiles (first run only)
+        results = run_setup(setup, engine="compiled", notify=_note)
+    else:
+        progress = _Progress(len(setup.scenario.controllers), label or name)
+        try:
+            results = run_setup(setup, progress=progress)
+        finally:
+            progress.close()
     metrics = metrics_of(results)
     write_run(out_dir, setup, results, metrics)
     if plots:
@@ -87,7 +100,7 @@ def _summary(results, metrics) -> str:
 
 def cmd_run(args) -> int:
     t0 = time.perf_counter()
-    setup, results, metrics, out_dir = _run_one(args.scenario, args.out, not args.no_plots)
+    setup, results, metrics, out_dir = _run_one(args.scenario, args.out, not args.no_plots, engine=args.engine)
     print(f"{setup.scenario.name}: {len(results)} controller(s), {setup.scenario.duration:g} s simulated "
           f"in {time.perf_counter() - t0:.1f} s -> {out_dir}/")
     print(_summary(results, metrics))
@@ -104,7 +117,7 @@ def cmd_paper(args) -> int:
     out: Path = args.out
     runs = {}
     for name in PAPER_SCENARIOS:
-        setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name)
+        setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine)
         runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
         print(f"{name}:\n{_summary(results, metrics)}")
     from ..report.robustness import FIGURE_NAME, plot_robustness
@@ -112,7 +125,8 @@ def cmd_paper(args) -> int:
 
     progress = _Progress(1, "robustness")
     try:
-        study = run_robustness("paper-tracking", progress=lambda label, frac: progress("paper-tracking variants", frac))
+        study = run_robustness("paper-tracking", engine=args.engine,
+                               progress=lambda label, frac: progress("paper-tracking variants", frac))
     finally:
         progress.close()
     figures = paper_figures(runs)
@@ -152,16 +166,21 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", metavar="SCENARIO")
     r.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default results/<name>/)")
     r.add_argument("--no-plots", action="store_true", help="write CSV and JSON only")
+    r.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="reproduce the paper's simulations: figures and report.md")
     pp.add_argument("--out", type=Path, default=Path("results/paper"), metavar="DIR",
                     help="output folder (default results/paper/)")
+    pp.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
     pp.set_defaults(func=cmd_paper)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=cmd_scenarios)
     sh = sub.add_parser("show", help="print a built-in scenario (to copy and edit)")
     sh.add_argument("name", metavar="NAME")
     sh.set_defaults(func=cmd_show)
+    from .bench import add_parser as add_bench_parser
+
+    add_bench_parser(sub)
     embedded.add_parsers(sub)
     from .sweep import add_parsers as add_sweep_parsers
 

@@ -103,9 +103,12 @@ class SimulationResult:
         return names, np.hstack(blocks)
 
     def to_csv(self, path: str | Path) -> None:
-        """Write the samples as CSV; numbers use ``%.17g`` so they read back as the same doubles."""
+        """Write the samples as CSV (header :meth:`columns`); every number in its shortest round-trip
+        form, ``repr(float)``, so it reads back as the same double (:mod:`.csvio`)."""
+        from .csvio import write_csv
+
         names, table = self.columns()
-        np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+        write_csv(path, names, table)
 
     def plot(self, joints=None, ax=None):
         """Plot ``q`` against ``q_ref`` per joint (see :func:`ladrc.report.plots.plot_tracking`)."""

@@ -115,6 +115,7 @@ def robustness_variants(resolved: dict, parameter: str, value: float) -> dict:
 def run_robustness(scenario: str = "paper-tracking", *, duration: float = 10.0,
                    controllers: tuple[str, ...] = ("LADRC", "PID"),
                    variations: dict[str, tuple[float, ...]] | None = None, limits: bool = True,
+                   engine: str = "pinocchio",
                    progress: Callable[[str, float], None] | None = None) -> RobustnessStudy:
     """Run every plant variant with the nominal controllers.
 
@@ -126,6 +127,8 @@ def run_robustness(scenario: str = "paper-tracking", *, duration: float = 10.0,
         Length of each run (shorter than the scenario's to keep the study quick).
     variations : dict, optional
         Parameter to values (default :data:`DEFAULT_VARIATIONS`).
+    engine : {"pinocchio", "compiled"}
+        Passed to :func:`ladrc.scenario.run_setup`.
     limits : bool
         Give the nominal drives the URDF's effort limits and :data:`STUDY_RATE_LIMIT`
         (unless the scenario sets its own limits).
@@ -154,7 +157,7 @@ def run_robustness(scenario: str = "paper-tracking", *, duration: float = 10.0,
         if key not in cache:
             setup = build(LoadedScenario(parse_scenario(variant, f"robustness:{param}={value:g}"),
                                          Path(loaded.base_dir), loaded.source))
-            results = run_setup(setup)
+            results = run_setup(setup, engine=engine)
             cache[key] = RobustnessPoint(param, float(value), {
                 name: (math.nan if r.diverged else float(np.sum(compute_metrics(r).rms_error)))
                 for name, r in results.items()}, {name: r.diverged for name, r in results.items()})

@@ -1,0 +1,561 @@
+"""The compiled engine (``ladrc.compiled``) against the Pinocchio path, which stays the reference.
+
+* dynamics: inverse dynamics, mass matrix and forward dynamics of the compiled
+  serial-chain code against Pinocchio's RNEA, CRBA and ABA at random states, on
+  the paper arm and three other URDF arms (1e-10, relative to the quantity's size);
+* whole runs: ``simulate_compiled`` against ``simulate`` on the paper scenarios and on
+  other arms, every logged field, 1e-9 rad on the angles over the whole run;
+* the tables that replace Python calls in the loop (reference, disturbance, noise,
+  RK4 stage times) are bit-identical to what the Python loop computes;
+* divergence (same message, time, joint, rows), determinism, batches, fallbacks;
+* the CSV writer: round trip to the identical doubles, same columns as ``to_csv``.
+
+Kept short: every run is a few seconds of simulated time at most, except one full
+20 s paper-tracking run per engine.
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ladrc.controllers import LADRC, PID
+from ladrc.errors import DivergenceError
+from ladrc.robot import load_builtin, load_urdf
+from ladrc.scenario import build, load_scenario, load_scenario_text
+from ladrc.signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDisturbance, SineReference,
+                           StepDisturbance, StepReference)
+from ladrc.simulation import Sensor, SensorSpec, rk4_interval, simulate
+
+from ladrc.compiled import (BatchCase, UnsupportedByCompiled, run_setup_compiled, setup_cases, simulate_batch,
+                            simulate_compiled, unsupported_reason)
+from ladrc.compiled import dynamics as cd
+from ladrc.compiled.model import chain_from_pinocchio
+from ladrc.compiled.simulate import disturbance_table, reference_table, sensor_noise, stage_times
+
+DATA = Path(__file__).parent / "data"
+ARMS = {
+    "paper-arm": lambda: load_builtin("paper-arm").replace(armature=np.full(6, 5.12), payload_mass=1.5),
+    "arm7": lambda: load_urdf(DATA / "arm7.urdf"),
+    "ur5-like": lambda: load_urdf(DATA / "ur5_like.urdf"),
+    "chain12": lambda: load_urdf(DATA / "chain12.urdf"),
+}
+
+# ---------------------------------------------------------------------------------------------
+# dynamics
+
+
+@pytest.fixture(scope="module", params=list(ARMS))
+def arm(request):
+    return ARMS[request.param]()
+
+
+def _random_states(n, count, seed=1):
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(-1.5, 1.5, (3, n)) for _ in range(count)]
+
+
+def test_inverse_dynamics_and_mass_matrix_match_pinocchio(arm):
+    m = arm.model
+    data = m.createData()
+    chain = cd.chain_array(chain_from_pinocchio(m))
+    ws = cd.workspace(arm.n)
+    for q, v, a in _random_states(arm.n, 20):
+        tau = np.empty(arm.n)
+        cd.rnea(chain, q, v, a, ws, tau)
+        ref = pin.rnea(m, data, q, v, a)
+        assert np.abs(tau - ref).max() <= 1e-10 * max(1.0, np.abs(ref).max())
+        M = np.empty((arm.n, arm.n))
+        cd.crba(chain, q, ws, M)
+        Mr = pin.crba(m, data, q)
+        Mr = np.triu(Mr) + np.triu(Mr, 1).T
+        assert np.abs(M - Mr).max() <= 1e-10 * max(1.0, np.abs(Mr).max())
+        assert np.array_equal(M, M.T)
+
+
+def test_forward_dynamics_matches_pinocchio_and_inverts_inverse_dynamics(arm):
+    m = arm.model
+    data = m.createData()
+    chain = cd.chain_array(chain_from_pinocchio(m))
+    ws = cd.workspace(arm.n)
+    for q, v, a in _random_states(arm.n, 20, seed=2):
+        tau = pin.rnea(m, data, q, v, a)
+        acc = np.empty(arm.n)
+        cd.aba(chain, q, v, tau, ws, acc)
+        ref = pin.aba(m, data, q, v, tau)
+        scale = max(1.0, np.abs(ref).max())
+        assert np.abs(acc - ref).max() <= 1e-10 * scale
+        assert np.abs(acc - a).max() <= 1e-10 * scale  # forward(inverse(a)) == a
+
+
+def test_forward_dynamics_is_mass_matrix_solve(arm):
+    """ABA and RNEA + CRBA are different algorithms: D(q) aba(q, v, tau) + b(q, v) == tau."""
+    chain = cd.chain_array(chain_from_pinocchio(arm.model))
+    ws = cd.workspace(arm.n)
+    for q, v, tau in _random_states(arm.n, 10, seed=3):
+        acc, b = np.empty(arm.n), np.empty(arm.n)
+        cd.aba(chain, q, v, tau, ws, acc)
+        M = np.empty((arm.n, arm.n))
+        cd.crba(chain, q, ws, M)
+        cd.rnea(chain, q, v, np.zeros(arm.n), ws, b)
+        np.testing.assert_allclose(M @ acc + b, tau, rtol=0, atol=1e-10 * max(1.0, np.abs(tau).max()))
+
+
+def test_unaligned_axes_are_reexpressed_exactly_when_axis_aligned():
+    robot = load_urdf(DATA / "arm7.urdf")  # joint 4 turns about -y (RevoluteUnaligned)
+    chain = chain_from_pinocchio(robot.model)
+    assert robot.model.joints[4].shortname() == "JointModelRevoluteUnaligned"
+    np.testing.assert_array_equal(chain.axis[3], [0.0, -1.0, 0.0])
+    for R in chain.rotation:
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-15)
+
+
+# ---------------------------------------------------------------------------------------------
+# whole runs against the Pinocchio path
+
+FIELDS = ("q_ref", "q", "v", "tau", "z", "f", "tau_cmd", "theta", "tau_sensor")
+
+
+CONTROLLER_STATE = ("_z", "_u_prev", "_integral", "_prev", "_tau", "_tau_cmd", "_started")
+
+
+def _both(plant, make_controller, reference, disturbance, q0, v0, duration, h, **kw):
+    cp, cc = make_controller(), make_controller()
+    rp = simulate(plant, cp, reference, disturbance, q0, v0, duration, h, on_divergence="return", **kw)
+    rc = simulate_compiled(plant, cc, reference, disturbance, q0, v0, duration, h, on_divergence="return", **kw)
+    for attr in CONTROLLER_STATE:  # the controller is left in the same state
+        if hasattr(cp, attr):
+            a, b = getattr(cp, attr), getattr(cc, attr)
+            assert np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, float(np.max(np.abs(a))))), attr
+    return rp, rc
+
+
+def _assert_same_run(rp, rc, angle_tol=1e-9):
+    assert rc.diverged == rp.diverged
+    assert (rc.controller, rc.kind, rc.reference_kind, rc.substeps) == (rp.controller, rp.kind, rp.reference_kind,
+                                                                        rp.substeps)
+    np.testing.assert_array_equal(rc.t, rp.t)
+    for name in FIELDS:
+        a, b = getattr(rp, name), getattr(rc, name)
+        assert (a is None) == (b is None), name
+        if a is None:
+            continue
+        assert a.shape == b.shape, name
+        scale = max(1.0, float(np.abs(a).max()))
+        tol = angle_tol if name in ("q", "theta", "q_ref") else 1e-9 * scale
+        err = float(np.abs(a - b).max())
+        assert err <= tol, f"{name}: max difference {err:.3g} > {tol:.3g}"
+    if rp.b0 is not None:
+        np.testing.assert_array_equal(rc.b0, rp.b0)
+
+
+def _scenario_runs(setup, duration=None, controllers=None):
+    sc = setup.scenario
+    out = []
+    for name in controllers or list(sc.controllers):
+        kw = dict(name=name, reference_kind=sc.reference.kind, sensor=setup.sensor, substeps=sc.simulation.substeps,
+                  max_speed=sc.simulation.max_speed)
+        out.append(_both(setup.plant, lambda: setup.make_controller(name), setup.reference, setup.disturbance,
+                         setup.q0, setup.v0, sc.duration if duration is None else duration, sc.sample_time, **kw))
+    return out
+
+
+@pytest.fixture(scope="module")
+def tracking():
+    return build(load_scenario("paper-tracking"))
+
+
+def test_paper_tracking_full_20_s_agrees_to_1e9_rad(tracking):
+    (rp, rc), = _scenario_runs(tracking, controllers=["LADRC"])
+    assert rc.t[-1] == 20.0
+    _assert_same_run(rp, rc)
+
+
+def test_paper_tracking_every_controller_agrees(tracking):
+    for rp, rc in _scenario_runs(tracking, duration=3.0):
+        _assert_same_run(rp, rc)
+
+
+@pytest.mark.parametrize("name", ["paper-disturbance", "paper-experiment"])
+def test_other_paper_scenarios_agree(name):
+    setup = build(load_scenario(name))
+    for rp, rc in _scenario_runs(setup, duration=1.5):
+        _assert_same_run(rp, rc)
+
+
+@pytest.mark.parametrize("arm_name", ["arm7", "ur5-like", "chain12"])
+def test_other_arms_agree_on_a_sine_with_both_controllers(arm_name):
+    robot = ARMS[arm_name]()
+    n, h = robot.n, 1e-3
+    q0 = np.linspace(0.1, 0.4, n)
+    ref = SineReference(q0, np.full(n, 0.2), np.full(n, 2.0), np.linspace(0, 1, n))
+    dist = SineDisturbance(np.zeros(n), np.full(n, 0.05), np.full(n, 3.0), np.zeros(n))
+    from ladrc.controllers import model_b0
+
+    b0 = model_b0(robot, q0)
+    for make in (lambda: LADRC(h, np.full(n, 10.0), 2.0 * b0, feedforward=True),
+                 lambda: PID(h, 64.0 / b0, 32.0 / b0, 16.0 / b0)):
+        rp, rc = _both(robot, make, ref, dist, q0, np.zeros(n), 2.0, h, reference_kind="sine")
+        assert rp.diverged is None
+        _assert_same_run(rp, rc)
+
+
+HARDWARE = textwrap.dedent("""
+    name = "hardware"
+    duration = 1.0
+    sample_time = 0.001
+    [robot]
+    model = "paper-arm"
+    payload_mass = 0.5
+    [robot.joints]
+    gear_ratio = 160
+    motor_inertia = 2e-4
+    stiffness = [2e4, 2e4, 2e4, inf, 2e4, inf]
+    damping = 20.0
+    coulomb_friction = [4.5, 4.5, 3.0, 1.5, 0.75, 0.3]
+    stribeck_friction = [3.0, 3.0, 2.0, 1.0, 0.5, 0.2]
+    friction_side = "{side}"
+    torque_limit = [300, 300, 200, 100, 50, 20]
+    torque_rate_limit = 1e4
+    [sensors]
+    measure = "{measure}"
+    encoder_counts = 524288
+    noise_std = 5e-6
+    delay_samples = 2
+    seed = 11
+    [reference]
+    kind = "step"
+    value = [0.8, 0.5, -0.6, 0.4, 0.3, -0.5]
+    ramp_time = 0.6
+    [disturbance]
+    kind = "step"
+    value = 2.0
+    time = 0.5
+    [controllers.LADRC]
+    type = "ladrc"
+    wc = [40, 15, 10, 10, 10, 10]
+    [controllers.LADRC-wound]
+    type = "ladrc"
+    wc = 10
+    feedforward = true
+    anti_windup = false
+    [controllers.PID]
+    type = "pid"
+    kp = [400, 400, 300, 200, 100, 50]
+    ki = 20
+    kd = [40, 40, 30, 20, 10, 5]
+    integral_limit = 50
+    [controllers.PID-meas]
+    type = "pid"
+    kp = 300
+    kd = 30
+    derivative = "measurement"
+""")
+
+
+@pytest.mark.parametrize("side, measure", [("motor", "motor"), ("link", "link")])
+def test_flexible_joints_friction_limits_and_sensors_agree(tmp_path, side, measure):
+    setup = build(load_scenario_text(HARDWARE.format(side=side, measure=measure), "hardware", tmp_path))
+    assert setup.plant.any_flexible
+    for rp, rc in _scenario_runs(setup):
+        assert rp.substeps > 1 and rp.tau_cmd is not None and rp.theta is not None
+        _assert_same_run(rp, rc)
+
+
+def test_rigid_arm_with_coulomb_friction_and_csv_signals_agree(tmp_path):
+    n = 6
+    tt = np.linspace(0.0, 1.0, 11).tolist()
+    with open(tmp_path / "ref.csv", "w") as fh:
+        fh.write("t," + ",".join(f"q_{j}" for j in range(1, n + 1)) + "\n")
+        for t in tt:
+            fh.write(",".join(repr(x) for x in [t] + [0.2 * math.sin(2 * t + j) for j in range(n)]) + "\n")
+    with open(tmp_path / "dist.csv", "w") as fh:
+        fh.write("t," + ",".join(f"tau_{j}" for j in range(1, n + 1)) + "\n")
+        for t in tt:
+            fh.write(",".join(repr(x) for x in [t] + [0.3 * (t > 0.4) + 0.01 * j for j in range(n)]) + "\n")
+    text = textwrap.dedent("""
+        name = "csv"
+        duration = 1.2
+        sample_time = 0.002
+        [robot]
+        model = "paper-arm"
+        [robot.joints]
+        gear_ratio = 100
+        motor_inertia = 3e-4
+        coulomb_friction = 2.0
+        stribeck_friction = 1.0
+        friction_side = "link"
+        [reference]
+        kind = "csv"
+        file = "ref.csv"
+        [disturbance]
+        kind = "csv"
+        file = "dist.csv"
+        [controllers.LADRC]
+        type = "ladrc"
+        wc = 12
+        feedforward = true
+        [controllers.PID]
+        type = "pid"
+        kp = 300
+        ki = 10
+        kd = 30
+    """)
+    setup = build(load_scenario_text(text, "csv", tmp_path))
+    for rp, rc in _scenario_runs(setup):
+        _assert_same_run(rp, rc)
+
+
+def test_a_robot_is_simulated_as_its_rigid_plant():
+    robot = load_builtin("paper-arm").replace(armature=np.full(6, 5.12))
+    n, h = 6, 1e-3
+    make = lambda: PID(h, np.full(n, 200.0), 0.0, np.full(n, 20.0))  # noqa: E731
+    rp, rc = _both(robot, make, StepReference(np.full(n, 0.3)), ConstantDisturbance(np.full(n, 0.1)), np.zeros(n),
+                   np.zeros(n), 0.5, h, substeps=3)
+    assert rc.substeps == 3
+    _assert_same_run(rp, rc)
+
+
+# ---------------------------------------------------------------------------------------------
+# divergence, determinism, batches, fallbacks
+
+
+def test_divergence_has_the_same_message_time_joint_and_rows():
+    robot = load_builtin("paper-arm")
+    n, h = 6, 1e-3
+    make = lambda: LADRC(h, np.full(n, 30.0), np.full(n, 50.0))  # noqa: E731 - b0 far too large: diverges
+    args = (robot, None, StepReference(np.full(n, 1.0)), ConstantDisturbance(np.zeros(n)), np.zeros(n), np.zeros(n),
+            5.0, h)
+    errors = []
+    for fn in (simulate, simulate_compiled):
+        with pytest.raises(DivergenceError) as info:
+            fn(args[0], make(), *args[2:], name="LADRC")
+        errors.append(info.value)
+    ep, ec = errors
+    assert str(ec) == str(ep) and ec.time == ep.time and ec.joint == ep.joint
+    assert ec.result.q.shape == ep.result.q.shape and ec.result.diverged == ep.result.diverged
+    np.testing.assert_allclose(ec.result.q, ep.result.q, atol=1e-9)
+    part = simulate_compiled(args[0], make(), *args[2:], name="LADRC", on_divergence="return")
+    assert part.diverged == ep.result.diverged and part.t.size == ep.result.t.size
+
+
+def test_same_inputs_give_bit_identical_results(tracking):
+    a, b = (simulate_batch(setup_cases(tracking), workers=w) for w in (1, 2))
+    for ra, rb in zip(a, b):
+        for name in FIELDS:
+            x, y = getattr(ra, name), getattr(rb, name)
+            assert (x is None and y is None) or np.array_equal(x, y), name
+    alone = simulate_compiled(tracking.plant, tracking.make_controller("PID"), tracking.reference,
+                              tracking.disturbance, tracking.q0, tracking.v0, tracking.scenario.duration,
+                              tracking.scenario.sample_time, name="PID", reference_kind="sine")
+    assert np.array_equal(alone.q, a[2].q) and np.array_equal(alone.tau, a[2].tau)
+
+
+def test_batch_of_variants_runs_each_variant(tracking):
+    base = setup_cases(tracking, ["LADRC"])[0]
+    base = replace(base, duration=0.5)
+    b0 = tracking.b0["LADRC"]
+    cases = [replace(base, name=f"wc{wc}", controller=LADRC(1e-3, np.full(6, wc), 2.0 * b0)) for wc in (5.0, 20.0)]
+    results = simulate_batch(cases)
+    assert [r.controller for r in results] == ["wc5.0", "wc20.0"]
+    assert not np.array_equal(results[0].q, results[1].q)
+    one = simulate_compiled(base.plant, LADRC(1e-3, np.full(6, 20.0), 2.0 * b0), base.reference, base.disturbance,
+                            base.q0, base.v0, 0.5, 1e-3, name="wc20.0", reference_kind="sine")
+    assert np.array_equal(one.q, results[1].q)
+
+
+class _Zero:
+    """A controller the compiled engine does not know."""
+
+    def reset(self, q0, v0):
+        pass
+
+    def update(self, t, q, q_ref, v_ref, a_ref):
+        return np.zeros(6)
+
+
+def test_unknown_controller_is_refused_with_the_reason_and_falls_back_in_run_setup(tracking):
+    reason = unsupported_reason(tracking.plant, _Zero())
+    assert reason is not None and "_Zero" in reason
+    with pytest.raises(UnsupportedByCompiled, match="_Zero"):
+        simulate_compiled(tracking.plant, _Zero(), tracking.reference, tracking.disturbance, tracking.q0,
+                          tracking.v0, 0.01, 1e-3)
+    with pytest.raises(UnsupportedByCompiled, match="case 0"):
+        simulate_batch([BatchCase(tracking.plant, _Zero(), tracking.reference, tracking.disturbance, tracking.q0,
+                                  tracking.v0, 0.01, 1e-3)])
+    assert unsupported_reason(tracking.plant, tracking.make_controller("PID")) is None
+    from ladrc.compiled import fallback_reasons
+
+    assert fallback_reasons(tracking) == {}
+    short = replace(tracking, scenario=tracking.scenario.model_copy(update={"duration": 0.05}))
+    notes = []
+    original = short.make_controller
+    object.__setattr__(short, "make_controller", lambda name: _Zero() if name == "PID" else original(name))
+    out = run_setup_compiled(short, notify=notes.append)
+    assert list(out) == ["LADRC", "LADRC-FF", "PID"]
+    assert len(notes) == 1 and notes[0].startswith("PID: runs on the Pinocchio path")
+    assert list(fallback_reasons(short)) == ["PID"]
+    assert out["PID"].q.shape == (51, 6)
+
+
+# ---------------------------------------------------------------------------------------------
+# tables: bit-identical to what the Python loop computes
+
+
+def test_reference_and_disturbance_tables_are_bit_identical(tmp_path):
+    n = 6
+    times = np.concatenate([np.arange(3001) * 1e-3, [-0.5, 7.0]])
+    tt = np.linspace(0, 2, 9)
+    p = tmp_path / "r.csv"
+    np.savetxt(p, np.column_stack([tt] + [np.sin(tt + j) for j in range(n)]), delimiter=",",
+               header="t," + ",".join(f"q_{j}" for j in range(1, n + 1)), comments="")
+    d = tmp_path / "d.csv"
+    np.savetxt(d, np.column_stack([tt] + [np.cos(tt * j) for j in range(n)]), delimiter=",",
+               header="t," + ",".join(f"tau_{j}" for j in range(1, n + 1)), comments="")
+    refs = [StepReference(np.linspace(-1, 1, n), np.zeros(n), 2.0), StepReference(np.ones(n)),
+            SineReference(np.ones(n), np.full(n, 0.3), np.full(n, math.pi / 2), np.linspace(0, 3, n)),
+            CsvReference(p, n)]
+    for r in refs:
+        table = reference_table(r, times, n)
+        for k, t in enumerate(times.tolist()):
+            for i, x in enumerate(r.evaluate(t)):
+                assert np.array_equal(table[k, i], x), (type(r).__name__, t, i)
+    dists = [ConstantDisturbance(np.arange(n) * 0.1), StepDisturbance(np.ones(n), np.linspace(0, 3, n)),
+             SineDisturbance(np.zeros(n), np.full(n, 0.2), np.full(n, 0.5), np.ones(n)), CsvDisturbance(d, n)]
+    for dist in dists:
+        table = disturbance_table(dist, times, n)
+        assert all(np.array_equal(table[k], dist.evaluate(t)) for k, t in enumerate(times.tolist()))
+
+
+def test_stage_times_are_the_times_rk4_interval_asks_for():
+    asked = []
+
+    class Recorder:
+        def evaluate(self, t):
+            asked.append(t)
+            return np.zeros(1)
+
+    robot = load_urdf(DATA / "rotor.urdf")
+    h, sub, steps = 1e-3, 3, 40
+    q, v = np.zeros(1), np.zeros(1)
+    for k in range(steps):
+        q, v = rk4_interval(robot, q, v, np.ones(1), Recorder(), k * h, h, sub, a0=np.zeros(1))
+    table = stage_times(steps, h, sub)
+    expected = []
+    for k in range(steps):
+        for s in range(sub):
+            expected += ([] if s == 0 else [table[k, s, 0]]) + [table[k, s, 1], table[k, s, 2]]
+    assert asked == expected
+
+
+def test_noise_table_is_the_sensor_sequence():
+    spec = SensorSpec(encoder_counts=None, noise_std=1e-3, delay_samples=0, seed=5)
+    sensor = Sensor(spec, 6)
+    sensor.reset(np.zeros(6))
+    reads = np.array([sensor.read(np.zeros(6)) for _ in range(500)])
+    np.testing.assert_array_equal(reads, 1e-3 * sensor_noise(spec, 500, 6))
+
+
+# ---------------------------------------------------------------------------------------------
+# the CSV writer
+
+
+def test_csv_writer_round_trips_bit_exactly_and_keeps_the_columns(tracking, tmp_path):
+    from ladrc.simulation.csvio import format_table, write_csv
+
+    r = simulate_compiled(tracking.plant, tracking.make_controller("LADRC"), tracking.reference,
+                          tracking.disturbance, tracking.q0, tracking.v0, 0.3, 1e-3, name="LADRC",
+                          reference_kind="sine")
+    names, table = r.columns()
+    p = tmp_path / "fast.csv"
+    write_csv(p, names, table)
+    r.to_csv(tmp_path / "savetxt.csv")
+    assert p.read_text().split("\n", 1)[0] == (tmp_path / "savetxt.csv").read_text().split("\n", 1)[0]
+    back = np.loadtxt(p, delimiter=",", skiprows=1)
+    assert back.shape == table.shape and np.array_equal(back.view(np.int64), table.view(np.int64))
+    rng = np.random.default_rng(0)
+    bits = rng.integers(0, 2**64 - 1, size=200000, dtype=np.uint64, endpoint=True).view(np.float64)
+    special = np.array([0.0, -0.0, 1.0, -1.0, 0.1, 1e-300, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
+                        1e16, 1e15, 123456789012345680.0, 1e-5, 1e-4, 9.999999999999999e-5, 0.5, 2.0**-1074, 1e22,
+                        math.pi, -math.e, 100.0, 1e21, np.inf, -np.inf, np.nan])
+    values = np.concatenate([bits, special, rng.normal(size=1000), rng.uniform(-1e3, 1e3, 1000)])
+    values = values[np.isfinite(values) | np.isnan(values)].reshape(-1, 1)
+    text = format_table(values).decode()
+    fields = text.split("\n")[:-1]
+    assert len(fields) == values.shape[0]
+    for x, f in zip(values[:, 0].tolist(), fields):
+        assert f == repr(x) or (math.isnan(x) and f == "nan") or (math.isinf(x) and f == ("inf" if x > 0 else "-inf"))
+        assert math.isnan(x) or float(f) == x and math.copysign(1.0, float(f)) == math.copysign(1.0, x)
+
+
+# ---------------------------------------------------------------------------------------------
+# the two ways the compiled code is loaded (Numba JIT, ahead-of-time module) agree bit for bit
+
+
+def test_kernel_argument_positions_match_the_layout():
+    import inspect
+
+    from ladrc.compiled.kernel import closed_loop
+    from ladrc.compiled.layout import STEPS_ARG
+
+    from ladrc.compiled.layout import V0_ARG
+
+    params = list(inspect.signature(closed_loop.py_func).parameters)
+    assert params.index("steps") == STEPS_ARG and params.index("v0") == V0_ARG
+
+
+def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory):
+    import shutil
+
+    pytest.importorskip("numba.pycc")
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    from ladrc.compiled import engine
+    from ladrc.compiled.simulate import finish, prepare
+
+    folder = tmp_path_factory.mktemp("aot") / "module"
+    aot = engine._load_module(engine.build_aot(folder))
+    jit = engine.jit_kernels()
+    setup = build(load_scenario_text(HARDWARE.format(side="motor", measure="motor"), "hardware", folder.parent))
+    for name in ("LADRC", "PID"):
+        outs = []
+        for loop in (jit.closed_loop, aot.closed_loop):
+            args, res = prepare(setup.plant, setup.make_controller(name), setup.reference, setup.disturbance,
+                                setup.q0, setup.v0, 0.3, setup.scenario.sample_time, name=name,
+                                sensor=setup.sensor)
+            outs.append(finish(res, loop(*args), name, 1e-3, 100.0, "return"))
+        for field in FIELDS:
+            a, b = getattr(outs[0], field), getattr(outs[1], field)
+            assert (a is None and b is None) or np.array_equal(a, b), (name, field)
+    table = np.random.default_rng(3).normal(size=(500, 7)) * 10.0 ** np.arange(-3, 4)
+    from ladrc.simulation.csvio import _format_block
+
+    text = _format_block(table).tobytes()
+    bits = table.reshape(-1).view(np.uint64)
+    outputs, exps = np.empty(bits.size, np.uint64), np.empty(bits.size, np.int64)
+    aot.shortest_all(bits, outputs, exps)
+    buf = np.empty(table.size * 25 + 600, np.uint8)
+    assert buf[:aot.format_rows(table, bits, outputs, exps, buf)].tobytes() == text
+
+
+def test_bench_prints_the_json_contract_last(short_scenario, monkeypatch, capsys):
+    import json
+
+    from ladrc.cli.bench import main as bench_main
+
+    monkeypatch.setenv("LADRC_AOT", "0")  # the JIT kernel: no ahead-of-time build inside the tests
+    for engine in ("compiled", "pinocchio"):
+        assert bench_main([str(short_scenario), "--engine", engine, "--repeat", "2"]) == 0
+        last = capsys.readouterr().out.strip().splitlines()[-1]
+        data = json.loads(last)
+        assert set(data) == {"engine", "simulated_seconds", "controllers", "loop_seconds_median", "loop_seconds_min",
+                             "repeat"}
+        assert data["engine"] == engine and data["controllers"] == 2 and data["repeat"] == 2
+        assert data["simulated_seconds"] == 0.2 and 0 < data["loop_seconds_min"] <= data["loop_seconds_median"]
+    assert bench_main([str(short_scenario), "--repeat", "0"]) == 2

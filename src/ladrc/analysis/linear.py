@@ -197,17 +197,6 @@ def stable_b_ratio_range(model: JointLoopModel, limits: tuple[float, float] = B_
     return bound(-1, limits[0]), bound(+1, limits[1])
 
 
-def loop_transfer(model: JointLoopModel):
-    """The loop broken at the plant input, ``L(z) = K(z) P(z)`` with ``u = -K(z) y``, as a
-    python-control discrete ``StateSpace`` (``dt = sample_time``)."""
-    import control
-
-    h = model.sample_time
-    P = control.ss(model.A_p, model.B_p, model.C_p, np.zeros((1, 1)), dt=h)
-    K = control.ss(model.A_c, model.B_c, -model.C_c, -model.D_c, dt=h)
-    return K * P
-
-
 def _ss_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, z: np.ndarray) -> np.ndarray:
     """``C (zI - A)^{-1} B + D`` of a SISO system at each ``z`` (batched solves)."""
     z = np.asarray(z, dtype=complex)

@@ -7,7 +7,6 @@ This is the only place these commands touch the disk.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -86,17 +85,11 @@ def add_parsers(subparsers) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``export-c`` or ``analyze`` on their own (``python -m ladrc.cli.embedded ...``)."""
-    from ..errors import InputError
+    """Run ``export-c`` or ``analyze`` (the same as ``ladrc ...``)."""
+    from .main import main as ladrc_main
 
-    parser = argparse.ArgumentParser(prog="ladrc")
-    add_parsers(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except InputError as exc:
-        print(f"ladrc: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+    return ladrc_main(argv)
+
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -29,7 +29,7 @@ class _Progress:
         self.label = label
         self._bar = None
         self._done_runs = 0
-        self._last = (None, 0.0)
+        self._last: str | None = None
 
     def __call__(self, name: str, frac: float) -> None:
         if self._bar is None:
@@ -37,15 +37,13 @@ class _Progress:
 
             self._bar = tqdm(total=100 * self.total_runs, desc=self.label, unit="%", delay=1.0, disable=None,
                              file=sys.stderr, leave=False, bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
-        prev_name, prev_frac = self._last
-        if name != prev_name:
-            if prev_name is not None:
-                self._done_runs += 1
-            prev_frac = 0.0
+        prev_name = self._last
+        if name != prev_name and prev_name is not None:
+            self._done_runs += 1
         pos = 100 * self._done_runs + int(100 * frac)
         self._bar.update(max(0, pos - self._bar.n))
         self._bar.set_description(f"{self.label} [{name}]", refresh=False)
-        self._last = (name, frac)
+        self._last = name
 
     def close(self) -> None:
         if self._bar is not None:

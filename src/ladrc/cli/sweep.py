@@ -10,7 +10,6 @@ worker; running the same command again runs what is missing).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -228,20 +227,11 @@ def add_parsers(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``sweep``, ``sweep-report`` or ``tune`` without the rest of the ``ladrc`` command."""
-    from ..errors import InputError
+    """Run ``sweep``, ``sweep-report`` or ``tune`` (the same as ``ladrc ...``)."""
+    from .main import main as ladrc_main
 
-    p = argparse.ArgumentParser(prog="ladrc")
-    add_parsers(p.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-    args = p.parse_args(argv)
-    try:
-        return args.func(args)
-    except InputError as exc:
-        print(f"ladrc: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("ladrc: interrupted", file=sys.stderr)
-        return 130
+    return ladrc_main(argv)
+
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -320,8 +320,8 @@ def _tracking_section(run: PaperRun) -> list[str]:
                         verdict = "below" if e_ff < e_pid[j - 1] else "not below"
                         line += f" {ff} reaches {fmt(e_ff)} rad, {verdict} {pid}'s."
                 lines.append(line)
-            reason = (f"The paper's law `u0 = K_p (q_d − ẑ1) − K_d ẑ2` has no reference feed-forward, "
-                      f"so it lags a moving reference")
+            reason = ("The paper's law `u0 = K_p (q_d − ẑ1) − K_d ẑ2` has no reference feed-forward, "
+                      "so it lags a moving reference")
             reason += (f"; {', '.join(ffs)} (same gains, tracking law "
                        "`u0 = q̈_d + K_p (q_d − ẑ1) + K_d (q̇_d − ẑ2)`) shows what the feed-forward recovers."
                        if ffs else ".")

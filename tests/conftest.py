@@ -7,6 +7,22 @@ from pathlib import Path
 
 import pytest
 
+from ladrc.robot import Robot, load_builtin, load_urdf
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="session")
+def paper_arm() -> Robot:
+    """The built-in paper arm (read-only)."""
+    return load_builtin("paper-arm")
+
+
+@pytest.fixture(scope="session")
+def arm7() -> Robot:
+    """The 7-joint test arm of tests/data (read-only)."""
+    return load_urdf(DATA / "arm7.urdf")
+
 SHORT = textwrap.dedent("""
     name = "short"
     duration = 0.2

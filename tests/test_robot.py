@@ -30,14 +30,6 @@ TABLE1_MASS = np.array([2.01, 4.3, 7.73, 6.64, 4.3, 2.01])
 TABLE1_INERTIA = np.array([0.045, 0.43, 0.007, 0.007, 0.3, 0.045])
 
 
-@pytest.fixture(scope="module")
-def paper_arm() -> Robot:
-    return load_builtin("paper-arm")
-
-
-@pytest.fixture(scope="module")
-def arm7() -> Robot:
-    return load_urdf(DATA / "arm7.urdf")
 
 
 @pytest.fixture(scope="module", params=["paper-arm", "arm7"])

@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 
 from ladrc.controllers import LADRC, PID, model_b0
 from ladrc.errors import DivergenceError, InputError
-from ladrc.robot import Robot, forward_dynamics, load_builtin, load_urdf
+from ladrc.robot import Robot, forward_dynamics, load_urdf
 from ladrc.signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDisturbance, SineReference,
                            StepDisturbance, StepReference)
 from ladrc.simulation import SimulationResult, rk4_interval, simulate
@@ -31,14 +31,6 @@ WC = np.array([70.0, 15.0, 10.0, 10.0, 10.0, 10.0])
 STEP = np.array([1.2, 1.8, 0.9, 1.0, 1.5, 1.2])
 
 
-@pytest.fixture(scope="module")
-def paper_arm() -> Robot:
-    return load_builtin("paper-arm")
-
-
-@pytest.fixture(scope="module")
-def arm7() -> Robot:
-    return load_urdf(DATA / "arm7.urdf")
 
 
 @pytest.fixture(scope="module")

@@ -183,9 +183,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     if not (isinstance(substeps, int) and substeps >= 1):  # the same test as simulate()
         raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
     substeps = int(substeps)
-    spec = sensor or SensorSpec()
-    if spec.measure == "motor" and not plant.any_flexible:
-        spec = SensorSpec(spec.encoder_counts, spec.noise_std, spec.delay_samples, spec.seed, "link")
+    spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
     chain_t = chain_array(chain if chain is not None else chain_from_pinocchio(plant.robot.model))
     drives, eps, viscous_only, motor_side, any_flex = drive_arrays(plant)
     kind, ctrl, ff, aw, de, limited, limits = controller_arrays(controller, n)

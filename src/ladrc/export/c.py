@@ -124,6 +124,14 @@ def _comment(lines: list[str]) -> str:
     return "\n".join(out)
 
 
+def _step_signature(p: str, real: str, nj: str) -> str:
+    """The ``<p>_step`` prototype (no trailing ``;``), shared by the header and the source."""
+    pad = " " * (len(p) + 11)
+    return (f"void {p}_step({p}_state *s, const {real} q[{nj}],\n"
+            f"{pad}const {real} q_ref[{nj}], const {real} v_ref[{nj}],\n"
+            f"{pad}const {real} a_ref[{nj}], {real} tau[{nj}])")
+
+
 def _header(prefix: str, n: int, h: float, num: _Num, doc: list[str], state_fields: list[tuple[str, str]],
             reset_doc: list[str], step_doc: list[str]) -> str:
     P, p, real = prefix.upper(), prefix.lower(), num.real
@@ -150,9 +158,7 @@ typedef struct {{
 void {p}_reset({p}_state *s, const {real} q0[{nj}], const {real} v0[{nj}]);
 
 {_comment(step_doc)}
-void {p}_step({p}_state *s, const {real} q[{nj}],
-{" " * (len(p) + 11)}const {real} q_ref[{nj}], const {real} v_ref[{nj}],
-{" " * (len(p) + 11)}const {real} a_ref[{nj}], {real} tau[{nj}]);
+{_step_signature(p, real, nj)};
 
 #ifdef __cplusplus
 }}
@@ -286,9 +292,7 @@ void {p}_reset({p}_state *s, const {real} q0[{P}_NJ], const {real} v0[{P}_NJ])
     s->started = 0;
 }}
 
-void {p}_step({p}_state *s, const {real} q[{P}_NJ],
-{" " * (len(p) + 11)}const {real} q_ref[{P}_NJ], const {real} v_ref[{P}_NJ],
-{" " * (len(p) + 11)}const {real} a_ref[{P}_NJ], {real} tau[{P}_NJ])
+{_step_signature(p, real, P + "_NJ")}
 {{
     int j;
 {unused}    for (j = 0; j < {P}_NJ; ++j) {{
@@ -400,9 +404,7 @@ void {p}_reset({p}_state *s, const {real} q0[{P}_NJ], const {real} v0[{P}_NJ])
     s->started = 0;
 }}
 
-void {p}_step({p}_state *s, const {real} q[{P}_NJ],
-{" " * (len(p) + 11)}const {real} q_ref[{P}_NJ], const {real} v_ref[{P}_NJ],
-{" " * (len(p) + 11)}const {real} a_ref[{P}_NJ], {real} tau[{P}_NJ])
+{_step_signature(p, real, P + "_NJ")}
 {{
     int j;
 {unused}    for (j = 0; j < {P}_NJ; ++j) {{

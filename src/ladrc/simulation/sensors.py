@@ -45,6 +45,14 @@ class SensorSpec:
     seed: int = 0
     measure: Measure = "link"
 
+    def for_plant(self, any_flexible: bool) -> "SensorSpec":
+        """The spec as simulated: on a plant without flexible joints the motor angle is the
+        link angle, so ``measure = "motor"`` reads the link (the scenario loader rejects that
+        combination as a likely mistake; the Python API accepts it)."""
+        if self.measure == "motor" and not any_flexible:
+            return SensorSpec(self.encoder_counts, self.noise_std, self.delay_samples, self.seed, "link")
+        return self
+
     @property
     def ideal(self) -> bool:
         """True when the sensor returns the exact angle."""

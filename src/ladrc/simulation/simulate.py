@@ -153,9 +153,7 @@ def simulate(plant: Plant | Robot, controller: Controller, reference: Reference,
         substeps = auto_substeps(plant, q0, h)
     if not (isinstance(substeps, int) and substeps >= 1):
         raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
-    spec = sensor or SensorSpec()
-    if spec.measure == "motor" and not plant.any_flexible:
-        spec = SensorSpec(spec.encoder_counts, spec.noise_std, spec.delay_samples, spec.seed, "link")
+    spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
     reader = Sensor(spec, n)
     flex = plant.any_flexible
     motor_measured = spec.measure == "motor"

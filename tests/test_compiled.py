@@ -122,12 +122,13 @@ def test_unaligned_axes_are_reexpressed_exactly_when_axis_aligned():
 FIELDS = ("q_ref", "q", "v", "tau", "z", "f", "tau_cmd", "theta", "tau_sensor")
 
 
-CONTROLLER_STATE = ("_z", "_u_prev", "_integral", "_prev", "_tau", "_tau_cmd", "_started")
+CONTROLLER_STATE = ("_state", "_tau", "_tau_cmd", "_started")
 
 
 def _both(plant, make_controller, reference, disturbance, q0, v0, duration, h, **kw):
     cp, cc = make_controller(), make_controller()
-    rp = simulate(plant, cp, reference, disturbance, q0, v0, duration, h, on_divergence="return", **kw)
+    rp = simulate(plant, cp, reference, disturbance, q0, v0, duration, h, on_divergence="return", engine="pinocchio",
+                  **kw)
     rc = simulate_compiled(plant, cc, reference, disturbance, q0, v0, duration, h, on_divergence="return", **kw)
     for attr in CONTROLLER_STATE:  # the controller is left in the same state
         if hasattr(cp, attr):
@@ -450,7 +451,7 @@ def test_stage_times_are_the_times_rk4_interval_asks_for():
     expected = []
     for k in range(steps):
         for s in range(sub):
-            expected += ([] if s == 0 else [table[k, s, 0]]) + [table[k, s, 1], table[k, s, 2]]
+            expected += ([] if s == 0 else [table[k, s, 0]]) + [table[k, s, 1], table[k, s, 1], table[k, s, 2]]
     assert asked == expected
 
 
@@ -498,16 +499,22 @@ def test_csv_writer_round_trips_bit_exactly_and_keeps_the_columns(tracking, tmp_
 # the two ways the compiled code is loaded (Numba JIT, ahead-of-time module) agree bit for bit
 
 
-def test_kernel_argument_positions_match_the_layout():
+def test_kernel_takes_one_named_structure_per_concern():
     import inspect
 
+    from ladrc.compiled import layout
+    from ladrc.compiled.engine import _signatures
     from ladrc.compiled.kernel import closed_loop
-    from ladrc.compiled.layout import STEPS_ARG
-
-    from ladrc.compiled.layout import V0_ARG
 
     params = list(inspect.signature(closed_loop.py_func).parameters)
-    assert params.index("steps") == STEPS_ARG and params.index("v0") == V0_ARG
+    assert params == ["plant", "ctrl", "sensor", "inputs", "run", "logs"]
+    # the ahead-of-time signature names the same structures, one type per field
+    loop = _signatures()[0]
+    classes = [layout.PlantArrays, layout.ControllerArrays, layout.SensorArrays, layout.Inputs, layout.RunSpec,
+               layout.Logs]
+    assert [a.instance_class for a in loop.args] == classes
+    assert all(len(a.types) == len(c._fields) for a, c in zip(loop.args, classes))
+    assert len(loop.return_type.types) == len(layout.Outcome._fields)
 
 
 def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory):

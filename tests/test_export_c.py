@@ -230,7 +230,8 @@ def _log(key: str, name: str, workdir: Path) -> _Recorder:
         sc = setup.scenario
         rec = _Recorder(setup.make_controller(name))
         res = simulate(setup.plant, rec, setup.reference, setup.disturbance, setup.q0, setup.v0, sc.duration,
-                       sc.sample_time, name=name, sensor=setup.sensor, substeps=sc.simulation.substeps)
+                       sc.sample_time, name=name, sensor=setup.sensor, substeps=sc.simulation.substeps,
+                       engine="pinocchio")
         assert res.diverged is None
         np.testing.assert_array_equal(np.array(rec.log_tau), res.tau)  # the recorder saw what the plant got
         _LOGS[key, name] = rec

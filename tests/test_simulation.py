@@ -18,7 +18,8 @@ from ladrc.errors import DivergenceError, InputError
 from ladrc.robot import Robot, forward_dynamics, load_urdf
 from ladrc.signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDisturbance, SineReference,
                            StepDisturbance, StepReference)
-from ladrc.simulation import SimulationResult, rk4_interval, simulate
+from ladrc.simulation import SimulationResult, rk4_interval
+from ladrc.simulation import simulate_reference as simulate  # these tests are of the reference engine
 
 DATA = Path(__file__).parent / "data"
 H = 1e-3

@@ -51,7 +51,7 @@ def _compiled_runner(setup):
             raise InputError(f"bench --engine compiled: controllers.{c.name}: {reason}")
     closed_loop = ensure_aot(lambda msg: print(f"ladrc: {msg}", file=sys.stderr, flush=True)).closed_loop
     t0 = time.perf_counter()
-    prepared = [prepare(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, c.sample_time,
+    prepared = [prepare(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration,
                         name=c.name, reference_kind=c.reference_kind, sensor=c.sensor, substeps=c.substeps,
                         max_speed=c.max_speed)[0] for c in cases]
     prepare_s = time.perf_counter() - t0
@@ -64,16 +64,17 @@ def _compiled_runner(setup):
 
 
 def _pinocchio_runner(setup):
-    from ..simulation import simulate
+    from ..simulation import simulate_reference
 
     sc = setup.scenario
     controllers = [(name, setup.make_controller(name)) for name in sc.controllers]
 
     def run() -> None:
         for name, ctrl in controllers:  # simulate() resets each controller first
-            simulate(setup.plant, ctrl, setup.reference, setup.disturbance, setup.q0, setup.v0, sc.duration,
-                     sc.sample_time, name=name, reference_kind=sc.reference.kind, sensor=setup.sensor,
-                     substeps=sc.simulation.substeps, max_speed=sc.simulation.max_speed, on_divergence="return")
+            simulate_reference(setup.plant, ctrl, setup.reference, setup.disturbance, setup.q0, setup.v0,
+                               sc.duration, name=name, reference_kind=sc.reference.kind, sensor=setup.sensor,
+                               substeps=sc.simulation.substeps, max_speed=sc.simulation.max_speed,
+                               on_divergence="return")
 
     return run, 0.0
 

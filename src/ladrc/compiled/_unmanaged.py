@@ -13,6 +13,7 @@ original referenced until the loop is over.
 
 from __future__ import annotations
 
+from . import _jit  # noqa: F401  (installs the keyed JIT cache before any compiled function is defined)
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 

@@ -32,9 +32,8 @@ import numpy as np
 from ..errors import DivergenceError
 from ..simulation.result import SimulationResult
 from ..simulation.sensors import SensorSpec
-from ..simulation.simulate import DEFAULT_MAX_SPEED, simulate
-from .layout import STEPS_ARG
-from .simulate import UnsupportedByCompiled, finish, prepare, restore_controller, unsupported_reason
+from ..simulation.simulate import DEFAULT_MAX_SPEED, simulate_reference
+from .simulate import UnsupportedByCompiled, finish, prepare, restore_controller, unsupported_reason, with_steps
 
 
 @dataclass(frozen=True)
@@ -59,9 +58,10 @@ class BatchCase:
     substeps: int | Literal["auto"] = "auto"
     max_speed: float = DEFAULT_MAX_SPEED
     on_divergence: Literal["raise", "return"] = "return"
+    decimate: int = 1
 
 
-def setup_cases(setup, controllers: Sequence[str] | None = None) -> list[BatchCase]:
+def setup_cases(setup, controllers: Sequence[str] | None = None, *, decimate: int = 1) -> list[BatchCase]:
     """The runs :func:`ladrc.scenario.run_setup` makes for ``setup``, as cases (scenario order)."""
     sc = setup.scenario
     names = list(sc.controllers) if controllers is None else list(controllers)
@@ -72,7 +72,8 @@ def setup_cases(setup, controllers: Sequence[str] | None = None) -> list[BatchCa
         cases.append(BatchCase(setup.plant, setup.make_controller(name), setup.reference, setup.disturbance,
                                setup.q0, setup.v0, sc.duration, sc.sample_time, name=name,
                                reference_kind=sc.reference.kind, sensor=setup.sensor,
-                               substeps=sc.simulation.substeps, max_speed=sc.simulation.max_speed))
+                               substeps=sc.simulation.substeps, max_speed=sc.simulation.max_speed,
+                               decimate=decimate))
     return cases
 
 
@@ -90,14 +91,12 @@ def fallback_reasons(setup, controllers: Sequence[str] | None = None) -> dict[st
 def _prepare(case: BatchCase):
     return prepare(case.plant, case.controller, case.reference, case.disturbance, case.q0, case.v0, case.duration,
                    case.sample_time, name=case.name, reference_kind=case.reference_kind, sensor=case.sensor,
-                   substeps=case.substeps, max_speed=case.max_speed)
+                   substeps=case.substeps, max_speed=case.max_speed, decimate=case.decimate)
 
 
 def _warm_up(loop, args: tuple) -> None:
     """Load (or compile) ``loop`` in this thread with a one-row run of ``args``' types."""
-    warm = list(args)
-    warm[STEPS_ARG] = 0
-    loop(*warm)
+    loop(*with_steps(args, 0))
 
 
 def simulate_batch(cases: Sequence[BatchCase], *, workers: int | None = None) -> list[SimulationResult]:
@@ -141,7 +140,7 @@ def simulate_batch(cases: Sequence[BatchCase], *, workers: int | None = None) ->
     def run(i: int):
         args, res = first if i == 0 else _prepare(cases[i])
         outcome = closed_loop(*args)
-        restore_controller(cases[i].controller, args, res, int(outcome[1]))
+        restore_controller(cases[i].controller, args)
         return res, outcome
 
     if workers == 1:
@@ -154,14 +153,14 @@ def simulate_batch(cases: Sequence[BatchCase], *, workers: int | None = None) ->
         out.append(finish(res, outcome, c.name, float(c.sample_time), float(c.max_speed), "return"))
     for c, r in zip(cases, out):
         if r.diverged is not None and c.on_divergence == "raise":
-            raise DivergenceError(r.diverged, r.t.size * float(c.sample_time), _joint_of(r.diverged), r)
+            raise DivergenceError(r.diverged, r.diverged_time, r.diverged_joint, r)
     return out
 
 
 def run_setup_compiled(setup, *, controllers: list[str] | None = None, on_divergence: str = "return",
                        progress: Callable[[str, float], None] | None = None,
                        notify: Callable[[str], None] | None = None,
-                       workers: int | None = None) -> dict[str, SimulationResult]:
+                       workers: int | None = None, decimate: int = 1) -> dict[str, SimulationResult]:
     """:func:`ladrc.scenario.run_setup` on the compiled engine.
 
     Controllers the compiled engine cannot run go to the Pinocchio path, and
@@ -174,7 +173,7 @@ def run_setup_compiled(setup, *, controllers: list[str] | None = None, on_diverg
     -------
     dict of str to SimulationResult, in the scenario's controller order
     """
-    cases = setup_cases(setup, controllers)
+    cases = setup_cases(setup, controllers, decimate=decimate)
     compiled, fallback = [], []
     for c in cases:
         reason = unsupported_reason(c.plant, c.controller, c.reference, c.disturbance)
@@ -190,22 +189,15 @@ def run_setup_compiled(setup, *, controllers: list[str] | None = None, on_diverg
         if notify is not None:
             notify(f"{c.name}: runs on the Pinocchio path ({reason})")
         cb = None if progress is None else (lambda frac, _n=c.name: progress(_n, frac))
-        done[c.name] = simulate(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration,
-                                c.sample_time, name=c.name, reference_kind=c.reference_kind, sensor=c.sensor,
-                                substeps=c.substeps, max_speed=c.max_speed, on_divergence="return", progress=cb)
+        done[c.name] = simulate_reference(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration,
+                                          c.sample_time, name=c.name, reference_kind=c.reference_kind,
+                                          sensor=c.sensor, substeps=c.substeps, max_speed=c.max_speed,
+                                          on_divergence="return", progress=cb, decimate=c.decimate)
     for c in cases:
         r = done[c.name]
         results[c.name] = r
         if progress is not None:
             progress(c.name, 1.0)
         if r.diverged is not None and on_divergence == "raise":
-            raise DivergenceError(r.diverged, r.t.size * float(c.sample_time), _joint_of(r.diverged), r)
+            raise DivergenceError(r.diverged, r.diverged_time, r.diverged_joint, r)
     return results
-
-
-def _joint_of(message: str) -> int:
-    """The joint number in a divergence message (``..., joint 3: ...``)."""
-    try:
-        return int(message.split(", joint ", 1)[1].split(":", 1)[0])
-    except (IndexError, ValueError):
-        return 0

@@ -28,21 +28,21 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .model import WS_COLS, chain_array, workspace
+from ._jit import JIT
+from .model import (ARMATURE, COM, GRAVITY, INERTIA, MASS, ROT, TRANS, WS_C, WS_COLS, WS_COS, WS_L, WS_P, WS_S, WS_SIN, WS_U,
+                    WS_W, chain_array, workspace)
 
 __all__ = ["JIT", "WS_COLS", "chain_array", "workspace", "set_angles", "link_frames", "aba", "aba_at_angles",
            "rnea", "crba"]
 
-#: Options of every compiled function: cached on disk, GIL released, IEEE arithmetic.
-JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 
 @njit(**JIT)
 def set_angles(q, ws):
     """Store ``cos q_i`` and ``sin q_i`` (``q``: shape (n,), rad) where :func:`link_frames` reads them."""
     for i in range(q.shape[0]):
-        ws[i, 36] = np.cos(q[i])
-        ws[i, 37] = np.sin(q[i])
+        ws[i, WS_COS] = np.cos(q[i])
+        ws[i, WS_SIN] = np.sin(q[i])
 
 
 @njit(inline="always", **JIT)
@@ -67,15 +67,15 @@ def link_frames(chain, n, ws):
     poz = 0.0
     for i in range(n):
         # T = R_parent @ rot[i]; the joint turns T about its z axis.
-        r00 = chain[i, 0]
-        r01 = chain[i, 1]
-        r02 = chain[i, 2]
-        r10 = chain[i, 3]
-        r11 = chain[i, 4]
-        r12 = chain[i, 5]
-        r20 = chain[i, 6]
-        r21 = chain[i, 7]
-        r22 = chain[i, 8]
+        r00 = chain[i, ROT]
+        r01 = chain[i, ROT + 1]
+        r02 = chain[i, ROT + 2]
+        r10 = chain[i, ROT + 3]
+        r11 = chain[i, ROT + 4]
+        r12 = chain[i, ROT + 5]
+        r20 = chain[i, ROT + 6]
+        r21 = chain[i, ROT + 7]
+        r22 = chain[i, ROT + 8]
         t00 = p00 * r00 + p01 * r10 + p02 * r20
         t01 = p00 * r01 + p01 * r11 + p02 * r21
         t10 = p10 * r00 + p11 * r10 + p12 * r20
@@ -85,39 +85,39 @@ def link_frames(chain, n, ws):
         ax = p00 * r02 + p01 * r12 + p02 * r22
         ay = p10 * r02 + p11 * r12 + p12 * r22
         az = p20 * r02 + p21 * r12 + p22 * r22
-        px = chain[i, 9]
-        py = chain[i, 10]
-        pz = chain[i, 11]
+        px = chain[i, TRANS]
+        py = chain[i, TRANS + 1]
+        pz = chain[i, TRANS + 2]
         ox = pox + (p00 * px + p01 * py + p02 * pz)
         oy = poy + (p10 * px + p11 * py + p12 * pz)
         oz = poz + (p20 * px + p21 * py + p22 * pz)
-        cq = ws[i, 36]
-        sq = ws[i, 37]
+        cq = ws[i, WS_COS]
+        sq = ws[i, WS_SIN]
         w00 = cq * t00 + sq * t01
         w01 = cq * t01 - sq * t00
         w10 = cq * t10 + sq * t11
         w11 = cq * t11 - sq * t10
         w20 = cq * t20 + sq * t21
         w21 = cq * t21 - sq * t20
-        ws[i, 0] = oy * az - oz * ay
-        ws[i, 1] = oz * ax - ox * az
-        ws[i, 2] = ox * ay - oy * ax
-        ws[i, 3] = ax
-        ws[i, 4] = ay
-        ws[i, 5] = az
-        mi = chain[i, 12]
-        lcx = chain[i, 13]
-        lcy = chain[i, 14]
-        lcz = chain[i, 15]
+        ws[i, WS_S] = oy * az - oz * ay
+        ws[i, WS_S + 1] = oz * ax - ox * az
+        ws[i, WS_S + 2] = ox * ay - oy * ax
+        ws[i, WS_S + 3] = ax
+        ws[i, WS_S + 4] = ay
+        ws[i, WS_S + 5] = az
+        mi = chain[i, MASS]
+        lcx = chain[i, COM]
+        lcy = chain[i, COM + 1]
+        lcz = chain[i, COM + 2]
         cx = ox + (w00 * lcx + w01 * lcy + ax * lcz)
         cy = oy + (w10 * lcx + w11 * lcy + ay * lcz)
         cz = oz + (w20 * lcx + w21 * lcy + az * lcz)
-        j00 = chain[i, 16]
-        j01 = chain[i, 17]
-        j02 = chain[i, 18]
-        j11 = chain[i, 19]
-        j12 = chain[i, 20]
-        j22 = chain[i, 21]
+        j00 = chain[i, INERTIA]
+        j01 = chain[i, INERTIA + 1]
+        j02 = chain[i, INERTIA + 2]
+        j11 = chain[i, INERTIA + 3]
+        j12 = chain[i, INERTIA + 4]
+        j22 = chain[i, INERTIA + 5]
         # R J R^T + m (|c|² 1 - c c^T)
         u00 = w00 * j00 + w01 * j01 + ax * j02
         u01 = w00 * j01 + w01 * j11 + ax * j12
@@ -131,16 +131,16 @@ def link_frames(chain, n, ws):
         mcx = mi * cx
         mcy = mi * cy
         mcz = mi * cz
-        ws[i, 6] = mi
-        ws[i, 7] = mcx
-        ws[i, 8] = mcy
-        ws[i, 9] = mcz
-        ws[i, 10] = (u00 * w00 + u01 * w01 + u02 * ax) + (mcy * cy + mcz * cz)
-        ws[i, 11] = (u00 * w10 + u01 * w11 + u02 * ay) - mcx * cy
-        ws[i, 12] = (u00 * w20 + u01 * w21 + u02 * az) - mcx * cz
-        ws[i, 13] = (u10 * w10 + u11 * w11 + u12 * ay) + (mcx * cx + mcz * cz)
-        ws[i, 14] = (u10 * w20 + u11 * w21 + u12 * az) - mcy * cz
-        ws[i, 15] = (u20 * w20 + u21 * w21 + u22 * az) + (mcx * cx + mcy * cy)
+        ws[i, WS_L] = mi
+        ws[i, WS_L + 1] = mcx
+        ws[i, WS_L + 2] = mcy
+        ws[i, WS_L + 3] = mcz
+        ws[i, WS_L + 4] = (u00 * w00 + u01 * w01 + u02 * ax) + (mcy * cy + mcz * cz)
+        ws[i, WS_L + 5] = (u00 * w10 + u01 * w11 + u02 * ay) - mcx * cy
+        ws[i, WS_L + 6] = (u00 * w20 + u01 * w21 + u02 * az) - mcx * cz
+        ws[i, WS_L + 7] = (u10 * w10 + u11 * w11 + u12 * ay) + (mcx * cx + mcz * cz)
+        ws[i, WS_L + 8] = (u10 * w20 + u11 * w21 + u12 * az) - mcy * cz
+        ws[i, WS_L + 9] = (u20 * w20 + u21 * w21 + u22 * az) + (mcx * cx + mcy * cy)
         p00 = w00
         p01 = w01
         p02 = ax
@@ -179,40 +179,40 @@ def aba_at_angles(chain, v, tau, ws, out):
     wz = 0.0
     for i in range(n):
         qd = v[i]
-        sl0 = ws[i, 0]
-        sl1 = ws[i, 1]
-        sl2 = ws[i, 2]
-        ax = ws[i, 3]
-        ay = ws[i, 4]
-        az = ws[i, 5]
+        sl0 = ws[i, WS_S]
+        sl1 = ws[i, WS_S + 1]
+        sl2 = ws[i, WS_S + 2]
+        ax = ws[i, WS_S + 3]
+        ay = ws[i, WS_S + 4]
+        az = ws[i, WS_S + 5]
         vx = vx + sl0 * qd
         vy = vy + sl1 * qd
         vz = vz + sl2 * qd
         wx = wx + ax * qd
         wy = wy + ay * qd
         wz = wz + az * qd
-        ws[i, 16] = ((wy * sl2 - wz * sl1) + (vy * az - vz * ay)) * qd
-        ws[i, 17] = ((wz * sl0 - wx * sl2) + (vz * ax - vx * az)) * qd
-        ws[i, 18] = ((wx * sl1 - wy * sl0) + (vx * ay - vy * ax)) * qd
-        ws[i, 19] = (wy * az - wz * ay) * qd
-        ws[i, 20] = (wz * ax - wx * az) * qd
-        ws[i, 21] = (wx * ay - wy * ax) * qd
-        mi = ws[i, 6]
-        hx = ws[i, 7]
-        hy = ws[i, 8]
-        hz = ws[i, 9]
+        ws[i, WS_C] = ((wy * sl2 - wz * sl1) + (vy * az - vz * ay)) * qd
+        ws[i, WS_C + 1] = ((wz * sl0 - wx * sl2) + (vz * ax - vx * az)) * qd
+        ws[i, WS_C + 2] = ((wx * sl1 - wy * sl0) + (vx * ay - vy * ax)) * qd
+        ws[i, WS_C + 3] = (wy * az - wz * ay) * qd
+        ws[i, WS_C + 4] = (wz * ax - wx * az) * qd
+        ws[i, WS_C + 5] = (wx * ay - wy * ax) * qd
+        mi = ws[i, WS_L]
+        hx = ws[i, WS_L + 1]
+        hy = ws[i, WS_L + 2]
+        hz = ws[i, WS_L + 3]
         lx = mi * vx + (wy * hz - wz * hy)
         ly = mi * vy + (wz * hx - wx * hz)
         lz = mi * vz + (wx * hy - wy * hx)
-        kx = ws[i, 10] * wx + ws[i, 11] * wy + ws[i, 12] * wz + (hy * vz - hz * vy)
-        ky = ws[i, 11] * wx + ws[i, 13] * wy + ws[i, 14] * wz + (hz * vx - hx * vz)
-        kz = ws[i, 12] * wx + ws[i, 14] * wy + ws[i, 15] * wz + (hx * vy - hy * vx)
-        ws[i, 22] = wy * lz - wz * ly
-        ws[i, 23] = wz * lx - wx * lz
-        ws[i, 24] = wx * ly - wy * lx
-        ws[i, 25] = (vy * lz - vz * ly) + (wy * kz - wz * ky)
-        ws[i, 26] = (vz * lx - vx * lz) + (wz * kx - wx * kz)
-        ws[i, 27] = (vx * ly - vy * lx) + (wx * ky - wy * kx)
+        kx = ws[i, WS_L + 4] * wx + ws[i, WS_L + 5] * wy + ws[i, WS_L + 6] * wz + (hy * vz - hz * vy)
+        ky = ws[i, WS_L + 5] * wx + ws[i, WS_L + 7] * wy + ws[i, WS_L + 8] * wz + (hz * vx - hx * vz)
+        kz = ws[i, WS_L + 6] * wx + ws[i, WS_L + 8] * wy + ws[i, WS_L + 9] * wz + (hx * vy - hy * vx)
+        ws[i, WS_P] = wy * lz - wz * ly
+        ws[i, WS_P + 1] = wz * lx - wx * lz
+        ws[i, WS_P + 2] = wx * ly - wy * lx
+        ws[i, WS_P + 3] = (vy * lz - vz * ly) + (wy * kz - wz * ky)
+        ws[i, WS_P + 4] = (vz * lx - vx * lz) + (wz * kx - wx * kz)
+        ws[i, WS_P + 5] = (vx * ly - vy * lx) + (wx * ky - wy * kx)
     # pass 2 (tip to base): articulated inertia [[A, B], [B^T, E]] and bias force f, carried from the child
     a00 = 0.0
     a01 = 0.0
@@ -243,10 +243,10 @@ def aba_at_angles(chain, v, tau, ws, out):
     f5 = 0.0
     for i in range(n - 1, -1, -1):
         # add the link's rigid inertia [[m 1, -h^], [h^, I_O]]
-        mi = ws[i, 6]
-        hx = ws[i, 7]
-        hy = ws[i, 8]
-        hz = ws[i, 9]
+        mi = ws[i, WS_L]
+        hx = ws[i, WS_L + 1]
+        hy = ws[i, WS_L + 2]
+        hz = ws[i, WS_L + 3]
         a00 += mi
         a11 += mi
         a22 += mi
@@ -256,40 +256,40 @@ def aba_at_angles(chain, v, tau, ws, out):
         b12 += hx
         b20 += hy
         b21 -= hx
-        e00 += ws[i, 10]
-        e01 += ws[i, 11]
-        e02 += ws[i, 12]
-        e11 += ws[i, 13]
-        e12 += ws[i, 14]
-        e22 += ws[i, 15]
-        f0 += ws[i, 22]
-        f1 += ws[i, 23]
-        f2 += ws[i, 24]
-        f3 += ws[i, 25]
-        f4 += ws[i, 26]
-        f5 += ws[i, 27]
-        s0 = ws[i, 0]
-        s1 = ws[i, 1]
-        s2 = ws[i, 2]
-        s3 = ws[i, 3]
-        s4 = ws[i, 4]
-        s5 = ws[i, 5]
+        e00 += ws[i, WS_L + 4]
+        e01 += ws[i, WS_L + 5]
+        e02 += ws[i, WS_L + 6]
+        e11 += ws[i, WS_L + 7]
+        e12 += ws[i, WS_L + 8]
+        e22 += ws[i, WS_L + 9]
+        f0 += ws[i, WS_P]
+        f1 += ws[i, WS_P + 1]
+        f2 += ws[i, WS_P + 2]
+        f3 += ws[i, WS_P + 3]
+        f4 += ws[i, WS_P + 4]
+        f5 += ws[i, WS_P + 5]
+        s0 = ws[i, WS_S]
+        s1 = ws[i, WS_S + 1]
+        s2 = ws[i, WS_S + 2]
+        s3 = ws[i, WS_S + 3]
+        s4 = ws[i, WS_S + 4]
+        s5 = ws[i, WS_S + 5]
         u0 = (a00 * s0 + a01 * s1 + a02 * s2) + (b00 * s3 + b01 * s4 + b02 * s5)
         u1 = (a01 * s0 + a11 * s1 + a12 * s2) + (b10 * s3 + b11 * s4 + b12 * s5)
         u2 = (a02 * s0 + a12 * s1 + a22 * s2) + (b20 * s3 + b21 * s4 + b22 * s5)
         u3 = (b00 * s0 + b10 * s1 + b20 * s2) + (e00 * s3 + e01 * s4 + e02 * s5)
         u4 = (b01 * s0 + b11 * s1 + b21 * s2) + (e01 * s3 + e11 * s4 + e12 * s5)
         u5 = (b02 * s0 + b12 * s1 + b22 * s2) + (e02 * s3 + e12 * s4 + e22 * s5)
-        dinv = 1.0 / ((s0 * u0 + s1 * u1 + s2 * u2 + s3 * u3 + s4 * u4 + s5 * u5) + chain[i, 22])
+        dinv = 1.0 / ((s0 * u0 + s1 * u1 + s2 * u2 + s3 * u3 + s4 * u4 + s5 * u5) + chain[i, ARMATURE])
         uu = tau[i] - (s0 * f0 + s1 * f1 + s2 * f2 + s3 * f3 + s4 * f4 + s5 * f5)
-        ws[i, 28] = u0
-        ws[i, 29] = u1
-        ws[i, 30] = u2
-        ws[i, 31] = u3
-        ws[i, 32] = u4
-        ws[i, 33] = u5
-        ws[i, 34] = dinv
-        ws[i, 35] = uu
+        ws[i, WS_U] = u0
+        ws[i, WS_U + 1] = u1
+        ws[i, WS_U + 2] = u2
+        ws[i, WS_U + 3] = u3
+        ws[i, WS_U + 4] = u4
+        ws[i, WS_U + 5] = u5
+        ws[i, WS_W] = dinv
+        ws[i, WS_W + 1] = uu
         if i == 0:
             break
         # Ia = IA - U U^T / D ; f = p + Ia c + U u / D
@@ -320,12 +320,12 @@ def aba_at_angles(chain, v, tau, ws, out):
         e11 -= g4 * u4
         e12 -= g4 * u5
         e22 -= g5 * u5
-        c0 = ws[i, 16]
-        c1 = ws[i, 17]
-        c2 = ws[i, 18]
-        c3 = ws[i, 19]
-        c4 = ws[i, 20]
-        c5 = ws[i, 21]
+        c0 = ws[i, WS_C]
+        c1 = ws[i, WS_C + 1]
+        c2 = ws[i, WS_C + 2]
+        c3 = ws[i, WS_C + 3]
+        c4 = ws[i, WS_C + 4]
+        c5 = ws[i, WS_C + 5]
         f0 += ((a00 * c0 + a01 * c1 + a02 * c2) + (b00 * c3 + b01 * c4 + b02 * c5)) + u0 * (uu * dinv)
         f1 += ((a01 * c0 + a11 * c1 + a12 * c2) + (b10 * c3 + b11 * c4 + b12 * c5)) + u1 * (uu * dinv)
         f2 += ((a02 * c0 + a12 * c1 + a22 * c2) + (b20 * c3 + b21 * c4 + b22 * c5)) + u2 * (uu * dinv)
@@ -333,28 +333,28 @@ def aba_at_angles(chain, v, tau, ws, out):
         f4 += ((b01 * c0 + b11 * c1 + b21 * c2) + (e01 * c3 + e11 * c4 + e12 * c5)) + u4 * (uu * dinv)
         f5 += ((b02 * c0 + b12 * c1 + b22 * c2) + (e02 * c3 + e12 * c4 + e22 * c5)) + u5 * (uu * dinv)
     # pass 3 (base to tip): accelerations, starting from -gravity at the base
-    g0 = -chain[n, 0]
-    g1 = -chain[n, 1]
-    g2 = -chain[n, 2]
+    g0 = -chain[n, GRAVITY]
+    g1 = -chain[n, GRAVITY + 1]
+    g2 = -chain[n, GRAVITY + 2]
     g3 = 0.0
     g4 = 0.0
     g5 = 0.0
     for i in range(n):
-        g0 += ws[i, 16]
-        g1 += ws[i, 17]
-        g2 += ws[i, 18]
-        g3 += ws[i, 19]
-        g4 += ws[i, 20]
-        g5 += ws[i, 21]
-        qdd = (ws[i, 35] - (ws[i, 28] * g0 + ws[i, 29] * g1 + ws[i, 30] * g2 + ws[i, 31] * g3 + ws[i, 32] * g4
-                          + ws[i, 33] * g5)) * ws[i, 34]
+        g0 += ws[i, WS_C]
+        g1 += ws[i, WS_C + 1]
+        g2 += ws[i, WS_C + 2]
+        g3 += ws[i, WS_C + 3]
+        g4 += ws[i, WS_C + 4]
+        g5 += ws[i, WS_C + 5]
+        qdd = (ws[i, WS_W + 1] - (ws[i, WS_U] * g0 + ws[i, WS_U + 1] * g1 + ws[i, WS_U + 2] * g2 + ws[i, WS_U + 3] * g3 + ws[i, WS_U + 4] * g4
+                          + ws[i, WS_U + 5] * g5)) * ws[i, WS_W]
         out[i] = qdd
-        g0 += ws[i, 0] * qdd
-        g1 += ws[i, 1] * qdd
-        g2 += ws[i, 2] * qdd
-        g3 += ws[i, 3] * qdd
-        g4 += ws[i, 4] * qdd
-        g5 += ws[i, 5] * qdd
+        g0 += ws[i, WS_S] * qdd
+        g1 += ws[i, WS_S + 1] * qdd
+        g2 += ws[i, WS_S + 2] * qdd
+        g3 += ws[i, WS_S + 3] * qdd
+        g4 += ws[i, WS_S + 4] * qdd
+        g5 += ws[i, WS_S + 5] * qdd
 
 
 @njit(**JIT)
@@ -370,21 +370,21 @@ def rnea(chain, q, v, a, ws, out):
     wy = 0.0
     wz = 0.0
     # spatial acceleration at the base origin: -gravity
-    lax = -chain[n, 0]
-    lay = -chain[n, 1]
-    laz = -chain[n, 2]
+    lax = -chain[n, GRAVITY]
+    lay = -chain[n, GRAVITY + 1]
+    laz = -chain[n, GRAVITY + 2]
     bx = 0.0
     by = 0.0
     bz = 0.0
     for i in range(n):
         qd = v[i]
         qdd = a[i]
-        sl0 = ws[i, 0]
-        sl1 = ws[i, 1]
-        sl2 = ws[i, 2]
-        ax = ws[i, 3]
-        ay = ws[i, 4]
-        az = ws[i, 5]
+        sl0 = ws[i, WS_S]
+        sl1 = ws[i, WS_S + 1]
+        sl2 = ws[i, WS_S + 2]
+        ax = ws[i, WS_S + 3]
+        ay = ws[i, WS_S + 4]
+        az = ws[i, WS_S + 5]
         vx = vx + sl0 * qd
         vy = vy + sl1 * qd
         vz = vz + sl2 * qd
@@ -397,28 +397,28 @@ def rnea(chain, q, v, a, ws, out):
         bx = bx + ax * qdd + (wy * az - wz * ay) * qd
         by = by + ay * qdd + (wz * ax - wx * az) * qd
         bz = bz + az * qdd + (wx * ay - wy * ax) * qd
-        mi = ws[i, 6]
-        hx = ws[i, 7]
-        hy = ws[i, 8]
-        hz = ws[i, 9]
+        mi = ws[i, WS_L]
+        hx = ws[i, WS_L + 1]
+        hy = ws[i, WS_L + 2]
+        hz = ws[i, WS_L + 3]
         lx = mi * vx + (wy * hz - wz * hy)
         ly = mi * vy + (wz * hx - wx * hz)
         lz = mi * vz + (wx * hy - wy * hx)
-        kx = ws[i, 10] * wx + ws[i, 11] * wy + ws[i, 12] * wz + (hy * vz - hz * vy)
-        ky = ws[i, 11] * wx + ws[i, 13] * wy + ws[i, 14] * wz + (hz * vx - hx * vz)
-        kz = ws[i, 12] * wx + ws[i, 14] * wy + ws[i, 15] * wz + (hx * vy - hy * vx)
+        kx = ws[i, WS_L + 4] * wx + ws[i, WS_L + 5] * wy + ws[i, WS_L + 6] * wz + (hy * vz - hz * vy)
+        ky = ws[i, WS_L + 5] * wx + ws[i, WS_L + 7] * wy + ws[i, WS_L + 8] * wz + (hz * vx - hx * vz)
+        kz = ws[i, WS_L + 6] * wx + ws[i, WS_L + 8] * wy + ws[i, WS_L + 9] * wz + (hx * vy - hy * vx)
         fx = mi * lax + (by * hz - bz * hy)
         fy = mi * lay + (bz * hx - bx * hz)
         fz = mi * laz + (bx * hy - by * hx)
-        nx = ws[i, 10] * bx + ws[i, 11] * by + ws[i, 12] * bz + (hy * laz - hz * lay)
-        ny = ws[i, 11] * bx + ws[i, 13] * by + ws[i, 14] * bz + (hz * lax - hx * laz)
-        nz = ws[i, 12] * bx + ws[i, 14] * by + ws[i, 15] * bz + (hx * lay - hy * lax)
-        ws[i, 22] = fx + (wy * lz - wz * ly)
-        ws[i, 23] = fy + (wz * lx - wx * lz)
-        ws[i, 24] = fz + (wx * ly - wy * lx)
-        ws[i, 25] = nx + ((vy * lz - vz * ly) + (wy * kz - wz * ky))
-        ws[i, 26] = ny + ((vz * lx - vx * lz) + (wz * kx - wx * kz))
-        ws[i, 27] = nz + ((vx * ly - vy * lx) + (wx * ky - wy * kx))
+        nx = ws[i, WS_L + 4] * bx + ws[i, WS_L + 5] * by + ws[i, WS_L + 6] * bz + (hy * laz - hz * lay)
+        ny = ws[i, WS_L + 5] * bx + ws[i, WS_L + 7] * by + ws[i, WS_L + 8] * bz + (hz * lax - hx * laz)
+        nz = ws[i, WS_L + 6] * bx + ws[i, WS_L + 8] * by + ws[i, WS_L + 9] * bz + (hx * lay - hy * lax)
+        ws[i, WS_P] = fx + (wy * lz - wz * ly)
+        ws[i, WS_P + 1] = fy + (wz * lx - wx * lz)
+        ws[i, WS_P + 2] = fz + (wx * ly - wy * lx)
+        ws[i, WS_P + 3] = nx + ((vy * lz - vz * ly) + (wy * kz - wz * ky))
+        ws[i, WS_P + 4] = ny + ((vz * lx - vx * lz) + (wz * kx - wx * kz))
+        ws[i, WS_P + 5] = nz + ((vx * ly - vy * lx) + (wx * ky - wy * kx))
     f0 = 0.0
     f1 = 0.0
     f2 = 0.0
@@ -426,14 +426,14 @@ def rnea(chain, q, v, a, ws, out):
     f4 = 0.0
     f5 = 0.0
     for i in range(n - 1, -1, -1):
-        f0 += ws[i, 22]
-        f1 += ws[i, 23]
-        f2 += ws[i, 24]
-        f3 += ws[i, 25]
-        f4 += ws[i, 26]
-        f5 += ws[i, 27]
-        out[i] = ((ws[i, 0] * f0 + ws[i, 1] * f1 + ws[i, 2] * f2 + ws[i, 3] * f3 + ws[i, 4] * f4 + ws[i, 5] * f5)
-                  + chain[i, 22] * a[i])
+        f0 += ws[i, WS_P]
+        f1 += ws[i, WS_P + 1]
+        f2 += ws[i, WS_P + 2]
+        f3 += ws[i, WS_P + 3]
+        f4 += ws[i, WS_P + 4]
+        f5 += ws[i, WS_P + 5]
+        out[i] = ((ws[i, WS_S] * f0 + ws[i, WS_S + 1] * f1 + ws[i, WS_S + 2] * f2 + ws[i, WS_S + 3] * f3 + ws[i, WS_S + 4] * f4 + ws[i, WS_S + 5] * f5)
+                  + chain[i, ARMATURE] * a[i])
 
 
 @njit(**JIT)
@@ -454,22 +454,22 @@ def crba(chain, q, ws, M):
     i22 = 0.0
     for j in range(n - 1, -1, -1):
         # composite inertia of links j..n-1 about the base origin
-        cm += ws[j, 6]
-        h0 += ws[j, 7]
-        h1 += ws[j, 8]
-        h2 += ws[j, 9]
-        i00 += ws[j, 10]
-        i01 += ws[j, 11]
-        i02 += ws[j, 12]
-        i11 += ws[j, 13]
-        i12 += ws[j, 14]
-        i22 += ws[j, 15]
-        vx = ws[j, 0]
-        vy = ws[j, 1]
-        vz = ws[j, 2]
-        wx = ws[j, 3]
-        wy = ws[j, 4]
-        wz = ws[j, 5]
+        cm += ws[j, WS_L]
+        h0 += ws[j, WS_L + 1]
+        h1 += ws[j, WS_L + 2]
+        h2 += ws[j, WS_L + 3]
+        i00 += ws[j, WS_L + 4]
+        i01 += ws[j, WS_L + 5]
+        i02 += ws[j, WS_L + 6]
+        i11 += ws[j, WS_L + 7]
+        i12 += ws[j, WS_L + 8]
+        i22 += ws[j, WS_L + 9]
+        vx = ws[j, WS_S]
+        vy = ws[j, WS_S + 1]
+        vz = ws[j, WS_S + 2]
+        wx = ws[j, WS_S + 3]
+        wy = ws[j, WS_S + 4]
+        wz = ws[j, WS_S + 5]
         fx = cm * vx + (wy * h2 - wz * h1)
         fy = cm * vy + (wz * h0 - wx * h2)
         fz = cm * vz + (wx * h1 - wy * h0)
@@ -477,7 +477,7 @@ def crba(chain, q, ws, M):
         ny = i01 * wx + i11 * wy + i12 * wz + (h2 * vx - h0 * vz)
         nz = i02 * wx + i12 * wy + i22 * wz + (h0 * vy - h1 * vx)
         for i in range(j + 1):
-            val = ws[i, 0] * fx + ws[i, 1] * fy + ws[i, 2] * fz + ws[i, 3] * nx + ws[i, 4] * ny + ws[i, 5] * nz
+            val = ws[i, WS_S] * fx + ws[i, WS_S + 1] * fy + ws[i, WS_S + 2] * fz + ws[i, WS_S + 3] * nx + ws[i, WS_S + 4] * ny + ws[i, WS_S + 5] * nz
             M[i, j] = val
             M[j, i] = val
-        M[j, j] += chain[j, 22]
+        M[j, j] += chain[j, ARMATURE]

@@ -34,8 +34,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-#: Sources compiled into the module (their text is part of the cache key).
-SOURCES = ("dynamics.py", "kernel.py", "_unmanaged.py", "ryu.py", "layout.py", "model.py", "engine.py")
+#: Every source the compiled code depends on, relative to the ``ladrc`` package: the compiled engine's
+#: own modules and those that define the per-sample functions it compiles (:mod:`ladrc._subset`).
+#: Their text is part of the key of both caches (ahead-of-time module and JIT);
+#: ``tests/test_compiled.py`` checks that the list is complete.
+SOURCES = ("compiled/dynamics.py", "compiled/kernel.py", "compiled/_unmanaged.py", "compiled/_jit.py",
+           "compiled/ryu.py", "compiled/layout.py", "compiled/model.py", "compiled/engine.py", "_subset.py",
+           "controllers/ladrc.py", "controllers/pid.py", "controllers/limits.py", "controllers/registry.py",
+           "simulation/plant.py", "simulation/sensors.py", "simulation/integrate.py")
 MODULE = "_ladrc_aot"
 
 
@@ -77,19 +83,32 @@ def _cpu_id() -> str:
     return "|".join(ident)
 
 
-def cache_key() -> str:
-    """Hash of the compiled sources, the Numba and Python versions and the CPU (16 hex digits)."""
+def cache_key(package_root: Path | None = None) -> str:
+    """Hash of :data:`SOURCES` (read under ``package_root``, default this package), the Numba and
+    Python versions and the CPU (16 hex digits)."""
     from importlib.metadata import version
 
     h = hashlib.sha256()
-    here = Path(__file__).parent
+    root = Path(__file__).resolve().parent.parent if package_root is None else Path(package_root)
     for name in SOURCES:
         h.update(name.encode())
-        h.update((here / name).read_bytes())
+        h.update((root / name).read_bytes())
     h.update(version("numba").encode())
     h.update(sys.version.encode())
     h.update(_cpu_id().encode())
     return h.hexdigest()[:16]
+
+
+_JIT_DIR: Path | None = None
+
+
+def jit_cache_dir() -> Path:
+    """The folder of this version's Numba JIT cache: ``<cache root>/jit-<cache_key()>`` (fixed for
+    the process at its first use)."""
+    global _JIT_DIR
+    if _JIT_DIR is None:
+        _JIT_DIR = cache_root() / f"jit-{cache_key()}"
+    return _JIT_DIR
 
 
 def aot_dir() -> Path:
@@ -147,7 +166,7 @@ def kernels() -> Kernels:
 
 def jit_is_cached() -> bool:
     """True when Numba's on-disk cache holds the kernel (the next JIT use will not compile)."""
-    here = Path(__file__).parent / "__pycache__"
+    here = jit_cache_dir() / "kernel"
     try:
         return any(p.name.startswith("kernel.closed_loop-") and p.suffix == ".nbi" for p in here.iterdir())
     except OSError:
@@ -162,15 +181,18 @@ def is_ready() -> bool:
 def _signatures():
     from numba.core import types as T
 
+    from . import layout
+
     A1, A2, A3 = (T.Array(T.float64, d, "C") for d in (1, 2, 3))
     b, f, i = T.boolean, T.float64, T.int64
+    nt = lambda cls, *fields: T.NamedTuple(list(fields), cls)  # noqa: E731
     loop = T.Tuple([i, i, i, f, b])(
-        A2, A2, f, b, b, b,  # chain, drives, eps, viscous_only, motor_side, any_flex
-        i, A2, b, b, b, b, A2,  # kind, ctrl, feedforward, anti_windup, deriv_error, limited, limits
-        f, f, i, A2, b,  # q_step, noise_std, delay, noise, motor_measured
-        A3, b, A2,  # ref, dist_const, dist
-        A1, A1, f, i, i, f,  # q0, v0, h, steps, substeps, max_speed
-        A2, A2, A2, A2, A3, A2, A2, A2, A2, A2)  # outputs, controller state
+        nt(layout.PlantArrays, A2, A2, f, b, b, b),
+        nt(layout.ControllerArrays, i, A2, A2, b, A2, A2, A1, A1),
+        nt(layout.SensorArrays, f, f, i, A2, b),
+        nt(layout.Inputs, A3, b, A2),
+        nt(layout.RunSpec, A2, f, i, i, f, i),
+        nt(layout.Logs, A2, A2, A2, A2, A3, A2, A2, A2, A2))
     U1 = T.Array(T.uint64, 1, "C")
     shortest = T.void(U1, U1, T.Array(T.int64, 1, "C"))
     rows = T.int64(A2, U1, U1, T.Array(T.int64, 1, "C"), T.Array(T.uint8, 1, "C"))

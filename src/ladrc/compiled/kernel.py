@@ -1,13 +1,15 @@
-"""The closed loop as one compiled kernel: sensing, control, plant, RK4, logging.
+"""The compiled engine's driver: the whole closed loop as one Numba kernel.
 
-:func:`closed_loop` reproduces :func:`ladrc.simulation.simulate` operation by
-operation (same sample loop, same RK4 stage structure with the sample's
-acceleration reused as the first stage, same controller and limit equations,
-same sensor model, same divergence test); see that function for the model. The
-inputs that depend on Python objects (reference, disturbance, sensor noise) come
-in as tables evaluated beforehand at every time the loop needs them.
-
-The layout of the parameter arrays is in :mod:`.layout`.
+:func:`closed_loop` is the sample loop of :func:`ladrc.simulation.simulate_reference`
+around the same per-sample functions (registered from :mod:`ladrc._subset`): the
+sensor (:func:`~ladrc.simulation.sensors.read_sensor`), the controller (its
+registered ``sample`` function), the plant's right-hand side
+(:mod:`ladrc.simulation.plant`), the RK4 interval and the divergence test
+(:mod:`ladrc.simulation.integrate`). What is its own: the loop, the logging
+into preallocated arrays, the tables that replace Python objects (reference,
+disturbance, noise) and the rigid-body dynamics, its serial-chain ABA
+(:mod:`.dynamics`) with the stage angles of RK4 taken from the interval's start
+by the addition theorem. Its interface is the named structures of :mod:`.layout`.
 """
 
 from __future__ import annotations
@@ -15,49 +17,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..controllers.ladrc import Z1, Z2, Z3, ladrc_sample, ladrc_total_disturbance
+from ..controllers.pid import pid_sample
+from ..controllers.registry import LADRC_CODE
+from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
+                                    first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
+from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
+from ..simulation.sensors import read_sensor
+from ._jit import JIT, register_marked
 from ._unmanaged import unmanaged
-from .dynamics import JIT, WS_COLS, aba_at_angles, set_angles
-from .layout import DIVERGED, LADRC_KIND, OK
+from .dynamics import WS_COLS, aba_at_angles, set_angles
+from .layout import DIVERGED, OK
+from .model import WS_COS, WS_SIN
 
-
-
-@njit(**JIT)
-def _friction(j, w, drives, eps, viscous_only):
-    """``F(w)`` of joint ``j`` (N·m), as :meth:`Drives.friction`."""
-    if viscous_only:
-        return drives[4, j] * w
-    x = w / drives[7, j]
-    return drives[4, j] * w + (drives[5, j] + drives[6, j] * np.exp(-(x * x))) * np.tanh(w / eps)
-
-
-@njit(**JIT)
-def _accelerations(chain, drives, eps, viscous_only, motor_side, any_flex, q, v, th, w, tau, dist, row, ws, lin,
-                   a, alpha):
-    """:meth:`Plant.accelerations` with ``tau_d = dist[row]``: link accelerations into ``a``, motor
-    accelerations into ``alpha``. The cosines and sines of ``q`` must be in ``ws`` already."""
-    n = q.shape[0]
-    if not any_flex:
-        for j in range(n):
-            lin[j] = (tau[j] + dist[row, j]) - _friction(j, v[j], drives, eps, viscous_only)
-        aba_at_angles(chain, v, lin, ws, a)
-        for j in range(n):
-            alpha[j] = a[j]
-        return
-    for j in range(n):
-        if drives[0, j] != 0.0:
-            tj = drives[1, j] * (th[j] - q[j]) + drives[2, j] * (w[j] - v[j])
-            f_link = 0.0 if motor_side else _friction(j, v[j], drives, eps, viscous_only)
-            lin[j] = (tj + dist[row, j]) - f_link
-        else:
-            lin[j] = (tau[j] + dist[row, j]) - _friction(j, v[j], drives, eps, viscous_only)
-    aba_at_angles(chain, v, lin, ws, a)
-    for j in range(n):
-        if drives[0, j] != 0.0:
-            tj = drives[1, j] * (th[j] - q[j]) + drives[2, j] * (w[j] - v[j])
-            f_motor = _friction(j, w[j], drives, eps, viscous_only) if motor_side else 0.0
-            alpha[j] = ((tau[j] - tj) - f_motor) / drives[3, j]
-        else:
-            alpha[j] = a[j]
+register_marked()
 
 
 @njit(**JIT)
@@ -76,52 +49,67 @@ def _stage_angles(cb, sb, c, vel, qs, ws):
                                                                                        - d2 / 39916800.0)))))
             cm = d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0 - d2 * (1.0 / 3628800.0
                                                                                         - d2 / 479001600.0)))))
-            ws[j, 36] = cb[j] - (sb[j] * sd + cb[j] * cm)
-            ws[j, 37] = sb[j] + (cb[j] * sd - sb[j] * cm)
+            ws[j, WS_COS] = cb[j] - (sb[j] * sd + cb[j] * cm)
+            ws[j, WS_SIN] = sb[j] + (cb[j] * sd - sb[j] * cm)
         else:
-            ws[j, 36] = np.cos(qs[j])
-            ws[j, 37] = np.sin(qs[j])
+            ws[j, WS_COS] = np.cos(qs[j])
+            ws[j, WS_SIN] = np.sin(qs[j])
 
 
 @njit(**JIT)
-def _limit(j, cmd, prev, limits, h):
-    """:meth:`TorqueLimits.apply` for joint ``j``: rate limit, then saturation (NaN passes through)."""
-    step = limits[1, j] * h
-    d = cmd - prev
-    if d < -step:
-        d = -step
-    elif d > step:
-        d = step
-    t = prev + d
-    lim = limits[0, j]
-    if t < -lim:
-        t = -lim
-    elif t > lim:
-        t = lim
-    return t
+def _rhs(ctx, xs, c, kprev, k, s, stage, out):
+    """The plant's right-hand side: the derivative at ``xs = x + c kprev`` into ``out`` (the stage angles
+    from the step's start by :func:`_stage_angles`), at stage ``stage`` of RK4 step ``s`` of interval
+    ``k``; ``tau_d`` from the disturbance table's row for that time."""
+    chain, drives, eps, viscous_only, motor_side, any_flex, tau, dist, dist_const, samples, substeps, ws, lin, \
+        cb, sb = ctx
+    if stage == STAGE_START:
+        set_angles(xs[Q], ws)
+        for j in range(xs.shape[1]):
+            cb[j] = ws[j, WS_COS]
+            sb[j] = ws[j, WS_SIN]
+    else:
+        _stage_angles(cb, sb, c, kprev[Q], xs[Q], ws)
+    if dist_const:
+        row = 0
+    elif s == 0 and stage == STAGE_START:
+        row = k
+    else:
+        row = samples + 3 * (k * substeps + s) + stage
+    link_torque(drives, eps, viscous_only, motor_side, xs[Q], xs[V], xs[THETA], xs[W], tau, dist[row], lin)
+    aba_at_angles(chain, xs[V], lin, ws, out[V])
+    if any_flex:
+        motor_acceleration(drives, eps, viscous_only, motor_side, xs[Q], xs[V], xs[THETA], xs[W], tau, out[V],
+                           out[W])
+    for j in range(xs.shape[1]):
+        out[Q, j] = xs[V, j]
+        out[THETA, j] = xs[W, j]
+        if not any_flex:
+            out[W, j] = out[V, j]
 
 
 @njit(**JIT)
-def _sign(x):
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    if x == 0.0:
-        return 0.0
-    return np.nan
+def _interval(ctx, x, k, substeps, hs, rows, ks, xs):
+    """One control interval (the loop of :mod:`ladrc.simulation.integrate`), ``ks[0]`` holding the
+    sample's derivative."""
+    for s in range(substeps):
+        for i in range(RK4_STAGES):
+            if i == 0:
+                if s > 0:
+                    _rhs(ctx, x, 0.0, ks[0], k, s, STAGE_START, ks[0])
+            else:
+                c = rk4_stage(x, ks, i, hs, rows, xs)
+                _rhs(ctx, xs, c, ks[i - 1], k, s, RK4_STAGE_TIME[i], ks[i])
+        rk4_combine(x, ks, hs, rows)
 
 
 @njit(**JIT)
-def _save_state(z, u_prev, integral, prev, tau_cmd, kind, out):
-    """The controller's state after its last update, into ``out`` (6, n) (see :func:`closed_loop`)."""
-    for j in range(z.shape[1]):
-        out[0, j] = z[0, j]
-        out[1, j] = z[1, j]
-        out[2, j] = z[2, j]
-        out[3, j] = u_prev[j] if kind == LADRC_KIND else integral[j]
-        out[4, j] = prev[j]
-        out[5, j] = tau_cmd[j]
+def _controller_sample(code, par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd):
+    """The registered controller type ``code``'s sample function (:mod:`ladrc.controllers.registry`)."""
+    if code == LADRC_CODE:
+        ladrc_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd)
+    else:
+        pid_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd)
 
 
 @njit(**JIT)
@@ -131,276 +119,95 @@ def _keep_alive(a, b, c, d, e):
 
 
 @njit(**JIT)
-def closed_loop(chain, drives, eps, viscous_only, motor_side, any_flex,
-                kind, ctrl, feedforward, anti_windup, deriv_error, limited, limits,
-                q_step, noise_std, delay, noise, motor_measured,
-                ref, dist_const, dist,
-                q0, v0, h, steps, substeps, max_speed,
-                out_qref, out_q, out_v, out_tau, out_z, out_f, out_tau_cmd, out_theta, out_tau_sensor, out_state):
-    """Run the whole sampled-data simulation; see the module doc for the parameter layout.
-
-    Tables: ``ref`` (rows, 3, n): ``q_ref, v_ref, a_ref`` at ``t_k = k h``. ``dist``
-    (rows + 3 steps substeps, n): ``tau_d`` at ``t_k`` (row ``k``), then at the RK4 stage
-    times ``t_k + s h_s``, ``+ h_s/2``, ``+ h_s`` (row ``rows + 3 (k substeps + s) + c``);
-    when ``dist_const``, only row 0 (the constant). ``noise`` (rows, n): standard normal
-    draws, or shape (0, n).
+def closed_loop(plant, ctrl, sensor, inputs, run, logs):
+    """Run the whole sampled-data simulation (the arguments are the structures of :mod:`.layout`).
 
     Returns
     -------
-    (status, rows_written, joint, speed, finite) : status ``OK`` or ``DIVERGED``; on divergence
-    the 1-based joint, its speed and whether its state was finite.
+    (status, samples, joint, speed, finite) : :class:`.layout.Outcome`'s fields.
     """
-    n = q0.shape[0]
-    rows = steps + 1
+    n = run.x0.shape[1]
+    samples = run.steps + 1
+    h = run.h
+    dec = run.decimate
     # Borrowed views (see ._unmanaged): the originals stay referenced until the end (keep_alive).
-    chain_ = chain
-    drives_ = drives
-    dist_ = dist
-    chain = unmanaged(chain_)
-    drives = unmanaged(drives_)
-    dist = unmanaged(dist_)
-    scratch = np.zeros((31, n))
+    chain = unmanaged(plant.chain)
+    drives = unmanaged(plant.drives)
+    dist = unmanaged(inputs.dist)
+    scratch_ = np.zeros((2, STATE_ROWS, n))
+    sc = unmanaged(scratch_)
+    x = sc[0]
+    xs = sc[1]
+    ks_ = np.zeros((RK4_STAGES, STATE_ROWS, n))
+    ks = unmanaged(ks_)
+    k1 = ks[0]
+    vec_ = np.zeros((4, n))
+    vec = unmanaged(vec_)
+    lin = vec[0]
+    cb = vec[1]
+    sb = vec[2]
+    y = vec[3]
     ws_ = np.zeros((n, WS_COLS))
     ws = unmanaged(ws_)
-    sc = unmanaged(scratch)
-    q = sc[0]
-    v = sc[1]
-    th = sc[2]
-    w = sc[3]
-    a = sc[4]
-    alpha = sc[5]
-    lin = sc[6]
-    tau = sc[7]
-    tau_cmd = sc[8]
-    for j in range(n):
-        q[j] = q0[j]
-        v[j] = v0[j]
-        th[j] = q0[j]
-        w[j] = v0[j]
-        tau[j] = 0.0
-        tau_cmd[j] = 0.0
-    # controller state
-    z = np.zeros((3, n))
-    u_prev = np.zeros(n)
-    integral = np.zeros(n)
-    prev = np.zeros(n)
-    started = False
-    # sensor state
-    buf = np.empty((delay + 1, n))
-    for i in range(delay + 1):
+    for r in range(STATE_ROWS):
         for j in range(n):
-            buf[i, j] = th[j] if motor_measured else q[j]
+            x[r, j] = run.x0[r, j]
+    tau = unmanaged(ctrl.tau)
+    for j in range(n):
+        tau[j] = 0.0  # the drive starts unpowered (as after reset)
+        for r in range(ctrl.state.shape[0]):
+            ctrl.state[r, j] = ctrl.state0[r, j]
+    meas = THETA if sensor.measure_motor else Q
+    buf = np.empty((sensor.delay + 1, n))
+    for i in range(sensor.delay + 1):
+        for j in range(n):
+            buf[i, j] = x[meas, j]
     kbuf = 0
-    y = np.empty(n)
-    # controller reset: the measured initial state
-    for j in range(n):
-        z[0, j] = th[j] if motor_measured else q[j]
-        z[1, j] = v[j]
-    # RK4 scratch; cos and sin of the interval's start angles
-    cb = sc[29]
-    sb = sc[30]
-    k1a = sc[9]
-    k1b = sc[10]
-    k2a = sc[11]
-    k2b = sc[12]
-    k3a = sc[13]
-    k3b = sc[14]
-    k4a = sc[15]
-    k4b = sc[16]
-    q2 = sc[17]
-    v2 = sc[18]
-    th2 = sc[19]
-    w2 = sc[20]
-    q3 = sc[21]
-    v3 = sc[22]
-    th3 = sc[23]
-    w3 = sc[24]
-    q4 = sc[25]
-    v4 = sc[26]
-    th4 = sc[27]
-    w4 = sc[28]
-    hs = h / substeps
-    c_half = 0.5 * hs
-    c_six = hs / 6.0
-    hh = 0.5 * h * h
-    for k in range(rows):
-        # --- sensor: y(k) = quantize(x(k - delay)) + noise(k)
-        if delay > 0:
-            slot = kbuf % (delay + 1)
-            for j in range(n):
-                buf[slot, j] = th[j] if motor_measured else q[j]
-            kbuf += 1
-            slot = kbuf % (delay + 1)
-            for j in range(n):
-                y[j] = buf[slot, j]
-        else:
-            for j in range(n):
-                y[j] = th[j] if motor_measured else q[j]
-        if q_step > 0.0:
-            for j in range(n):
-                y[j] = q_step * np.rint(y[j] / q_step)
-        if noise_std > 0.0:
-            for j in range(n):
-                y[j] = y[j] + noise_std * noise[k, j]
-        # --- controller
-        if kind == LADRC_KIND:
-            for j in range(n):
-                if started:
-                    z0 = z[0, j]
-                    z1 = z[1, j]
-                    z2 = z[2, j]
-                    z[0, j] = ((z0 + h * z1) + hh * z2) + ctrl[6, j] * u_prev[j]
-                    z[1, j] = (z1 + h * z2) + ctrl[7, j] * u_prev[j]
-                innov = y[j] - z[0, j]
-                z[0, j] = z[0, j] + ctrl[0, j] * innov
-                z[1, j] = z[1, j] + ctrl[1, j] * innov
-                z[2, j] = z[2, j] + ctrl[2, j] * innov
-                u0 = ctrl[3, j] * (ref[k, 0, j] - z[0, j]) - ctrl[4, j] * z[1, j]
-                if feedforward:
-                    u0 = u0 + ctrl[4, j] * ref[k, 1, j]
-                    u0 = u0 + ref[k, 2, j]
-                cmd = (u0 - z[2, j]) / ctrl[5, j]
-                t_ = _limit(j, cmd, tau[j], limits, h) if limited else cmd
-                tau_cmd[j] = cmd
-                tau[j] = t_
-                u_prev[j] = t_ if anti_windup else cmd
-        else:
-            for j in range(n):
-                e = ref[k, 0, j] - y[j]
-                sig = e if deriv_error else -y[j]
-                if started:
-                    d = (sig - prev[j]) / h
-                elif deriv_error:
-                    d = ref[k, 1, j] - v0[j]
-                else:
-                    d = -v0[j]
-                prev[j] = sig
-                previous = integral[j]
-                ii = integral[j] + h * e
-                imax = ctrl[3, j]
-                if ii < -imax:
-                    ii = -imax
-                elif ii > imax:
-                    ii = imax
-                integral[j] = ii
-                cmd = (ctrl[0, j] * e + ctrl[1, j] * ii) + ctrl[2, j] * d
-                if limited:
-                    t_ = _limit(j, cmd, tau[j], limits, h)
-                    if t_ != cmd and _sign(e) == _sign(cmd - t_):
-                        integral[j] = previous
-                        cmd = (ctrl[0, j] * e + ctrl[1, j] * previous) + ctrl[2, j] * d
-                        t_ = _limit(j, cmd, tau[j], limits, h)
-                else:
-                    t_ = cmd
-                tau_cmd[j] = cmd
-                tau[j] = t_
+    ctx = (chain, drives, plant.eps, plant.viscous_only, plant.motor_side, plant.any_flex, tau, dist,
+           inputs.dist_const, samples, run.substeps, ws, lin, cb, sb)
+    hs = h / run.substeps
+    rows = 4 if plant.any_flex else 2
+    observer = ctrl.code == LADRC_CODE
+    started = False
+    for k in range(samples):
+        noise = sensor.noise[k] if sensor.noise_std > 0.0 else y
+        kbuf = read_sensor(buf, kbuf, x[meas], sensor.q_step, sensor.noise_std, noise, y)
+        ref = inputs.ref[k]
+        _controller_sample(ctrl.code, ctrl.params, ctrl.limits, ctrl.limited, h, ctrl.state, started, y, ref[0],
+                           ref[1], ref[2], tau, ctrl.tau_cmd)
         started = True
-        # --- plant at the sample
-        set_angles(q, ws)
-        for j in range(n):
-            cb[j] = ws[j, 36]
-            sb[j] = ws[j, 37]
-        _accelerations(chain, drives, eps, viscous_only, motor_side, any_flex, q, v, th, w, tau,
-                       dist, 0 if dist_const else k, ws, lin, a, alpha)
-        # --- log
-        for j in range(n):
-            out_qref[k, j] = ref[k, 0, j]
-            out_q[k, j] = q[j]
-            out_v[k, j] = v[j]
-            out_tau[k, j] = tau[j]
-        if limited:
+        _rhs(ctx, x, 0.0, k1, k, 0, STAGE_START, k1)
+        if k % dec == 0:
+            i = k // dec
             for j in range(n):
-                out_tau_cmd[k, j] = tau_cmd[j]
-        if any_flex:
-            for j in range(n):
-                out_theta[k, j] = th[j]
-                if drives[0, j] != 0.0:
-                    out_tau_sensor[k, j] = drives[1, j] * (th[j] - q[j]) + drives[2, j] * (w[j] - v[j])
-                else:
-                    ro = tau[j] - drives[3, j] * a[j]
-                    if motor_side:
-                        ro = ro - _friction(j, v[j], drives, eps, viscous_only)
-                    out_tau_sensor[k, j] = ro
-        if kind == LADRC_KIND:
-            for j in range(n):
-                out_z[k, 0, j] = z[0, j]
-                out_z[k, 1, j] = z[1, j]
-                out_z[k, 2, j] = z[2, j]
-                out_f[k, j] = (alpha[j] if motor_measured else a[j]) - ctrl[5, j] * tau[j]
-        if k == steps:
+                logs.q_ref[i, j] = ref[0, j]
+                logs.q[i, j] = x[Q, j]
+                logs.v[i, j] = x[V, j]
+                logs.tau[i, j] = tau[j]
+            if ctrl.limited:
+                for j in range(n):
+                    logs.tau_cmd[i, j] = ctrl.tau_cmd[j]
+            if plant.any_flex:
+                for j in range(n):
+                    logs.theta[i, j] = x[THETA, j]
+                joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, x[Q], x[V], x[THETA],
+                                    x[W], tau, k1[V], logs.tau_sensor[i])
+            if observer:
+                for j in range(n):
+                    logs.z[i, 0, j] = ctrl.state[Z1, j]
+                    logs.z[i, 1, j] = ctrl.state[Z2, j]
+                    logs.z[i, 2, j] = ctrl.state[Z3, j]
+                ladrc_total_disturbance(ctrl.params, k1[W] if meas == THETA else k1[V], tau, logs.f[i])
+        if k == run.steps:
             break
-        # --- RK4 over the interval, torque held
-        for s in range(substeps):
-            r0 = 0 if dist_const else rows + 3 * (k * substeps + s)
-            r1 = 0 if dist_const else r0 + 1
-            r2 = 0 if dist_const else r0 + 2
-            if s == 0:
-                for j in range(n):
-                    k1a[j] = a[j]
-                    k1b[j] = alpha[j]
-            else:
-                set_angles(q, ws)
-                for j in range(n):
-                    cb[j] = ws[j, 36]
-                    sb[j] = ws[j, 37]
-                _accelerations(chain, drives, eps, viscous_only, motor_side, any_flex, q, v, th, w, tau, dist, r0,
-                               ws, lin, k1a, k1b)
-            for j in range(n):
-                q2[j] = q[j] + c_half * v[j]
-                v2[j] = v[j] + c_half * k1a[j]
-            if any_flex:
-                for j in range(n):
-                    th2[j] = th[j] + c_half * w[j]
-                    w2[j] = w[j] + c_half * k1b[j]
-            _stage_angles(cb, sb, c_half, v, q2, ws)
-            _accelerations(chain, drives, eps, viscous_only, motor_side, any_flex, q2, v2, th2, w2, tau, dist, r1,
-                           ws, lin, k2a, k2b)
-            for j in range(n):
-                q3[j] = q[j] + c_half * v2[j]
-                v3[j] = v[j] + c_half * k2a[j]
-            if any_flex:
-                for j in range(n):
-                    th3[j] = th[j] + c_half * w2[j]
-                    w3[j] = w[j] + c_half * k2b[j]
-            _stage_angles(cb, sb, c_half, v2, q3, ws)
-            _accelerations(chain, drives, eps, viscous_only, motor_side, any_flex, q3, v3, th3, w3, tau, dist, r1,
-                           ws, lin, k3a, k3b)
-            for j in range(n):
-                q4[j] = q[j] + hs * v3[j]
-                v4[j] = v[j] + hs * k3a[j]
-            if any_flex:
-                for j in range(n):
-                    th4[j] = th[j] + hs * w3[j]
-                    w4[j] = w[j] + hs * k3b[j]
-            _stage_angles(cb, sb, hs, v3, q4, ws)
-            _accelerations(chain, drives, eps, viscous_only, motor_side, any_flex, q4, v4, th4, w4, tau, dist, r2,
-                           ws, lin, k4a, k4b)
-            for j in range(n):
-                q[j] = q[j] + c_six * (((v[j] + 2.0 * v2[j]) + 2.0 * v3[j]) + v4[j])
-                v[j] = v[j] + c_six * (((k1a[j] + 2.0 * k2a[j]) + 2.0 * k3a[j]) + k4a[j])
-            if any_flex:
-                for j in range(n):
-                    th[j] = th[j] + c_six * (((w[j] + 2.0 * w2[j]) + 2.0 * w3[j]) + w4[j])
-                    w[j] = w[j] + c_six * (((k1b[j] + 2.0 * k2b[j]) + 2.0 * k3b[j]) + k4b[j])
-        if any_flex:
-            for j in range(n):
-                if drives[0, j] == 0.0:
-                    th[j] = q[j]
-                    w[j] = v[j]
-        # --- divergence: non-finite state or |v| (|w|) above max_speed, first joint wins
-        for j in range(n):
-            if any_flex:
-                sp = max(abs(v[j]), abs(w[j]))
-                fin = np.isfinite(q[j]) and np.isfinite(v[j]) and np.isfinite(th[j]) and np.isfinite(w[j])
-                if np.isnan(v[j]) or np.isnan(w[j]):
-                    sp = np.nan
-            else:
-                sp = abs(v[j])
-                fin = np.isfinite(q[j]) and np.isfinite(v[j])
-            if (not fin) or sp > max_speed:
-                _save_state(z, u_prev, integral, prev, tau_cmd, kind, out_state)
-                _keep_alive(chain_, drives_, dist_, ws_, scratch)
-                return DIVERGED, k + 1, j + 1, sp, fin
-    _save_state(z, u_prev, integral, prev, tau_cmd, kind, out_state)
-    _keep_alive(chain_, drives_, dist_, ws_, scratch)
-    return OK, rows, 0, 0.0, True
+        _interval(ctx, x, k, run.substeps, hs, rows, ks, xs)
+        if plant.any_flex:
+            rigid_motor_rows(drives[FLEXIBLE], x)
+        j, sp, fin = first_diverged(x, plant.any_flex, run.max_speed)
+        if j >= 0:
+            _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
+            _keep_alive(vec_, buf, ks_, buf, vec_)
+            return DIVERGED, k + 1, j + 1, sp, fin
+    _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
+    _keep_alive(vec_, buf, ks_, buf, vec_)
+    return OK, samples, 0, 0.0, True

@@ -1,19 +1,100 @@
-"""Codes and array layouts shared by the compiled kernel and its Python side (no Numba here).
+"""The compiled kernel's interface: one named structure per concern (no Numba here).
 
-``drives`` (8, n): flexible (1.0/0.0), stiffness, damping, rotor inertia, viscous,
-Coulomb, Stribeck friction, Stribeck velocity.
-
-``ctrl`` (8, n): LADRC: L1, L2, L3, K_p, K_d, b0, g1 = h²b0/2, g2 = h b0;
-PID: K_p, K_i, K_d, bound on the integral (``inf``: none), then zeros.
-
-``limits`` (2, n): torque limit, rate limit (``inf``: none).
+:func:`.kernel.closed_loop` takes ``(plant, controller, sensor, inputs, run, logs)``,
+each one of the NamedTuples below, and returns an :class:`Outcome`. The row
+layouts of their arrays are the named constants of the modules that define the
+per-sample functions: :mod:`ladrc.simulation.plant` (``drives``),
+:mod:`ladrc.simulation.integrate` (the packed state ``x0``),
+:mod:`ladrc.controllers.ladrc` / :mod:`ladrc.controllers.pid` (``params``,
+``state``), :mod:`ladrc.controllers.limits` (``limits``), :mod:`.model` (``chain``
+and the workspace columns).
 """
 
-#: Controller kinds.
-LADRC_KIND, PID_KIND = 0, 1
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
 #: Status codes returned by the kernel.
 OK, DIVERGED = 0, 1
-#: Position of ``steps`` among the kernel's arguments (``tests/test_compiled.py`` checks it).
-STEPS_ARG = 24
-#: Position of ``v0`` among the kernel's arguments.
-V0_ARG = 22
+
+
+class PlantArrays(NamedTuple):
+    """The plant: serial chain, drives and friction options."""
+
+    chain: np.ndarray  #: (n + 1, CHAIN_COLS), :func:`.model.chain_array`
+    drives: np.ndarray  #: (DRIVE_ROWS, n), :meth:`ladrc.simulation.Drives.as_array`
+    eps: float  #: friction smoothing velocity, rad/s
+    viscous_only: bool
+    motor_side: bool  #: friction on the motor side of flexible joints
+    any_flex: bool
+
+
+class ControllerArrays(NamedTuple):
+    """The controller: its registered type, parameters, limits and (in/out) state."""
+
+    code: int  #: :attr:`ladrc.controllers.ControllerType.code`
+    params: np.ndarray  #: (rows, n), the controller's ``params``
+    limits: np.ndarray  #: (2, n), N·m and N·m/s
+    limited: bool
+    state0: np.ndarray  #: (rows, n): the state after ``reset`` (read only)
+    state: np.ndarray  #: (rows, n): out, the state after the last update
+    tau: np.ndarray  #: (n,) N·m: out, the last applied torque
+    tau_cmd: np.ndarray  #: (n,) N·m: out, the last command before the limits
+
+
+class SensorArrays(NamedTuple):
+    """The measurement equation's constants and the noise draws."""
+
+    q_step: float  #: encoder step, rad (0: none)
+    noise_std: float  #: rad
+    delay: int  #: samples
+    noise: np.ndarray  #: (samples, n) standard normal draws, or (0, n)
+    measure_motor: bool  #: the motor angle (else the link angle) is measured
+
+
+class Inputs(NamedTuple):
+    """Reference and disturbance, tabulated beforehand."""
+
+    ref: np.ndarray  #: (samples, 3, n): q_ref, v_ref, a_ref at t_k = k h
+    dist_const: bool  #: ``dist`` is one constant row
+    dist: np.ndarray  #: (samples + 3 steps substeps, n): tau_d at t_k, then at the RK4 stage times
+
+
+class RunSpec(NamedTuple):
+    """The run: initial state, timing, divergence bound, decimation."""
+
+    x0: np.ndarray  #: (STATE_ROWS, n): q0, v0, theta0 = q0, w0 = v0
+    h: float  #: s
+    steps: int  #: control intervals (samples - 1)
+    substeps: int  #: RK4 steps per interval
+    max_speed: float  #: rad/s
+    decimate: int  #: log every decimate-th sample
+
+
+class Logs(NamedTuple):
+    """The arrays of the :class:`~ladrc.simulation.SimulationResult` the kernel fills, one row per
+    logged sample; an absent field is an array with no rows."""
+
+    q_ref: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    z: np.ndarray  #: (rows, 3, n)
+    f: np.ndarray
+    tau_cmd: np.ndarray
+    theta: np.ndarray
+    tau_sensor: np.ndarray
+
+
+class Outcome(NamedTuple):
+    """What the kernel returns: status, the samples simulated (on divergence: ``k + 1`` after interval
+    ``k``, whose end is the time of divergence), and on divergence the 1-based joint, its speed (rad/s)
+    and whether its state was finite."""
+
+    status: int
+    samples: int
+    joint: int
+    speed: float
+    finite: bool

@@ -156,6 +156,8 @@ def chain_from_pinocchio(model) -> ChainModel:
 
 #: Columns of the packed chain array (one row per joint, then one row holding gravity).
 ROT, TRANS, MASS, COM, INERTIA, ARMATURE, CHAIN_COLS = 0, 9, 12, 13, 16, 22, 23
+#: Columns of the gravity row (row ``n``) of the chain array.
+GRAVITY = 0
 #: Column blocks of the workspace array (one row per joint); WS_COS, WS_SIN hold cos q_i, sin q_i.
 WS_S, WS_L, WS_C, WS_P, WS_U, WS_W, WS_COS, WS_SIN, WS_COLS = 0, 6, 16, 22, 28, 34, 36, 37, 38
 
@@ -176,7 +178,7 @@ def chain_array(chain: ChainModel) -> np.ndarray:
     out[:n, INERTIA:INERTIA + 6] = np.column_stack([I[:, 0, 0], I[:, 0, 1], I[:, 0, 2], I[:, 1, 1], I[:, 1, 2],
                                                     I[:, 2, 2]])
     out[:n, ARMATURE] = chain.armature
-    out[n, 0:3] = chain.gravity
+    out[n, GRAVITY:GRAVITY + 3] = chain.gravity
     return out
 
 

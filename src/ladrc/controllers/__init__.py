@@ -1,11 +1,14 @@
 """Joint controllers: LADRC (with its discrete LESO) and PID.
 
 Every controller has gains fixed at construction and the contract
-``reset(q0, v0)`` / ``update(t, q, q_ref, v_ref, a_ref) -> tau``.
+``reset(q0, v0)`` / ``update(t, q, q_ref, v_ref, a_ref) -> tau``. The types are
+registered in :mod:`.registry`.
 """
 
 from .b0 import model_b0
-from .ladrc import LADRC, bandwidth_pd_gains, leso_gains, leso_matrices
+from .ladrc import DEFAULT_WO_RATIO, LADRC, bandwidth_pd_gains, leso_gains, leso_matrices
 from .pid import PID
+from .registry import CONTROLLER_TYPES, ControllerType, controller_type, type_named
 
-__all__ = ["LADRC", "PID", "leso_gains", "leso_matrices", "bandwidth_pd_gains", "model_b0"]
+__all__ = ["LADRC", "PID", "leso_gains", "leso_matrices", "bandwidth_pd_gains", "model_b0", "DEFAULT_WO_RATIO",
+           "CONTROLLER_TYPES", "ControllerType", "controller_type", "type_named"]

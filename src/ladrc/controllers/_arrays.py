@@ -42,3 +42,30 @@ def joint_vector(value: object, n: int | None, name: str, *, positive: bool = Fa
         raise InputError(f"{name}: values must be >= 0, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
+
+
+def measurement(q: object, n: int, name: str = "q") -> np.ndarray:
+    """A controller's measured input as a float vector of exactly ``n`` finite values.
+
+    No broadcasting: a scalar, a vector of another length or ``None`` is an error.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, the expected length and what was given.
+    """
+    if q is None:
+        raise ValueError(f"{name}: expected {n} measured values, got None")
+    arr = np.asarray(q, dtype=float)
+    if arr.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: measurements must be finite, got {arr.tolist()}")
+    return arr
+
+
+def named_vector(value: object, n: int, name: str, *, positive: bool = False,
+                 nonnegative: bool = False) -> np.ndarray:
+    """``value`` as ``n`` finite floats (a scalar applies to every joint); errors name ``name`` (e.g.
+    ``controllers.LADRC.wc``)."""
+    return joint_vector(value, n, name, positive=positive, nonnegative=nonnegative)

@@ -32,15 +32,80 @@ double integrator under state feedback has exactly those poles.
 
 from __future__ import annotations
 
-import numpy as np
-
 from typing import Literal
 
+import numpy as np
+
+from .._subset import numba_subset
 from ..errors import InputError
-from ._arrays import joint_vector
-from .limits import make_limits
+from ._arrays import joint_vector, measurement, named_vector as _named_vector
+from .limits import limit_torque, limits_array, make_limits
 
 PdGains = Literal["paper", "exact"]
+
+#: Default ``ω_o / ω_c`` when neither ``wo`` nor ``wo_ratio`` is given (resolved once, here).
+DEFAULT_WO_RATIO = 5.0
+
+#: Rows of a LADRC's parameter array (shape (LADRC_PARAMS, n)): corrector gains, PD gains,
+#: b0, the prediction's input gains ``g1 = h² b0 / 2``, ``g2 = h b0``, and two flags (1.0 / 0.0).
+L1, L2, L3, KP, KD, B0, G1, G2, FEEDFORWARD, ANTI_WINDUP, LADRC_PARAMS = range(11)
+#: Rows of a LADRC's state array (shape (LADRC_STATE, n)): ``ẑ1, ẑ2, ẑ3`` and the torque the next
+#: prediction uses.
+Z1, Z2, Z3, U_PREV, LADRC_STATE = range(5)
+
+
+@numba_subset
+def ladrc_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd):
+    """One LADRC sample on every joint: LESO predict (unless it is the first sample) and correct,
+    the control law, the output stage, the observer's input for the next prediction.
+
+    Parameters
+    ----------
+    par : ndarray, shape (LADRC_PARAMS, n)
+        Rows :data:`L1` .. :data:`ANTI_WINDUP`.
+    limits : ndarray, shape (2, n)
+        :func:`~.limits.limit_torque`'s array; used when ``limited``.
+    h : float, s
+    state : ndarray, shape (LADRC_STATE, n)
+        Updated in place (rows :data:`Z1` .. :data:`U_PREV`).
+    started : bool
+        False at the first sample after a reset (no prediction).
+    y, q_ref, v_ref, a_ref : ndarray, shape (n,)
+        Measured angle (rad), reference angle, velocity and acceleration.
+    tau : ndarray, shape (n,), N·m
+        In: the torque applied at the previous sample; out: this sample's.
+    tau_cmd : ndarray, shape (n,), N·m
+        Out: the law's command before the limits.
+    """
+    hh = 0.5 * h * h
+    for j in range(y.shape[0]):
+        if started:
+            z0 = state[Z1, j]
+            z1 = state[Z2, j]
+            z2 = state[Z3, j]
+            state[Z1, j] = ((z0 + h * z1) + hh * z2) + par[G1, j] * state[U_PREV, j]
+            state[Z2, j] = (z1 + h * z2) + par[G2, j] * state[U_PREV, j]
+        innov = y[j] - state[Z1, j]
+        state[Z1, j] = state[Z1, j] + par[L1, j] * innov
+        state[Z2, j] = state[Z2, j] + par[L2, j] * innov
+        state[Z3, j] = state[Z3, j] + par[L3, j] * innov
+        u0 = par[KP, j] * (q_ref[j] - state[Z1, j]) - par[KD, j] * state[Z2, j]
+        if par[FEEDFORWARD, j] != 0.0:
+            u0 = u0 + par[KD, j] * v_ref[j]
+            u0 = u0 + a_ref[j]
+        cmd = (u0 - state[Z3, j]) / par[B0, j]
+        applied = limit_torque(j, cmd, tau[j], limits, h) if limited else cmd
+        tau_cmd[j] = cmd
+        tau[j] = applied
+        state[U_PREV, j] = applied if par[ANTI_WINDUP, j] != 0.0 else cmd
+
+
+@numba_subset
+def ladrc_total_disturbance(par, acceleration, tau, out):
+    """The true total disturbance ``f = q̈ − b0 τ`` (rad/s²) the observer's ``ẑ3`` estimates, into
+    ``out``; ``acceleration``: of the measured coordinate (rad/s²), ``tau`` applied (N·m), shape (n,)."""
+    for j in range(out.shape[0]):
+        out[j] = acceleration[j] - par[B0, j] * tau[j]
 
 
 def bandwidth_pd_gains(wc: np.ndarray, xi: np.ndarray, sample_time: float, design: PdGains = "paper"
@@ -128,7 +193,7 @@ class LADRC:
     wo : array_like, shape (n,), rad/s, optional
         Observer bandwidths ``ω_o``. Give either ``wo`` or ``wo_ratio``.
     wo_ratio : float or array_like, optional
-        ``ω_o = wo_ratio · ω_c``; default 5 when ``wo`` is not given.
+        ``ω_o = wo_ratio · ω_c``; default :data:`DEFAULT_WO_RATIO` (5) when ``wo`` is not given.
     xi : float or array_like, shape (n,)
         Closed-loop damping ratio ``ξ`` (default 1, critically damped).
     feedforward : bool
@@ -162,7 +227,7 @@ class LADRC:
         if wo is not None and wo_ratio is not None:
             raise InputError("wo, wo_ratio: give one of them, not both")
         if wo is None:
-            ratio = joint_vector(5.0 if wo_ratio is None else wo_ratio, n, "wo_ratio", positive=True)
+            ratio = joint_vector(DEFAULT_WO_RATIO if wo_ratio is None else wo_ratio, n, "wo_ratio", positive=True)
             wo = ratio * self.wc
         self.wo = joint_vector(wo, n, "wo", positive=True)
         self.b0 = joint_vector(b0, n, "b0", positive=True)
@@ -172,15 +237,36 @@ class LADRC:
         self.kp, self.kd = bandwidth_pd_gains(self.wc, self.xi, self.sample_time, pd_gains)
         self.L = leso_gains(self.wo, self.sample_time)
         h = self.sample_time
-        self._g1 = 0.5 * h * h * self.b0
-        self._g2 = h * self.b0
         self.limits = make_limits(n, torque_limit, torque_rate_limit)
         self.anti_windup = bool(anti_windup)
-        self._z = np.zeros((3, n))
-        self._u_prev = np.zeros(n)
+        par = np.zeros((LADRC_PARAMS, n))
+        par[L1:L3 + 1] = self.L
+        par[KP], par[KD], par[B0] = self.kp, self.kd, self.b0
+        par[G1] = 0.5 * h * h * self.b0
+        par[G2] = h * self.b0
+        par[FEEDFORWARD] = float(self.feedforward)
+        par[ANTI_WINDUP] = float(self.anti_windup)
+        par.setflags(write=False)
+        #: Parameter array of :func:`ladrc_sample`, shape (LADRC_PARAMS, n) (read-only).
+        self.params = par
+        #: Limits array of :func:`~.limits.limit_torque`, shape (2, n).
+        self.limits_array = limits_array(self.limits, n)
+        self._state = np.zeros((LADRC_STATE, n))
         self._tau = np.zeros(n)
         self._tau_cmd = np.zeros(n)
         self._started = False
+
+    @classmethod
+    def from_spec(cls, spec, n: int, sample_time: float, *, b0: np.ndarray, torque_limit=None,
+                  torque_rate_limit=None, where: str = "controllers.LADRC") -> "LADRC":
+        """The controller of a scenario's ``[controllers.NAME] type = "ladrc"`` table (its fields:
+        ``wc, wo | wo_ratio, xi, feedforward, anti_windup, pd_gains``), ``b0`` resolved by the caller;
+        errors name ``where.field``."""
+        vec = lambda key, value: _named_vector(value, n, f"{where}.{key}", positive=True)  # noqa: E731
+        return cls(sample_time, vec("wc", spec.wc), b0, wo=None if spec.wo is None else vec("wo", spec.wo),
+                   wo_ratio=None if spec.wo_ratio is None else vec("wo_ratio", spec.wo_ratio),
+                   xi=vec("xi", spec.xi), feedforward=spec.feedforward, torque_limit=torque_limit,
+                   torque_rate_limit=torque_rate_limit, anti_windup=spec.anti_windup, pd_gains=spec.pd_gains)
 
     @property
     def n(self) -> int:
@@ -190,12 +276,12 @@ class LADRC:
     @property
     def z(self) -> np.ndarray:
         """Observer state after the last update, shape (3, n) (a copy)."""
-        return self._z.copy()
+        return self._state[Z1:Z3 + 1].copy()
 
     @property
     def u_prev(self) -> np.ndarray:
         """Torque the observer's next prediction uses, shape (n,), N·m (a copy)."""
-        return self._u_prev.copy()
+        return self._state[U_PREV].copy()
 
     @property
     def tau_cmd(self) -> np.ndarray:
@@ -211,10 +297,10 @@ class LADRC:
         v0 : ndarray, shape (n,), rad/s, optional (default zero)
         """
         n = self.n
-        self._z[0] = joint_vector(q0, n, "q0")
-        self._z[1] = 0.0 if v0 is None else joint_vector(v0, n, "v0")
-        self._z[2] = 0.0
-        self._u_prev[:] = 0.0
+        self._state[Z1] = joint_vector(q0, n, "q0")
+        self._state[Z2] = 0.0 if v0 is None else joint_vector(v0, n, "v0")
+        self._state[Z3] = 0.0
+        self._state[U_PREV] = 0.0
         self._tau[:] = 0.0
         self._tau_cmd[:] = 0.0
         self._started = False
@@ -237,25 +323,17 @@ class LADRC:
         -------
         tau : ndarray, shape (n,), N·m
             The applied torque (after the limits, if any).
+
+        Raises
+        ------
+        ValueError
+            ``q`` is not a finite vector of exactly ``n`` values (the state is left untouched).
         """
-        z = self._z
-        if self._started:
-            h = self.sample_time
-            z0, z1, z2 = z[0].copy(), z[1].copy(), z[2]
-            z[0] = z0 + h * z1 + 0.5 * h * h * z2 + self._g1 * self._u_prev
-            z[1] = z1 + h * z2 + self._g2 * self._u_prev
+        n = self.n
+        y = measurement(q, n, "q")
+        q_ref, v_ref, a_ref = (np.zeros(n) if x is None else np.broadcast_to(np.asarray(x, dtype=float), (n,))
+                               for x in (q_ref, v_ref, a_ref))
+        ladrc_sample(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
+                     self._started, y, q_ref, v_ref, a_ref, self._tau, self._tau_cmd)
         self._started = True
-        innovation = np.asarray(q, dtype=float) - z[0]
-        z += self.L * innovation
-        u0 = self.kp * (q_ref - z[0]) - self.kd * z[1]
-        if self.feedforward:
-            if v_ref is not None:
-                u0 += self.kd * v_ref
-            if a_ref is not None:
-                u0 += a_ref
-        tau_cmd = (u0 - z[2]) / self.b0
-        tau = tau_cmd if self.limits is None else self.limits.apply(tau_cmd, self._tau, self.sample_time)
-        self._tau_cmd[:] = tau_cmd
-        self._tau[:] = tau
-        self._u_prev[:] = tau if self.anti_windup else tau_cmd
-        return tau
+        return self._tau.copy()

@@ -22,11 +22,68 @@ from typing import Literal
 
 import numpy as np
 
+from .._subset import numba_subset
 from ..errors import InputError
-from ._arrays import joint_vector
-from .limits import make_limits
+from ._arrays import joint_vector, measurement, named_vector as _named_vector
+from .limits import limit_torque, limits_array, make_limits
 
 Derivative = Literal["error", "measurement"]
+
+#: Rows of a PID's parameter array (shape (PID_PARAMS, n)): gains, the bound on the integral
+#: (``inf``: none) and a flag (1.0: derivative of the error, 0.0: of the measurement).
+P_KP, P_KI, P_KD, P_I_MAX, P_DERIV_ERROR, PID_PARAMS = range(6)
+#: Rows of a PID's state array (shape (PID_STATE, n)): the integral of the error (rad·s), the
+#: differentiated signal at the previous sample (rad) and the initial velocity (rad/s).
+INTEGRAL, PREV, V0, PID_STATE = range(4)
+
+
+@numba_subset
+def _sign(x: float) -> float:
+    """``numpy.sign`` of a float (NaN for NaN)."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    if x == 0.0:
+        return 0.0
+    return np.nan
+
+
+@numba_subset
+def pid_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd):
+    """One PID sample on every joint (the module doc's equations), with conditional integration
+    under the limits. Arguments as :func:`ladrc.controllers.ladrc.ladrc_sample`, with ``par``
+    shape (PID_PARAMS, n) and ``state`` shape (PID_STATE, n); ``a_ref`` is unused."""
+    for j in range(y.shape[0]):
+        e = q_ref[j] - y[j]
+        deriv_error = par[P_DERIV_ERROR, j] != 0.0
+        sig = e if deriv_error else -y[j]
+        if started:
+            d = (sig - state[PREV, j]) / h
+        elif deriv_error:
+            d = v_ref[j] - state[V0, j]
+        else:
+            d = -state[V0, j]
+        state[PREV, j] = sig
+        previous = state[INTEGRAL, j]
+        ii = previous + h * e
+        imax = par[P_I_MAX, j]
+        if ii < -imax:
+            ii = -imax
+        elif ii > imax:
+            ii = imax
+        state[INTEGRAL, j] = ii
+        cmd = (par[P_KP, j] * e + par[P_KI, j] * ii) + par[P_KD, j] * d
+        if limited:
+            applied = limit_torque(j, cmd, tau[j], limits, h)
+            if applied != cmd and _sign(e) == _sign(cmd - applied):
+                state[INTEGRAL, j] = previous
+                cmd = (par[P_KP, j] * e + par[P_KI, j] * previous) + par[P_KD, j] * d
+                applied = limit_torque(j, cmd, tau[j], limits, h)
+        else:
+            applied = cmd
+        tau_cmd[j] = cmd
+        tau[j] = applied
 
 
 class PID:
@@ -69,12 +126,31 @@ class PID:
             self._i_max = (None if self.integral_limit is None
                            else np.where(self.ki > 0, self.integral_limit / np.where(self.ki > 0, self.ki, 1.0), np.inf))
         self.limits = make_limits(n, torque_limit, torque_rate_limit)
+        par = np.zeros((PID_PARAMS, n))
+        par[P_KP], par[P_KI], par[P_KD] = self.kp, self.ki, self.kd
+        par[P_I_MAX] = np.inf if self._i_max is None else self._i_max
+        par[P_DERIV_ERROR] = float(derivative == "error")
+        par.setflags(write=False)
+        #: Parameter array of :func:`pid_sample`, shape (PID_PARAMS, n) (read-only).
+        self.params = par
+        #: Limits array of :func:`~.limits.limit_torque`, shape (2, n).
+        self.limits_array = limits_array(self.limits, n)
+        self._state = np.zeros((PID_STATE, n))
         self._tau = np.zeros(n)
         self._tau_cmd = np.zeros(n)
-        self._integral = np.zeros(n)
-        self._prev = np.zeros(n)
-        self._v0 = np.zeros(n)
         self._started = False
+
+    @classmethod
+    def from_spec(cls, spec, n: int, sample_time: float, *, b0=None, torque_limit=None, torque_rate_limit=None,
+                  where: str = "controllers.PID") -> "PID":
+        """The controller of a scenario's ``[controllers.NAME] type = "pid"`` table (its fields:
+        ``kp, ki, kd, derivative, integral_limit``); errors name ``where.field``."""
+        vec = lambda key, value: _named_vector(value, n, f"{where}.{key}", nonnegative=True)  # noqa: E731
+        return cls(sample_time, vec("kp", spec.kp), vec("ki", spec.ki), vec("kd", spec.kd),
+                   derivative=spec.derivative,
+                   integral_limit=None if spec.integral_limit is None else vec("integral_limit",
+                                                                                spec.integral_limit),
+                   torque_limit=torque_limit, torque_rate_limit=torque_rate_limit)
 
     @property
     def n(self) -> int:
@@ -84,7 +160,7 @@ class PID:
     @property
     def integral(self) -> np.ndarray:
         """Integral of the error, shape (n,), rad·s (a copy)."""
-        return self._integral.copy()
+        return self._state[INTEGRAL].copy()
 
     @property
     def tau_cmd(self) -> np.ndarray:
@@ -100,8 +176,8 @@ class PID:
         v0 : ndarray, shape (n,), rad/s, optional (default zero)
         """
         joint_vector(q0, self.n, "q0")
-        self._v0[:] = 0.0 if v0 is None else joint_vector(v0, self.n, "v0")
-        self._integral[:] = 0.0
+        self._state[:] = 0.0
+        self._state[V0] = 0.0 if v0 is None else joint_vector(v0, self.n, "v0")
         self._tau[:] = 0.0
         self._tau_cmd[:] = 0.0
         self._started = False
@@ -123,33 +199,17 @@ class PID:
         Returns
         -------
         tau : ndarray, shape (n,), N·m
+
+        Raises
+        ------
+        ValueError
+            ``q`` is not a finite vector of exactly ``n`` values (the state is left untouched).
         """
-        h = self.sample_time
-        q = np.asarray(q, dtype=float)
-        e = np.asarray(q_ref, dtype=float) - q
-        signal = e if self.derivative == "error" else -q
-        if self._started:
-            d = (signal - self._prev) / h
-        elif self.derivative == "error":
-            d = (np.zeros(self.n) if v_ref is None else np.asarray(v_ref, dtype=float)) - self._v0
-        else:
-            d = -self._v0
+        n = self.n
+        y = measurement(q, n, "q")
+        q_ref, v_ref, a_ref = (np.zeros(n) if x is None else np.broadcast_to(np.asarray(x, dtype=float), (n,))
+                               for x in (q_ref, v_ref, a_ref))
+        pid_sample(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
+                   self._started, y, q_ref, v_ref, a_ref, self._tau, self._tau_cmd)
         self._started = True
-        self._prev[:] = signal
-        previous = self._integral.copy()
-        self._integral += h * e
-        if self._i_max is not None:
-            np.clip(self._integral, -self._i_max, self._i_max, out=self._integral)
-        tau_cmd = self.kp * e + self.ki * self._integral + self.kd * d
-        if self.limits is None:
-            tau = tau_cmd
-        else:
-            tau = self.limits.apply(tau_cmd, self._tau, h)
-            windup = (tau != tau_cmd) & (np.sign(e) == np.sign(tau_cmd - tau))
-            if windup.any():
-                self._integral[windup] = previous[windup]
-                tau_cmd = self.kp * e + self.ki * self._integral + self.kd * d
-                tau = self.limits.apply(tau_cmd, self._tau, h)
-        self._tau_cmd[:] = tau_cmd
-        self._tau[:] = tau
-        return tau
+        return self._tau.copy()

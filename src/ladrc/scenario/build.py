@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controllers import LADRC, PID, model_b0
+from ..controllers import LADRC, PID, model_b0, type_named
 from ..controllers._arrays import joint_vector
 from ..errors import InputError, ScenarioError
 from ..robot import Robot, load_builtin, load_urdf
@@ -78,24 +78,11 @@ class Setup:
     def make_controller(self, name: str) -> LADRC | PID:
         """A fresh controller (its state is reset by the simulator)."""
         spec = self.controller_specs[name]
-        n, h = self.n, self.scenario.sample_time
-        where = f"controllers.{name}"
         try:
-            if isinstance(spec, LadrcSpec):
-                wc = per_joint(spec.wc, n, f"{where}.wc", positive=True)
-                wo = None if spec.wo is None else per_joint(spec.wo, n, f"{where}.wo", positive=True)
-                ratio = None if spec.wo_ratio is None else per_joint(spec.wo_ratio, n, f"{where}.wo_ratio",
-                                                                     positive=True)
-                xi = per_joint(spec.xi, n, f"{where}.xi", positive=True)
-                return LADRC(h, wc, self.b0[name], wo=wo, wo_ratio=ratio, xi=xi, feedforward=spec.feedforward,
-                             torque_limit=self.torque_limit, torque_rate_limit=self.torque_rate_limit,
-                             anti_windup=spec.anti_windup, pd_gains=spec.pd_gains)
-            return PID(h, per_joint(spec.kp, n, f"{where}.kp", nonnegative=True),
-                       per_joint(spec.ki, n, f"{where}.ki", nonnegative=True),
-                       per_joint(spec.kd, n, f"{where}.kd", nonnegative=True), derivative=spec.derivative,
-                       integral_limit=None if spec.integral_limit is None else
-                       per_joint(spec.integral_limit, n, f"{where}.integral_limit", nonnegative=True),
-                       torque_limit=self.torque_limit, torque_rate_limit=self.torque_rate_limit)
+            return type_named(spec.type).cls.from_spec(spec, self.n, self.scenario.sample_time,
+                                                       b0=self.b0.get(name), torque_limit=self.torque_limit,
+                                                       torque_rate_limit=self.torque_rate_limit,
+                                                       where=f"controllers.{name}")
         except InputError as exc:
             raise ScenarioError(str(exc)) from None
 
@@ -134,6 +121,8 @@ class Setup:
                 c[key] = per_joint(value, n, f"controllers.{name}.{key}").tolist() if key != "b0" else None
             if c["type"] == "ladrc":
                 c["b0"] = self.b0[name].tolist()
+                c.pop("wo_ratio", None)  # resolved once, by the controller: the run used these wo
+                c["wo"] = self.make_controller(name).wo.tolist()
         return d
 
 

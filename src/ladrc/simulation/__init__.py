@@ -3,7 +3,8 @@
 from .plant import DEFAULT_FRICTION_SMOOTHING, Drives, Plant, auto_substeps
 from .result import SimulationResult
 from .sensors import Sensor, SensorSpec
-from .simulate import DEFAULT_MAX_SPEED, as_plant, rk4_interval, simulate
+from .simulate import DEFAULT_MAX_SPEED, ENGINES, Engine, as_plant, rk4_interval, simulate, simulate_reference
 
-__all__ = ["simulate", "rk4_interval", "as_plant", "SimulationResult", "DEFAULT_MAX_SPEED", "Plant", "Drives",
-           "auto_substeps", "Sensor", "SensorSpec", "DEFAULT_FRICTION_SMOOTHING"]
+__all__ = ["simulate", "simulate_reference", "Engine", "ENGINES", "rk4_interval", "as_plant", "SimulationResult",
+           "DEFAULT_MAX_SPEED", "Plant", "Drives", "auto_substeps", "Sensor", "SensorSpec",
+           "DEFAULT_FRICTION_SMOOTHING"]

@@ -34,10 +34,69 @@ from typing import Literal
 
 import numpy as np
 
+from .._subset import numba_subset
 from ..robot import Robot
 from ..robot.dynamics import forward_dynamics, mass_matrix
 
 FrictionSide = Literal["link", "motor"]
+
+#: Rows of the drive array (shape (DRIVE_ROWS, n)) the per-sample functions take:
+#: flexible (1.0 / 0.0), stiffness (0 on rigid joints), damping, rotor inertia, viscous,
+#: Coulomb and Stribeck friction, Stribeck velocity.
+FLEXIBLE, STIFFNESS, DAMPING, ROTOR_INERTIA, VISCOUS, COULOMB, STRIBECK, STRIBECK_VELOCITY, DRIVE_ROWS = range(9)
+
+
+@numba_subset
+def friction_torque(drives, j, w, eps, viscous_only):
+    """``F(w)`` of joint ``j`` (N·m, positive along ``w``, rad/s); ``eps``: the smoothing velocity."""
+    if viscous_only:
+        return drives[VISCOUS, j] * w
+    x = w / drives[STRIBECK_VELOCITY, j]
+    return drives[VISCOUS, j] * w + (drives[COULOMB, j] + drives[STRIBECK, j] * np.exp(-(x * x))) * np.tanh(w / eps)
+
+
+@numba_subset
+def transmission_torque_j(drives, j, q, v, th, w):
+    """``tau_J = k (θ − q) + d (θ̇ − q̇)`` of flexible joint ``j`` (N·m)."""
+    return drives[STIFFNESS, j] * (th[j] - q[j]) + drives[DAMPING, j] * (w[j] - v[j])
+
+
+@numba_subset
+def link_torque(drives, eps, viscous_only, motor_side, q, v, th, w, tau, tau_d, out):
+    """The generalized force on the links (N·m, shape (n,)) into ``out``: ``tau + tau_d − F(v)`` on
+    rigid joints, ``tau_J + tau_d − F_link`` on flexible ones (``F_link = 0`` with motor-side friction)."""
+    for j in range(out.shape[0]):
+        if drives[FLEXIBLE, j] != 0.0:
+            f_link = 0.0 if motor_side else friction_torque(drives, j, v[j], eps, viscous_only)
+            out[j] = (transmission_torque_j(drives, j, q, v, th, w) + tau_d[j]) - f_link
+        else:
+            out[j] = (tau[j] + tau_d[j]) - friction_torque(drives, j, v[j], eps, viscous_only)
+
+
+@numba_subset
+def motor_acceleration(drives, eps, viscous_only, motor_side, q, v, th, w, tau, a, alpha):
+    """Motor accelerations (rad/s², link side, shape (n,)) into ``alpha``, given the link
+    accelerations ``a``: ``(tau − tau_J − F_motor) / B_m`` on flexible joints, ``a`` on rigid ones."""
+    for j in range(alpha.shape[0]):
+        if drives[FLEXIBLE, j] != 0.0:
+            f_motor = friction_torque(drives, j, w[j], eps, viscous_only) if motor_side else 0.0
+            alpha[j] = ((tau[j] - transmission_torque_j(drives, j, q, v, th, w)) - f_motor) / drives[ROTOR_INERTIA, j]
+        else:
+            alpha[j] = a[j]
+
+
+@numba_subset
+def joint_sensor_torque(drives, eps, viscous_only, motor_side, q, v, th, w, tau, a, out):
+    """What a joint torque sensor between drive and link reads (N·m, shape (n,)) into ``out``:
+    ``tau_J`` on flexible joints; ``tau − B_m q̈`` less the motor-side friction on rigid ones."""
+    for j in range(out.shape[0]):
+        if drives[FLEXIBLE, j] != 0.0:
+            out[j] = transmission_torque_j(drives, j, q, v, th, w)
+        else:
+            ro = tau[j] - drives[ROTOR_INERTIA, j] * a[j]
+            if motor_side:
+                ro = ro - friction_torque(drives, j, v[j], eps, viscous_only)
+            out[j] = ro
 
 #: Default regularization velocity ε of the smooth sign in Coulomb/Stribeck friction, rad/s.
 DEFAULT_FRICTION_SMOOTHING = 1e-2
@@ -89,13 +148,31 @@ class Drives:
         """Mask of flexible joints, shape (n,) bool."""
         return np.isfinite(self.stiffness)
 
+    @property
+    def viscous_only(self) -> bool:
+        """True when there is no Coulomb or Stribeck friction."""
+        return self._viscous_only
+
+    def as_array(self) -> np.ndarray:
+        """The drive array the per-sample functions take, shape (DRIVE_ROWS, n) (rows :data:`FLEXIBLE` ...)."""
+        flex = self.flexible
+        arr = np.empty((DRIVE_ROWS, flex.size))
+        arr[FLEXIBLE] = flex.astype(float)
+        arr[STIFFNESS] = np.where(flex, self.stiffness, 0.0)
+        arr[DAMPING] = self.damping
+        arr[ROTOR_INERTIA] = self.rotor_inertia
+        arr[VISCOUS] = self.viscous
+        arr[COULOMB] = self.coulomb
+        arr[STRIBECK] = self.stribeck
+        arr[STRIBECK_VELOCITY] = self.stribeck_velocity
+        return arr
+
     def friction(self, w: np.ndarray) -> np.ndarray:
         """Friction torque opposing velocity ``w`` (rad/s), shape (n,), N·m (positive along ``w``)."""
-        if self._viscous_only:
-            return self.viscous * w
-        smooth = np.tanh(w / self.friction_smoothing)
-        ws = self.stribeck_velocity
-        return self.viscous * w + (self.coulomb + self.stribeck * np.exp(-(w / ws) ** 2)) * smooth
+        arr = self.as_array()
+        w = np.asarray(w, dtype=float)
+        return np.array([friction_torque(arr, j, float(w[j]), self.friction_smoothing, self._viscous_only)
+                         for j in range(w.size)])
 
 
 class Plant:
@@ -125,12 +202,16 @@ class Plant:
         self.rigid_equivalent = links.replace(armature=drives.rotor_inertia)
         self.n = links.n
         self._motor_side = drives.friction_side == "motor"
+        #: The drives as the per-sample functions take them, shape (DRIVE_ROWS, n).
+        self.drive_array = drives.as_array()
+        self._rhs = (self.drive_array, float(drives.friction_smoothing), bool(drives.viscous_only),
+                     bool(self._motor_side))
 
     def transmission_torque(self, q, v, theta, w) -> np.ndarray:
         """``tau_J = k (θ - q) + d (θ̇ - q̇)`` on flexible joints (0 elsewhere), shape (n,), N·m."""
-        d = self.drives
-        return np.where(self.flexible, np.where(self.flexible, d.stiffness, 0.0) * (theta - q)
-                        + d.damping * (w - v), 0.0)
+        arr = self.drive_array
+        return np.array([transmission_torque_j(arr, j, q, v, theta, w) if self.flexible[j] else 0.0
+                         for j in range(self.n)])
 
     def accelerations(self, q: np.ndarray, v: np.ndarray, theta: np.ndarray, w: np.ndarray, tau: np.ndarray,
                       tau_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,21 +233,13 @@ class Plant:
         a : ndarray, shape (n,), rad/s²
         alpha : ndarray, shape (n,), rad/s² (equals ``a`` on rigid joints)
         """
+        lin = np.empty(self.n)
+        link_torque(*self._rhs, q, v, theta, w, tau, tau_d, lin)
+        a = forward_dynamics(self.robot, q, v, lin)
         if not self.any_flexible:
-            a = forward_dynamics(self.robot, q, v, tau + tau_d - self.drives.friction(v))
             return a, a
-        flex = self.flexible
-        tj = self.transmission_torque(q, v, theta, w)
-        if self._motor_side:
-            f_link = np.where(flex, 0.0, self.drives.friction(v))
-            f_motor = self.drives.friction(w)
-        else:
-            f_link = self.drives.friction(v)
-            f_motor = np.zeros(self.n)
-        link_in = np.where(flex, tj, tau) + tau_d - f_link
-        a = forward_dynamics(self.robot, q, v, link_in)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            alpha = np.where(flex, (tau - tj - f_motor) / np.where(flex, self.drives.rotor_inertia, 1.0), a)
+        alpha = np.empty(self.n)
+        motor_acceleration(*self._rhs, q, v, theta, w, tau, a, alpha)
         return a, alpha
 
     def sensor_torque(self, q, v, theta, w, tau, a) -> np.ndarray:
@@ -175,10 +248,9 @@ class Plant:
         Flexible joints: ``tau_J``. Rigid joints: the torque the drive passes to the
         link, ``tau - B_m q̈`` less the motor-side friction.
         """
-        rigid_out = tau - self.drives.rotor_inertia * a
-        if self._motor_side:
-            rigid_out = rigid_out - self.drives.friction(v)
-        return np.where(self.flexible, self.transmission_torque(q, v, theta, w), rigid_out)
+        out = np.empty(self.n)
+        joint_sensor_torque(*self._rhs, q, v, theta, w, tau, a, out)
+        return out
 
     def fastest_rate(self, q: np.ndarray) -> float:
         """An estimate of the fastest local rate of the dynamics at ``q`` (1/s).

@@ -45,6 +45,12 @@ class SimulationResult:
         Joint torque sensor reading (plants with flexible joints).
     substeps : int
         RK4 steps per controller sample used.
+    diverged_time : float or None, s
+        When the run diverged: the time of the first state found out of bounds.
+    diverged_joint : int or None
+        When the run diverged: the 1-based joint.
+    decimate : int
+        Every ``decimate``-th controller sample is logged (1: all).
     """
 
     controller: str
@@ -63,6 +69,41 @@ class SimulationResult:
     theta: np.ndarray | None = None
     tau_sensor: np.ndarray | None = None
     substeps: int = 1
+    diverged_time: float | None = None
+    diverged_joint: int | None = None
+    decimate: int = 1
+
+    @classmethod
+    def allocate(cls, controller: str, kind: str, t: np.ndarray, n: int, *, observer: bool, limited: bool,
+                 flexible: bool, b0: np.ndarray | None, reference_kind: str, substeps: int,
+                 decimate: int = 1) -> "SimulationResult":
+        """A result with uninitialized arrays for the samples at times ``t`` (shape (N,), s), the fields
+        present as the run needs them: ``z, f, b0`` for an observer, ``tau_cmd`` under limits,
+        ``theta, tau_sensor`` with flexible joints. Both engines fill it."""
+        rows = t.size
+        empty = lambda: np.empty((rows, n))  # noqa: E731
+        return cls(controller=controller, kind=kind, t=t, q_ref=empty(), q=empty(), v=empty(), tau=empty(),
+                   z=np.empty((rows, 3, n)) if observer else None, f=empty() if observer else None,
+                   b0=None if b0 is None else np.array(b0, dtype=float), reference_kind=reference_kind,
+                   tau_cmd=empty() if limited else None, theta=empty() if flexible else None,
+                   tau_sensor=empty() if flexible else None, substeps=substeps, decimate=decimate)
+
+    def log_row(self, i: int, q_ref: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """Copy one sample's ``q_ref, q, v, tau`` (shape (n,)) into row ``i``."""
+        self.q_ref[i] = q_ref
+        self.q[i] = q
+        self.v[i] = v
+        self.tau[i] = tau
+
+    def diverge(self, rows: int, name: str, time: float, joint: int, speed: float, finite: bool,
+                max_speed: float) -> "SimulationResult":
+        """Mark this result diverged at ``time`` (s) on 1-based ``joint`` and return the first ``rows``
+        rows as the partial result (its ``diverged`` message names the time and the joint)."""
+        what = "non-finite state" if not finite else f"|v| = {speed:.3g} rad/s > max_speed {max_speed:g}"
+        self.diverged = f"{name}: simulation diverged at t = {time:.6g} s, joint {joint}: {what}"
+        self.diverged_time = float(time)
+        self.diverged_joint = int(joint)
+        return self.truncated(rows)
 
     @property
     def n(self) -> int:
@@ -75,7 +116,8 @@ class SimulationResult:
         return SimulationResult(self.controller, self.kind, cut(self.t), cut(self.q_ref), cut(self.q),
                                 cut(self.v), cut(self.tau), cut(self.z), cut(self.f),
                                 None if self.b0 is None else self.b0.copy(), self.reference_kind, self.diverged,
-                                cut(self.tau_cmd), cut(self.theta), cut(self.tau_sensor), self.substeps)
+                                cut(self.tau_cmd), cut(self.theta), cut(self.tau_sensor), self.substeps,
+                                self.diverged_time, self.diverged_joint, self.decimate)
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """CSV column names and the matching (N, columns) table.

@@ -21,7 +21,40 @@ from typing import Literal
 
 import numpy as np
 
+from .._subset import numba_subset
+
 Measure = Literal["link", "motor"]
+
+
+@numba_subset
+def read_sensor(buf, kbuf, x, q_step, noise_std, noise, y):
+    """One reading of the measurement equation (module doc) into ``y`` (shape (n,), rad); returns the
+    new count of stored samples.
+
+    ``buf`` (delay_samples + 1, n): the delay line (state); ``kbuf``: samples stored so far;
+    ``x`` (n,): the true angle now; ``q_step``: the encoder step (rad, 0: none); ``noise`` (n,):
+    standard normal draws for this sample (read only when ``noise_std > 0``).
+    """
+    n = y.shape[0]
+    slots = buf.shape[0]
+    if slots > 1:
+        slot = kbuf % slots
+        for j in range(n):
+            buf[slot, j] = x[j]
+        kbuf += 1
+        slot = kbuf % slots
+        for j in range(n):
+            y[j] = buf[slot, j]
+    else:
+        for j in range(n):
+            y[j] = x[j]
+    if q_step > 0.0:
+        for j in range(n):
+            y[j] = q_step * np.rint(y[j] / q_step)
+    if noise_std > 0.0:
+        for j in range(n):
+            y[j] = y[j] + noise_std * noise[j]
+    return kbuf
 
 
 @dataclass(frozen=True)
@@ -65,10 +98,11 @@ class Sensor:
     def __init__(self, spec: SensorSpec, n: int) -> None:
         self.spec = spec
         self.n = n
-        self._step = None if spec.encoder_counts is None else 2.0 * np.pi / spec.encoder_counts
+        self.q_step = 0.0 if spec.encoder_counts is None else 2.0 * np.pi / spec.encoder_counts
         self._buffer = np.zeros((spec.delay_samples + 1, n))
         self._k = 0
         self._rng = np.random.default_rng(spec.seed)
+        self._none = np.zeros(n)
 
     def reset(self, x0: np.ndarray) -> None:
         """Start at rest at angle ``x0`` (shape (n,), rad); restart the noise sequence."""
@@ -78,15 +112,8 @@ class Sensor:
 
     def read(self, x: np.ndarray) -> np.ndarray:
         """Store the true angle of this sample and return the measurement, shape (n,), rad."""
-        d = self.spec.delay_samples
-        if d:
-            self._buffer[self._k % (d + 1)] = x
-            self._k += 1
-            y = self._buffer[self._k % (d + 1)].copy()
-        else:
-            y = np.array(x, dtype=float)
-        if self._step is not None:
-            y = self._step * np.round(y / self._step)
-        if self.spec.noise_std > 0:
-            y = y + self.spec.noise_std * self._rng.standard_normal(self.n)
+        noise = self._rng.standard_normal(self.n) if self.spec.noise_std > 0 else self._none
+        y = np.empty(self.n)
+        self._k = read_sensor(self._buffer, self._k, np.asarray(x, dtype=float), self.q_step,
+                              float(self.spec.noise_std), noise, y)
         return y

@@ -1,6 +1,7 @@
 """Sampled-data closed-loop simulation.
 
-The controller runs every ``sample_time`` h on the sensor's reading; its torque
+The controller runs every ``sample_time`` h (the controller's own: it owns the
+sample time) on the sensor's reading; its torque
 is held (zero-order hold) until the next sample. Between samples the plant
 (:class:`~.plant.Plant`: links, rigid or flexible drives, friction) is
 integrated with classical RK4 using ``substeps`` equal steps per sample (the
@@ -16,11 +17,20 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from ..controllers.ladrc import ladrc_total_disturbance
+from ..controllers.registry import controller_type
 from ..errors import DivergenceError, InputError
 from ..robot import Robot
-from .plant import Drives, Plant, auto_substeps
+from .integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_MID, STAGE_START, STATE_ROWS, THETA, V, W,
+                        first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
+from .plant import FLEXIBLE, Drives, Plant, auto_substeps
 from .result import SimulationResult
 from .sensors import Sensor, SensorSpec
+
+#: Which engine runs a closed loop: ``"compiled"`` (:mod:`ladrc.compiled`, one compiled kernel, the
+#: default everywhere) or ``"pinocchio"`` (this module's Python loop on Pinocchio, the reference).
+Engine = Literal["compiled", "pinocchio"]
+ENGINES: tuple[str, ...] = ("compiled", "pinocchio")
 
 
 class Controller(Protocol):
@@ -51,11 +61,91 @@ def as_plant(system: Robot | Plant) -> Plant:
     return Plant(system, Drives.rigid(system))
 
 
+def resolve_sample_time(controller: object, sample_time: float | None) -> float:
+    """The sample time of a run: the controller's ``sample_time`` (it owns it).
+
+    Raises
+    ------
+    InputError (a ValueError)
+        ``sample_time`` was passed and differs from the controller's (both values named), or the
+        controller has none and none was passed, or it is not finite and > 0.
+    """
+    own = getattr(controller, "sample_time", None)
+    if own is None:
+        if sample_time is None:
+            raise InputError("sample_time: the controller has no sample_time; pass one")
+        h = sample_time
+    else:
+        if sample_time is not None and float(sample_time) != float(own):
+            raise InputError(f"sample_time: {sample_time!r} s was passed but the controller was built for "
+                             f"{float(own)!r} s (the controller owns the sample time; leave sample_time out)")
+        h = own
+    h = float(h)
+    if not (np.isfinite(h) and h > 0):
+        raise InputError(f"sample_time: must be > 0, got {h!r}")
+    return h
+
+
+def initial_state(n: int, q0, v0) -> tuple[np.ndarray, np.ndarray]:
+    """``q0``, ``v0`` as float vectors of exactly ``n`` values (rad, rad/s).
+
+    Raises
+    ------
+    InputError (a ValueError)
+        Naming ``q0`` or ``v0``, the expected and the given length.
+    """
+    out = []
+    for label, value in (("q0", q0), ("v0", v0)):
+        arr = np.array(value, dtype=float).reshape(-1) if value is not None else None
+        if arr is None or arr.size != n:
+            got = "None" if arr is None else f"{arr.size} values"
+            raise InputError(f"{label}: expected {n} values (one per joint of the plant), got {got}")
+        if not np.all(np.isfinite(arr)):
+            raise InputError(f"{label}: values must be finite, got {arr.tolist()}")
+        out.append(arr.copy())
+    return out[0], out[1]
+
+
+def check_decimate(decimate: int) -> int:
+    """``decimate`` as a positive int (log every ``decimate``-th sample)."""
+    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
+        raise InputError(f"decimate: expected a positive integer, got {decimate!r}")
+    return int(decimate)
+
+
+def _reference_accel(ctx, xs, s, stage, out):
+    """The plant's right-hand side on Pinocchio: the derivative at state ``xs`` into ``out``, at stage
+    ``stage`` of RK4 step ``s``. ``ctx`` is ``[plant, disturbance, hs, tau, t0]`` with ``t0`` the
+    interval's start time (s)."""
+    plant, disturbance, hs, tau, t0 = ctx
+    ts = t0 + s * hs
+    t = ts if stage == STAGE_START else (ts + 0.5 * hs if stage == STAGE_MID else ts + hs)
+    a, alpha = plant.accelerations(xs[Q], xs[V], xs[THETA], xs[W], tau, disturbance.evaluate(t))
+    out[Q] = xs[V]
+    out[V] = a
+    out[THETA] = xs[W]
+    out[W] = alpha
+
+
+def _reference_interval(ctx, x, substeps, hs, rows, ks, xs) -> None:
+    """One control interval (the loop of :mod:`.integrate`), ``ks[0]`` holding the sample's derivative."""
+    for s in range(substeps):
+        for i in range(RK4_STAGES):
+            if i == 0:
+                if s > 0:
+                    _reference_accel(ctx, x, s, STAGE_START, ks[0])
+            else:
+                rk4_stage(x, ks, i, hs, rows, xs)
+                _reference_accel(ctx, xs, s, RK4_STAGE_TIME[i], ks[i])
+        rk4_combine(x, ks, hs, rows)
+
+
 def rk4_interval(plant: Plant | Robot, q: np.ndarray, v: np.ndarray, tau: np.ndarray, disturbance: Disturbance,
                  t: float, h: float, substeps: int, a0: np.ndarray | None = None,
                  theta: np.ndarray | None = None, w: np.ndarray | None = None,
                  alpha0: np.ndarray | None = None):
-    """Integrate the plant over one control interval with torque ``tau`` held.
+    """Integrate the plant over one control interval with torque ``tau`` held
+    (the RK4 loop of :mod:`.integrate` on Pinocchio's dynamics).
 
     Parameters
     ----------
@@ -78,56 +168,52 @@ def rk4_interval(plant: Plant | Robot, q: np.ndarray, v: np.ndarray, tau: np.nda
     """
     plant = as_plant(plant)
     flex = plant.any_flexible
+    x = np.zeros((STATE_ROWS, plant.n))
+    x[Q], x[V] = q, v
+    x[THETA] = q if theta is None else theta
+    x[W] = v if w is None else w
+    ks = np.zeros((RK4_STAGES,) + x.shape)
+    xs = np.zeros_like(x)
+    ctx = [plant, disturbance, h / substeps, np.asarray(tau, dtype=float), float(t)]
+    if a0 is not None:
+        ks[0, Q], ks[0, V], ks[0, THETA] = x[V], a0, x[W]
+        ks[0, W] = a0 if alpha0 is None else alpha0
+    else:
+        _reference_accel(ctx, x, 0, STAGE_START, ks[0])
+    _reference_interval(ctx, x, substeps, h / substeps, 4 if flex else 2, ks, xs)
     if not flex:
-        theta = w = np.zeros_like(q)
-    hs = h / substeps
-    for s in range(substeps):
-        ts = t + s * hs
-        if s == 0 and a0 is not None:
-            k1a, k1b = a0, (alpha0 if alpha0 is not None else a0)
-        else:
-            k1a, k1b = plant.accelerations(q, v, theta, w, tau, disturbance.evaluate(ts))
-        dmid = disturbance.evaluate(ts + 0.5 * hs)
-        q2, v2, th2, w2 = q + 0.5 * hs * v, v + 0.5 * hs * k1a, theta + 0.5 * hs * w, w + 0.5 * hs * k1b
-        k2a, k2b = plant.accelerations(q2, v2, th2, w2, tau, dmid)
-        q3, v3, th3, w3 = q + 0.5 * hs * v2, v + 0.5 * hs * k2a, theta + 0.5 * hs * w2, w + 0.5 * hs * k2b
-        k3a, k3b = plant.accelerations(q3, v3, th3, w3, tau, dmid)
-        q4, v4, th4, w4 = q + hs * v3, v + hs * k3a, theta + hs * w3, w + hs * k3b
-        k4a, k4b = plant.accelerations(q4, v4, th4, w4, tau, disturbance.evaluate(ts + hs))
-        q = q + hs / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        v = v + hs / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-        if flex:
-            theta = theta + hs / 6.0 * (w + 2.0 * w2 + 2.0 * w3 + w4)
-            w = w + hs / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
-    if not flex:
-        return q, v
-    rigid = ~plant.flexible
-    theta = np.where(rigid, q, theta)
-    w = np.where(rigid, v, w)
-    return q, v, theta, w
+        return x[Q].copy(), x[V].copy()
+    rigid_motor_rows(plant.drive_array[FLEXIBLE], x)
+    return x[Q].copy(), x[V].copy(), x[THETA].copy(), x[W].copy()
 
 
 def simulate(plant: Plant | Robot, controller: Controller, reference: Reference, disturbance: Disturbance,
-             q0: np.ndarray, v0: np.ndarray, duration: float, sample_time: float, *, name: str = "controller",
-             reference_kind: str = "step", sensor: SensorSpec | None = None,
-             substeps: int | Literal["auto"] = "auto", max_speed: float = DEFAULT_MAX_SPEED,
-             on_divergence: Literal["raise", "return"] = "raise",
-             progress: Callable[[float], None] | None = None) -> SimulationResult:
+             q0: np.ndarray, v0: np.ndarray, duration: float, sample_time: float | None = None, *,
+             engine: Engine = "compiled", name: str = "controller", reference_kind: str = "step",
+             sensor: SensorSpec | None = None, substeps: int | Literal["auto"] = "auto",
+             max_speed: float = DEFAULT_MAX_SPEED, on_divergence: Literal["raise", "return"] = "raise",
+             progress: Callable[[float], None] | None = None, decimate: int = 1) -> SimulationResult:
     """Simulate one controller on a plant.
 
     Parameters
     ----------
     plant : Plant or Robot
         A :class:`Robot` is simulated as a rigid arm (its armature and viscous friction).
-    controller : LADRC or PID (anything with ``reset``/``update``)
+    controller : LADRC or PID (anything with ``reset``/``update`` and ``sample_time``)
     reference : object with ``evaluate(t) -> (q, v, a)``
     disturbance : object with ``evaluate(t) -> tau_d`` (N·m, shape (n,))
     q0, v0 : ndarray, shape (n,)
         Initial state (rad, rad/s); motors start with ``theta = q0``, ``w = v0``
         (relaxed transmissions). The controller is reset to the measured ``q0``.
     duration : float, s
-        Rows are logged at ``t = k·sample_time`` for ``k = 0 .. round(duration/sample_time)``.
-    sample_time : float, s
+        Samples at ``t = k·h`` for ``k = 0 .. round(duration/h)``.
+    sample_time : float, s, optional
+        The controller owns the sample time ``h``; leave this out. When given it must equal
+        ``controller.sample_time`` (else ``ValueError``).
+    engine : {"compiled", "pinocchio"}
+        ``"compiled"`` (default): :func:`ladrc.compiled.simulate_compiled`; a controller or plant it
+        cannot run goes to the Pinocchio loop with a ``RuntimeWarning`` saying why.
+        ``"pinocchio"``: the Python loop on Pinocchio, the reference.
     sensor : SensorSpec, optional
         Default: an ideal link encoder.
     substeps : int or "auto"
@@ -138,15 +224,58 @@ def simulate(plant: Plant | Robot, controller: Controller, reference: Reference,
         ``"raise"``: raise :class:`DivergenceError` carrying the partial result in
         ``.result``; ``"return"``: return the partial result with ``diverged`` set.
     progress : callable, optional
-        Called with the completed fraction (0..1) about a hundred times.
+        Called with the completed fraction (0..1).
+    decimate : int
+        Log every ``decimate``-th sample (``t = 0, N h, 2N h, ...``; default 1: every sample). The
+        simulation itself is unchanged; only the rows kept are fewer.
 
     Returns
     -------
     SimulationResult
+
+    Raises
+    ------
+    ValueError
+        ``sample_time`` differs from the controller's, ``q0``/``v0`` of the wrong length, bad options.
     """
     plant = as_plant(plant)
+    h = resolve_sample_time(controller, sample_time)
+    q0, v0 = initial_state(plant.n, q0, v0)
+    decimate = check_decimate(decimate)
+    if engine not in ENGINES:
+        raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
+    kw = dict(name=name, reference_kind=reference_kind, sensor=sensor, substeps=substeps, max_speed=max_speed,
+              on_divergence=on_divergence, progress=progress, decimate=decimate)
+    if engine == "compiled":
+        from ..compiled.simulate import simulate_compiled, unsupported_reason
+
+        reason = unsupported_reason(plant, controller, reference, disturbance)
+        if reason is None:
+            return simulate_compiled(plant, controller, reference, disturbance, q0, v0, duration, h, **kw)
+        import warnings
+
+        warnings.warn(f"{name}: runs on the Pinocchio engine ({reason})", RuntimeWarning, stacklevel=2)
+    return simulate_reference(plant, controller, reference, disturbance, q0, v0, duration, h, **kw)
+
+
+def logged_rows(steps: int, decimate: int) -> int:
+    """Rows a run of ``steps`` intervals logs: samples ``0, N, 2N, ... <= steps``."""
+    return steps // decimate + 1
+
+
+def simulate_reference(plant: Plant | Robot, controller: Controller, reference: Reference,
+                       disturbance: Disturbance, q0: np.ndarray, v0: np.ndarray, duration: float,
+                       sample_time: float | None = None, *, name: str = "controller", reference_kind: str = "step",
+                       sensor: SensorSpec | None = None, substeps: int | Literal["auto"] = "auto",
+                       max_speed: float = DEFAULT_MAX_SPEED, on_divergence: Literal["raise", "return"] = "raise",
+                       progress: Callable[[float], None] | None = None, decimate: int = 1) -> SimulationResult:
+    """:func:`simulate` with ``engine="pinocchio"``: the Python loop around Pinocchio's dynamics, running
+    the same per-sample functions (controller, sensor, plant right-hand side, RK4) as the compiled engine."""
+    plant = as_plant(plant)
     n = plant.n
-    h = float(sample_time)
+    h = resolve_sample_time(controller, sample_time)
+    q0, v0 = initial_state(n, q0, v0)
+    decimate = check_decimate(decimate)
     steps = int(round(duration / h))
     rows = steps + 1
     if substeps == "auto":
@@ -156,66 +285,59 @@ def simulate(plant: Plant | Robot, controller: Controller, reference: Reference,
     spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
     reader = Sensor(spec, n)
     flex = plant.any_flexible
-    motor_measured = spec.measure == "motor"
-    q = np.array(q0, dtype=float).copy()
-    v = np.array(v0, dtype=float).copy()
-    theta, w = q.copy(), v.copy()
-    is_ladrc = hasattr(controller, "b0") and hasattr(controller, "z")
+    meas = THETA if spec.measure == "motor" else Q
+    ctype = controller_type(controller)
+    observer = ctype is not None and ctype.observer
     limited = getattr(controller, "limits", None) is not None
-    b0 = np.array(controller.b0) if is_ladrc else None
-    empty = lambda: np.empty((rows, n))  # noqa: E731
-    res = SimulationResult(
-        controller=name, kind="ladrc" if is_ladrc else "pid", t=np.arange(rows) * h,
-        q_ref=empty(), q=empty(), v=empty(), tau=empty(),
-        z=np.empty((rows, 3, n)) if is_ladrc else None, f=empty() if is_ladrc else None,
-        b0=b0, reference_kind=reference_kind, tau_cmd=empty() if limited else None,
-        theta=empty() if flex else None, tau_sensor=empty() if flex else None, substeps=substeps)
-    reader.reset(theta if motor_measured else q)
-    controller.reset(theta.copy() if motor_measured else q.copy(), v.copy())
+    b0 = np.array(controller.b0) if observer else None
+    res = SimulationResult.allocate(name, ctype.name if ctype is not None else type(controller).__name__,
+                                    np.arange(0, rows, decimate) * h, n, observer=observer, limited=limited,
+                                    flexible=flex, b0=b0, reference_kind=reference_kind, substeps=substeps,
+                                    decimate=decimate)
+    x = np.zeros((STATE_ROWS, n))
+    x[Q], x[V], x[THETA], x[W] = q0, v0, q0, v0
+    ks = np.zeros((RK4_STAGES,) + x.shape)
+    xs = np.zeros_like(x)
+    k1 = ks[0]
+    tau = np.zeros(n)
+    hs = h / substeps
+    ctx = [plant, disturbance, hs, tau, 0.0]
+    state_rows = 4 if flex else 2
+    flexible = plant.drive_array[FLEXIBLE]
+    reader.reset(x[meas].copy())
+    controller.reset(x[meas].copy(), x[V].copy())
     every = max(1, rows // 100)
     for k in range(rows):
         t = k * h
+        ctx[4] = t
         q_ref, v_ref, a_ref = reference.evaluate(t)
-        y = reader.read(theta if motor_measured else q)
-        tau = np.array(controller.update(t, y, q_ref, v_ref, a_ref), dtype=float)
-        a, alpha = plant.accelerations(q, v, theta, w, tau, disturbance.evaluate(t))
-        res.q_ref[k] = q_ref
-        res.q[k] = q
-        res.v[k] = v
-        res.tau[k] = tau
-        if limited:
-            res.tau_cmd[k] = controller.tau_cmd
-        if flex:
-            res.theta[k] = theta
-            res.tau_sensor[k] = plant.sensor_torque(q, v, theta, w, tau, a)
-        if is_ladrc:
-            res.z[k] = controller.z
-            res.f[k] = (alpha if motor_measured else a) - b0 * tau
+        y = reader.read(x[meas])
+        tau[:] = controller.update(t, y, q_ref, v_ref, a_ref)
+        _reference_accel(ctx, x, 0, STAGE_START, k1)
+        if k % decimate == 0:
+            i = k // decimate
+            res.log_row(i, q_ref, x[Q], x[V], tau)
+            if limited:
+                res.tau_cmd[i] = controller.tau_cmd
+            if flex:
+                res.theta[i] = x[THETA]
+                res.tau_sensor[i] = plant.sensor_torque(x[Q], x[V], x[THETA], x[W], tau, k1[V])
+            if observer:
+                res.z[i] = controller.z
+                ladrc_total_disturbance(controller.params, k1[W] if meas == THETA else k1[V], tau, res.f[i])
         if progress is not None and k % every == 0:
             progress(k / rows)
         if k == steps:
             break
+        _reference_interval(ctx, x, substeps, hs, state_rows, ks, xs)
         if flex:
-            q, v, theta, w = rk4_interval(plant, q, v, tau, disturbance, t, h, substeps, a0=a, theta=theta, w=w,
-                                          alpha0=alpha)
-            speed = np.maximum(np.abs(v), np.abs(w))
-            finite = np.isfinite(q) & np.isfinite(v) & np.isfinite(theta) & np.isfinite(w)
-        else:
-            q, v = rk4_interval(plant, q, v, tau, disturbance, t, h, substeps, a0=a)
-            speed = np.abs(v)
-            finite = np.isfinite(q) & np.isfinite(v)
-        bad = ~finite | (speed > max_speed)
-        if bad.any():
-            j = int(np.argmax(bad)) + 1
-            tb = (k + 1) * h
-            what = ("non-finite state" if not finite[j - 1]
-                    else f"|v| = {speed[j - 1]:.3g} rad/s > max_speed {max_speed:g}")
-            msg = f"{name}: simulation diverged at t = {tb:.6g} s, joint {j}: {what}"
-            res.diverged = msg
-            part = res.truncated(k + 1)
+            rigid_motor_rows(flexible, x)
+        j, speed, finite = first_diverged(x, flex, max_speed)
+        if j >= 0:
+            part = res.diverge(logged_rows(k, decimate), name, (k + 1) * h, j + 1, speed, finite, max_speed)
             if on_divergence == "return":
                 return part
-            raise DivergenceError(msg, tb, j, part)
+            raise DivergenceError(part.diverged, part.diverged_time, part.diverged_joint, part)
     if progress is not None:
         progress(1.0)
     return res

@@ -1,0 +1,62 @@
+"""Numba set-up shared by every compiled module: options, the marked functions, a keyed JIT cache.
+
+* :data:`JIT`: the options of every compiled function (cached on disk, GIL released, IEEE arithmetic).
+* :func:`register_marked`: registers the per-sample functions of the controllers and the simulator
+  (:mod:`ladrc._subset`) with Numba, so the kernel calls the very definitions the reference engine runs.
+* The JIT cache is keyed on every source the kernel depends on. Numba's own cache checks only the
+  time stamp of the file that defines the compiled function, so an edit to a function it calls in
+  another file (``dynamics.py``, ``controllers/ladrc.py``, ...) would reuse stale machine code. Here
+  every ``ladrc`` function's cache lives in ``<cache root>/jit-<key>/``, where ``key`` is
+  :func:`.engine.cache_key` (a hash of :data:`.engine.SOURCES`, the Numba and Python versions and the
+  CPU): an edit to any of those files starts a fresh cache.
+
+Importing this module imports Numba.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from numba.core.caching import CacheImpl, UserProvidedCacheLocator
+from numba.extending import register_jitable
+
+from .._subset import marked
+from .engine import jit_cache_dir
+
+#: Options of every compiled function: cached on disk, GIL released, IEEE arithmetic.
+JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+_REGISTERED: set = set()
+
+
+def register_marked() -> None:
+    """Make every function marked with :func:`ladrc._subset.numba_subset` callable from compiled code
+    (each once)."""
+    for fn in marked():
+        if fn not in _REGISTERED:
+            register_jitable(fn)
+            _REGISTERED.add(fn)
+
+
+class _KeyedCacheLocator(UserProvidedCacheLocator):
+    """Numba cache locator for this package's functions: ``<cache root>/jit-<key>/<module>``."""
+
+    def __init__(self, py_func, py_file):
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = str(jit_cache_dir() / Path(py_file).stem)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not str(getattr(py_func, "__module__", "")).startswith("ladrc."):
+            return None
+        self = cls(py_func, py_file)
+        try:
+            self.ensure_cache_path()
+        except OSError:  # an unwritable cache: let Numba's other locators decide
+            return None
+        return self
+
+
+if _KeyedCacheLocator not in CacheImpl._locator_classes:
+    CacheImpl._locator_classes.insert(0, _KeyedCacheLocator)

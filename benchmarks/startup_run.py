@@ -1,7 +1,7 @@
 """`ladrc run SCENARIO --no-plots --out DIR` on the compiled engine, for start-up measurements.
 
 Until the CLI has ``--engine``, this script does what ``ladrc run`` does with the
-compiled engine and the fast CSV writer: load and build the scenario, run every
+compiled engine: load and build the scenario, run every
 controller (``ladrc.compiled.run_setup_compiled``), compute the metrics and write
 the run's files. Time it from the shell, cache warm:
 
@@ -40,11 +40,8 @@ def main(argv: list[str]) -> int:
     results = run_setup_compiled(setup, notify=lambda msg: print(f"ladrc: {msg}", file=sys.stderr))
     mark("simulate (compiled, all controllers)")
     from ladrc.cli.outputs import metrics_of, write_run
-    from ladrc.simulation import SimulationResult
-    from ladrc.simulation.csvio import write_csv
 
-    SimulationResult.to_csv = lambda self, path: write_csv(path, *self.columns())  # the proposed to_csv
-    mark("import outputs and csvio")
+    mark("import outputs")
     metrics = metrics_of(results)
     mark("metrics")
     write_run(Path(out), setup, results, metrics)

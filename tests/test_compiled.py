@@ -463,38 +463,6 @@ def test_noise_table_is_the_sensor_sequence():
 
 
 # ---------------------------------------------------------------------------------------------
-# the CSV writer
-
-
-def test_csv_writer_round_trips_bit_exactly_and_keeps_the_columns(tracking, tmp_path):
-    from ladrc.simulation.csvio import format_table, write_csv
-
-    r = simulate_compiled(tracking.plant, tracking.make_controller("LADRC"), tracking.reference,
-                          tracking.disturbance, tracking.q0, tracking.v0, 0.3, 1e-3, name="LADRC",
-                          reference_kind="sine")
-    names, table = r.columns()
-    p = tmp_path / "fast.csv"
-    write_csv(p, names, table)
-    r.to_csv(tmp_path / "savetxt.csv")
-    assert p.read_text().split("\n", 1)[0] == (tmp_path / "savetxt.csv").read_text().split("\n", 1)[0]
-    back = np.loadtxt(p, delimiter=",", skiprows=1)
-    assert back.shape == table.shape and np.array_equal(back.view(np.int64), table.view(np.int64))
-    rng = np.random.default_rng(0)
-    bits = rng.integers(0, 2**64 - 1, size=200000, dtype=np.uint64, endpoint=True).view(np.float64)
-    special = np.array([0.0, -0.0, 1.0, -1.0, 0.1, 1e-300, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
-                        1e16, 1e15, 123456789012345680.0, 1e-5, 1e-4, 9.999999999999999e-5, 0.5, 2.0**-1074, 1e22,
-                        math.pi, -math.e, 100.0, 1e21, np.inf, -np.inf, np.nan])
-    values = np.concatenate([bits, special, rng.normal(size=1000), rng.uniform(-1e3, 1e3, 1000)])
-    values = values[np.isfinite(values) | np.isnan(values)].reshape(-1, 1)
-    text = format_table(values).decode()
-    fields = text.split("\n")[:-1]
-    assert len(fields) == values.shape[0]
-    for x, f in zip(values[:, 0].tolist(), fields):
-        assert f == repr(x) or (math.isnan(x) and f == "nan") or (math.isinf(x) and f == ("inf" if x > 0 else "-inf"))
-        assert math.isnan(x) or float(f) == x and math.copysign(1.0, float(f)) == math.copysign(1.0, x)
-
-
-# ---------------------------------------------------------------------------------------------
 # the two ways the compiled code is loaded (Numba JIT, ahead-of-time module) agree bit for bit
 
 
@@ -533,15 +501,6 @@ def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory
         for field in FIELDS:
             a, b = getattr(outs[0], field), getattr(outs[1], field)
             assert (a is None and b is None) or np.array_equal(a, b), (name, field)
-    table = np.random.default_rng(3).normal(size=(500, 7)) * 10.0 ** np.arange(-3, 4)
-    from ladrc.simulation.csvio import _format_block
-
-    text = _format_block(table).tobytes()
-    bits = table.reshape(-1).view(np.uint64)
-    outputs, exps = np.empty(bits.size, np.uint64), np.empty(bits.size, np.int64)
-    aot.shortest_all(bits, outputs, exps)
-    buf = np.empty(table.size * 25 + 600, np.uint8)
-    assert buf[:aot.format_rows(table, bits, outputs, exps, buf)].tobytes() == text
 
 
 def test_bench_prints_the_json_contract_last(short_scenario, monkeypatch, capsys):

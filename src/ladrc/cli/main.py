@@ -19,6 +19,8 @@ PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment")
 ENGINES = ("compiled", "pinocchio")
 ENGINE_HELP = ("compiled (default): the closed loop as one compiled kernel; pinocchio: the Python loop on "
                "Pinocchio (the reference)")
+TABLE_FORMATS = ("csv", "parquet")  # ladrc.simulation.csvio.TABLE_FORMATS (not imported: it loads numpy)
+FORMAT_HELP = "the result tables' file format: csv (default) or parquet (typed, about 3x smaller)"
 
 
 class _Progress:
@@ -59,7 +61,8 @@ def _note(msg: str) -> None:
     print(f"ladrc: {msg}", file=sys.stderr, flush=True)
 
 
-def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled"):
+def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled",
+             table_format: str = "csv"):
     """Load, build, simulate and write one scenario. Returns (setup, results, metrics, out_dir)."""
     from ..scenario import build, load_scenario, run_setup
     from .outputs import metrics_of, write_run, write_run_figures
@@ -79,7 +82,7 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
         finally:
             progress.close()
     metrics = metrics_of(results)
-    write_run(out_dir, setup, results, metrics)
+    write_run(out_dir, setup, results, metrics, table_format)
     if plots:
         write_run_figures(out_dir, results)
     return setup, results, metrics, out_dir
@@ -98,7 +101,8 @@ def _summary(results, metrics) -> str:
 
 def cmd_run(args) -> int:
     t0 = time.perf_counter()
-    setup, results, metrics, out_dir = _run_one(args.scenario, args.out, not args.no_plots, engine=args.engine)
+    setup, results, metrics, out_dir = _run_one(args.scenario, args.out, not args.no_plots, engine=args.engine,
+                                                table_format=args.format)
     print(f"{setup.scenario.name}: {len(results)} controller(s), {setup.scenario.duration:g} s simulated "
           f"in {time.perf_counter() - t0:.1f} s -> {out_dir}/")
     print(_summary(results, metrics))
@@ -115,7 +119,8 @@ def cmd_paper(args) -> int:
     out: Path = args.out
     runs = {}
     for name in PAPER_SCENARIOS:
-        setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine)
+        setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine,
+                                              table_format=args.format)
         runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
         print(f"{name}:\n{_summary(results, metrics)}")
     from ..report.robustness import FIGURE_NAME, plot_robustness
@@ -165,11 +170,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default results/<name>/)")
     r.add_argument("--no-plots", action="store_true", help="write CSV and JSON only")
     r.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
+    r.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="reproduce the paper's simulations: figures and report.md")
     pp.add_argument("--out", type=Path, default=Path("results/paper"), metavar="DIR",
                     help="output folder (default results/paper/)")
     pp.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
+    pp.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)
     pp.set_defaults(func=cmd_paper)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=cmd_scenarios)

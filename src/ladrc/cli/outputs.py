@@ -10,6 +10,7 @@ import tomli_w
 from ..analysis import METRIC_NAMES, Metrics, compute_metrics
 from ..scenario import Setup
 from ..simulation import SimulationResult
+from ..simulation.csvio import TableFormat, write_table
 
 
 def metrics_of(results: dict[str, SimulationResult]) -> dict[str, Metrics | None]:
@@ -30,8 +31,9 @@ def metrics_json(results: dict[str, SimulationResult], metrics: dict[str, Metric
 
 
 def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
-              metrics: dict[str, Metrics | None]) -> list[Path]:
-    """Write ``scenario.toml`` (resolved), ``metrics.json`` and one ``<controller>.csv`` each."""
+              metrics: dict[str, Metrics | None], table_format: TableFormat = "csv") -> list[Path]:
+    """Write ``scenario.toml`` (resolved), ``metrics.json`` and one ``<controller>.csv`` (or ``.parquet``,
+    ``table_format``) each, with the columns of :meth:`SimulationResult.columns`."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     p = out_dir / "scenario.toml"
@@ -42,8 +44,8 @@ def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
     p.write_text(json.dumps(metrics_json(results, metrics), indent=2) + "\n")
     written.append(p)
     for name, r in results.items():
-        p = out_dir / f"{name}.csv"
-        r.to_csv(p)
+        p = out_dir / f"{name}.{table_format}"
+        write_table(p, *r.columns(), table_format)
         written.append(p)
     return written
 

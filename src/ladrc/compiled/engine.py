@@ -1,7 +1,6 @@
 """Where the compiled functions come from: an ahead-of-time module, or Numba's JIT.
 
-The kernel (:func:`.kernel.closed_loop`) and the CSV formatter
-(:mod:`.ryu`) are Numba functions. They reach a process in one of two ways:
+The kernel (:func:`.kernel.closed_loop`) is a Numba function. It reaches a process in one of two ways:
 
 * **JIT** (always available): ``@njit(cache=True)``. The first use in a process
   imports Numba (~0.4 s on a 2-core machine) and loads the machine code from
@@ -35,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 #: Sources compiled into the module (their text is part of the cache key).
-SOURCES = ("dynamics.py", "kernel.py", "_unmanaged.py", "ryu.py", "layout.py", "model.py", "engine.py")
+SOURCES = ("dynamics.py", "kernel.py", "_unmanaged.py", "layout.py", "model.py", "engine.py")
 MODULE = "_ladrc_aot"
 
 
@@ -44,8 +43,6 @@ class Kernels:
     """The compiled entry points and where they come from (``"aot"`` or ``"jit"``)."""
 
     closed_loop: Callable
-    shortest_all: Callable
-    format_rows: Callable
     source: str
 
 
@@ -122,7 +119,7 @@ def load_aot() -> Kernels | None:
         if path is None:
             return None
         mod = _load_module(path)
-        return Kernels(mod.closed_loop, mod.shortest_all, mod.format_rows, "aot")
+        return Kernels(mod.closed_loop, "aot")
     except Exception:  # a broken or foreign file: behave as if absent
         return None
 
@@ -131,9 +128,9 @@ def jit_kernels() -> Kernels:
     """The Numba JIT kernels (imports Numba; they release the GIL)."""
     global _JIT_KERNELS
     if _JIT_KERNELS is None:
-        from . import kernel, ryu
+        from . import kernel
 
-        _JIT_KERNELS = Kernels(kernel.closed_loop, ryu.shortest_all, ryu.format_rows, "jit")
+        _JIT_KERNELS = Kernels(kernel.closed_loop, "jit")
     return _JIT_KERNELS
 
 
@@ -171,10 +168,7 @@ def _signatures():
         A3, b, A2,  # ref, dist_const, dist
         A1, A1, f, i, i, f,  # q0, v0, h, steps, substeps, max_speed
         A2, A2, A2, A2, A3, A2, A2, A2, A2, A2)  # outputs, controller state
-    U1 = T.Array(T.uint64, 1, "C")
-    shortest = T.void(U1, U1, T.Array(T.int64, 1, "C"))
-    rows = T.int64(A2, U1, U1, T.Array(T.int64, 1, "C"), T.Array(T.uint8, 1, "C"))
-    return loop, shortest, rows
+    return loop
 
 
 def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
@@ -185,7 +179,7 @@ def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
     """
     import warnings
 
-    from . import kernel, ryu
+    from . import kernel
 
     target = aot_dir() if target is None else Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -199,10 +193,7 @@ def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
             cc.output_dir = str(tmp)
             cc.target_cpu = "host"
             cc.verbose = verbose
-            loop, shortest, rows = _signatures()
-            cc.export("closed_loop", loop)(kernel.closed_loop.py_func)
-            cc.export("shortest_all", shortest)(ryu.shortest_all.py_func)
-            cc.export("format_rows", rows)(ryu.format_rows.py_func)
+            cc.export("closed_loop", _signatures())(kernel.closed_loop.py_func)
             cc.compile()
         built = _aot_file(tmp)
         if built is None:

@@ -104,11 +104,10 @@ class SimulationResult:
 
     def to_csv(self, path: str | Path) -> None:
         """Write the samples as CSV (header :meth:`columns`); every number in its shortest round-trip
-        form, ``repr(float)``, so it reads back as the same double (:mod:`.csvio`)."""
-        from .csvio import write_csv
+        form, so it reads back as the same double (:func:`.csvio.write_table`; Parquet there too)."""
+        from .csvio import write_table
 
-        names, table = self.columns()
-        write_csv(path, names, table)
+        write_table(path, *self.columns(), "csv")
 
     def plot(self, joints=None, ax=None):
         """Plot ``q`` against ``q_ref`` per joint (see :func:`ladrc.report.plots.plot_tracking`)."""

@@ -1,7 +1,6 @@
 """`ladrc run SCENARIO --no-plots --out DIR` on the compiled engine, for start-up measurements.
 
-Until the CLI has ``--engine``, this script does what ``ladrc run`` does with the
-compiled engine: load and build the scenario, run every
+This script does what ``ladrc run`` does with the compiled engine: load and build the scenario, run every
 controller (``ladrc.compiled.run_setup_compiled``), compute the metrics and write
 the run's files. Time it from the shell, cache warm:
 

@@ -197,7 +197,7 @@ def test_csv_round_trip_and_columns(paper_arm, tmp_path):
     for label in ("q_ref", "q", "v", "tau", "z1", "z2", "z3", "f"):
         expected += [f"{label}_{j}" for j in range(1, n + 1)]
     assert header == expected
-    assert np.array_equal(table, lad.columns()[1])  # %.17g: the very same doubles
+    assert np.array_equal(table, lad.columns()[1])  # shortest round-trip text: the very same doubles
     col = {name: i for i, name in enumerate(header)}
     for j in range(1, n + 1):
         assert np.array_equal(table[:, col[f"q_{j}"]], lad.q[:, j - 1])

@@ -500,17 +500,7 @@ def test_sweep_report_redraws_table_and_figures_from_saved_results(tmp_path, cap
 
 # ---------------------------------------------------------------------------------------------- engine, tuning
 
-def test_engine_choice_follows_what_run_setup_offers(monkeypatch):
-    import inspect
-
-    if "engine" not in inspect.signature(sweep_mod.run_setup).parameters:
-        assert engine_runner("pinocchio")[1] == "pinocchio"
-        try:
-            import ladrc.compiled  # noqa: F401
-            expected = "compiled"
-        except Exception:  # noqa: BLE001
-            expected = "pinocchio"
-        assert engine_runner("auto")[1] == expected
+def test_engine_choice_is_passed_to_run_setup(monkeypatch):
     seen = []
 
     def fake(setup, *, controllers=None, on_divergence="return", progress=None, engine="pinocchio"):
@@ -522,6 +512,10 @@ def test_engine_choice_follows_what_run_setup_offers(monkeypatch):
     assert name == "compiled" and run(None, "LADRC") == "result" and seen == ["compiled"]
     run, name = engine_runner("pinocchio")
     assert name == "pinocchio" and run(None, "PID") == "result" and seen[-1] == "pinocchio"
+    run, name = engine_runner("compiled")
+    assert name == "compiled" and run(None, "PID") == "result" and seen[-1] == "compiled"
+    with pytest.raises(StudyError, match="engine: expected one of 'auto', 'compiled', 'pinocchio', got 'numba'"):
+        engine_runner("numba")
 
 
 def test_the_compiled_engine_gives_the_pinocchio_results_to_rounding(tmp_path):

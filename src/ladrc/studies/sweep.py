@@ -24,7 +24,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import hashlib
-import inspect
 import json
 import math
 import re
@@ -37,14 +36,14 @@ from pathlib import Path
 from typing import Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from ..analysis import METRIC_NAMES, compute_metrics
 from ..errors import ScenarioError
 from ..scenario import build, builtin_names, builtin_text, parse_scenario, run_setup
 from ..scenario.build import Setup, per_joint
-from ..scenario.load import LoadedScenario
-from ..scenario.schema import VecInf
+from ..scenario.load import LoadedScenario, format_validation_error
+from ..scenario.schema import VecInf, _Strict
 from ..simulation import SimulationResult
 
 if sys.version_info >= (3, 11):
@@ -66,10 +65,6 @@ class StudyError(ScenarioError):
 # ----------------------------------------------------------------------------------------------
 # [sweep] schema
 # ----------------------------------------------------------------------------------------------
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
-
 
 def _check_bounds(low: float, high: float) -> None:
     if math.isnan(low) or math.isnan(high):
@@ -325,19 +320,11 @@ def _domain_ok(spec: VarySpec, domain: Domain) -> str | None:
     return None
 
 
-def _format_pydantic(exc: ValidationError, prefix: str) -> str:
-    err = exc.errors()[0]
-    loc = ".".join(str(x) for x in err["loc"])
-    path = f"{prefix}.{loc}" if loc else prefix
-    typ = err["type"]
-    if typ == "missing":
-        return f"{path}: field required"
-    if typ == "extra_forbidden":
-        return f"{path}: unknown key (value {err.get('input')!r})"
-    msg = err["msg"]
-    if msg.startswith("Value error, "):
-        return f"{path}: {msg[len('Value error, '):]}"
-    return f"{path}: {msg[0].lower() + msg[1:]}, got {err.get('input')!r}"
+def _schema_error(exc: ValidationError, prefix: str) -> str:
+    """The scenario schema's one-line message (:func:`~ladrc.scenario.load.format_validation_error`),
+    its field path under ``prefix`` (e.g. ``sweep``)."""
+    path, _, message = format_validation_error(exc, prefix).partition(": ")
+    return f"{prefix}: {message}" if path == "scenario" else f"{prefix}.{path}: {message}"
 
 
 def _parse_vary_spec(where: str, raw: object) -> VarySpec:
@@ -356,7 +343,7 @@ def _parse_vary_spec(where: str, raw: object) -> VarySpec:
     try:
         return model.model_validate(raw)
     except ValidationError as exc:
-        raise StudyError(_format_pydantic(exc, where)) from None
+        raise StudyError(_schema_error(exc, where)) from None
 
 
 def _parse_parameter(key: str, raw: object, nominal: dict, n: int, link_mass: Sequence[float]) -> Parameter:
@@ -527,7 +514,7 @@ def study_from_data(data: dict, text: str, source: str, base_dir: Path, *, contr
     try:
         spec = SweepSpec.model_validate(raw)
     except ValidationError as exc:
-        raise StudyError(f"{source}: {_format_pydantic(exc, 'sweep')}") from None
+        raise StudyError(f"{source}: {_schema_error(exc, 'sweep')}") from None
     if not isinstance(vary_raw, dict) or not vary_raw:
         raise StudyError(f"{source}: sweep.vary: field required (a table of the quantities to vary)")
     for name in spec.tolerance:
@@ -823,17 +810,9 @@ class SampleOutcome:
 def engine_runner(engine: str) -> tuple[Callable[[Setup, str], SimulationResult], str]:
     """How to run one controller of a setup, and the engine's name.
 
-    * ``run_setup`` has an ``engine`` argument (the compiled engine is wired in):
-      ``"auto"`` passes ``engine="compiled"``, another name passes that name.
-    * It has none, and :mod:`ladrc.compiled` imports: ``"compiled"`` calls
-      :func:`ladrc.compiled.simulate_compiled` with ``run_setup``'s arguments;
-      ``"auto"`` does the same for every run the compiled engine supports
-      (:func:`ladrc.compiled.unsupported_reason`) and takes the Pinocchio path for
-      the others.
-    * Otherwise ``"auto"`` and ``"pinocchio"`` take the Pinocchio path and
-      ``"compiled"`` is an error.
-
-    Checked at run time (on each worker), so a sweep follows whatever simulator is installed.
+    ``"auto"`` and ``"compiled"`` call :func:`~ladrc.scenario.run_setup` with
+    ``engine="compiled"`` (which runs on the Pinocchio path a controller the compiled
+    engine does not support); ``"pinocchio"`` with ``engine="pinocchio"``.
 
     Returns
     -------
@@ -843,32 +822,14 @@ def engine_runner(engine: str) -> tuple[Callable[[Setup, str], SimulationResult]
     name : str
         ``"compiled"`` or ``"pinocchio"``.
     """
-    def pinocchio(setup: Setup, c: str) -> SimulationResult:
-        return run_setup(setup, controllers=[c], on_divergence="return")[c]
+    if engine not in ("auto", "compiled", "pinocchio"):
+        raise StudyError(f"engine: expected one of 'auto', 'compiled', 'pinocchio', got {engine!r}")
+    name = "pinocchio" if engine == "pinocchio" else "compiled"
 
-    if "engine" in inspect.signature(run_setup).parameters:
-        name = "compiled" if engine == "auto" else engine
-        return (lambda setup, c: run_setup(setup, controllers=[c], on_divergence="return", engine=name)[c]), name
-    if engine == "pinocchio":
-        return pinocchio, "pinocchio"
-    try:
-        from ..compiled import simulate_compiled, unsupported_reason
-    except Exception as exc:  # noqa: BLE001 - a missing or broken optional engine
-        if engine == "compiled":
-            raise StudyError(f"engine: 'compiled' is not available in this installation ({type(exc).__name__}: "
-                             f"{exc}); use 'auto' or 'pinocchio'") from None
-        return pinocchio, "pinocchio"
+    def run(setup: Setup, c: str) -> SimulationResult:
+        return run_setup(setup, controllers=[c], on_divergence="return", engine=name)[c]
 
-    def compiled(setup: Setup, c: str) -> SimulationResult:
-        sc = setup.scenario
-        ctrl = setup.make_controller(c)
-        if engine == "auto" and unsupported_reason(setup.plant, ctrl, setup.reference, setup.disturbance):
-            return pinocchio(setup, c)
-        return simulate_compiled(setup.plant, ctrl, setup.reference, setup.disturbance, setup.q0, setup.v0,
-                                 sc.duration, sc.sample_time, name=c, reference_kind=sc.reference.kind,
-                                 sensor=setup.sensor, substeps=sc.simulation.substeps,
-                                 max_speed=sc.simulation.max_speed, on_divergence="return")
-    return compiled, "compiled"
+    return run, name
 
 
 def _run_sample(study: Study, sample: int, values: Sequence[float],

@@ -256,7 +256,8 @@ def test_a_diverging_or_raising_sample_is_recorded_and_the_study_goes_on(tmp_pat
 
     monkeypatch.setattr(sweep_mod, "run_setup", flaky)
     run = run_sweep(study, tmp_path / "out", workers=0)
-    assert run.ran == 3 and run.diverged == 1 and run.errors == 1 and run.complete
+    assert run.ran == 3 and run.diverged == 1 and run.errors == 1 and not run.complete   # a failure is counted
+    assert run.first_error == "sample 2, PID: RuntimeError: boom"
     res = load_results(tmp_path / "out")
     status = {(int(s), c): st for s, c, st in zip(res.sample, res.controller, res.status)}
     assert status == {(0, "LADRC"): "diverged", (0, "PID"): "ok", (1, "LADRC"): "ok", (1, "PID"): "ok",
@@ -270,6 +271,13 @@ def test_a_diverging_or_raising_sample_is_recorded_and_the_study_goes_on(tmp_pat
     rows = _rows(tmp_path / "out")
     assert len(rows) == 3 * 2 * 6
     assert {r[-3] for r in rows if r[0] == 0 and r[2] == "LADRC"} == {1}     # diverged column
+    # the next run retries the failed sample (and only it); the diverged one is a result, kept
+    monkeypatch.setattr(sweep_mod, "run_setup", real)
+    again = run_sweep(study, tmp_path / "out", workers=0)
+    assert again.ran == 1 and again.reused == 2 and again.errors == 0 and again.complete
+    res = load_results(tmp_path / "out")
+    status = {(int(s), c): st for s, c, st in zip(res.sample, res.controller, res.status)}
+    assert status[(2, "PID")] == "ok" and status[(0, "LADRC")] == "diverged" and len(_rows(tmp_path / "out")) == 36
 
 
 # ---------------------------------------------------------------------------------------------- storage

@@ -4,8 +4,10 @@ Wired into the ``ladrc`` command by :func:`add_parsers`; :func:`main` runs the
 three commands on their own (``python -m ladrc.cli.sweep sweep STUDY --out DIR``).
 
 Exit status: 0 success (diverged samples are results, not failures), 2 invalid
-input (one line on stderr), 1 an incomplete sweep (a chunk was lost with its
-worker; running the same command again runs what is missing).
+input or an unusable output folder (one line on stderr; ``--restart`` sets a
+damaged or foreign ``results.sqlite`` aside), 1 an incomplete sweep (a chunk was
+lost with its worker, or samples failed; running the same command again runs
+what is missing and retries the failed ones).
 """
 
 from __future__ import annotations
@@ -15,6 +17,22 @@ import time
 from pathlib import Path
 
 EXIT_OK, EXIT_INCOMPLETE, EXIT_INPUT = 0, 1, 2
+TABLE_FORMATS = ("csv", "parquet")  # ladrc.simulation.csvio.TABLE_FORMATS
+
+
+def _note(msg: str) -> None:
+    print(f"ladrc: {msg}", file=sys.stderr, flush=True)
+
+
+def _out_folder(path: Path, option: str) -> Path:
+    """``path`` created as a folder (``InputError`` naming ``option`` where it cannot be)."""
+    from ..errors import InputError
+
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option}: cannot create the folder {str(path)!r} ({exc.strerror or exc})") from None
+    return path
 
 
 class _SweepBar:
@@ -61,13 +79,16 @@ def _floats(text: str, option: str) -> list[float]:
     return values
 
 
-def _write_report(results, out_dir: Path, plots: bool) -> list[str]:
+def _write_report(results_dir: Path, out_dir: Path, plots: bool, table_format: str | None) -> list[str]:
     from ..report.sweep import summary_markdown, summary_text, sweep_figures
+    from ..studies.store import export_results, load_results
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    results = load_results(results_dir)
     print(summary_text(results))
     (out_dir / "summary.md").write_text(summary_markdown(results))
     names = ["summary.md"]
+    if table_format is not None:
+        names.append(export_results(results_dir, table_format, out_dir).name)
     if plots:
         from ..report.paper import save_figures
 
@@ -79,8 +100,8 @@ def _write_report(results, out_dir: Path, plots: bool) -> list[str]:
 
 def cmd_sweep(args) -> int:
     from ..errors import InputError
-    from ..studies.runner import run_sweep, summary_line
-    from ..studies.store import load_results
+    from ..studies.runner import run_sweep, scheduler_address, summary_line
+    from ..studies.store import ResultStore
     from ..studies.sweep import load_study
 
     if args.workers is not None and args.workers < 0:
@@ -90,31 +111,37 @@ def cmd_sweep(args) -> int:
     if args.samples is not None and args.samples < 1:
         raise InputError(f"--samples: must be >= 1, got {args.samples}")
     study = load_study(args.study, controllers=_names(args.controllers), samples=args.samples, engine=args.engine)
+    if args.workers != 0:
+        scheduler_address(args.scheduler)  # a malformed address fails before anything is written
+    if not args.restart:
+        ResultStore.open(args.out, study).close()  # so does a damaged or foreign results file
     grid = f" × {study.grid_points} grid points" if study.grid_points > 1 else ""
     print(f"{study.name}: {study.total} samples ({study.samples} draws{grid}) × {len(study.controllers)} "
           f"controller(s) ({', '.join(study.controllers)}), {study.nominal['duration']:g} s each -> {args.out}/",
-          file=sys.stderr)
+          flush=True)
     bar = _SweepBar(study.name)
     try:
         run = run_sweep(study, args.out, workers=args.workers, scheduler=args.scheduler, chunk_size=args.chunk_size,
-                        progress=bar)
+                        progress=bar, restart=args.restart, notify=_note)
     finally:
         bar.close()
-    names = _write_report(load_results(args.out), args.out, not args.no_plots)
+    names = _write_report(args.out, args.out, not args.no_plots, args.format)
     print(f"\nwrote {', '.join(['results.sqlite', *names])} in {args.out}/")
     print(summary_line(run))
-    if not run.complete:
-        print(f"ladrc: sweep incomplete: {run.lost} samples lost ({run.lost_reason}); run the same command again",
-              file=sys.stderr)
-        return EXIT_INCOMPLETE
-    return EXIT_OK
+    if run.lost:
+        _note(f"sweep incomplete: {run.lost} samples lost ({run.lost_reason}); run the same command again")
+    if run.errors:
+        _note(f"sweep incomplete: {run.errors} samples failed (first: {run.first_error}); they are recorded "
+              "as errors and the same command runs them again")
+    return EXIT_OK if run.complete else EXIT_INCOMPLETE
 
 
 def cmd_sweep_report(args) -> int:
     from ..studies.store import load_results
 
-    out = args.out if args.out is not None else args.dir
-    names = _write_report(load_results(args.dir), out, not args.no_plots)
+    load_results(args.dir)  # an unusable folder is refused before anything is written
+    out = _out_folder(args.out, "--out") if args.out is not None else args.dir
+    names = _write_report(args.dir, out, not args.no_plots, args.format)
     print(f"\nwrote {', '.join(names)} in {out}/")
     return EXIT_OK
 
@@ -192,11 +219,18 @@ def add_parsers(sub) -> None:
                    help="simulator path (default: sweep.engine, else auto: compiled when available)")
     s.add_argument("--chunk-size", type=int, default=None, metavar="N", help="samples per Dask task (default: auto)")
     s.add_argument("--no-plots", action="store_true", help="table only, no figures")
+    s.add_argument("--format", choices=TABLE_FORMATS, default=None,
+                   help="also export the results table as DIR/results.csv or DIR/results.parquet")
+    s.add_argument("--restart", action="store_true",
+                   help="start over: set DIR/results.sqlite aside as results.sqlite.bak-<n> (needed when it is "
+                   "damaged or holds another study)")
     s.set_defaults(func=cmd_sweep)
     r = sub.add_parser("sweep-report", help="redraw a sweep's table and figures from its saved results")
     r.add_argument("dir", type=Path, metavar="DIR", help="the folder given to ladrc sweep --out")
     r.add_argument("--out", type=Path, default=None, metavar="DIR2", help="write them here instead of DIR")
     r.add_argument("--no-plots", action="store_true", help="table only, no figures")
+    r.add_argument("--format", choices=TABLE_FORMATS, default=None,
+                   help="also export the results table as results.csv or results.parquet")
     r.set_defaults(func=cmd_sweep_report)
     t = sub.add_parser("tune", help="search wc and wo_ratio per joint within torque and noise limits",
                        description="Coordinate search of a LADRC controller's wc and wo_ratio per joint over a "

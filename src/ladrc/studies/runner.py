@@ -1,11 +1,14 @@
 """Running a study's samples on Dask: a local cluster by default, or a running one.
 
-* Default: ``distributed.LocalCluster(n_workers=os.cpu_count(), threads_per_worker=1,
-  processes=True)`` started inside this process and closed at the end.
+* Default: ``distributed.LocalCluster(n_workers=<cores>, threads_per_worker=1,
+  processes=True)`` started inside this process and closed at the end; more
+  workers than the cores available are capped (with a note).
 * ``scheduler="tcp://host:8786"`` (or the standard ``DASK_SCHEDULER_ADDRESS``
   environment variable): ``distributed.Client(address)`` on a cluster started
   elsewhere (``dask scheduler`` + ``dask worker``); the workers need this package
-  installed and the study's files (a URDF given by path) at the same paths.
+  installed and the study's files (a URDF given by path) at the same paths. The
+  address is checked first (:func:`check_scheduler_address`); a scheduler that does
+  not answer fails after :data:`CONNECT_TIMEOUT_S`.
 * ``workers=0``: no Dask; the samples run one after another in this process
   (for debugging and profiling).
 
@@ -13,14 +16,18 @@ The samples still to run (those not yet in the results database) are sent in
 chunks (:func:`run_samples` is the task); results come back with
 ``as_completed`` and the client process is the only writer. A chunk that fails
 as a whole (a worker process died) is not recorded: running the same command
-again runs it.
+again runs it. A failed sample (one whose controller raised) is recorded with
+status ``error``, counted (:attr:`SweepRun.errors`, the run is not
+:attr:`~SweepRun.complete`) and run again by the next run.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
+import re
 import shutil
 import time
 from collections.abc import Callable
@@ -28,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
-from .store import ResultStore
+from .store import ResultStore, set_aside
 from .sweep import SampleOutcome, Study, StudyError, engine_runner, run_samples, sample_table
 
 #: Name of the copy of the study file written next to the results.
@@ -36,6 +43,14 @@ STUDY_COPY = "study.toml"
 
 #: ``progress(done, total, diverged, errors)``: samples finished so far in this run.
 ProgressFn = Callable[[int, int, int, int], None]
+#: Seconds to wait for a scheduler given by address to answer.
+CONNECT_TIMEOUT_S = 5.0
+#: Seconds to wait for the workers of such a scheduler to join.
+WORKER_TIMEOUT_S = 60.0
+#: Address schemes of Dask's communication layer.
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+_ADDRESS = re.compile(r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?"
+                      r"(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_][A-Za-z0-9_.-]*):(?P<port>[0-9]{1,5})$")
 
 
 @dataclass(frozen=True)
@@ -65,8 +80,11 @@ class SweepRun:
     busy_cores : float or None
         Worker CPU time over ``compute_s``: how many cores the workers kept busy.
     diverged, errors : int
-        Samples of this run with at least one diverged (failed) controller.
+        Samples of this run with at least one diverged (failed) controller. Failed samples are
+        recorded with status ``error`` and run again by the next run.
     lost_reason : str or None
+    first_error : str or None
+        The message of one failed sample (``"sample S, CONTROLLER: ..."``), when there was one.
     """
 
     total: int
@@ -82,6 +100,7 @@ class SweepRun:
     diverged: int
     errors: int
     lost_reason: str | None = None
+    first_error: str | None = None
 
     @property
     def samples_per_s(self) -> float:
@@ -90,55 +109,101 @@ class SweepRun:
 
     @property
     def complete(self) -> bool:
-        """True when every sample of the study is recorded."""
-        return self.lost == 0
+        """True when every sample of the study is recorded and none failed."""
+        return self.lost == 0 and self.errors == 0
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1  # pragma: no cover
+
+
+def local_workers(workers: int | None, notify: Callable[[str], None] | None = None) -> int:
+    """Worker processes of a local cluster: ``workers`` (default: the cores), at most the cores available
+    (``notify`` is told when it caps)."""
+    cores = available_cores()
+    if workers is None:
+        return cores
+    if workers > cores:
+        if notify is not None:
+            notify(f"--workers {workers}: capped at the {cores} core(s) available")
+        return cores
+    return workers
+
+
+def check_scheduler_address(address: str, source: str = "scheduler") -> str:
+    """``address`` if it reads as a Dask scheduler address (``[scheme://]host:port``, the scheme one of
+    :data:`SCHEDULER_SCHEMES`, the port 1..65535), else ``StudyError`` naming ``source`` and the value."""
+    m = _ADDRESS.match(address.strip()) if isinstance(address, str) else None
+    ok = (m is not None and (m.group("scheme") or "tcp").lower() in SCHEDULER_SCHEMES
+          and 1 <= int(m.group("port")) <= 65535)
+    if not ok:
+        raise StudyError(f"{source}: expected a Dask scheduler address such as tcp://10.0.0.5:8786 "
+                         f"(schemes: {', '.join(SCHEDULER_SCHEMES)}), got {address!r}")
+    return address.strip()
 
 
 def scheduler_address(scheduler: str | None) -> str | None:
-    """The scheduler to use: ``scheduler``, else ``DASK_SCHEDULER_ADDRESS`` (Dask's own setting), else ``None``."""
-    if scheduler:
-        return scheduler
+    """The scheduler to use: ``scheduler``, else ``DASK_SCHEDULER_ADDRESS`` (Dask's own setting), else ``None``;
+    checked by :func:`check_scheduler_address` (the message names where the address came from)."""
+    if scheduler is not None:
+        return check_scheduler_address(scheduler, "--scheduler")
     env = os.environ.get("DASK_SCHEDULER_ADDRESS")
     if env:
-        return env
+        return check_scheduler_address(env, "DASK_SCHEDULER_ADDRESS")
     try:
         import dask
 
-        return dask.config.get("scheduler-address", None) or None
+        configured = dask.config.get("scheduler-address", None) or None
     except ImportError:  # pragma: no cover
         return None
+    return None if configured is None else check_scheduler_address(configured, "dask config scheduler-address")
 
 
-def open_client(workers: int | None = None, scheduler: str | None = None, *, timeout_s: float = 60.0):
+def open_client(workers: int | None = None, scheduler: str | None = None, *,
+                timeout_s: float = WORKER_TIMEOUT_S, notify: Callable[[str], None] | None = None):
     """A Dask client and, for the default local cluster, the cluster it owns.
 
     Parameters
     ----------
     workers : int, optional
-        Worker processes of the local cluster (default ``os.cpu_count()``). With a
-        scheduler, the number of workers to wait for (default 1).
+        Worker processes of the local cluster (default and at most: the cores available,
+        :func:`local_workers`). With a scheduler, the number of workers to wait for (default 1).
     scheduler : str, optional
         Address of a running scheduler (default: ``DASK_SCHEDULER_ADDRESS`` if set).
+    timeout_s : float, s
+        How long to wait for the workers of a scheduler to join (connecting waits
+        :data:`CONNECT_TIMEOUT_S`).
+    notify : callable, optional
+        ``notify(message)`` for notes (workers capped).
 
     Returns
     -------
     (client, cluster_or_None, where)
+
+    Raises
+    ------
+    StudyError
+        A malformed scheduler address, a scheduler that does not answer, no worker joining.
     """
+    address = scheduler_address(scheduler)
     from distributed import Client, LocalCluster
 
-    address = scheduler_address(scheduler)
     if address:
         try:
-            client = Client(address, timeout=f"{timeout_s}s")
-        except (OSError, TimeoutError) as exc:
-            raise StudyError(f"scheduler {address!r}: cannot connect ({type(exc).__name__}: {exc})") from None
+            client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, or ValueError from the comm layer
+            raise StudyError(f"scheduler {address!r}: cannot connect within {CONNECT_TIMEOUT_S:g} s "
+                             f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
         try:
             client.wait_for_workers(max(1, workers or 1), timeout=timeout_s)
         except (OSError, TimeoutError) as exc:
             client.close()
             raise StudyError(f"scheduler {address!r}: no worker joined within {timeout_s:g} s ({exc})") from None
         return client, None, address
-    n = workers or os.cpu_count() or 1
+    n = local_workers(workers, notify)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR)
     client = Client(cluster)
@@ -162,7 +227,8 @@ def pending_samples(study: Study, store: ResultStore) -> list[int]:
 
 
 def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, scheduler: str | None = None,
-              chunk_size: int | None = None, progress: ProgressFn | None = None) -> SweepRun:
+              chunk_size: int | None = None, progress: ProgressFn | None = None, restart: bool = False,
+              notify: Callable[[str], None] | None = None) -> SweepRun:
     """Run every sample of ``study`` not yet recorded in ``out_dir``, recording each chunk as it finishes.
 
     Parameters
@@ -171,14 +237,25 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
     out_dir : Path
         Output folder: ``results.sqlite`` (:mod:`.store`) and a copy of the study file.
     workers : int, optional
-        Local worker processes (default ``os.cpu_count()``); ``0`` runs in this process. With a
-        scheduler: the number of workers to wait for before starting (default 1).
+        Local worker processes (default and at most: the cores available); ``0`` runs in this
+        process. With a scheduler: the number of workers to wait for before starting (default 1).
     scheduler : str, optional
         A running Dask scheduler (default: ``DASK_SCHEDULER_ADDRESS`` if set, else a local cluster).
     chunk_size : int, optional
         Samples per task (default :func:`default_chunk_size`).
     progress : callable, optional
-        ``progress(done, total, diverged, errors)`` after each chunk.
+        ``progress(done, total, diverged, errors)``: once before the first chunk, then after each
+        chunk's rows are committed.
+    restart : bool
+        Set an existing ``results.sqlite`` aside (:func:`~.store.set_aside`) and start over.
+    notify : callable, optional
+        ``notify(message)`` for notes (the file set aside, workers capped).
+
+    Raises
+    ------
+    StudyError
+        ``out_dir`` holds another study's results or an unusable results file (the message
+        says to use ``restart``), or the scheduler cannot be used.
 
     Returns
     -------
@@ -186,6 +263,14 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
     """
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
+    address = None if workers == 0 else scheduler_address(scheduler)  # a bad address fails before anything
+    if restart:
+        try:
+            moved = set_aside(out_dir)
+        except OSError as exc:
+            raise StudyError(f"{out_dir}: cannot set the old results aside ({exc.strerror or exc})") from None
+        if moved is not None and notify is not None:
+            notify(f"--restart: the old results are kept as {moved}")
     store = ResultStore.open(out_dir, study)
     try:
         if study.source.startswith("builtin:") or not Path(study.source).is_file():
@@ -196,12 +281,15 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
         todo = pending_samples(study, store)
         reused = study.total - len(todo)
         counts = {"done": 0, "diverged": 0, "errors": 0}
+        first_error: list[str] = []
 
         def record(outcomes: list[SampleOutcome], n_samples: int) -> None:
             store.write(outcomes)
             by_sample: dict[int, set[str]] = {}
             for o in outcomes:
                 by_sample.setdefault(o.sample, set()).add(o.status)
+                if o.status == "error" and not first_error:
+                    first_error.append(f"sample {o.sample}, {o.controller}: {o.message}")
             counts["done"] += n_samples
             counts["diverged"] += sum("diverged" in s for s in by_sample.values())
             counts["errors"] += sum("error" in s for s in by_sample.values())
@@ -222,17 +310,20 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
             compute = time.perf_counter() - t1
             busy = (_cpu_seconds() - c1) / compute if compute > 0 else None
             return SweepRun(study.total, reused, counts["done"], 0, time.perf_counter() - t0, compute, 0,
-                            "in-process", engine, busy, counts["diverged"], counts["errors"])
-        return _run_on_dask(study, todo, values, reused, counts, record, t0, engine, workers, scheduler,
-                            chunk_size, progress)
+                            "in-process", engine, busy, counts["diverged"], counts["errors"], None,
+                            (first_error or [None])[0])
+        run = _run_on_dask(study, todo, values, reused, counts, record, t0, engine, workers, address,
+                           chunk_size, progress, notify)
+        return dataclasses.replace(run, first_error=(first_error or [None])[0])
     finally:
         store.close()
 
 
-def _run_on_dask(study, todo, values, reused, counts, record, t0, engine, workers, scheduler, chunk_size, progress):
+def _run_on_dask(study, todo, values, reused, counts, record, t0, engine, workers, scheduler, chunk_size, progress,
+                 notify):
     from distributed import as_completed
 
-    client, cluster, where = open_client(workers, scheduler)
+    client, cluster, where = open_client(workers, scheduler, notify=notify)
     lost, reason = 0, None
     try:
         n_workers = len(client.nthreads())
@@ -284,4 +375,6 @@ def summary_line(run: SweepRun) -> str:
             f"{run.reused} already recorded, {run.diverged} with a divergence, {run.errors} with an error")
     if run.lost:
         text += f"; {run.lost} samples LOST ({run.lost_reason}): run the same command again to run them"
+    if run.errors:
+        text += f"; {run.errors} samples FAILED (recorded as errors; the next run retries them)"
     return text

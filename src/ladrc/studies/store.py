@@ -12,7 +12,17 @@ either wholly there or absent) and the primary key makes every
 ``(sample, controller, joint)`` unique, so a killed run leaves only complete
 samples and a rerun adds only the missing ones. The journal is SQLite's WAL: a
 reader (pandas, polars, ``sqlite3``) can open the file while a sweep writes.
-Table ``meta`` holds the study's fingerprint, its file and what the report needs.
+Table ``meta`` holds the study's fingerprint, its file and what the report needs;
+it is created in the same transaction as ``results``, and every reopening checks
+it (and the file) before any row is trusted:
+
+* a file that is not SQLite, fails SQLite's integrity check, has ``results`` rows
+  but no fingerprint (``meta`` dropped), unreadable ``meta`` JSON or foreign columns
+  is refused (:class:`StudyError`, one line ending with what to do: ``--restart``,
+  which sets the file aside with :func:`set_aside`);
+* a ``(sample, controller)`` pair counts as recorded only with one row per joint and
+  no ``error`` status: deleted rows are run again, and failed samples are retried
+  (their ``error`` rows replaced).
 
 Reading it elsewhere::
 
@@ -23,6 +33,7 @@ Reading it elsewhere::
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import time
 from collections.abc import Iterable
@@ -32,12 +43,18 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import METRIC_NAMES
+from ..simulation.csvio import TABLE_FORMATS, TableFormat
 from .sweep import SampleOutcome, Study, StudyError
 
 #: The database's file name inside a sweep's output folder.
 RESULTS_FILE = "results.sqlite"
 #: Layout version of the database.
 STORE_FORMAT = "ladrc-sweep-1"
+#: What to do with a results file this study cannot use (the end of every such message).
+RESTART_HINT = (f"run the sweep again with --restart to start over (the old file is kept as "
+                f"{RESULTS_FILE}.bak-<n>), or give another --out")
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_SIDE_FILES = ("-wal", "-shm")
 
 
 def _q(name: str) -> str:
@@ -45,15 +62,100 @@ def _q(name: str) -> str:
     return '"' + name.replace('"', '""') + '"'
 
 
-def _connect(path: Path) -> sqlite3.Connection:
-    conn = sqlite3.connect(str(path), timeout=30.0, isolation_level=None)
-    conn.execute("PRAGMA journal_mode=WAL")
-    conn.execute("PRAGMA synchronous=NORMAL")  # WAL + NORMAL: a committed chunk survives a killed process
+def _columns(parameters: Iterable[str]) -> list[str]:
+    """The ``results`` table's columns, in order."""
+    return ["sample", *parameters, "controller", "joint", *METRIC_NAMES, "diverged", "status", "message"]
+
+
+def _unusable(path: Path, why: str) -> StudyError:
+    return StudyError(f"{path}: {why}; {RESTART_HINT}")
+
+
+def _check_file(path: Path) -> None:
+    """Refuse a results path that is not a regular file holding an SQLite database (empty is fine)."""
+    if not path.is_file():
+        raise _unusable(path, "not a regular file")
+    with open(path, "rb") as fh:
+        head = fh.read(len(_SQLITE_MAGIC))
+    if head and head != _SQLITE_MAGIC:
+        raise _unusable(path, "not an SQLite database")
+
+
+def _connect(path: Path, *, read_only: bool = False) -> sqlite3.Connection:
+    """Open the database and run SQLite's quick integrity check (``StudyError`` if it fails)."""
+    try:
+        if read_only:
+            conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30.0, isolation_level=None)
+        else:
+            conn = sqlite3.connect(str(path), timeout=30.0, isolation_level=None)
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=NORMAL")  # WAL + NORMAL: a committed chunk survives a killed process
+        check = conn.execute("PRAGMA quick_check").fetchall()
+    except sqlite3.DatabaseError as exc:
+        raise _unusable(path, f"cannot be read as SQLite ({exc})") from None
+    if check != [("ok",)]:
+        conn.close()
+        raise _unusable(path, f"damaged (SQLite's integrity check: {check[0][0]})")
     return conn
+
+
+def _tables(conn: sqlite3.Connection) -> set[str]:
+    return {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
 
 
 def _meta(conn: sqlite3.Connection) -> dict[str, str]:
     return dict(conn.execute("SELECT key, value FROM meta").fetchall())
+
+
+def _meta_json(meta: dict[str, str], key: str, path: Path) -> object:
+    """``meta[key]`` parsed as JSON (``StudyError`` naming the key if absent or not JSON)."""
+    if key not in meta:
+        raise _unusable(path, f"meta.{key} is missing")
+    try:
+        return json.loads(meta[key])
+    except (TypeError, ValueError):
+        raise _unusable(path, f"meta.{key} is not valid JSON ({str(meta[key])[:40]!r})") from None
+
+
+def _check_layout(conn: sqlite3.Connection, path: Path) -> tuple[dict[str, str], list[str]]:
+    """The ``meta`` of an existing sweep database and its varied keys; ``StudyError`` where they or the
+    ``results`` table's columns are missing or do not fit together."""
+    tables = _tables(conn)
+    if "meta" not in tables:
+        raise _unusable(path, "no meta table (the study's fingerprint): cannot tell which study its rows belong to")
+    meta = _meta(conn)
+    if meta.get("format") != STORE_FORMAT:
+        raise _unusable(path, f"not a ladrc sweep database (meta.format {meta.get('format')!r}, "
+                        f"expected {STORE_FORMAT!r})")
+    if not meta.get("fingerprint"):
+        raise _unusable(path, "meta.fingerprint is missing: cannot tell which study its rows belong to")
+    keys = _meta_json(meta, "parameters", path)
+    if not (isinstance(keys, list) and all(isinstance(k, str) for k in keys)):
+        raise _unusable(path, f"meta.parameters: expected a list of names, got {keys!r}")
+    if "study" in meta and not isinstance(_meta_json(meta, "study", path), dict):
+        raise _unusable(path, "meta.study: expected a JSON object")
+    if "results" in tables:
+        cols = [r[1] for r in conn.execute("PRAGMA table_info(results)")]
+        if cols != _columns(keys):
+            raise _unusable(path, f"the results table's columns {cols} are not those of its study")
+    return meta, keys
+
+
+def set_aside(out_dir: Path) -> Path | None:
+    """Move ``out_dir/results.sqlite`` (and its WAL files) to ``results.sqlite.bak-<n>``, ``n`` the first
+    unused number; returns the new path, or ``None`` when there was no results file."""
+    path = Path(out_dir) / RESULTS_FILE
+    if not (path.exists() or path.is_symlink()):
+        return None
+    n = 1
+    while any(Path(f"{path}.bak-{n}{side}").exists() for side in ("", *_SIDE_FILES)):
+        n += 1
+    dest = Path(f"{path}.bak-{n}")
+    os.replace(path, dest)
+    for side in _SIDE_FILES:
+        if Path(f"{path}{side}").exists():
+            os.replace(f"{path}{side}", f"{dest}{side}")
+    return dest
 
 
 def study_info(study: Study) -> dict:
@@ -69,14 +171,16 @@ class ResultStore:
     """The results database of one study (see the module docstring).
 
     Use :meth:`open` to create or reopen it for a study (it refuses the results of
-    another study), :meth:`done` for what is recorded, :meth:`write` to add outcomes.
+    another study and a damaged file), :meth:`done` for what is recorded, :meth:`write`
+    to add outcomes.
     """
 
-    def __init__(self, path: Path, conn: sqlite3.Connection, parameters: tuple[str, ...]) -> None:
+    def __init__(self, path: Path, conn: sqlite3.Connection, parameters: tuple[str, ...], n: int) -> None:
         self.path = path
         self._conn = conn
         self.parameters = parameters
-        cols = ["sample", *parameters, "controller", "joint", *METRIC_NAMES, "diverged", "status", "message"]
+        self.n = n
+        cols = _columns(parameters)
         self._insert = (f"INSERT OR IGNORE INTO results ({', '.join(_q(c) for c in cols)}) "
                         f"VALUES ({', '.join('?' * len(cols))})")
 
@@ -87,62 +191,95 @@ class ResultStore:
         Raises
         ------
         StudyError
-            The folder holds the results of another study (another nominal scenario,
-            other varied quantities or another seed).
+            The output folder cannot be created; the file holds the results of another
+            study (another nominal scenario, other varied quantities or another seed); it
+            is not a usable sweep database (see the module docstring). One line, ending
+            with what to do.
         """
         out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StudyError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from None
         path = out_dir / RESULTS_FILE
+        if path.exists() or path.is_symlink():
+            _check_file(path)
         conn = _connect(path)
-        conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-        meta = _meta(conn)
+        try:
+            cls._prepare(conn, path, study)
+        except BaseException:
+            conn.close()
+            raise
+        return cls(path, conn, study.parameter_keys, study.n)
+
+    @staticmethod
+    def _prepare(conn: sqlite3.Connection, path: Path, study: Study) -> None:
+        """Check or create ``meta`` and ``results`` in one transaction, and record the study's description."""
         keys = study.parameter_keys
-        if meta:
-            if meta.get("format") != STORE_FORMAT or meta.get("fingerprint") != study.fingerprint:
-                conn.close()
-                raise StudyError(f"{path}: holds the results of another study (other scenario, varied quantities, "
-                                 "seed or format); give another --out folder, or delete this one")
-        else:
-            cols = ", ".join([f"{_q(k)} REAL" for k in keys])
-            metrics = ", ".join(f"{_q(m)} REAL" for m in METRIC_NAMES)
-            conn.execute("BEGIN IMMEDIATE")
-            conn.execute(f"CREATE TABLE IF NOT EXISTS results (sample INTEGER NOT NULL, {cols + ', ' if cols else ''}"
-                         f"controller TEXT NOT NULL, joint INTEGER NOT NULL, {metrics}, "
-                         "diverged INTEGER NOT NULL, status TEXT NOT NULL, message TEXT, "
-                         "PRIMARY KEY (sample, controller, joint))")
-            conn.executemany("INSERT OR IGNORE INTO meta VALUES (?, ?)", [
-                ("format", STORE_FORMAT), ("fingerprint", study.fingerprint), ("created", time.strftime("%Y-%m-%dT%H:%M:%S")),
-                ("parameters", json.dumps(list(keys))), ("metrics", json.dumps(list(METRIC_NAMES)))])
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            tables = _tables(conn)
+            if "meta" not in tables and "results" not in tables:
+                conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+                conn.executemany("INSERT INTO meta VALUES (?, ?)", [
+                    ("format", STORE_FORMAT), ("fingerprint", study.fingerprint),
+                    ("created", time.strftime("%Y-%m-%dT%H:%M:%S")), ("parameters", json.dumps(list(keys))),
+                    ("metrics", json.dumps(list(METRIC_NAMES)))])
+            meta, stored_keys = _check_layout(conn, path)
+            if meta["fingerprint"] != study.fingerprint or stored_keys != list(keys):
+                raise StudyError(f"{path}: holds the results of another study (other scenario, varied quantities "
+                                 f"or seed); {RESTART_HINT}")
+            if "results" not in tables:  # created now, or dropped since: its rows are run again
+                params = "".join(f"{_q(k)} REAL, " for k in keys)
+                metrics = ", ".join(f"{_q(m)} REAL" for m in METRIC_NAMES)
+                conn.execute(f"CREATE TABLE results (sample INTEGER NOT NULL, {params}"
+                             f"controller TEXT NOT NULL, joint INTEGER NOT NULL, {metrics}, "
+                             "diverged INTEGER NOT NULL, status TEXT NOT NULL, message TEXT, "
+                             "PRIMARY KEY (sample, controller, joint))")
+            info = study_info(study)
+            old = json.loads(meta.get("study", "{}"))
+            # controllers run over the study's life, in first-seen order
+            info["controllers"] = list(dict.fromkeys(old.get("controllers", []) + info["controllers"]))
+            conn.execute("INSERT OR REPLACE INTO meta VALUES ('study', ?)", (json.dumps(info),))
+            conn.execute("INSERT OR REPLACE INTO meta VALUES ('study_text', ?)", (study.text,))
             conn.execute("COMMIT")
-        info = study_info(study)
-        old = json.loads(_meta(conn).get("study", "{}"))
-        # controllers run over the study's life, in first-seen order
-        info["controllers"] = list(dict.fromkeys(old.get("controllers", []) + info["controllers"]))
-        conn.execute("INSERT OR REPLACE INTO meta VALUES ('study', ?)", (json.dumps(info),))
-        conn.execute("INSERT OR REPLACE INTO meta VALUES ('study_text', ?)", (study.text,))
-        return cls(path, conn, keys)
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
 
     def done(self) -> set[tuple[int, str]]:
-        """The ``(sample, controller)`` pairs already recorded."""
-        return set(self._conn.execute("SELECT DISTINCT sample, controller FROM results").fetchall())
+        """The ``(sample, controller)`` pairs recorded whole: one row per joint, none of them ``error``."""
+        return set(self._conn.execute(
+            "SELECT sample, controller FROM results GROUP BY sample, controller "
+            "HAVING COUNT(DISTINCT joint) = ? AND MIN(joint) = 1 AND MAX(joint) = ? "
+            "AND SUM(status = 'error') = 0", (self.n, self.n)).fetchall())
 
     def write(self, outcomes: Iterable[SampleOutcome]) -> int:
-        """Record outcomes in one transaction; returns the number of rows added (duplicates are ignored)."""
+        """Record outcomes in one transaction; returns the number of rows added.
+
+        Rows already recorded are kept (duplicates are ignored), except the ``error`` rows of
+        a pair that is written again: those are replaced (a failed sample is retried).
+        """
+        outcomes = list(outcomes)
         rows = []
         for o in outcomes:
             for j in range(o.metrics.shape[1]):
                 ms = [None if not np.isfinite(x) else float(x) for x in o.metrics[:, j]]
                 rows.append((o.sample, *o.values, o.controller, j + 1, *ms, int(o.status == "diverged"), o.status,
                              o.message))
-        before = self._conn.total_changes
+        pairs = sorted({(o.sample, o.controller) for o in outcomes})
         self._conn.execute("BEGIN IMMEDIATE")
         try:
+            self._conn.executemany("DELETE FROM results WHERE sample = ? AND controller = ? AND status = 'error'",
+                                   pairs)
+            before = self._conn.total_changes
             self._conn.executemany(self._insert, rows)
+            added = self._conn.total_changes - before
             self._conn.execute("COMMIT")
         except BaseException:
             self._conn.execute("ROLLBACK")
             raise
-        return self._conn.total_changes - before
+        return added
 
     def close(self) -> None:
         """Close the database."""
@@ -188,35 +325,42 @@ class SweepResults:
         return tuple(c for c in self.info["controllers"] if c in present)
 
 
+def _read(out_dir: Path) -> tuple[dict, list[str], list[tuple]]:
+    """``meta.study`` (parameters filled in), the varied keys and every row of ``results``, in key order."""
+    path = Path(out_dir) / RESULTS_FILE
+    if not (path.exists() or path.is_symlink()):
+        raise StudyError(f"{out_dir}: no sweep results ({RESULTS_FILE} not found)")
+    _check_file(path)
+    try:  # a read-write connection cleans up the WAL files on close; read-only where it must
+        conn = _connect(path)
+    except StudyError:
+        conn = _connect(path, read_only=True)
+    try:
+        meta, keys = _check_layout(conn, path)
+        if "study" not in meta:
+            raise _unusable(path, "meta.study is missing")
+        info = json.loads(meta["study"])
+        if "results" not in _tables(conn):
+            raise _unusable(path, "no results table")
+        rows = conn.execute(f"SELECT {', '.join(_q(c) for c in _columns(keys))} FROM results "
+                            "ORDER BY sample, controller, joint").fetchall()
+    except sqlite3.DatabaseError as exc:
+        raise _unusable(path, f"cannot be read ({exc})") from None
+    finally:
+        conn.close()
+    info["parameters"] = keys
+    return info, keys, rows
+
+
 def load_results(out_dir: Path) -> SweepResults:
     """Read ``out_dir/results.sqlite`` (see :class:`ResultStore`).
 
     Raises
     ------
     StudyError
-        No sweep results in that folder.
+        No sweep results in that folder, or a file that is not a usable sweep database.
     """
-    path = Path(out_dir) / RESULTS_FILE
-    if not path.is_file():
-        raise StudyError(f"{out_dir}: no sweep results ({RESULTS_FILE} not found)")
-    try:  # a read-write connection cleans up the WAL files on close; read-only where it must
-        conn = sqlite3.connect(str(path), timeout=30.0)
-        conn.execute("SELECT 1 FROM meta LIMIT 1")
-    except sqlite3.OperationalError:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30.0)
-    try:
-        meta = _meta(conn)
-        if meta.get("format") != STORE_FORMAT or "study" not in meta:
-            raise StudyError(f"{path}: not a ladrc sweep database (format {meta.get('format')!r})")
-        info = json.loads(meta["study"])
-        keys = json.loads(meta["parameters"])
-        cols = ["sample", *keys, "controller", "joint", *METRIC_NAMES, "status", "message"]
-        rows = conn.execute(f"SELECT {', '.join(_q(c) for c in cols)} FROM results "
-                            "ORDER BY sample, controller, joint").fetchall()
-    except sqlite3.DatabaseError as exc:
-        raise StudyError(f"{path}: cannot read ({exc})") from None
-    finally:
-        conn.close()
+    info, keys, rows = _read(out_dir)
     P, M = len(keys), len(METRIC_NAMES)
     if rows:
         sample = np.array([r[0] for r in rows], dtype=np.int64)
@@ -224,11 +368,48 @@ def load_results(out_dir: Path) -> SweepResults:
         controller = np.array([r[1 + P] for r in rows], dtype=object)
         joint = np.array([r[2 + P] for r in rows], dtype=np.int64)
         metrics = np.array([[np.nan if x is None else x for x in r[3 + P:3 + P + M]] for r in rows], dtype=float)
-        status = np.array([r[3 + P + M] for r in rows], dtype=object)
-        message = np.array([r[4 + P + M] for r in rows], dtype=object)
+        status = np.array([r[4 + P + M] for r in rows], dtype=object)
+        message = np.array([r[5 + P + M] for r in rows], dtype=object)
     else:
         sample, joint = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         values, metrics = np.zeros((0, P)), np.zeros((0, M))
         controller = status = message = np.zeros(0, dtype=object)
-    info["parameters"] = keys
     return SweepResults(info, sample, values, controller, joint, metrics, status, message)
+
+
+def export_results(out_dir: Path, format: TableFormat, dest_dir: Path | None = None) -> Path:
+    """Write the ``results`` table of ``out_dir`` as ``results.csv`` or ``results.parquet``.
+
+    The columns are those of the database (module docstring), typed: ``sample``, ``joint`` and
+    ``diverged`` integers, the varied values and metrics ``Float64`` (empty in CSV, null in
+    Parquet where the database has ``NULL``), ``controller``, ``status`` and ``message`` strings.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The sweep's output folder.
+    format : {"csv", "parquet"}
+    dest_dir : Path, optional
+        Where to write (default ``out_dir``).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    import polars as pl
+
+    if format not in TABLE_FORMATS:
+        raise ValueError(f"format: expected one of {', '.join(TABLE_FORMATS)}, got {format!r}")
+    _, keys, rows = _read(out_dir)
+    cols = _columns(keys)
+    types = {"sample": pl.Int64, "controller": pl.String, "joint": pl.Int64, "diverged": pl.Int64,
+             "status": pl.String, "message": pl.String}
+    schema = {c: types.get(c, pl.Float64) for c in cols}
+    frame = pl.DataFrame(rows, schema=schema, orient="row")
+    dest = (Path(out_dir) if dest_dir is None else Path(dest_dir)) / f"results.{format}"
+    if format == "csv":
+        frame.write_csv(dest)
+    else:
+        frame.write_parquet(dest)
+    return dest

@@ -458,6 +458,25 @@ def builtin_study_text(name: str) -> str:
     return resources.files("ladrc.studies").joinpath("builtin", f"{name}.toml").read_text()
 
 
+#: The largest study or scenario file read (bytes).
+MAX_FILE_BYTES = 16 * 1024 * 1024
+
+
+def _read_text(p: Path, field: str) -> str:
+    """The UTF-8 text of the regular file ``p`` (at most :data:`MAX_FILE_BYTES`); ``StudyError`` naming
+    ``field`` and the file otherwise."""
+    try:
+        if not p.is_file():
+            raise StudyError(f"{field}: {str(p)!r} is not a regular file")
+        if p.stat().st_size > MAX_FILE_BYTES:
+            raise StudyError(f"{field}: {str(p)!r} is larger than {MAX_FILE_BYTES // 2**20} MiB")
+        return p.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise StudyError(f"{field}: cannot read {str(p)!r} ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"{field}: {str(p)!r} is not UTF-8 text (byte {exc.start})") from None
+
+
 def _deep_merge(base: dict, over: dict) -> dict:
     out = copy.deepcopy(base)
     for key, value in over.items():
@@ -474,10 +493,7 @@ def _base_scenario(ref: str, base_dir: Path) -> tuple[dict, Path, str]:
     if not p.is_absolute():
         p = base_dir / p
     if p.suffix == ".toml" or p.exists():
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise StudyError(f"sweep.scenario: cannot read {str(p)!r} ({exc.strerror})") from None
+        text = _read_text(p, "sweep.scenario")
         folder, source = p.resolve().parent, str(p)
     elif ref in builtin_names():
         text, folder, source = builtin_text(ref), Path.cwd(), f"builtin:{ref}"
@@ -577,10 +593,7 @@ def load_study(spec: str | Path, *, controllers: Sequence[str] | None = None, sa
     """
     p = Path(spec)
     if p.suffix == ".toml" or p.exists():
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise StudyError(f"study: cannot read {str(p)!r} ({exc.strerror})") from None
+        text = _read_text(p, "study")
         return study_from_text(text, str(p), p.resolve().parent, controllers=controllers, samples=samples,
                                engine=engine)
     if str(spec) not in builtin_study_names():

@@ -498,7 +498,11 @@ def test_sweep_report_redraws_table_and_figures_from_saved_results(tmp_path, cap
     assert main(["sweep-report", str(out)]) == 0
     again = capsys.readouterr().out
     assert names <= {p.name for p in out.iterdir()}
-    table = lambda text: text[text.index("controller"):text.index("Percentiles")]  # noqa: E731
+
+    def table(text: str) -> str:  # the summary table: from its header line to the percentiles note
+        text = "\n" + text
+        return text[text.index("\ncontroller"):text.index("Percentiles")]
+
     assert table(again) == table(first)
     # and the command reruns nothing
     assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--no-plots"]) == 0

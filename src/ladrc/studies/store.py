@@ -82,14 +82,13 @@ def _check_file(path: Path) -> None:
 
 
 def _connect(path: Path, *, read_only: bool = False) -> sqlite3.Connection:
-    """Open the database and run SQLite's quick integrity check (``StudyError`` if it fails)."""
+    """Open the database and run SQLite's quick integrity check (``StudyError`` if it fails); nothing
+    is written (:func:`_use_wal` switches the journal once the file is known to be ours)."""
     try:
         if read_only:
             conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30.0, isolation_level=None)
         else:
             conn = sqlite3.connect(str(path), timeout=30.0, isolation_level=None)
-            conn.execute("PRAGMA journal_mode=WAL")
-            conn.execute("PRAGMA synchronous=NORMAL")  # WAL + NORMAL: a committed chunk survives a killed process
         check = conn.execute("PRAGMA quick_check").fetchall()
     except sqlite3.DatabaseError as exc:
         raise _unusable(path, f"cannot be read as SQLite ({exc})") from None
@@ -97,6 +96,11 @@ def _connect(path: Path, *, read_only: bool = False) -> sqlite3.Connection:
         conn.close()
         raise _unusable(path, f"damaged (SQLite's integrity check: {check[0][0]})")
     return conn
+
+
+def _use_wal(conn: sqlite3.Connection) -> None:
+    conn.execute("PRAGMA journal_mode=WAL")
+    conn.execute("PRAGMA synchronous=NORMAL")  # WAL + NORMAL: a committed chunk survives a killed process
 
 
 def _tables(conn: sqlite3.Connection) -> set[str]:
@@ -121,6 +125,8 @@ def _check_layout(conn: sqlite3.Connection, path: Path) -> tuple[dict[str, str],
     """The ``meta`` of an existing sweep database and its varied keys; ``StudyError`` where they or the
     ``results`` table's columns are missing or do not fit together."""
     tables = _tables(conn)
+    if "meta" not in tables and "results" not in tables:
+        raise _unusable(path, f"not a ladrc sweep database (tables: {', '.join(sorted(tables)) or 'none'})")
     if "meta" not in tables:
         raise _unusable(path, "no meta table (the study's fingerprint): cannot tell which study its rows belong to")
     meta = _meta(conn)
@@ -135,9 +141,11 @@ def _check_layout(conn: sqlite3.Connection, path: Path) -> tuple[dict[str, str],
     if "study" in meta and not isinstance(_meta_json(meta, "study", path), dict):
         raise _unusable(path, "meta.study: expected a JSON object")
     if "results" in tables:
-        cols = [r[1] for r in conn.execute("PRAGMA table_info(results)")]
-        if cols != _columns(keys):
-            raise _unusable(path, f"the results table's columns {cols} are not those of its study")
+        cols, expected = [r[1] for r in conn.execute("PRAGMA table_info(results)")], _columns(keys)
+        if cols != expected:
+            missing, extra = [c for c in expected if c not in cols], [c for c in cols if c not in expected]
+            raise _unusable(path, f"the results table's columns are not those of its study (missing {missing}, "
+                            f"unexpected {extra})")
     return meta, keys
 
 
@@ -206,6 +214,9 @@ class ResultStore:
             _check_file(path)
         conn = _connect(path)
         try:
+            if _tables(conn):  # an existing database: checked before anything is written to it
+                _check_layout(conn, path)
+            _use_wal(conn)
             cls._prepare(conn, path, study)
         except BaseException:
             conn.close()
@@ -219,7 +230,7 @@ class ResultStore:
         conn.execute("BEGIN IMMEDIATE")
         try:
             tables = _tables(conn)
-            if "meta" not in tables and "results" not in tables:
+            if not tables:
                 conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
                 conn.executemany("INSERT INTO meta VALUES (?, ?)", [
                     ("format", STORE_FORMAT), ("fingerprint", study.fingerprint),

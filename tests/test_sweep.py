@@ -376,56 +376,101 @@ def test_the_same_study_runs_on_a_separately_started_dask_cluster(tmp_path, monk
             _stop(p)
 
 
-def test_kill_and_rerun_records_every_sample_exactly_once(tmp_path):
+#: Runs a study file's sweep and SIGKILLs itself at a point the sweep signals: ``after-commit`` from the
+#: progress hook once the K-th chunk is committed (Dask, 2 workers); ``in-commit`` on the K-th chunk's
+#: COMMIT, its rows inserted but not committed (in this process).
+_KILLER = textwrap.dedent("""
+    import os, signal, sys
+    from ladrc.studies import store
+    from ladrc.studies.runner import run_sweep
+    from ladrc.studies.sweep import load_study
+
+    path, out, mode, k = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+
+    def die():
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    class DyingConnection:
+        def __init__(self, conn):
+            self.conn = conn
+        def execute(self, sql, *args):
+            if sql == "COMMIT":
+                die()
+            return self.conn.execute(sql, *args)
+        def __getattr__(self, name):
+            return getattr(self.conn, name)
+
+    writes = []
+    real_write = store.ResultStore.write
+    def write(self, outcomes):
+        writes.append(1)
+        if mode == "in-commit" and len(writes) == k:
+            self._conn = DyingConnection(self._conn)
+        return real_write(self, outcomes)
+    store.ResultStore.write = write
+
+    def progress(done, total, diverged, errors):
+        if mode == "after-commit" and done == k:
+            die()
+
+    run_sweep(load_study(path), out, workers=2 if mode == "after-commit" else 0, chunk_size=1, progress=progress)
+    sys.exit(7)  # not reached: the sweep was killed
+""")
+
+
+@pytest.mark.parametrize("mode, k, recorded", [("after-commit", 4, 4), ("in-commit", 3, 2)])
+def test_kill_and_rerun_records_every_sample_exactly_once(tmp_path, capsys, mode, k, recorded):
+    from ladrc.cli.main import main
+
     sweep = textwrap.dedent("""
         [sweep]
-        samples = 60
+        samples = 12
         seed = 4
+        engine = "pinocchio"
         tolerance = { rms_error = 0.05 }
         [sweep.vary]
         "robot.payload_mass" = { dist = "uniform", low = 0.0, high = 3.0 }
         "controllers.LADRC.b0_scale" = { dist = "lognormal", median = 1.0, sigma = 0.3 }
     """)
-    path = _study_file(tmp_path, sweep, SHORT.replace("duration = 0.2", "duration = 1.0"))
+    path = _study_file(tmp_path, sweep)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-c", "import sys; from ladrc.cli.sweep import main; sys.exit(main(sys.argv[1:]))",
-           "sweep", str(path), "--out", str(out), "--workers", "2", "--chunk-size", "1", "--no-plots"]
-    env = {**os.environ, "MPLBACKEND": "Agg"}
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    recorded = 0
+    proc = subprocess.Popen([sys.executable, "-c", _KILLER, str(path), str(out), mode, str(k)],
+                            env={**os.environ, "MPLBACKEND": "Agg"}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, start_new_session=True)
     try:
-        end = time.monotonic() + 240
-        while time.monotonic() < end and proc.poll() is None:
-            if (out / RESULTS_FILE).exists():
-                try:
-                    with sqlite3.connect(out / RESULTS_FILE, timeout=5) as conn:
-                        recorded = conn.execute("SELECT COUNT(DISTINCT sample) FROM results").fetchone()[0]
-                except sqlite3.OperationalError:
-                    recorded = 0
-                if recorded >= 5:
-                    break
-            time.sleep(0.05)
-        assert proc.poll() is None, "the sweep ended before it could be killed"
-        os.kill(proc.pid, signal.SIGKILL)        # the client process: scheduler and writer
-        proc.wait(timeout=30)
+        _, err = proc.communicate(timeout=240)
     finally:
         try:
-            os.killpg(proc.pid, signal.SIGKILL)  # and its worker processes
+            os.killpg(proc.pid, signal.SIGKILL)  # the local cluster's worker processes
         except ProcessLookupError:
             pass
+    assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]   # killed at the signalled point
     with sqlite3.connect(out / RESULTS_FILE) as conn:
-        killed_at = conn.execute("SELECT COUNT(DISTINCT sample) FROM results").fetchone()[0]
-    assert 5 <= killed_at < 60
-    rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert rerun.returncode == 0, rerun.stderr
-    assert f"{60 - killed_at} samples in" in rerun.stdout and f"{killed_at} already recorded" in rerun.stdout
+        assert conn.execute("SELECT COUNT(DISTINCT sample) FROM results").fetchone()[0] == recorded
+        assert conn.execute("SELECT COUNT(*) FROM results").fetchone()[0] == recorded * 2 * 6   # whole samples
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "0", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert f"{12 - recorded} samples in" in text and f"{recorded} already recorded" in text
     rows = _rows(out)
     keys = [(r[0], r[3], r[4]) for r in rows]
-    assert len(keys) == len(set(keys)) == 60 * 2 * 6
-    assert sorted({r[0] for r in rows}) == list(range(60))
+    assert len(keys) == len(set(keys)) == 12 * 2 * 6
     run_sweep(load_study(path), tmp_path / "uninterrupted", workers=0)
     assert rows == _rows(tmp_path / "uninterrupted")
+
+
+def test_a_rerun_with_other_controllers_keeps_the_first(tmp_path):
+    path = _study_file(tmp_path)
+    out = tmp_path / "out"
+    run_sweep(load_study(path, controllers=["LADRC"], samples=1, engine="pinocchio"), out, workers=0)
+    second = run_sweep(load_study(path, controllers=["PID"], samples=1, engine="pinocchio"), out, workers=0)
+    assert second.ran == 2 and second.reused == 0
+    res = load_results(out)
+    assert res.controllers == ("LADRC", "PID") and res.info["controllers"] == ["LADRC", "PID"]
+    assert {r.controller for r in summarize(res)} == {"LADRC", "PID"}
+    run_sweep(load_study(path, samples=1, engine="pinocchio"), tmp_path / "both", workers=0)
+    assert _rows(out) == _rows(tmp_path / "both")
+    again = run_sweep(load_study(path, samples=1, engine="pinocchio"), out, workers=0)
+    assert again.ran == 0 and again.reused == 2
 
 
 # ---------------------------------------------------------------------------------------------- summary and report

@@ -1,6 +1,6 @@
 """The ``ladrc`` command line.
 
-Exit status: 0 success, 1 a sweep left samples unrun (run it again), 2 invalid
+Exit status: 0 success, 1 a sweep left samples unrun or failed (run it again), 2 invalid
 input (one line on stderr, no traceback), 3 a simulation diverged (the rows
 before it are still written).
 """

@@ -96,10 +96,19 @@ def test_a_simulation_result_round_trips_with_its_columns(tmp_path, short_scenar
                 header = fh.readline().rstrip("\n").split(",")
             back = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
         else:
-            import pandas as pd                                  # an independent Parquet reader (pyarrow)
+            import polars as pl
 
-            frame = pd.read_parquet(path)
-            header, back = list(frame.columns), frame.to_numpy()
+            frame = pl.read_parquet(path)
+            header, back = frame.columns, frame.to_numpy()
+            try:                                                 # an independent Parquet reader, where installed
+                import pyarrow.parquet as pq
+            except ImportError:
+                pass
+            else:
+                other = pq.read_table(path)
+                assert other.column_names == names
+                assert np.array_equal(np.column_stack([c.to_numpy() for c in other.columns]).view(np.int64),
+                                      table.view(np.int64))
         assert header == names
         assert np.array_equal(back.view(np.int64), table.view(np.int64))
         col = {c: i for i, c in enumerate(names)}

@@ -34,12 +34,10 @@ def random_table(rows: int = 20001, cols: int = 55) -> tuple[list[str], np.ndarr
 def writers():
     import polars as pl
 
-    out = {}
-    try:
-        from ladrc.simulation.csvio import write_csv  # whichever writer this checkout has
-        out["ladrc write_csv"] = ("csv", write_csv)
-    except ImportError:
-        pass
+    from ladrc.simulation.csvio import write_table
+
+    out = {"ladrc write_table csv": ("csv", lambda p, n, t: write_table(p, n, t, "csv")),
+           "ladrc write_table parquet": ("parquet", lambda p, n, t: write_table(p, n, t, "parquet"))}
 
     def polars_csv(path, names, table):
         pl.DataFrame(table, schema=names, orient="row").write_csv(path)
@@ -88,7 +86,7 @@ def main() -> None:
             best = min(_timed(write, path, names, table) for _ in range(args.repeat))
             back = read_back(kind, path)
             exact = back.shape == table.shape and np.array_equal(back.view(np.int64), table.view(np.int64))
-            print(f"{label:<22} {best:7.3f} s  {path.stat().st_size / 1e6:7.2f} MB  bit-exact {exact}")
+            print(f"{label:<26} {best:7.3f} s  {path.stat().st_size / 1e6:7.2f} MB  bit-exact {exact}")
 
 
 def _timed(write, path, names, table) -> float:

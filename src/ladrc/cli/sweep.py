@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 EXIT_OK, EXIT_INCOMPLETE, EXIT_INPUT = 0, 1, 2
-TABLE_FORMATS = ("csv", "parquet")  # ladrc.simulation.csvio.TABLE_FORMATS
 
 
 def _note(msg: str) -> None:
@@ -199,6 +198,7 @@ def cmd_tune(args) -> int:
 
 def add_parsers(sub) -> None:
     """Add ``sweep``, ``sweep-report`` and ``tune`` to the ``ladrc`` sub-command parsers."""
+    from .main import TABLE_FORMATS
     s = sub.add_parser("sweep", help="run a Monte Carlo / gain sweep (a study file or a built-in study)",
                        description="Run every sample of a study (a scenario plus a [sweep] table, docs/sweeps.md) "
                        "and record each one as it finishes in DIR/results.sqlite. Run again after an interruption: "

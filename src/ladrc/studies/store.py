@@ -218,6 +218,9 @@ class ResultStore:
                 _check_layout(conn, path)
             _use_wal(conn)
             cls._prepare(conn, path, study)
+        except sqlite3.DatabaseError as exc:  # a read-only folder or file, a full disk
+            conn.close()
+            raise StudyError(f"{path}: cannot write ({exc})") from None
         except BaseException:
             conn.close()
             raise

@@ -242,6 +242,9 @@ def test_an_output_folder_that_is_a_file_is_exit_2(work, capsys):
     _expect_exit_2(work, capsys, ["sweep-report", "out", "--out", "taken", "--no-plots"], "--out: cannot create",
                    out=work / "out")
     assert (work / "taken").read_text() == "mine"
+    (work / "fresh" / "study.toml").mkdir(parents=True)   # the copy of the study file cannot be written
+    _expect_exit_2(work, capsys, ["sweep", "study.toml", "--out", "fresh", "--workers", "0"],
+                   "cannot write the copy of the study file", out=work / "fresh")
 
 
 # ---------------------------------------------------------------------------------------------- recovery

@@ -273,10 +273,14 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
             notify(f"--restart: the old results are kept as {moved}")
     store = ResultStore.open(out_dir, study)
     try:
-        if study.source.startswith("builtin:") or not Path(study.source).is_file():
-            (out_dir / STUDY_COPY).write_text(study.text)
-        elif Path(study.source).resolve() != (out_dir / STUDY_COPY).resolve():
-            shutil.copyfile(study.source, out_dir / STUDY_COPY)
+        try:
+            if study.source.startswith("builtin:") or not Path(study.source).is_file():
+                (out_dir / STUDY_COPY).write_text(study.text)
+            elif Path(study.source).resolve() != (out_dir / STUDY_COPY).resolve():
+                shutil.copyfile(study.source, out_dir / STUDY_COPY)
+        except OSError as exc:
+            raise StudyError(f"{out_dir / STUDY_COPY}: cannot write the copy of the study file "
+                             f"({exc.strerror or exc})") from None
         _, engine = engine_runner(study.engine)
         todo = pending_samples(study, store)
         reused = study.total - len(todo)

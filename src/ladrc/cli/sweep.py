@@ -206,17 +206,18 @@ def add_parsers(sub) -> None:
     s.add_argument("study", metavar="STUDY", help="a study .toml path or a built-in study name")
     s.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (results, table, figures)")
     s.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: the number of cores; 0: no Dask, in this process); "
-                   "with --scheduler, the workers to wait for (default 1)")
+                   help="local worker processes (default and at most: the cores available; 0: no Dask, in this "
+                   "process); with --scheduler, the workers to wait for (default 1)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="a running Dask scheduler, e.g. tcp://host:8786 (default: $DASK_SCHEDULER_ADDRESS, "
-                   "else a local cluster)")
+                   help="a running Dask scheduler, [tcp://]host:port (default: $DASK_SCHEDULER_ADDRESS, "
+                   "else a local cluster); it has 5 s to answer")
     s.add_argument("--controllers", default=None, metavar="A,B",
                    help="run only these controllers (default: sweep.controllers, else all)")
     s.add_argument("--samples", type=int, default=None, metavar="N",
                    help="random draws (overrides sweep.samples; the first draws stay the same)")
     s.add_argument("--engine", choices=("auto", "compiled", "pinocchio"), default=None,
-                   help="simulator path (default: sweep.engine, else auto: compiled when available)")
+                   help="simulator path (default: sweep.engine, else auto, the same as compiled: the compiled "
+                   "engine, the Pinocchio path for a controller it does not support)")
     s.add_argument("--chunk-size", type=int, default=None, metavar="N", help="samples per Dask task (default: auto)")
     s.add_argument("--no-plots", action="store_true", help="table only, no figures")
     s.add_argument("--format", choices=TABLE_FORMATS, default=None,

@@ -477,7 +477,7 @@ def test_kernel_takes_one_named_structure_per_concern():
     params = list(inspect.signature(closed_loop.py_func).parameters)
     assert params == ["plant", "ctrl", "sensor", "inputs", "run", "logs"]
     # the ahead-of-time signature names the same structures, one type per field
-    loop = _signatures()[0]
+    loop = _signatures()
     classes = [layout.PlantArrays, layout.ControllerArrays, layout.SensorArrays, layout.Inputs, layout.RunSpec,
                layout.Logs]
     assert [a.instance_class for a in loop.args] == classes

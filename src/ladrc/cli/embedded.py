@@ -19,11 +19,15 @@ def cmd_export_c(args) -> int:
     from ..export import c_module_for
     from ..scenario import build, load_scenario
 
-    setup = build(load_scenario(args.scenario))
+    from ..files import prepare_output_dir
+    from .main import input_files
+
+    loaded = load_scenario(args.scenario)
+    setup = build(loaded)
     precision = "float" if args.single else "double"
     module = c_module_for(setup, args.controller, precision=precision)
     out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "c" / args.controller
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_output_dir(out, protect=input_files(loaded), writes=list(module.files))
     for fname, text in module.files.items():
         (out / fname).write_text(text)
     p = module.kind
@@ -40,12 +44,18 @@ def cmd_analyze(args) -> int:
     from ..analysis.linear import analyze_setup, plot_bode, plot_stability_range
     from ..scenario import build, load_scenario
 
-    setup = build(load_scenario(args.scenario))
+    from ..files import prepare_output_dir
+    from .main import input_files
+
+    loaded = load_scenario(args.scenario)
+    setup = build(loaded)
+    out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "analysis"
+    if not args.no_plots:
+        prepare_output_dir(out, protect=input_files(loaded), writes=["bode.png", "stability_range.png",
+                                                                     "analysis.json"])
     analysis = analyze_setup(setup, args.controller)
     print(analysis.table())
     if not args.no_plots:
-        out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "analysis"
-        out.mkdir(parents=True, exist_ok=True)
         written = []
         for fname, fig in (("bode.png", plot_bode(analysis)), ("stability_range.png", plot_stability_range(analysis))):
             fig.savefig(out / fname, dpi=110)

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..errors import InputError
 from . import embedded
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED = 0, 2, 3
@@ -59,23 +60,69 @@ def _note(msg: str) -> None:
     print(f"ladrc: {msg}", file=sys.stderr, flush=True)
 
 
-def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled"):
-    """Load, build, simulate and write one scenario. Returns (setup, results, metrics, out_dir)."""
+def input_files(loaded) -> list[Path]:
+    """The user's files a scenario reads (the scenario itself, its URDF, CSV reference and
+    disturbance): outputs must never overwrite them."""
+    sc, base = loaded.scenario, loaded.base_dir
+    files = [] if loaded.source.startswith("builtin:") else [Path(loaded.source)]
+    if sc.robot.urdf is not None:
+        files.append(base / sc.robot.urdf)
+    for section in (sc.reference, sc.disturbance):
+        if getattr(section, "file", None) is not None:
+            files.append(base / section.file)
+    return files
+
+
+def run_files(controllers) -> list[str]:
+    """The names ``ladrc run`` writes in its output folder."""
+    names = ["scenario.toml", "metrics.json", "tracking.png"]
+    for c in controllers:
+        names += [f"{c}.csv", f"{c}_leso.png"]
+    return names
+
+
+def _decimate_kwargs(decimate: int) -> dict:
+    """``{"decimate": N}`` for :func:`ladrc.scenario.run_setup` where it takes the keyword."""
+    if decimate == 1:
+        return {}
+    import inspect
+
+    from ..scenario import run_setup
+
+    if "decimate" not in inspect.signature(run_setup).parameters:
+        raise InputError(f"--decimate: {decimate} needs an engine that logs every N-th sample "
+                         f"(run_setup(..., decimate=N)); this build logs every sample")
+    return {"decimate": decimate}
+
+
+def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled",
+             decimate: int = 1, protect: list[Path] | None = None):
+    """Load, build, check, simulate and write one scenario. Returns (setup, results, metrics, out_dir).
+
+    The output folder is created and tested writable, and the run's memory and work checked against
+    :mod:`ladrc.scenario.budget`, before anything is simulated."""
+    from ..files import prepare_output_dir
     from ..scenario import build, load_scenario, run_setup
+    from ..scenario.budget import check_budget
     from .outputs import metrics_of, write_run, write_run_figures
 
-    setup = build(load_scenario(spec))
+    loaded = load_scenario(spec)
+    setup = build(loaded)
     name = setup.scenario.name
     out_dir = out if out is not None else Path("results") / name
+    prepare_output_dir(out_dir, protect=input_files(loaded) + list(protect or []),
+                       writes=run_files(setup.scenario.controllers))
+    check_budget(setup, decimate)
+    kwargs = _decimate_kwargs(decimate)
     if engine == "compiled":  # a run takes a fraction of a second: no progress bar (tqdm costs 70 ms to import)
         from ..compiled.engine import ensure_aot
 
         ensure_aot(_note)  # says so when it compiles (first run only)
-        results = run_setup(setup, engine="compiled", notify=_note)
+        results = run_setup(setup, engine="compiled", notify=_note, **kwargs)
     else:
         progress = _Progress(len(setup.scenario.controllers), label or name)
         try:
-            results = run_setup(setup, progress=progress)
+            results = run_setup(setup, progress=progress, **kwargs)
         finally:
             progress.close()
     metrics = metrics_of(results)
@@ -98,7 +145,8 @@ def _summary(results, metrics) -> str:
 
 def cmd_run(args) -> int:
     t0 = time.perf_counter()
-    setup, results, metrics, out_dir = _run_one(args.scenario, args.out, not args.no_plots, engine=args.engine)
+    setup, results, metrics, out_dir = _run_one(args.scenario, args.out, not args.no_plots, engine=args.engine,
+                                                decimate=args.decimate)
     print(f"{setup.scenario.name}: {len(results)} controller(s), {setup.scenario.duration:g} s simulated "
           f"in {time.perf_counter() - t0:.1f} s -> {out_dir}/")
     print(_summary(results, metrics))
@@ -111,11 +159,15 @@ def cmd_run(args) -> int:
 def cmd_paper(args) -> int:
     from ..report.paper import PaperRun, paper_figures, paper_report_markdown, save_figures
 
+    from ..files import prepare_output_dir
+
     t0 = time.perf_counter()
     out: Path = args.out
+    prepare_output_dir(out)
     runs = {}
     for name in PAPER_SCENARIOS:
-        setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine)
+        setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine,
+                                              decimate=args.decimate)
         runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
         print(f"{name}:\n{_summary(results, metrics)}")
     from ..report.robustness import FIGURE_NAME, plot_robustness
@@ -153,10 +205,28 @@ def cmd_show(args) -> int:
     return EXIT_OK
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text[:40]!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors on one line (exit status 2, as for every invalid input)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
-    p = argparse.ArgumentParser(prog="ladrc", description="LADRC and PID trajectory tracking for robot arms "
+    p = _Parser(prog="ladrc", description="LADRC and PID trajectory tracking for robot arms "
                                 "(Qiao et al.), from URDF and TOML scenarios.")
     p.add_argument("--version", action="version", version=f"ladrc {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -165,11 +235,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default results/<name>/)")
     r.add_argument("--no-plots", action="store_true", help="write CSV and JSON only")
     r.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
+    r.add_argument("--decimate", type=_positive_int, default=1, metavar="N",
+                   help="log every N-th sample (default 1: every sample); for long runs")
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="reproduce the paper's simulations: figures and report.md")
     pp.add_argument("--out", type=Path, default=Path("results/paper"), metavar="DIR",
                     help="output folder (default results/paper/)")
     pp.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
+    pp.add_argument("--decimate", type=_positive_int, default=1, metavar="N",
+                    help="log every N-th sample (default 1)")
     pp.set_defaults(func=cmd_paper)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=cmd_scenarios)
@@ -190,12 +264,15 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ladrc`` console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    from ..errors import DivergenceError, InputError
+    from ..errors import DivergenceError
 
     try:
         return args.func(args)
     except InputError as exc:
-        return _error(str(exc))
+        return _error(" ".join(str(exc).split()))
+    except OSError as exc:  # e.g. the disk filled up while writing: one line, no traceback
+        where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""
+        return _error(f"cannot write{where} ({exc.strerror or exc})")
     except DivergenceError as exc:  # pragma: no cover - run_setup returns partial results instead
         print(f"ladrc: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

@@ -179,7 +179,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     if q0.shape != (n,) or v0.shape != (n,):
         raise InputError(f"q0, v0: expected {n} values each, got {q0.size} and {v0.size}")
     if substeps == "auto":
-        substeps = auto_substeps(plant, q0, h)
+        substeps = auto_substeps(plant, q0, h, v0, duration)
     if not (isinstance(substeps, int) and substeps >= 1):  # the same test as simulate()
         raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
     substeps = int(substeps)

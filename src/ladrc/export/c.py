@@ -40,6 +40,8 @@ from ..controllers import LADRC, PID
 from ..errors import InputError
 
 Precision = Literal["double", "float"]
+#: The smallest normal and the largest finite single-precision numbers (C's FLT_MIN, FLT_MAX).
+FLT_MIN, FLT_MAX = float(np.finfo(np.float32).tiny), float(np.finfo(np.float32).max)
 PRECISIONS: tuple[Precision, ...] = ("double", "float")
 
 
@@ -91,6 +93,10 @@ class _Num:
             return f"-{self.huge}"
         if not math.isfinite(x):
             raise InputError(f"export: cannot write the non-finite constant {x!r} as C")
+        if self.real == "float" and x != 0 and not FLT_MIN <= abs(x) <= FLT_MAX:
+            raise InputError(f"export-c --float: the constant {x!r} is outside float's range (normal numbers "
+                             f"{FLT_MIN:.4g} to {FLT_MAX:.4g}; it would become {'inf' if abs(x) > FLT_MAX else '0'}): "
+                             f"export in double precision (without --float) or change the scenario")
         text = repr(x)  # shortest decimal that reads back as the same double
         if "e" not in text and "." not in text:
             text += ".0"
@@ -100,7 +106,10 @@ class _Num:
         return "0.0" + self.suffix
 
     def array(self, name: str, values, nj: str, comment: str) -> str:
-        body = ", ".join(self(v) for v in np.asarray(values, dtype=float))
+        try:
+            body = ", ".join(self(v) for v in np.asarray(values, dtype=float))
+        except InputError as exc:
+            raise InputError(f"{name}: {exc}") from None
         return f"static const {self.real} {name}[{nj}] = {{{body}}}; /* {comment} */"
 
 

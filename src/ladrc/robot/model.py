@@ -13,7 +13,12 @@ revolute joints without position limits, so that every joint has one angle
 
 from __future__ import annotations
 
+import math
+import os
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -21,7 +26,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..errors import RobotModelError
+from ..errors import InputError, RobotModelError
+from ..files import MAX_URDF_BYTES, read_input_text
 
 #: Built-in models shipped inside the package, by name.
 BUILTIN_MODELS: dict[str, str] = {"paper-arm": "paper_arm.urdf"}
@@ -134,14 +140,95 @@ class Robot:
                      self.payload_mass if payload_mass is None else payload_mass)
 
 
+def _short(raw: str, limit: int = 40) -> str:
+    return repr(raw) if len(raw) <= limit else repr(raw[:limit] + "...")
+
+
 def _float_attr(elem: ET.Element | None, key: str, where: str, default: float) -> float:
+    """The attribute ``key`` of ``elem`` as a finite number (``default`` where absent)."""
     if elem is None or elem.get(key) is None:
         return default
     raw = elem.get(key)
     try:
-        return float(raw)
+        value = float(raw)
     except ValueError:
-        raise RobotModelError(f"{where}: {key} must be a number, got {raw!r}") from None
+        raise RobotModelError(f"{where}: {key} must be a number, got {_short(raw)}") from None
+    if not math.isfinite(value):
+        raise RobotModelError(f"{where}: {key} must be a finite number, got {_short(raw)}")
+    return value
+
+
+def _vector_attr(elem: ET.Element | None, key: str, where: str) -> None:
+    """Check that the attribute ``key`` of ``elem`` (e.g. ``xyz``), if present, is three finite numbers."""
+    if elem is None or elem.get(key) is None:
+        return
+    raw = elem.get(key)
+    try:
+        values = [float(x) for x in raw.split()]
+    except ValueError:
+        raise RobotModelError(f"{where}: {key} must be three numbers, got {_short(raw)}") from None
+    if len(values) != 3 or not all(math.isfinite(x) for x in values):
+        raise RobotModelError(f"{where}: {key} must be three finite numbers, got {_short(raw)}")
+
+
+#: Relative tolerance of the inertia checks (symmetric positive definite, triangle inequality).
+INERTIA_TOLERANCE = 1e-9
+
+
+def check_inertial(link: ET.Element, source: str) -> None:
+    """Check a link's ``<inertial>``: finite origin, mass > 0, inertia positive definite with
+    principal moments satisfying the triangle inequality (``I1 + I2 >= I3``).
+
+    Raises
+    ------
+    RobotModelError
+        Naming the link and the value.
+    """
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    where = f"{source}: link {link.get('name', '?')!r}"
+    origin = inertial.find("origin")
+    _vector_attr(origin, "xyz", f"{where} inertial origin")
+    _vector_attr(origin, "rpy", f"{where} inertial origin")
+    mass_elem = inertial.find("mass")
+    if mass_elem is None or mass_elem.get("value") is None:
+        raise RobotModelError(f"{where}: <inertial> needs <mass value=...>")
+    mass = _float_attr(mass_elem, "value", f"{where}: mass", 0.0)
+    if mass <= 0:
+        raise RobotModelError(f"{where}: mass must be > 0 kg, got {mass!r} (leave <inertial> out of a massless link)")
+    elem = inertial.find("inertia")
+    if elem is None:
+        raise RobotModelError(f"{where}: <inertial> needs <inertia ixx=... iyy=... izz=...>")
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    v = {k: _float_attr(elem, k, f"{where}: inertia", 0.0) for k in keys}
+    inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                        [v["ixz"], v["iyz"], v["izz"]]])
+    moments = np.linalg.eigvalsh(inertia)
+    scale = max(float(np.abs(moments).max()), 1e-300)
+    values = ", ".join(f"{k}={v[k]:g}" for k in keys)
+    if moments[0] <= INERTIA_TOLERANCE * scale:
+        raise RobotModelError(f"{where}: inertia must be positive definite, got {values} "
+                              f"(principal moments {', '.join(f'{m:.4g}' for m in moments)})")
+    if moments[0] + moments[1] < moments[2] * (1 - INERTIA_TOLERANCE):
+        raise RobotModelError(f"{where}: inertia violates the triangle inequality I1 + I2 >= I3, got {values} "
+                              f"(principal moments {', '.join(f'{m:.4g}' for m in moments)})")
+
+
+@contextmanager
+def _captured_stderr(sink: list[str]):
+    """Redirect file descriptor 2 (where urdfdom's C++ code prints) into ``sink``."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            sink.append(tmp.read(4096).decode("utf-8", "replace"))
 
 
 def _prepare_urdf(text: str, source: str) -> tuple[str, list[str], np.ndarray, np.ndarray, np.ndarray, str]:
@@ -156,13 +243,18 @@ def _prepare_urdf(text: str, source: str) -> tuple[str, list[str], np.ndarray, n
     damping: list[float] = []
     effort: list[float] = []
     velocity: list[float] = []
+    for link in root.findall("link"):
+        check_inertial(link, source)
     for joint in root.findall("joint"):
         jname = joint.get("name", "?")
         jtype = joint.get("type", "")
-        where = f"{source}: joint {jname!r}"
+        where = f"{source}: joint {_short(jname)}"
+        _vector_attr(joint.find("origin"), "xyz", f"{where} origin")
+        _vector_attr(joint.find("origin"), "rpy", f"{where} origin")
+        _vector_attr(joint.find("axis"), "xyz", f"{where} axis")
         if jtype not in _ACCEPTED:
             raise RobotModelError(
-                f"{where}: type {jtype!r} is not supported (only revolute, continuous and fixed joints)")
+                f"{where}: type {_short(jtype)} is not supported (only revolute, continuous and fixed joints)")
         if joint.find("mimic") is not None:
             raise RobotModelError(f"{where}: mimic joints are not supported")
         if jtype not in _MOVING:
@@ -180,8 +272,16 @@ def _prepare_urdf(text: str, source: str) -> tuple[str, list[str], np.ndarray, n
             raise RobotModelError(f"{where}: a revolute joint needs a <limit> element")
         dyn = joint.find("dynamics")
         d = _float_attr(dyn, "damping", where, 0.0)
+        if d < 0:
+            raise RobotModelError(f"{where}: damping must be >= 0, got {d!r}")
+        _float_attr(dyn, "friction", where, 0.0)
         e = _float_attr(limit, "effort", where, 0.0)
         v = _float_attr(limit, "velocity", where, 0.0)
+        if jtype == "revolute":
+            lower = _float_attr(limit, "lower", where, 0.0)
+            upper = _float_attr(limit, "upper", where, 0.0)
+            if lower > upper:
+                raise RobotModelError(f"{where}: limit lower {lower!r} is above upper {upper!r}")
         names.append(jname)
         damping.append(d)
         effort.append(e if e > 0 else np.inf)
@@ -210,10 +310,14 @@ def load_urdf_string(text: str, source: str = "<string>", name: str | None = Non
         Unsupported joint types, branching chains, malformed XML or numbers.
     """
     xml, names, damping, effort, velocity, urdf_name = _prepare_urdf(text, source)
+    urdfdom: list[str] = []
     try:
-        model = pin.buildModelFromXML(xml)
+        with _captured_stderr(urdfdom):
+            model = pin.buildModelFromXML(xml)
     except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
-        raise RobotModelError(f"{source}: Pinocchio could not build the model ({exc})") from None
+        said = " ".join(" ".join(urdfdom).split())[:200]
+        raise RobotModelError(f"{source}: Pinocchio could not build the model ({' '.join(str(exc).split())[:200]}"
+                              f"{'; urdfdom: ' + said if said else ''})") from None
     if model.nq != model.nv or model.nv != len(names):
         raise RobotModelError(f"{source}: expected {len(names)} one-angle joints, Pinocchio built nq={model.nq}, nv={model.nv}")
     # Serial chain: joint i's parent is joint i-1.
@@ -223,6 +327,11 @@ def load_urdf_string(text: str, source: str = "<string>", name: str | None = Non
     order = [model.names[i] for i in range(1, model.njoints)]
     idx = [names.index(jn) for jn in order]
     model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0]))
+    diag = np.diag(pin.crba(model, model.createData(), pin.neutral(model)))
+    for j, jn in enumerate(order):
+        if not diag[j] > 0:
+            raise RobotModelError(f"{source}: joint {_short(jn)} moves no inertia (D_jj = {diag[j]:g} kg·m²: "
+                                  f"every link after it is massless or has no <inertial>)")
     return Robot(name or urdf_name, model, tuple(order), damping[idx], effort[idx], velocity[idx], source)
 
 
@@ -236,9 +345,9 @@ def load_urdf(path: str | Path, name: str | None = None) -> Robot:
     """
     p = Path(path)
     try:
-        text = p.read_text()
-    except OSError as exc:
-        raise RobotModelError(f"robot.urdf: cannot read {str(p)!r} ({exc.strerror})") from None
+        text = read_input_text(p, "robot.urdf", MAX_URDF_BYTES)
+    except InputError as exc:
+        raise RobotModelError(str(exc)) from None
     return load_urdf_string(text, source=str(p), name=name)
 
 

@@ -6,15 +6,20 @@ Errors are one line naming the field and the value, e.g.
 
 from __future__ import annotations
 
+import difflib
 import sys
+import typing
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from pydantic import ValidationError
 
-from ..errors import ScenarioError
-from .schema import Scenario
+from pydantic import BaseModel
+
+from ..errors import InputError, ScenarioError
+from ..files import MAX_SCENARIO_BYTES, read_input_text
+from .schema import Scenario, short_repr
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -42,7 +47,7 @@ def builtin_names() -> list[str]:
 def builtin_text(name: str) -> str:
     """The TOML text of a built-in scenario."""
     if name not in builtin_names():
-        raise ScenarioError(f"scenario: unknown built-in {name!r} (available: {', '.join(builtin_names())})")
+        raise ScenarioError(f"scenario: unknown built-in {short_repr(name)} (available: {', '.join(builtin_names())})")
     return resources.files("ladrc.scenario").joinpath("builtin", f"{name}.toml").read_text()
 
 
@@ -62,9 +67,70 @@ def _field_path(loc: tuple) -> str:
     return ".".join(parts) or "scenario"
 
 
+def _unwrap(annotation: object) -> list[object]:
+    """The types an annotation may hold (``Optional``, ``Union`` and ``Annotated`` opened)."""
+    origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        return _unwrap(typing.get_args(annotation)[0])
+    if origin is typing.Union:
+        return [t for a in typing.get_args(annotation) for t in _unwrap(a)]
+    return [annotation]
+
+
+def _known_keys(loc: tuple) -> list[str]:
+    """The keys the schema allows in the table at ``loc`` (a pydantic error location less its last item)."""
+    model: type[BaseModel] = Scenario
+    i = 0
+    while i < len(loc):
+        field = model.model_fields.get(str(loc[i]))
+        if field is None:
+            return []
+        types = _unwrap(field.annotation)
+        i += 1
+        if any(typing.get_origin(t) is dict for t in types):  # controllers.<name>
+            types = [v for t in types if typing.get_origin(t) is dict for v in _unwrap(typing.get_args(t)[1])]
+            i += 1
+        models = [t for t in types if isinstance(t, type) and issubclass(t, BaseModel)]
+        if len(models) > 1 and i < len(loc):  # a tagged union: the tag is in the location
+            tag = loc[i]
+            i += 1
+            models = [m for m in models for f in m.model_fields.values()
+                      if typing.get_origin(f.annotation) is typing.Literal and tag in typing.get_args(f.annotation)]
+        if not models:
+            return []
+        model = models[0]
+    return list(model.model_fields)
+
+
+def _unknown_key_message(err: dict, missing: list[str]) -> str:
+    """``durration: unknown key (value 5); did you mean 'duration'?`` (and the missing keys beside it)."""
+    loc = tuple(err["loc"])
+    path = _field_path(loc)
+    key = str(loc[-1])
+    known = _known_keys(loc[:-1])
+    close = difflib.get_close_matches(key, [m.rsplit(".", 1)[-1] for m in missing] or known, n=1, cutoff=0.6)
+    if not close and missing:
+        close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+    msg = f"{path}: unknown key (value {short_repr(err.get('input'))})"
+    if close:
+        msg += f"; did you mean {close[0]!r}?"
+    if missing:
+        msg += f" ({', '.join(missing)}: field required)"
+    return msg
+
+
 def format_validation_error(exc: ValidationError, source: str) -> str:
-    """One line for the first error of a pydantic ``ValidationError``."""
-    err = exc.errors()[0]
+    """One line for a pydantic ``ValidationError``: its first error, and for an unknown key the
+    required keys missing beside it and the closest known key."""
+    errors = exc.errors()
+    err = errors[0]
+    extras = [e for e in errors if e["type"] == "extra_forbidden"]
+    if extras:
+        parent = tuple(extras[0]["loc"])[:-1]
+        missing = [_field_path(tuple(e["loc"])) for e in errors
+                   if e["type"] == "missing" and tuple(e["loc"])[:-1] == parent]
+        if err["type"] in ("extra_forbidden", "missing") and (missing or err is extras[0]):
+            return _unknown_key_message(extras[0], missing)
     loc = tuple(err["loc"])
     typ = err["type"]
     if typ == "union_tag_invalid":
@@ -78,13 +144,11 @@ def format_validation_error(exc: ValidationError, source: str) -> str:
     path = _field_path(loc)
     if typ == "missing":
         return f"{path}: field required"
-    if typ == "extra_forbidden":
-        return f"{path}: unknown key (value {err.get('input')!r})"
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
-        return f"{path}: {msg}"
-    return f"{path}: {msg[0].lower() + msg[1:]}, got {err.get('input')!r}"
+        return msg if not loc else f"{path}: {msg}"
+    return f"{path}: {msg[0].lower() + msg[1:]}, got {short_repr(err.get('input'))}"
 
 
 def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
@@ -118,11 +182,13 @@ def load_scenario(spec: str | Path) -> LoadedScenario:
     spec : str or Path
         A path to a ``.toml`` file, or a built-in name such as ``"paper-tracking"``.
     """
+    if "\0" in str(spec):
+        raise ScenarioError(f"scenario: a NUL character in {short_repr(str(spec))}")
     p = Path(spec)
     if p.suffix == ".toml" or p.exists():
         try:
-            text = p.read_text()
-        except OSError as exc:
-            raise ScenarioError(f"scenario: cannot read {str(p)!r} ({exc.strerror})") from None
+            text = read_input_text(p, "scenario", MAX_SCENARIO_BYTES)
+        except InputError as exc:
+            raise ScenarioError(str(exc)) from None
         return load_scenario_text(text, str(p), p.resolve().parent)
     return load_scenario_text(builtin_text(str(spec)), f"builtin:{spec}", Path.cwd())

@@ -45,7 +45,35 @@ def _keyword_or_vec(keyword: str, allow_inf: bool):
     return check
 
 
-_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+#: Scenario and controller names become file and folder names: letters, digits, ``_``, ``-`` and
+#: ``.``, starting with a letter, digit or ``_`` (so never ``.``, ``..`` or an option), at most 64.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+NAME_RULE = "1 to 64 letters, digits, '_', '-' or '.', starting with a letter, digit or '_'"
+#: The most controller samples a scenario may ask for (``duration / sample_time``).
+MAX_SAMPLES = 10**9
+#: ``duration`` must be a whole number of samples to this relative tolerance.
+SAMPLE_TOLERANCE = 1e-9
+
+
+def short_repr(value: object, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (with the full length said) for error messages."""
+    r = repr(value)
+    return r if len(r) <= limit else f"{r[:limit]}... ({len(r)} characters)"
+
+
+def check_name(value: object, field: str) -> str:
+    """``value`` if it is a valid scenario/controller name (:data:`NAME_PATTERN`), else ``ValueError``."""
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
+        raise ValueError(f"{field}: name {short_repr(value)} must be {NAME_RULE}")
+    return value
+
+
+def _valid_durations(duration: float, sample_time: float) -> tuple[float, float]:
+    """The two whole-sample durations nearest ``duration`` (s): below (at least one sample) and above."""
+    k = math.floor(duration / sample_time)
+    lo = max(k, 1) * sample_time
+    hi = (k + 1) * sample_time
+    return lo, hi
 
 #: A per-joint quantity: one number (every joint) or a list with one value per joint.
 Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
@@ -56,7 +84,7 @@ Limit = Annotated[object, PlainValidator(_keyword_or_vec("urdf", True)), PlainSe
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 
 
 class JointsSpec(_Strict):
@@ -87,7 +115,7 @@ class SensorsSpec(_Strict):
     encoder_counts: int | None = Field(None, gt=0)  # counts per revolution
     noise_std: float = Field(0.0, ge=0)  # rad
     delay_samples: int = Field(0, ge=0, le=1000)
-    seed: int = 0
+    seed: int = Field(0, ge=0)  # numpy.random.default_rng needs a non-negative seed
     measure: Literal["link", "motor"] = "link"
 
 
@@ -227,9 +255,18 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _sampling(self) -> "Scenario":
+        check_name(self.name, "name")
         for cname in self.controllers:
-            if not _NAME.fullmatch(cname):
-                raise ValueError(f"controllers: name {cname!r} must use only letters, digits, '_', '-' and '.'")
+            check_name(cname, "controllers")
         if self.sample_time > self.duration:
             raise ValueError(f"sample_time {self.sample_time} is longer than duration {self.duration}")
+        samples = self.duration / self.sample_time
+        if not samples <= MAX_SAMPLES:
+            raise ValueError(f"duration: {self.duration:g} s at sample_time {self.sample_time:g} s is "
+                             f"{samples:.3g} samples, more than the limit {MAX_SAMPLES:.0e}")
+        if abs(samples - round(samples)) > SAMPLE_TOLERANCE * samples:
+            lo, hi = _valid_durations(self.duration, self.sample_time)
+            raise ValueError(f"duration: {self.duration:g} s is not a whole number of samples of "
+                             f"{self.sample_time:g} s ({samples:.6g}); the nearest valid durations are "
+                             f"{lo:.12g} s and {hi:.12g} s")
         return self

@@ -7,12 +7,14 @@ feed the tracking (feed-forward) law.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..files import MAX_CSV_BYTES, read_input_text
 
 
 @dataclass(frozen=True)
@@ -144,17 +146,19 @@ def read_time_table(path: str | Path, n: int, field: str, prefix: str) -> tuple[
     values : ndarray, shape (m, n)
     """
     p = Path(path)
-    try:
-        with open(p) as fh:
-            header = [h.strip() for h in fh.readline().strip().split(",")]
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except OSError as exc:
-        raise InputError(f"{field}: cannot read {str(p)!r} ({exc.strerror})") from None
-    except ValueError as exc:
-        raise InputError(f"{field}: {str(p)!r} is not a numeric CSV ({exc})") from None
+    text = read_input_text(p, field, MAX_CSV_BYTES)
+    first, _, body = text.partition("\n")
+    header = [h.strip() for h in first.strip().split(",")]
     expected = ["t"] + [f"{prefix}_{j}" for j in range(1, n + 1)]
     if header != expected:
-        raise InputError(f"{field}: {str(p)!r} must have the header {','.join(expected)}, got {','.join(header)}")
+        got = ",".join(header)
+        got = got if len(got) <= 80 else f"{got[:80]}... ({len(first)} characters)"
+        raise InputError(f"{field}: {str(p)!r} must have the header {','.join(expected)}, got {got}")
+    try:
+        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+    except ValueError as exc:
+        reason = " ".join(str(exc).split())
+        raise InputError(f"{field}: {str(p)!r} is not a numeric CSV ({reason[:120]})") from None
     if data.shape[0] < 2 or data.shape[1] != n + 1:
         raise InputError(f"{field}: {str(p)!r} needs at least 2 rows of {n + 1} columns, got shape {data.shape}")
     t = data[:, 0]

@@ -206,12 +206,102 @@ class Plant:
 
 #: RK4 steps are chosen so that ``fastest_rate · step <= AUTO_STEP_TARGET``.
 AUTO_STEP_TARGET = 0.2
+#: The most RK4 steps per controller sample, explicit (``[simulation] substeps``) or ``"auto"``.
+MAX_SUBSTEPS = 1000
+#: ``"auto"`` on a rigid arm keeps 1 s of free motion within this of the exact solution, rad.
+AUTO_FREE_MOTION_TOLERANCE = 1e-6
+#: The free-motion check runs only when the rate rule gives at most this many steps.
+AUTO_PILOT_MAX_SUBSTEPS = 4
 
 
-def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float) -> int:
-    """RK4 steps per controller sample for ``plant``: 1 for a rigid, lightly damped arm.
+def _free_motion_substeps(plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, steps: int) -> int:
+    """RK4 steps per sample that keep ``steps`` samples of free motion (no torque, no disturbance)
+    within :data:`AUTO_FREE_MOTION_TOLERANCE`: the error of ``s`` steps is estimated from the run
+    with ``2s`` (Richardson, RK4's error ``∝ step⁴``) and ``s`` raised to meet the tolerance with a
+    factor 2 to spare. The pilot stops early where the free motion leaves 100 rad/s."""
+    from ..signals import ConstantDisturbance
+    from .simulate import rk4_interval
 
-    Chooses ``ceil(fastest_rate · h / AUTO_STEP_TARGET)`` (at least 1), the rate
-    being :meth:`Plant.fastest_rate` at ``q0``.
+    n = plant.n
+    zero = np.zeros(n)
+    still = ConstantDisturbance(zero)
+    s = 1
+    for _ in range(3):
+        runs = []
+        for m in (s, 2 * s):
+            q, v = np.array(q0, dtype=float), np.array(v0, dtype=float)
+            qs = []
+            for k in range(steps):
+                q, v = rk4_interval(plant, q, v, zero, still, k * h, h, m)[:2]
+                if not (np.all(np.isfinite(v)) and np.abs(v).max() <= 100.0):
+                    break
+                qs.append(q)
+            runs.append(np.array(qs))
+        rows = min(len(runs[0]), len(runs[1]))
+        if rows == 0:
+            return 2 * s
+        err = 16.0 / 15.0 * float(np.abs(runs[0][:rows] - runs[1][:rows]).max())
+        if err <= AUTO_FREE_MOTION_TOLERANCE / 2:
+            return s
+        need = int(math.ceil(s * (2 * err / AUTO_FREE_MOTION_TOLERANCE) ** 0.25))
+        if need <= 2 * s:
+            return need
+        s = need
+    return s
+
+
+def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float, v0: np.ndarray | None = None,
+                  duration: float = 1.0) -> int:
+    """RK4 steps per controller sample for ``plant``: 1 for a rigid, heavy, lightly damped arm.
+
+    Two rules, the larger wins:
+
+    * stability: ``ceil(fastest_rate · h / AUTO_STEP_TARGET)``, the rate being
+      :meth:`Plant.fastest_rate` at ``q0`` (transmissions, friction);
+    * accuracy, on a rigid arm without Coulomb/Stribeck friction whose first rule gives at
+      most :data:`AUTO_PILOT_MAX_SUBSTEPS`: enough steps that the first
+      ``min(duration, 1 s)`` of free motion from ``(q0, v0)`` stays within
+      :data:`AUTO_FREE_MOTION_TOLERANCE` rad of the exact solution (a pilot integration with
+      twice the steps measures the error; gravity, Coriolis forces, the coupled inertia and the
+      viscous friction are all in it).
+
+    Parameters
+    ----------
+    plant : Plant
+    q0 : ndarray, shape (n,), rad
+    sample_time : float, s
+    v0 : ndarray, shape (n,), rad/s, optional
+        Initial velocity (default zero).
+    duration : float, s
+        The run's length (the pilot covers at most 1 s of it).
+
+    Raises
+    ------
+    InputError
+        The rule asks for more than :data:`MAX_SUBSTEPS` steps (the message names the rate and what to change).
     """
-    return max(1, int(math.ceil(plant.fastest_rate(np.asarray(q0, dtype=float)) * sample_time / AUTO_STEP_TARGET)))
+    from ..errors import InputError
+
+    q0 = np.asarray(q0, dtype=float)
+    h = float(sample_time)
+    with np.errstate(all="ignore"):
+        rate = plant.fastest_rate(q0)
+    need = rate * h / AUTO_STEP_TARGET
+    if not need <= MAX_SUBSTEPS:  # also nan and inf (extreme friction or smoothing values)
+        raise InputError(
+            f"simulation.substeps: \"auto\" needs {need:.3g} RK4 steps per sample (the plant's fastest rate "
+            f"{rate:.3g} 1/s from robot.joints stiffness, friction and friction_smoothing, at sample_time {h:g} s), "
+            f"more than the limit {MAX_SUBSTEPS}: lower sample_time, or soften the stiffness or friction "
+            f"(raise friction_smoothing)")
+    substeps = max(1, int(math.ceil(need)))
+    d = plant.drives
+    if not plant.any_flexible and d._viscous_only and substeps <= AUTO_PILOT_MAX_SUBSTEPS:
+        v = np.zeros(plant.n) if v0 is None else np.asarray(v0, dtype=float)
+        steps = max(1, int(round(min(duration, 1.0) / h)))
+        # The plant is constant: its pilots are kept on it (every controller of a scenario shares one).
+        cache = plant.__dict__.setdefault("_auto_substeps_pilots", {})
+        key = (q0.tobytes(), v.tobytes(), h, steps)
+        if key not in cache:
+            cache[key] = _free_motion_substeps(plant, q0, v, h, steps)
+        substeps = max(substeps, min(MAX_SUBSTEPS, cache[key]))
+    return substeps

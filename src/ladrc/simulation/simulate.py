@@ -150,7 +150,7 @@ def simulate(plant: Plant | Robot, controller: Controller, reference: Reference,
     steps = int(round(duration / h))
     rows = steps + 1
     if substeps == "auto":
-        substeps = auto_substeps(plant, q0, h)
+        substeps = auto_substeps(plant, q0, h, v0, duration)
     if not (isinstance(substeps, int) and substeps >= 1):
         raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
     spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)

@@ -93,6 +93,8 @@ def prepare_output_dir(path: Path, field: str = "--out", protect: Iterable[str |
         writing would overwrite an input file.
     """
     shown = repr(str(path)) if len(str(path)) <= 200 else repr(str(path)[:200] + "...")
+    if "\0" in str(path):
+        raise InputError(f"{field}: a NUL character in {shown}")
     if path.exists() and not path.is_dir():
         raise InputError(f"{field}: {shown} is a file, not a folder")
     try:

@@ -63,7 +63,7 @@ def log_columns(setup: Setup, name: str) -> int:
     return cols
 
 
-def run_budget(setup: Setup, decimate: int = 1) -> RunBudget:
+def run_budget(setup: Setup, decimate: int = 1, substeps: int | None = None) -> RunBudget:
     """Estimate the memory and work of running ``setup``'s controllers.
 
     Parameters
@@ -71,6 +71,8 @@ def run_budget(setup: Setup, decimate: int = 1) -> RunBudget:
     setup : Setup
     decimate : int
         Log every ``decimate``-th sample (>= 1).
+    substeps : int, optional
+        RK4 steps per sample (default: the scenario's, ``"auto"`` evaluated).
 
     Raises
     ------
@@ -82,7 +84,8 @@ def run_budget(setup: Setup, decimate: int = 1) -> RunBudget:
     sc = setup.scenario
     h = sc.sample_time
     samples = int(round(sc.duration / h))
-    substeps = sc.simulation.substeps
+    if substeps is None:
+        substeps = sc.simulation.substeps
     if substeps == "auto":
         substeps = auto_substeps(setup.plant, setup.q0, h)
     rows = samples // decimate + 1
@@ -109,8 +112,13 @@ def check_budget(setup: Setup, decimate: int = 1) -> RunBudget:
     ScenarioError
         One line with the estimate, the limit and what to change.
     """
-    b = run_budget(setup, decimate)
     sc = setup.scenario
+    for b in (run_budget(setup, decimate, substeps=1), run_budget(setup, decimate)):  # cheap bound first
+        _refuse_past_limits(b, sc)
+    return b
+
+
+def _refuse_past_limits(b: RunBudget, sc) -> None:
     if b.rk4_steps > MAX_RK4_STEPS:
         raise ScenarioError(
             f"duration: {sc.duration:g} s at sample_time {sc.sample_time:g} s with {b.substeps} substep(s) is "
@@ -122,4 +130,3 @@ def check_budget(setup: Setup, decimate: int = 1) -> RunBudget:
             f"of memory ({b.logged_rows} logged rows per controller), more than the limit "
             f"{_gib(MAX_MEMORY_BYTES)}: log every N-th sample with --decimate N, shorten duration or raise "
             f"sample_time")
-    return b

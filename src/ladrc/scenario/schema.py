@@ -217,6 +217,23 @@ class LadrcSpec(_Strict):
         return self
 
 
+def _values(v: object) -> list[float]:
+    return [] if v is None or isinstance(v, str) else (list(v) if isinstance(v, list) else [v])
+
+
+def _check_gains_finite(spec: LadrcSpec, where: str) -> None:
+    """``wc``, ``wo`` (or ``wo_ratio · wc``) and ``xi`` small enough that ``kp = wc²``,
+    ``kd = 2 ξ wc`` and ``wo²`` are finite numbers."""
+    wc = _values(spec.wc)
+    xi = _values(spec.xi)
+    wo = _values(spec.wo) if spec.wo is not None else [r * w for r in _values(spec.wo_ratio or 5.0) for w in wc]
+    for key, vals in (("wc", wc), ("wo" if spec.wo is not None else "wo_ratio", wo)):
+        for x in vals:
+            if not (math.isfinite(x * x) and all(math.isfinite(2.0 * k * x) for k in xi)):
+                raise ValueError(f"{where}.{key}: {x:g} rad/s is too large: the gains (wc², 2·xi·wc, wo²) "
+                                 f"overflow")
+
+
 class PidSpec(_Strict):
     """``[controllers.NAME]`` with ``type = "pid"``."""
 
@@ -256,8 +273,10 @@ class Scenario(_Strict):
     @model_validator(mode="after")
     def _sampling(self) -> "Scenario":
         check_name(self.name, "name")
-        for cname in self.controllers:
+        for cname, spec in self.controllers.items():
             check_name(cname, "controllers")
+            if isinstance(spec, LadrcSpec):
+                _check_gains_finite(spec, f"controllers.{cname}")
         if self.sample_time > self.duration:
             raise ValueError(f"sample_time {self.sample_time} is longer than duration {self.duration}")
         samples = self.duration / self.sample_time

@@ -210,8 +210,10 @@ AUTO_STEP_TARGET = 0.2
 MAX_SUBSTEPS = 1000
 #: ``"auto"`` on a rigid arm keeps 1 s of free motion within this of the exact solution, rad.
 AUTO_FREE_MOTION_TOLERANCE = 1e-6
-#: The free-motion check runs only when the rate rule gives at most this many steps.
+#: The free-motion check runs only when the rate rule gives at most this many steps,
 AUTO_PILOT_MAX_SUBSTEPS = 4
+#: and over at most this many samples (1 s at 1 ms; shorter for finer sample times).
+AUTO_PILOT_MAX_SAMPLES = 1000
 
 
 def _free_motion_substeps(plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, steps: int) -> int:
@@ -260,7 +262,7 @@ def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float, v0: np.ndarr
       :meth:`Plant.fastest_rate` at ``q0`` (transmissions, friction);
     * accuracy, on a rigid arm without Coulomb/Stribeck friction whose first rule gives at
       most :data:`AUTO_PILOT_MAX_SUBSTEPS`: enough steps that the first
-      ``min(duration, 1 s)`` of free motion from ``(q0, v0)`` stays within
+      ``min(duration, 1 s, 1000 samples)`` of free motion from ``(q0, v0)`` stays within
       :data:`AUTO_FREE_MOTION_TOLERANCE` rad of the exact solution (a pilot integration with
       twice the steps measures the error; gravity, Coriolis forces, the coupled inertia and the
       viscous friction are all in it).
@@ -297,7 +299,7 @@ def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float, v0: np.ndarr
     d = plant.drives
     if not plant.any_flexible and d._viscous_only and substeps <= AUTO_PILOT_MAX_SUBSTEPS:
         v = np.zeros(plant.n) if v0 is None else np.asarray(v0, dtype=float)
-        steps = max(1, int(round(min(duration, 1.0) / h)))
+        steps = max(1, min(AUTO_PILOT_MAX_SAMPLES, int(round(min(duration, 1.0) / h))))
         # The plant is constant: its pilots are kept on it (every controller of a scenario shares one).
         cache = plant.__dict__.setdefault("_auto_substeps_pilots", {})
         key = (q0.tobytes(), v.tobytes(), h, steps)

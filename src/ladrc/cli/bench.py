@@ -84,7 +84,10 @@ def cmd_bench(args) -> int:
 
     if args.repeat < 1:
         raise InputError(f"--repeat: must be >= 1, got {args.repeat}")
+    from ..scenario.budget import check_budget
+
     setup = build(load_scenario(args.scenario))
+    check_budget(setup)  # the memory and work limits of `ladrc run`
     sc = setup.scenario
     run, prepare_s = (_compiled_runner if args.engine == "compiled" else _pinocchio_runner)(setup)
     t0 = time.perf_counter()

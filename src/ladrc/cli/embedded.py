@@ -11,6 +11,8 @@ import json
 import sys
 from pathlib import Path
 
+from ..errors import InputError
+
 EXIT_OK, EXIT_INPUT = 0, 2
 
 
@@ -53,7 +55,14 @@ def cmd_analyze(args) -> int:
     if not args.no_plots:
         prepare_output_dir(out, protect=input_files(loaded), writes=["bode.png", "stability_range.png",
                                                                      "analysis.json"])
-    analysis = analyze_setup(setup, args.controller)
+    import numpy as np
+
+    try:
+        with np.errstate(all="ignore"):  # extreme gains: one clear line, not numpy's warnings
+            analysis = analyze_setup(setup, args.controller)
+    except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError) as exc:
+        raise InputError(f"analyze: the linear analysis of {args.controller or 'the first LADRC controller'} failed "
+                         f"({exc}): its gains (wc, wo, xi, b0) are out of a numerically usable range") from None
     print(analysis.table())
     if not args.no_plots:
         written = []

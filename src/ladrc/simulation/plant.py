@@ -216,6 +216,33 @@ AUTO_PILOT_MAX_SUBSTEPS = 4
 AUTO_PILOT_MAX_SAMPLES = 1000
 
 
+def _free_motion_rate_bound(plant: Plant, q0: np.ndarray, v0: np.ndarray) -> float:
+    """A generous bound on the local rate (1/s) of a rigid arm's free motion from ``(q0, v0)``.
+
+    Energy bounds the speed: ``½ vᵀ D v <= E_k0 + 2 m g R`` (``m`` the total mass, ``R`` the largest
+    distance of a centre of mass from joint 1: no centre of mass can drop more than ``2R``), so
+    ``|v| <= sqrt(2 E / λ)`` with ``λ`` half the smallest eigenvalue of ``D(q0)``. The Coriolis
+    rate is of the order of that speed, the gravity rate ``sqrt(m g R / λ)``, the viscous rate
+    ``max F_v / λ``; the largest of the three is returned.
+    """
+    import pinocchio as pin
+
+    model = plant.robot.model
+    data = model.createData()
+    lam = 0.5 * float(np.linalg.eigvalsh(mass_matrix(plant.robot, q0)).min())
+    if not lam > 0:
+        return math.inf
+    pin.forwardKinematics(model, data, q0)
+    base = data.oMi[1].translation
+    mass = sum(model.inertias[i].mass for i in range(1, model.njoints))
+    reach = max(float(np.linalg.norm(data.oMi[i].act(model.inertias[i].lever) - base))
+                for i in range(1, model.njoints))
+    g = float(np.linalg.norm(model.gravity.linear))
+    kinetic = 0.5 * float(v0 @ mass_matrix(plant.robot, q0) @ v0)
+    speed = math.sqrt(2.0 * (kinetic + 2.0 * mass * g * reach) / lam)
+    return max(speed, math.sqrt(mass * g * reach / lam), float(np.max(plant.drives.viscous, initial=0.0)) / lam)
+
+
 def _free_motion_substeps(plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, steps: int) -> int:
     """RK4 steps per sample that keep ``steps`` samples of free motion (no torque, no disturbance)
     within :data:`AUTO_FREE_MOTION_TOLERANCE`: the error of ``s`` steps is estimated from the run
@@ -265,7 +292,8 @@ def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float, v0: np.ndarr
       ``min(duration, 1 s, 1000 samples)`` of free motion from ``(q0, v0)`` stays within
       :data:`AUTO_FREE_MOTION_TOLERANCE` rad of the exact solution (a pilot integration with
       twice the steps measures the error; gravity, Coriolis forces, the coupled inertia and the
-      viscous friction are all in it).
+      viscous friction are all in it). The pilot is skipped where an energy bound on the motion's
+      rate already keeps RK4's estimated error 4x below the tolerance (the paper arm).
 
     Parameters
     ----------
@@ -301,9 +329,15 @@ def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float, v0: np.ndarr
         v = np.zeros(plant.n) if v0 is None else np.asarray(v0, dtype=float)
         steps = max(1, min(AUTO_PILOT_MAX_SAMPLES, int(round(min(duration, 1.0) / h))))
         # The plant is constant: its pilots are kept on it (every controller of a scenario shares one).
-        cache = plant.__dict__.setdefault("_auto_substeps_pilots", {})
-        key = (q0.tobytes(), v.tobytes(), h, steps)
-        if key not in cache:
-            cache[key] = _free_motion_substeps(plant, q0, v, h, steps)
-        substeps = max(substeps, min(MAX_SUBSTEPS, cache[key]))
+        # RK4's error over ``steps`` samples is about steps·(rate·h/s)⁵/120 of the motion (measured within
+        # a factor 2.3 on the Z1 arm): where even the energy bound on the rate keeps that 4x below the
+        # tolerance, the pilot integration is skipped (the paper arm, with its drives' inertia).
+        bound = _free_motion_rate_bound(plant, q0, v)
+        if not steps * (bound * h / substeps) ** 5 / 120.0 <= AUTO_FREE_MOTION_TOLERANCE / 4:
+            # The plant is constant: its pilots are kept on it (every controller of a scenario shares one).
+            cache = plant.__dict__.setdefault("_auto_substeps_pilots", {})
+            key = (q0.tobytes(), v.tobytes(), h, steps)
+            if key not in cache:
+                cache[key] = _free_motion_substeps(plant, q0, v, h, steps)
+            substeps = max(substeps, min(MAX_SUBSTEPS, cache[key]))
     return substeps

@@ -342,3 +342,35 @@ def test_replace_validates_and_copies(paper_arm):
         paper_arm.replace(viscous_friction=-np.ones(6))
     with pytest.raises(ValueError):
         paper_arm.viscous_friction[0] = 1.0  # read-only
+
+
+def test_physical_checks_name_the_link_and_pass_the_real_arms(capfd):
+    """Mass > 0, inertia positive definite and triangle-valid, finite numbers: each error names the
+    link; the shipped and test URDFs all pass (their inertias are physical)."""
+    for path in sorted(DATA.glob("*.urdf")):
+        if path.name not in ("prismatic.urdf",):
+            load_urdf(path)
+    text = builtin_urdf_text("paper-arm")
+    link = ET.fromstring(text).findall("link")[1]
+    name = link.get("name")
+    mass = link.find("inertial/mass").get("value")
+    for bad, match in ((f'<mass value="{mass}"', "mass must be > 0 kg, got 0.0"),
+                       (f'<mass value="{mass}"', "mass: value must be a finite number, got 'nan'")):
+        new = bad.replace(mass, "0") if "0.0" in match else bad.replace(mass, "nan")
+        with pytest.raises(RobotModelError, match=f"link '{name}': {match}"):
+            load_urdf_string(text.replace(bad, new, 1))
+    assert capfd.readouterr().err == ""  # nothing of urdfdom's reached the terminal
+
+
+def test_inertia_checks_accept_the_triangle_limit_and_refuse_past_it():
+    from ladrc.robot.model import check_inertial
+
+    def link(ixx, iyy, izz):
+        return ET.fromstring(f'<link name="l"><inertial><mass value="1"/><inertia ixx="{ixx}" ixy="0" ixz="0" '
+                             f'iyy="{iyy}" iyz="0" izz="{izz}"/></inertial></link>')
+
+    check_inertial(link(1.0, 1.0, 2.0), "t")  # a thin disc: I1 + I2 = I3 exactly
+    with pytest.raises(RobotModelError, match="triangle inequality"):
+        check_inertial(link(1.0, 1.0, 2.001), "t")
+    with pytest.raises(RobotModelError, match="positive definite"):
+        check_inertial(link(1.0, 0.0, 1.0), "t")

@@ -11,7 +11,6 @@ from __future__ import annotations
 import inspect
 import os
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -15,6 +15,8 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
 
+from ..simulation.plant import MAX_SUBSTEPS  # the cap of "auto" too
+
 
 def _number(x: object, allow_inf: bool = False) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
@@ -230,7 +232,8 @@ def _check_gains_finite(spec: LadrcSpec, where: str) -> None:
     for key, vals in (("wc", wc), ("wo" if spec.wo is not None else "wo_ratio", wo)):
         for x in vals:
             if not (math.isfinite(x * x) and all(math.isfinite(2.0 * k * x) for k in xi)):
-                raise ValueError(f"{where}.{key}: {x:g} rad/s is too large: the gains (wc², 2·xi·wc, wo²) "
+                what = "wo = wo_ratio·wc = " if key == "wo_ratio" else ""
+                raise ValueError(f"{where}.{key}: {what}{x:g} rad/s is too large: the gains (wc², 2·xi·wc, wo²) "
                                  f"overflow")
 
 
@@ -248,10 +251,22 @@ class PidSpec(_Strict):
 ControllerSpec = Annotated[Union[LadrcSpec, PidSpec], Field(discriminator="type")]
 
 
+def _substeps(x: object) -> int | str:
+    if x == "auto":
+        return "auto"
+    if isinstance(x, bool) or not isinstance(x, int) or not 1 <= x <= MAX_SUBSTEPS:
+        raise ValueError(f"expected \"auto\" or an integer from 1 to {MAX_SUBSTEPS}, got {short_repr(x)}")
+    return x
+
+
+#: RK4 steps per sample: an integer from 1 to 1000, or ``"auto"``.
+Substeps = Annotated[object, PlainValidator(_substeps), PlainSerializer(lambda v: v)]
+
+
 class SimulationSpec(_Strict):
     """``[simulation]`` (optional): integrator and divergence settings."""
 
-    substeps: Union[Annotated[int, Field(ge=1, le=1000)], Literal["auto"]] = "auto"
+    substeps: Substeps = "auto"
     max_speed: float = Field(100.0, gt=0)  # rad/s
 
 

@@ -134,6 +134,12 @@ BUDGET_CASES = {
                          "friction_smoothing = 1e-300", "\"auto\" needs inf RK4 steps"),
     "stribeck-overflow": ("motor_inertia = 2e-4", "motor_inertia = 2e-4\nstribeck_friction = 1e308\n"
                           "friction_smoothing = 1e-308", "\"auto\" needs inf RK4 steps"),
+    "transmission-overflow": ("motor_inertia = 2e-4", "motor_inertia = 2e-4\nstiffness = 1e308\ndamping = 1e308",
+                              "\"auto\" needs inf RK4 steps"),
+    "rotor-inertia-overflow": ("gear_ratio = 160", "gear_ratio = 1e200",
+                               "robot.joints: gear_ratio 1e+200 makes the rotor inertia"),
+    "payload-1e300": ('model = "paper-arm"', 'model = "paper-arm"\npayload_mass = 1e300',
+                      "robot: the mass matrix D(q = 0) of 'paper-arm' has condition number"),
     "sample-time-1e-9": ("sample_time = 0.001", "sample_time = 1e-9", "--decimate N"),
     "log-memory": ("duration = 0.2", "duration = 2e5", "GiB of memory"),
     "work-limit": ("duration = 0.2\nsample_time = 0.001", "duration = 300.0\nsample_time = 0.001\n[simulation]\n"

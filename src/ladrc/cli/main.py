@@ -266,8 +266,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from ..errors import DivergenceError
 
+    import warnings
+
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            # numpy's overflow/invalid warnings on extreme inputs: the outcome (an error naming the field,
+            # or a divergence naming the time and joint) is reported on one line instead.
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return args.func(args)
     except InputError as exc:
         return _error(" ".join(str(exc).split()))
     except OSError as exc:  # e.g. the disk filled up while writing: one line, no traceback

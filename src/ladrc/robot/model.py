@@ -103,6 +103,7 @@ class Robot:
         object.__setattr__(self, "armature", arm)
         object.__setattr__(self, "payload_mass", float(self.payload_mass))
         object.__setattr__(self, "_data", model.createData())
+        _check_conditioning(self.name, model, self.payload_mass, arm)
         for name in ("viscous_friction", "effort_limit", "velocity_limit", "armature", "payload_point"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
@@ -138,6 +139,25 @@ class Robot:
         return Robot(self.name, self.urdf_model, self.joint_names, new["viscous_friction"],
                      self.effort_limit.copy(), self.velocity_limit.copy(), self.source, new["armature"],
                      self.payload_mass if payload_mass is None else payload_mass)
+
+
+#: The largest condition number of ``D(q)`` (at the zero configuration) a robot may have: beyond
+#: it, double precision cannot resolve ``D⁻¹`` (the paper arm has 2e3, a 12-joint chain 8e4).
+MAX_MASS_MATRIX_CONDITION = 1e12
+
+
+def _check_conditioning(name: str, model: pin.Model, payload_mass: float, armature: np.ndarray) -> None:
+    """Refuse a robot whose mass matrix is numerically singular (e.g. a 1e300 kg payload)."""
+    with np.errstate(all="ignore"):
+        D = pin.crba(model, model.createData(), pin.neutral(model))
+        D = np.triu(D) + np.triu(D, 1).T
+        cond = float(np.linalg.cond(D)) if np.all(np.isfinite(D)) else np.inf
+    if not cond <= MAX_MASS_MATRIX_CONDITION:
+        raise RobotModelError(
+            f"robot: the mass matrix D(q = 0) of {name!r} has condition number {cond:.3g} (> "
+            f"{MAX_MASS_MATRIX_CONDITION:.0e}): payload_mass {payload_mass:g} kg, largest rotor inertia "
+            f"(gear_ratio²·motor_inertia) {float(np.max(armature, initial=0.0)):g} kg·m² and the links' inertias "
+            f"are too far apart for double precision")
 
 
 def _short(raw: str, limit: int = 40) -> str:

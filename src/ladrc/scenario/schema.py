@@ -85,6 +85,10 @@ VecInf = Annotated[object, PlainValidator(lambda x: _vec(x, True)), PlainSeriali
 Limit = Annotated[object, PlainValidator(_keyword_or_vec("urdf", True)), PlainSerializer(lambda v: v)]
 
 
+def _values(v: object) -> list[float]:
+    return [] if v is None or isinstance(v, str) else (list(v) if isinstance(v, list) else [v])
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 
@@ -109,6 +113,15 @@ class JointsSpec(_Strict):
     friction_smoothing: float = Field(1e-2, gt=0)  # rad/s, ε of the smooth sign
     torque_limit: Limit | None = None  # N·m, or "urdf"
     torque_rate_limit: VecInf | None = None  # N·m/s
+
+    @model_validator(mode="after")
+    def _finite_rotor_inertia(self) -> "JointsSpec":
+        for g in _values(self.gear_ratio):
+            for m in _values(self.motor_inertia):
+                if not math.isfinite(g * g * m):
+                    raise ValueError(f"gear_ratio {g:g} makes the rotor inertia gear_ratio² · motor_inertia = "
+                                     f"{g:g}² · {m:g} kg·m² overflow")
+        return self
 
 
 class SensorsSpec(_Strict):
@@ -217,10 +230,6 @@ class LadrcSpec(_Strict):
         if self.wo is not None and self.wo_ratio is not None:
             raise ValueError("give either wo or wo_ratio, not both")
         return self
-
-
-def _values(v: object) -> list[float]:
-    return [] if v is None or isinstance(v, str) else (list(v) if isinstance(v, list) else [v])
 
 
 def _check_gains_finite(spec: LadrcSpec, where: str) -> None:

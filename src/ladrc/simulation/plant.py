@@ -315,7 +315,10 @@ def auto_substeps(plant: Plant, q0: np.ndarray, sample_time: float, v0: np.ndarr
     q0 = np.asarray(q0, dtype=float)
     h = float(sample_time)
     with np.errstate(all="ignore"):
-        rate = plant.fastest_rate(q0)
+        try:
+            rate = plant.fastest_rate(q0)
+        except np.linalg.LinAlgError:  # a transmission's s² + d s + k overflowed (e.g. k = d = 1e308)
+            rate = math.inf
     need = rate * h / AUTO_STEP_TARGET
     if not need <= MAX_SUBSTEPS:  # also nan and inf (extreme friction or smoothing values)
         raise InputError(

@@ -150,7 +150,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     steps = int(round(duration / h))
     rows = steps + 1
     if substeps == "auto":
-        substeps = auto_substeps(plant, q0, h)
+        substeps = auto_substeps(plant, q0, h, v0, duration)
     if not (isinstance(substeps, int) and substeps >= 1):  # the same test as simulate()
         raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
     substeps = int(substeps)

@@ -15,6 +15,8 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
 
+from ..simulation.plant import MAX_SUBSTEPS  # the cap of "auto" too
+
 
 def _number(x: object, allow_inf: bool = False) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
@@ -45,7 +47,35 @@ def _keyword_or_vec(keyword: str, allow_inf: bool):
     return check
 
 
-_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+#: Scenario and controller names become file and folder names: letters, digits, ``_``, ``-`` and
+#: ``.``, starting with a letter, digit or ``_`` (so never ``.``, ``..`` or an option), at most 64.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+NAME_RULE = "1 to 64 letters, digits, '_', '-' or '.', starting with a letter, digit or '_'"
+#: The most controller samples a scenario may ask for (``duration / sample_time``).
+MAX_SAMPLES = 10**9
+#: ``duration`` must be a whole number of samples to this relative tolerance.
+SAMPLE_TOLERANCE = 1e-9
+
+
+def short_repr(value: object, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (with the full length said) for error messages."""
+    r = repr(value)
+    return r if len(r) <= limit else f"{r[:limit]}... ({len(r)} characters)"
+
+
+def check_name(value: object, field: str) -> str:
+    """``value`` if it is a valid scenario/controller name (:data:`NAME_PATTERN`), else ``ValueError``."""
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
+        raise ValueError(f"{field}: name {short_repr(value)} must be {NAME_RULE}")
+    return value
+
+
+def _valid_durations(duration: float, sample_time: float) -> tuple[float, float]:
+    """The two whole-sample durations nearest ``duration`` (s): below (at least one sample) and above."""
+    k = math.floor(duration / sample_time)
+    lo = max(k, 1) * sample_time
+    hi = (k + 1) * sample_time
+    return lo, hi
 
 #: A per-joint quantity: one number (every joint) or a list with one value per joint.
 Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
@@ -55,8 +85,12 @@ VecInf = Annotated[object, PlainValidator(lambda x: _vec(x, True)), PlainSeriali
 Limit = Annotated[object, PlainValidator(_keyword_or_vec("urdf", True)), PlainSerializer(lambda v: v)]
 
 
+def _values(v: object) -> list[float]:
+    return [] if v is None or isinstance(v, str) else (list(v) if isinstance(v, list) else [v])
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 
 
 class JointsSpec(_Strict):
@@ -80,6 +114,15 @@ class JointsSpec(_Strict):
     torque_limit: Limit | None = None  # N·m, or "urdf"
     torque_rate_limit: VecInf | None = None  # N·m/s
 
+    @model_validator(mode="after")
+    def _finite_rotor_inertia(self) -> "JointsSpec":
+        for g in _values(self.gear_ratio):
+            for m in _values(self.motor_inertia):
+                if not math.isfinite(g * g * m):
+                    raise ValueError(f"gear_ratio {g:g} makes the rotor inertia gear_ratio² · motor_inertia = "
+                                     f"{g:g}² · {m:g} kg·m² overflow")
+        return self
+
 
 class SensorsSpec(_Strict):
     """``[sensors]``: what the controller measures, and how well."""
@@ -87,7 +130,7 @@ class SensorsSpec(_Strict):
     encoder_counts: int | None = Field(None, gt=0)  # counts per revolution
     noise_std: float = Field(0.0, ge=0)  # rad
     delay_samples: int = Field(0, ge=0, le=1000)
-    seed: int = 0
+    seed: int = Field(0, ge=0)  # numpy.random.default_rng needs a non-negative seed
     measure: Literal["link", "motor"] = "link"
 
 
@@ -189,6 +232,20 @@ class LadrcSpec(_Strict):
         return self
 
 
+def _check_gains_finite(spec: LadrcSpec, where: str) -> None:
+    """``wc``, ``wo`` (or ``wo_ratio · wc``) and ``xi`` small enough that ``kp = wc²``,
+    ``kd = 2 ξ wc`` and ``wo²`` are finite numbers."""
+    wc = _values(spec.wc)
+    xi = _values(spec.xi)
+    wo = _values(spec.wo) if spec.wo is not None else [r * w for r in _values(spec.wo_ratio or 5.0) for w in wc]
+    for key, vals in (("wc", wc), ("wo" if spec.wo is not None else "wo_ratio", wo)):
+        for x in vals:
+            if not (math.isfinite(x * x) and all(math.isfinite(2.0 * k * x) for k in xi)):
+                what = "wo = wo_ratio·wc = " if key == "wo_ratio" else ""
+                raise ValueError(f"{where}.{key}: {what}{x:g} rad/s is too large: the gains (wc², 2·xi·wc, wo²) "
+                                 f"overflow")
+
+
 class PidSpec(_Strict):
     """``[controllers.NAME]`` with ``type = "pid"``."""
 
@@ -203,10 +260,22 @@ class PidSpec(_Strict):
 ControllerSpec = Annotated[Union[LadrcSpec, PidSpec], Field(discriminator="type")]
 
 
+def _substeps(x: object) -> int | str:
+    if x == "auto":
+        return "auto"
+    if isinstance(x, bool) or not isinstance(x, int) or not 1 <= x <= MAX_SUBSTEPS:
+        raise ValueError(f"expected \"auto\" or an integer from 1 to {MAX_SUBSTEPS}, got {short_repr(x)}")
+    return x
+
+
+#: RK4 steps per sample: an integer from 1 to 1000, or ``"auto"``.
+Substeps = Annotated[object, PlainValidator(_substeps), PlainSerializer(lambda v: v)]
+
+
 class SimulationSpec(_Strict):
     """``[simulation]`` (optional): integrator and divergence settings."""
 
-    substeps: Union[Annotated[int, Field(ge=1, le=1000)], Literal["auto"]] = "auto"
+    substeps: Substeps = "auto"
     max_speed: float = Field(100.0, gt=0)  # rad/s
 
 
@@ -227,9 +296,20 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _sampling(self) -> "Scenario":
-        for cname in self.controllers:
-            if not _NAME.fullmatch(cname):
-                raise ValueError(f"controllers: name {cname!r} must use only letters, digits, '_', '-' and '.'")
+        check_name(self.name, "name")
+        for cname, spec in self.controllers.items():
+            check_name(cname, "controllers")
+            if isinstance(spec, LadrcSpec):
+                _check_gains_finite(spec, f"controllers.{cname}")
         if self.sample_time > self.duration:
             raise ValueError(f"sample_time {self.sample_time} is longer than duration {self.duration}")
+        samples = self.duration / self.sample_time
+        if not samples <= MAX_SAMPLES:
+            raise ValueError(f"duration: {self.duration:g} s at sample_time {self.sample_time:g} s is "
+                             f"{samples:.3g} samples, more than the limit {MAX_SAMPLES:.0e}")
+        if abs(samples - round(samples)) > SAMPLE_TOLERANCE * samples:
+            lo, hi = _valid_durations(self.duration, self.sample_time)
+            raise ValueError(f"duration: {self.duration:g} s is not a whole number of samples of "
+                             f"{self.sample_time:g} s ({samples:.6g}); the nearest valid durations are "
+                             f"{lo:.12g} s and {hi:.12g} s")
         return self

@@ -323,7 +323,10 @@ def _domain_ok(spec: VarySpec, domain: Domain) -> str | None:
 def _schema_error(exc: ValidationError, prefix: str) -> str:
     """The scenario schema's one-line message (:func:`~ladrc.scenario.load.format_validation_error`),
     its field path under ``prefix`` (e.g. ``sweep``)."""
-    path, _, message = format_validation_error(exc, prefix).partition(": ")
+    text = format_validation_error(exc, prefix)
+    if not exc.errors()[0]["loc"]:  # a check of the whole table: the message alone
+        return f"{prefix}: {text}"
+    path, _, message = text.partition(": ")
     return f"{prefix}: {message}" if path == "scenario" else f"{prefix}.{path}: {message}"
 
 

@@ -20,6 +20,7 @@ from ladrc.analysis.metrics import METRIC_NAMES, compute_metrics, settling_time
 from ladrc.report import (PAPER_TABLE2, PaperRun, paper_figure_names, paper_figures, paper_report_markdown,
                           plot_disturbance_estimate, plot_joint_comparison, plot_overview, plot_step_response,
                           plot_tracking, save_figures)
+from ladrc.report.plots import plot_torque, plot_tracking_panels
 from ladrc.report.paper import STEADY_STATE_TOLERANCE, fmt
 from ladrc.scenario import build, builtin_text, load_scenario, load_scenario_text, run_setup
 from ladrc.simulation import SimulationResult
@@ -191,12 +192,74 @@ def test_plot_joint_comparison_angles_and_errors():
     top, bottom = fig.axes
     assert len(top.lines) == 1 + len(results) and len(bottom.lines) == len(results)
     assert top.get_title() == "Fig. 6"
-    assert [line.get_label() for line in top.get_legend().get_lines()][1:] == list(results)
-    np.testing.assert_allclose(bottom.lines[2].get_ydata(), results["PID"].q_ref[:, 3] - results["PID"].q[:, 3])
+    assert [line.get_label() for line in top.get_legend().get_lines()] == list(results) + ["reference $q_{ref}$"]
+    assert top.lines[-1].get_zorder() > max(line.get_zorder() for line in top.lines[:-1])  # the reference on top
+    # |e| on a log scale, so that errors a hundred times apart are all readable
+    assert bottom.get_yscale() == "log"
+    np.testing.assert_allclose(bottom.lines[2].get_ydata(), np.abs(results["PID"].q_ref[:, 3] - results["PID"].q[:, 3]))
+    lo, hi = bottom.get_ylim()
+    for line in bottom.lines:  # each controller's error lies inside the axis, none squashed at the bottom
+        assert lo < np.median(line.get_ydata()) < hi
+    # the legend is outside the axes (anchored right of it)
+    assert top.get_legend().get_bbox_to_anchor().x0 >= top.get_window_extent().x1 - 1
     fig2 = Figure()
     ax = fig2.subplots()
     assert plot_joint_comparison(results, 1, ax=ax) is fig2
     assert len(fig2.axes) == 1 and len(ax.lines) == 4
+
+
+def test_plot_tracking_panels_one_column_per_controller_with_its_own_error_scale():
+    results = {"LADRC": sine_result("LADRC", "ladrc", 0.1), "LADRC-FF": sine_result("LADRC-FF", "ladrc", 0.001),
+               "PID": sine_result("PID", "pid", 2.0)}
+    fig = plot_tracking_panels(results, 2, title="Fig. 4")
+    overview, *panels = fig.axes
+    assert len(panels) == 2 * len(results) and len(overview.lines) == 1 + len(results)
+    angles, errors = panels[0::2], panels[1::2]
+    for (name, r), angle, error in zip(results.items(), angles, errors):
+        assert angle.get_title().endswith(name)
+        np.testing.assert_allclose(error.lines[0].get_ydata(), r.q_ref[:, 1] - r.q[:, 1])
+        lo, hi = error.get_ylim()
+        amp = np.max(np.abs(r.q_ref[:, 1] - r.q[:, 1]))
+        assert hi - lo < 4 * amp  # a scale of its own: LADRC-FF's 1e-3 error is not drawn on PID's ±2 rad axis
+    assert fig.get_suptitle() == "Fig. 4"
+
+
+def test_step_zoom_time_frames_the_response():
+    fast = step_result("LADRC", "ladrc", np.ones(N_JOINTS), 0.05)  # settles in ≈ 0.2 s of a 10 s run
+    t_zoom = plots_module.step_zoom_time([fast], 1)
+    ts = settling_time(fast.t, fast.q[:, 0], fast.q_ref[:, 0])
+    assert t_zoom == pytest.approx(1.6 * ts)
+    slow = step_result("LADRC", "ladrc", np.ones(N_JOINTS), 50.0)  # never settles: no zoom
+    assert plots_module.step_zoom_time([fast, slow], 1) is None
+    ax = plot_step_response(fast, 1, t_max=t_zoom).axes[0]
+    assert ax.get_xlim()[1] == pytest.approx(t_zoom)
+
+
+def test_plot_disturbance_estimate_draws_tau_d_and_zooms_after_the_transient():
+    r = step_result("LADRC", "ladrc", np.ones(N_JOINTS), 0.5)
+    r.f[:20] += 1e3  # a start-up transient
+    tau_d = 0.2 * np.sin(0.5 * r.t)
+    fig = plot_disturbance_estimate(r, 2, tau_d=tau_d, t_from=4.0)
+    ax, twin = fig.axes
+    np.testing.assert_array_equal(twin.lines[0].get_ydata(), tau_d)
+    assert "N·m" in twin.get_ylabel()
+    assert ax.get_xlim() == pytest.approx((4.0, r.t[-1]))
+    late = r.t >= 4.0
+    lo, hi = ax.get_ylim()
+    assert lo <= r.f[late, 1].min() and hi >= r.f[late, 1].max() and hi - lo < 3.0  # fitted to the window
+
+
+def test_plot_torque_draws_applied_commanded_and_limits():
+    r = step_result("LADRC", "ladrc", np.ones(N_JOINTS), 0.5)
+    r = SimulationResult(r.controller, r.kind, r.t, r.q_ref, r.q, r.v, np.clip(5 * r.tau, -3, 3), r.z, r.f, r.b0,
+                         "step", tau_cmd=5 * r.tau)
+    limit = np.full(N_JOINTS, 3.0)
+    (ax,) = plot_torque({"LADRC": r}, 4, torque_limit=limit).axes
+    applied, commanded, upper, lower = ax.lines
+    np.testing.assert_array_equal(applied.get_ydata(), r.tau[:, 3])
+    np.testing.assert_array_equal(commanded.get_ydata(), r.tau_cmd[:, 3])
+    assert commanded.get_linestyle() == ":"
+    assert (upper.get_ydata()[0], lower.get_ydata()[0]) == (3.0, -3.0)
 
 
 def test_plot_step_response_band_and_settling_time():
@@ -256,7 +319,7 @@ def test_paper_figures_key_set(synthetic_runs):
                                        synthetic_runs)
     assert list(figs) == paper_figure_names(synthetic_runs)
     assert all(isinstance(f, Figure) for f in figs.values())
-    assert len(figs["fig05_tracking_joint3.png"].axes) == 2
+    assert len(figs["fig05_tracking_joint3.png"].axes) == 1 + 2 * 3  # overview, then q and e per controller
     assert len(figs["fig05_tracking_joint3.png"].axes[0].lines) == 1 + 3
 
 
@@ -276,8 +339,9 @@ def test_paper_figures_skip_leso_group_without_ladrc(setups):
 def test_paper_figures_side_by_side_panels_for_several_controllers(setups):
     results = {c: step_result(c, "ladrc", np.ones(N_JOINTS), tc) for c, tc in (("A", 0.3), ("B", 0.6))}
     figs = paper_figures({"paper-experiment": PaperRun.from_setup(setups["paper-experiment"], results)})
-    axes = figs["fig23_experiment_joint2.png"].axes
-    assert len(axes) == 2 and axes[0].get_title().endswith("(a) A") and axes[1].get_title().endswith("(b) B")
+    axes = figs["fig23_experiment_joint2.png"].axes  # a row per controller: the whole run, then the zoom
+    assert [ax.get_title().split(":")[0] for ax in axes] == ["(a) A", "(a) A", "(b) B", "(b) B"]
+    assert axes[1].get_xlim()[1] < axes[0].get_xlim()[1]
 
 
 def test_save_figures_writes_png(tmp_path):
@@ -321,8 +385,30 @@ def test_report_table2_beside_ours(synthetic_runs):
         assert_cell(ours_st, m.settling_time[j])
         assert_cell(ours_ov, m.overshoot_pct[j])
         assert_cell(ours_se, m.steady_state_error[j])
-    shorter = int(np.sum(m.settling_time < np.array(PAPER_TABLE2["settling_time"])))
-    assert f"settling time shorter than the paper's on {shorter} of 6 joints" in md
+    table2 = section(md, "## paper-experiment", "### Table 2 comparison").split("### Metrics")[0]
+    assert "What the settling times measure" in table2 and "What our model can and cannot speak to" in table2
+    assert "settling time shorter than the paper's" not in md  # the move we assumed is not a result to rank
+
+
+def test_report_table2_shows_the_raw_step_variant(setups, synthetic_runs):
+    raw_setup = paper_module.raw_step_setup(setups["paper-experiment"])
+    assert raw_setup.scenario.reference.ramp_time == 0.0 and setups["paper-experiment"].scenario.reference.ramp_time > 0
+    assert paper_module.raw_step_setup(raw_setup) is None
+    target = [1.6, 0.9, -1.5, 1.0, 0.6, -1.2]
+    raw = PaperRun.from_setup(raw_setup, {"LADRC": step_result("LADRC", "ladrc", target, 0.05, 1e-3)})
+    md = paper_report_markdown(synthetic_runs, [], raw_step=raw)
+    text = section(md, "## paper-experiment", "### Table 2 comparison", "#### LADRC")
+    rows = first_table(text)
+    m, mr = synthetic_runs["paper-experiment"].metrics["LADRC"], raw.metrics["LADRC"]
+    for j, cells in enumerate(rows.values()):
+        st, st_raw, st_paper, ov, ov_raw, ov_paper, se, se_raw, se_paper = cells
+        assert_cell(st, m.settling_time[j])
+        assert_cell(st_raw, mr.settling_time[j])
+        assert_cell(se_raw, mr.steady_state_error[j])
+        assert parse(st_paper) == PAPER_TABLE2["settling_time"][j]
+    assert "ours: raw step" in text.splitlines()[2]
+    ramp = setups["paper-experiment"].scenario.reference.ramp_time
+    assert f"{fmt(ramp)} s minimum-jerk reference" in md
 
 
 def pid_beats_joints(md: str) -> set[int]:

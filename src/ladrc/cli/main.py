@@ -62,7 +62,7 @@ def _note(msg: str) -> None:
 def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled"):
     """Load, build, simulate and write one scenario. Returns (setup, results, metrics, out_dir)."""
     from ..scenario import build, load_scenario, run_setup
-    from .outputs import metrics_of, write_run, write_run_figures
+    from .outputs import metrics_of, write_run, write_run_figures, write_run_report
 
     setup = build(load_scenario(spec))
     name = setup.scenario.name
@@ -81,7 +81,8 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     metrics = metrics_of(results)
     write_run(out_dir, setup, results, metrics)
     if plots:
-        write_run_figures(out_dir, results)
+        figures = write_run_figures(out_dir, results, torque_limit=setup.torque_limit)
+        write_run_report(out_dir, setup, results, [p.name for p in figures])
     return setup, results, metrics, out_dir
 
 
@@ -109,7 +110,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from ..report.paper import PaperRun, paper_figures, paper_report_markdown, save_figures
+    from ..report.paper import PAPER_TITLE, PaperRun, paper_figures, paper_report_markdown, save_figures
 
     t0 = time.perf_counter()
     out: Path = args.out
@@ -118,6 +119,13 @@ def cmd_paper(args) -> int:
         setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine)
         runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
         print(f"{name}:\n{_summary(results, metrics)}")
+    from ..report.paper import raw_step_setup
+    from ..scenario import run_setup
+
+    raw_step = None
+    raw_setup = raw_step_setup(runs["paper-experiment"].setup)
+    if raw_setup is not None:  # Table 2's raw-step variant: the same experiment, targets as steps at t = 0
+        raw_step = PaperRun.from_setup(raw_setup, run_setup(raw_setup, engine=args.engine, notify=_note))
     from ..report.robustness import FIGURE_NAME, plot_robustness
     from ..studies import run_robustness
 
@@ -130,8 +138,13 @@ def cmd_paper(args) -> int:
     figures = paper_figures(runs)
     figures[FIGURE_NAME] = plot_robustness(study)
     save_figures(figures, out)
-    (out / "report.md").write_text(paper_report_markdown(runs, list(figures), robustness=study))
-    print(f"paper: {len(figures)} figures and report.md in {out}/ ({time.perf_counter() - t0:.1f} s)")
+    md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step)
+    (out / "report.md").write_text(md)
+    from ..report.html import HtmlScenario, report_html
+
+    (out / "report.html").write_text(report_html([HtmlScenario(n, r.setup, r.results) for n, r in runs.items()], md,
+                                                 title=PAPER_TITLE, robustness=study))
+    print(f"paper: {len(figures)} figures, report.md and report.html in {out}/ ({time.perf_counter() - t0:.1f} s)")
     diverged = [r.diverged for run in runs.values() for r in run.results.values() if r.diverged]
     for msg in diverged:
         print(f"ladrc: {msg}", file=sys.stderr)

@@ -59,25 +59,40 @@ def _joint_grid(n: int):
     return fig, axes[:n]
 
 
-def write_run_figures(out_dir: Path, results: dict[str, SimulationResult], dpi: int = 110) -> list[Path]:
-    """Figures of one run: every controller per joint, and each LADRC's disturbance estimate."""
-    from ..report.plots import plot_disturbance_estimate, plot_joint_comparison
+def write_run_figures(out_dir: Path, results: dict[str, SimulationResult], dpi: int = 110,
+                      torque_limit=None) -> list[Path]:
+    """Figures of one run: every controller per joint (``tracking.png``), the torques applied and
+    commanded with the drive limits (``torque.png``), and each LADRC's disturbance estimate."""
+    from ..report.plots import plot_disturbance_estimate, plot_joint_comparison, plot_torque
 
     written = []
     n = next(iter(results.values())).n
-    fig, axes = _joint_grid(n)
-    for j, ax in enumerate(axes, start=1):
-        plot_joint_comparison(results, j, ax=ax)
-    p = out_dir / "tracking.png"
-    fig.savefig(p, dpi=dpi)
-    written.append(p)
-    for name, r in results.items():
-        if r.z is None:
-            continue
+    draws = [("tracking.png", lambda j, ax: plot_joint_comparison(results, j, ax=ax, legend=False)),
+             ("torque.png", lambda j, ax: plot_torque(results, j, ax=ax, torque_limit=torque_limit))]
+    draws += [(f"{name}_leso.png", lambda j, ax, r=r: plot_disturbance_estimate(r, j, ax=ax, legend=False))
+              for name, r in results.items() if r.z is not None]
+    for file_name, draw in draws:
         fig, axes = _joint_grid(n)
         for j, ax in enumerate(axes, start=1):
-            plot_disturbance_estimate(r, j, ax=ax)
-        p = out_dir / f"{name}_leso.png"
+            draw(j, ax)
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 5), fontsize="small")
+        p = out_dir / file_name
         fig.savefig(p, dpi=dpi)
         written.append(p)
+    return written
+
+
+def write_run_report(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
+                     figure_names: list[str]) -> list[Path]:
+    """Write ``report.md`` (metrics, assumptions) and ``report.html`` (interactive, self-contained) of one run."""
+    from ..report.html import HtmlScenario, report_html
+    from ..report.paper import PaperRun, paper_report_markdown
+
+    name = setup.scenario.name
+    title = f"ladrc run: {name}"
+    md = paper_report_markdown({name: PaperRun.from_setup(setup, results)}, figure_names, title=title)
+    written = [out_dir / "report.md", out_dir / "report.html"]
+    written[0].write_text(md)
+    written[1].write_text(report_html([HtmlScenario(name, setup, results)], md, title=title))
     return written

@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics
+from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics, settling_time
 from ..robot.dynamics import gravity_torque
-from ..scenario import Setup, run_setup
+from ..scenario import Setup, build, run_setup
 from ..scenario.schema import LadrcSpec
 from ..simulation import SimulationResult
-from .plots import (divergence_note, plot_disturbance_estimate, plot_joint_comparison, plot_overview,
-                    plot_step_response)
+from .plots import (divergence_note, plot_disturbance_estimate, plot_overview, plot_step_response,
+                    plot_tracking_panels, step_zoom_time)
 
 #: The paper scenarios, in the paper's order.
 PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment")
@@ -127,14 +127,66 @@ def _ordered(runs: dict[str, PaperRun]) -> list[str]:
     return [s for s in PAPER_SCENARIOS if s in runs] + [s for s in runs if s not in PAPER_SCENARIOS]
 
 
-def _side_by_side(results: dict[str, SimulationResult], joint: int, draw, title: str) -> Figure:
-    """One panel per result, side by side, each drawn by ``draw(result, joint, ax=, title=)``."""
+def _panel_label(i: int, name: str, k: int) -> str:
+    return f"({chr(ord('a') + i)}) {name}" if k > 1 else name
+
+
+def _legend_below(fig: Figure, ax) -> None:
+    handles, labels = ax.get_legend_handles_labels()
+    for other in fig.axes:  # twin axes (the disturbance torque) share the panel
+        if other is not ax and other.bbox.bounds == ax.bbox.bounds:
+            h, lab = other.get_legend_handles_labels()
+            handles, labels = handles + h, labels + lab
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
+
+
+def step_figure(results: dict[str, SimulationResult], joint: int, title: str) -> Figure:
+    """Step responses of one joint: a row per controller, the whole run and a zoom on the response.
+
+    The zoom (right) ends at :func:`ladrc.report.plots.step_zoom_time`; without one (a response
+    that does not settle, or one that fills the run) the row has the whole run only.
+    """
+    t_zoom = step_zoom_time(list(results.values()), joint)
+    k, cols = len(results), 1 if t_zoom is None else 2
+    fig = Figure(figsize=(6.2 * cols + 0.6, 3.6 * k + 0.7), layout="constrained")
+    axes = fig.subplots(k, cols, squeeze=False)
+    for i, (name, r) in enumerate(results.items()):
+        label = _panel_label(i, name, k)
+        plot_step_response(r, joint, ax=axes[i, 0], title=f"{label}: whole run", legend=False)
+        if cols == 2:
+            plot_step_response(r, joint, ax=axes[i, 1], title=f"{label}: zoom, first {t_zoom:.3g} s",
+                               legend=False, t_max=t_zoom)
+    fig.suptitle(title)
+    _legend_below(fig, axes[0, 0])
+    return fig
+
+
+def _after_transient(r: SimulationResult, joint: int) -> float:
+    """Start of the zoom of a LESO figure: 2 × the step's settling time, at least 2 s, at most half the run."""
+    end = float(r.t[-1]) if r.t.size else 0.0
+    ts = settling_time(r.t, r.q[:, joint - 1], r.q_ref[:, joint - 1]) if r.t.size else np.inf
+    return min(0.5 * end, max(2.0, 2.0 * ts)) if np.isfinite(ts) else 0.5 * end
+
+
+def leso_figure(results: dict[str, SimulationResult], joint: int, title: str, disturbance=None) -> Figure:
+    """LESO ``z3`` against the true ``f`` for one joint: a row per controller, the whole run and a zoom
+    after the start-up transient, with the disturbance torque ``tau_d`` (``disturbance.evaluate_many``)."""
     k = len(results)
-    fig = Figure(figsize=(7.5 * k if k > 1 else 7.5, 4.2), layout="constrained")
-    axes = fig.subplots(1, k, squeeze=False)[0]
-    for i, (ax, (name, r)) in enumerate(zip(axes, results.items())):
-        panel = f"({chr(ord('a') + i)}) {name}" if k > 1 else name
-        draw(r, joint, ax=ax, title=f"{title} — {panel}")
+    fig = Figure(figsize=(13.0, 3.9 * k + 0.8), layout="constrained")
+    axes = fig.subplots(k, 2, squeeze=False)
+    for i, (name, r) in enumerate(results.items()):
+        tau_d = None
+        if disturbance is not None:
+            tau_d = disturbance.evaluate_many(r.t)[:, joint - 1]
+            if not np.any(tau_d):
+                tau_d = None
+        label = _panel_label(i, name, k)
+        t_from = _after_transient(r, joint)
+        plot_disturbance_estimate(r, joint, ax=axes[i, 0], title=f"{label}: whole run", tau_d=tau_d, legend=False)
+        plot_disturbance_estimate(r, joint, ax=axes[i, 1], title=f"{label}: after the transient (t ≥ {t_from:.3g} s)",
+                                  tau_d=tau_d, t_from=t_from, legend=False)
+    fig.suptitle(title)
+    _legend_below(fig, axes[0, 0])
     return fig
 
 
@@ -143,16 +195,18 @@ def paper_figures(runs: dict[str, PaperRun]) -> dict[str, Figure]:
 
     Keys (joints ``j = 1..6``; a scenario not in ``runs`` contributes none):
 
-    * ``paper-tracking``: ``fig03_tracking_joint1.png`` … ``fig08_tracking_joint6.png``,
-      every controller's ``q`` and tracking error on joint j;
-    * ``paper-disturbance``: ``fig09_disturbance_joint1.png`` … ``fig14_…``, step responses,
-      and ``fig15_leso_estimate_joint1.png`` … ``fig20_…``, LESO ``z3`` against the true ``f``
-      (only when the run has an LADRC result);
-    * ``paper-experiment``: ``fig22_experiment_joint1.png`` … ``fig27_…``, step responses;
+    * ``paper-tracking``: ``fig03_tracking_joint1.png`` … ``fig08_tracking_joint6.png``
+      (:func:`ladrc.report.plots.plot_tracking_panels`): every controller on joint j, then one
+      column per controller with its ``q`` and its tracking error on a scale of its own;
+    * ``paper-disturbance``: ``fig09_disturbance_joint1.png`` … ``fig14_…``, step responses
+      (:func:`step_figure`: the whole run and a zoom on the response), and
+      ``fig15_leso_estimate_joint1.png`` … ``fig20_…``, LESO ``z3`` against the true ``f`` with the
+      disturbance torque (:func:`leso_figure`: the whole run and a zoom after the transient; only
+      when the run has an LADRC result);
+    * ``paper-experiment``: ``fig22_experiment_joint1.png`` … ``fig27_…``, step responses (:func:`step_figure`);
     * every scenario, paper or not: ``overview_<scenario>.png``, all joints.
 
-    A scenario with several controllers gets one panel per controller, side by side, in the
-    step-response and LESO figures.
+    Several controllers get one row each in the step-response and LESO figures.
 
     Parameters
     ----------
@@ -173,17 +227,16 @@ def paper_figures(runs: dict[str, PaperRun]) -> dict[str, Figure]:
                 number = f"Fig. {first + j - 1}" if j <= _PAPER_JOINTS else "Joint"
                 name = _figure_name(first, label, j)
                 if kind == "comparison":
-                    figures[name] = plot_joint_comparison(run.results, j,
-                                                          title=f"{number} ({scenario}): joint {j} tracking")
+                    figures[name] = plot_tracking_panels(run.results, j,
+                                                         title=f"{number} ({scenario}): joint {j} tracking")
                 elif kind == "step":
-                    figures[name] = _side_by_side(run.results, j, plot_step_response,
-                                                  f"{number} ({scenario}): joint {j} step")
+                    figures[name] = step_figure(run.results, j, f"{number} ({scenario}): joint {j} step")
                 else:
                     leso = _leso_results(run)
                     if not leso:
                         break
-                    figures[name] = _side_by_side(leso, j, plot_disturbance_estimate,
-                                                  f"{number} ({scenario}): joint {j} LESO $z_3$ vs $f$")
+                    figures[name] = leso_figure(leso, j, f"{number} ({scenario}): joint {j} LESO $z_3$ vs $f$",
+                                                run.setup.disturbance)
         figures[overview_name(scenario)] = plot_overview(
             run.results, title=f"{scenario}: joint angles q (rad) against the reference")
     return figures
@@ -447,48 +500,128 @@ def _hardware_note(run: PaperRun) -> list[str]:
     return lines
 
 
-def _table2_section(run: PaperRun) -> list[str]:
-    """Our settling time, overshoot and static error beside the paper's Table 2."""
-    lines = ["### Table 2 comparison", ""] + _hardware_note(run) + [
-             "Static error is our steady_state_error (mean |e| over the last 10 % of the run). "
-             "The paper's values were measured on the real arm.", ""]
+def raw_step_setup(setup: Setup) -> Setup | None:
+    """The same scenario with its step unsmoothed (``reference.ramp_time = 0``), built; ``None`` if it has no ramp.
+
+    The raw-step variant of the Table 2 experiment: the same plant, drives, sensor and gains,
+    the targets applied as steps at ``t = 0``.
+    """
+    from ..scenario.load import LoadedScenario
+
+    ref = setup.scenario.reference
+    if not getattr(ref, "ramp_time", 0.0):
+        return None
+    sc = setup.scenario.model_copy(update={"reference": ref.model_copy(update={"ramp_time": 0.0})})
+    return build(LoadedScenario(sc, setup.base_dir, f"{sc.name} (raw step)"))
+
+
+def _saturated_share(r: SimulationResult, limit: np.ndarray | None) -> np.ndarray | None:
+    """Per joint, the share of samples whose command exceeds the torque limit (``None`` without limits)."""
+    if limit is None or r.tau_cmd is None or r.t.size == 0:
+        return None
+    return np.mean(np.abs(r.tau_cmd) > limit, axis=0)
+
+
+def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
+    """Our settling time, overshoot and static error beside the paper's Table 2, and what each can be compared to.
+
+    ``raw`` is the same experiment with raw steps (:func:`raw_step_setup`), shown beside ours.
+    """
+    ramp = float(getattr(run.setup.scenario.reference, "ramp_time", 0.0))
+    lines = ["### Table 2 comparison", ""] + _hardware_note(run)
     paper_st, paper_ov, paper_se = (PAPER_TABLE2[k] for k in ("settling_time", "overshoot_pct", "static_error"))
+    vec = lambda a: "[" + ", ".join(fmt(float(x)) for x in a) + "]"  # noqa: E731
+    first = next(iter(run.results.values()))
+    measure = ["**What the settling times measure.** Settling time is the time from t = 0 until the error to the "
+               "final target stays within ±2 % of the step; overshoot is measured past the final target; static "
+               "error is our steady_state_error (mean |e| over the last 10 % of the run). The paper's values were "
+               "measured on the real arm, and the paper does not say what reference its arm followed."]
+    if ramp and first.t.size:
+        ref_settle = [settling_time(first.t, first.q_ref[:, j], first.q_ref[:, j]) for j in range(first.n)]
+        measure.append(f"Our experiment moves to the targets along a {fmt(ramp)} s minimum-jerk reference (our "
+                       "assumption): the reference alone enters the ±2 % band at "
+                       + (f"{fmt(min(ref_settle))} s" if fmt(min(ref_settle)) == fmt(max(ref_settle))
+                          else f"{fmt(min(ref_settle))}–{fmt(max(ref_settle))} s") + ", so the settling times in the \"move\" "
+                       "columns measure mostly the move we chose, not the loop.")
+    if raw is not None:
+        measure.append("The \"raw step\" columns are the same plant, drives, sensor and gains with the targets "
+                       "applied as steps at t = 0 (`ramp_time = 0`).")
+    lines += [" ".join(measure), ""]
     for name, r in run.results.items():
         m = run.metrics[name]
         n = len(m.settling_time)
+        rr = raw.results.get(name) if raw is not None else None
+        mr = raw.metrics.get(name) if raw is not None else None
         lines += [f"#### {name}", ""]
         if r.diverged is not None:
             lines += [f"{name} diverged: {r.diverged}", ""]
+        if rr is not None and rr.diverged is not None:
+            lines += [f"{name} with raw steps diverged: {rr.diverged}", ""]
         paper = lambda vals, j: fmt(vals[j]) if j < len(vals) else "—"  # noqa: E731
-        rows = [[str(j + 1), fmt(float(m.settling_time[j])), paper(paper_st, j),
-                 fmt(float(m.overshoot_pct[j])), paper(paper_ov, j),
-                 fmt(float(m.steady_state_error[j])), paper(paper_se, j)] for j in range(n)]
-        lines += _table(["joint", "settling time (s), ours", "settling time (s), paper", "overshoot (%), ours",
-                         "overshoot (%), paper", "static error (rad), ours", "static error (rad), paper"],
+        raw_cell = lambda key, j: fmt(float(getattr(mr, key)[j])) if mr is not None else "—"  # noqa: E731
+        header = ["joint", "settling time (s), ours: move", "settling time (s), ours: raw step", "settling time (s), paper",
+                  "overshoot (%), ours: move", "overshoot (%), ours: raw step", "overshoot (%), paper",
+                  "static error (rad), ours: move", "static error (rad), ours: raw step", "static error (rad), paper"]
+        keep = [0, 1, 3, 4, 6, 7, 9] if mr is None else list(range(len(header)))
+        rows = []
+        for j in range(n):
+            row = [str(j + 1), fmt(float(m.settling_time[j])), raw_cell("settling_time", j), paper(paper_st, j),
+                   fmt(float(m.overshoot_pct[j])), raw_cell("overshoot_pct", j), paper(paper_ov, j),
+                   fmt(float(m.steady_state_error[j])), raw_cell("steady_state_error", j), paper(paper_se, j)]
+            rows.append([row[i] for i in keep])
+        lines += _table([header[i].replace(", ours: move", ", ours") if mr is None else header[i] for i in keep],
                         rows) + [""]
         k = min(n, len(paper_st))
         st, ov, se = m.settling_time[:k], m.overshoot_pct[:k], m.steady_state_error[:k]
         facts = []
         if np.isfinite(st).any():
-            shorter = int(np.sum(st < np.asarray(paper_st[:k])))
-            facts.append(f"settling time shorter than the paper's on {shorter} of {k} joints "
-                         f"(ours {fmt(float(np.nanmin(st)))}–{fmt(float(np.nanmax(st)))} s, "
-                         f"paper {fmt(min(paper_st[:k]))}–{fmt(max(paper_st[:k]))} s)")
+            facts.append(f"settling times {fmt(float(np.nanmin(st)))}–{fmt(float(np.nanmax(st)))} s along the move "
+                         f"(paper {fmt(min(paper_st[:k]))}–{fmt(max(paper_st[:k]))} s)")
         unsettled = [j + 1 for j in range(k) if not np.isfinite(st[j])]
         if unsettled:
             facts.append(f"no settling within the run on joint(s) {_joints_text(unsettled)}")
         if np.isfinite(ov).any():
-            larger = int(np.sum(ov > np.asarray(paper_ov[:k])))
-            facts.append(f"overshoot larger than the paper's on {larger} of {k} joints "
-                         f"(ours up to {fmt(float(np.nanmax(ov)))} %, paper up to {fmt(max(paper_ov[:k]))} %)")
+            facts.append(f"overshoot up to {fmt(float(np.nanmax(ov)))} % (paper up to {fmt(max(paper_ov[:k]))} %)")
         if np.isfinite(se).any():
             facts.append(f"largest static error {fmt(float(np.nanmax(se)))} rad (paper: {fmt(max(paper_se[:k]))})")
         if facts:
             lines += [f"{name}: " + "; ".join(facts) + ".", ""]
+        if mr is not None and rr is not None:
+            raw_facts = []
+            st_r, ov_r = mr.settling_time[:k], mr.overshoot_pct[:k]
+            unsettled_r = [j + 1 for j in range(k) if not np.isfinite(st_r[j])]
+            if np.isfinite(st_r).any():
+                raw_facts.append(f"settling times {fmt(float(np.nanmin(st_r)))}–{fmt(float(np.nanmax(st_r)))} s")
+            if unsettled_r:
+                raw_facts.append(f"no settling within the run on joint(s) {_joints_text(unsettled_r)}")
+            if np.isfinite(ov_r).any():
+                raw_facts.append(f"overshoot up to {fmt(float(np.nanmax(ov_r)))} %")
+            sat = _saturated_share(rr, raw.setup.torque_limit)
+            if sat is not None:
+                raw_facts.append(f"the command exceeds the torque limit on {vec(100 * sat)} % of the samples")
+            lines += [f"{name} with raw steps: " + "; ".join(raw_facts) + ".", ""]
+    plant, measure = run.setup.plant, run.setup.sensor.measure
+    if plant is not None and plant.any_flexible and measure == "motor":
+        static = ("with motor-side feedback the link error left at rest is the transmission's deflection (above), "
+                  "which the paper's zero static error rules out for its arm; closing that gap needs link-side "
+                  "information (a joint torque sensor or a link encoder).")
+    else:
+        static = f"here the controller feeds back the {measure} measurement."
+    settle = "along our move it is mostly the move's length"
+    if raw is not None:
+        settle += ("; with raw steps (same gains, the paper's own simulation has no torque limits) the drives "
+                   "saturate as counted above")
+    lines += ["**What our model can and cannot speak to.**", "",
+              "- Static error: it can. It is set by what the controller feeds back, not by the reference: " + static,
+              "- Settling time: it cannot. It depends on the reference the arm followed, which the paper does not "
+              f"give: {settle}.",
+              "- Overshoot: only in part. It too depends on the reference and on hardware we assumed (friction, "
+              "limits, stiffness); ours says how this model behaves, not how the paper's arm did.", ""]
     return lines
 
 
-def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str]) -> list[str]:
+def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str],
+                      raw_step: PaperRun | None = None) -> list[str]:
     sc = run.setup.scenario
     lines = [f"## {scenario}", ""]
     if sc.description:
@@ -505,7 +638,7 @@ def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str])
     elif scenario == "paper-disturbance":
         lines += _disturbance_section(run)
     elif scenario == "paper-experiment":
-        lines += _table2_section(run)
+        lines += _table2_section(run, raw_step)
     lines += ["### Metrics", ""]
     for name, m in run.metrics.items():
         lines += [f"#### {name}", ""] + metrics_table(m) + [""]
@@ -523,7 +656,12 @@ def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str])
     return lines
 
 
-def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], robustness=None) -> str:
+#: Title of the paper report.
+PAPER_TITLE = "Reproduction of Qiao et al., LADRC trajectory tracking of a 6-DOF arm"
+
+
+def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], robustness=None,
+                          title: str = PAPER_TITLE, raw_step: PaperRun | None = None) -> str:
     """The text of ``report.md`` for the scenarios in ``runs``.
 
     Per scenario: its description, the controllers, any divergence with its message, a
@@ -541,13 +679,17 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
         :func:`paper_figures`); each is linked under its scenario, unknown ones at the end.
     robustness : RobustnessStudy, optional
         Adds the robustness section (its figure is ``robustness.png``).
+    title : str
+        The first heading (default :data:`PAPER_TITLE`).
+    raw_step : PaperRun, optional
+        The experiment with raw steps (:func:`raw_step_setup`), shown beside Table 2.
 
     Returns
     -------
     str
         Markdown text.
     """
-    lines = ["# Reproduction of Qiao et al., LADRC trajectory tracking of a 6-DOF arm", "",
+    lines = [f"# {title}", "",
              "Every number and statement below is computed from the simulation results; only the "
              "paper's Table 2 values are quoted from the paper. Joints are numbered from 1. Metrics: "
              "`e = q_ref − q`; steady_state_error is mean |e| over the last 10 % of the run; settling "
@@ -556,7 +698,8 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
         lines += _assumptions_section(runs)
     claimed: set[str] = set()
     for scenario in _ordered(runs):
-        lines += _scenario_section(scenario, runs[scenario], figure_names)
+        lines += _scenario_section(scenario, runs[scenario], figure_names,
+                                   raw_step if scenario == "paper-experiment" else None)
         claimed |= set(_scenario_figure_names(scenario, runs[scenario]))
     if robustness is not None:
         from .robustness import FIGURE_NAME, robustness_markdown

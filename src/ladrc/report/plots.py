@@ -128,10 +128,13 @@ def plot_tracking(result: SimulationResult, joints: Sequence[int] | int | None =
 
 
 def plot_joint_comparison(results: dict[str, SimulationResult], joint: int, ax: Axes | None = None,
-                          title: str | None = None) -> Figure:
-    """One joint under several controllers: reference and each ``q``, then the tracking errors.
+                          title: str | None = None, legend: bool = True) -> Figure:
+    """One joint under several controllers on shared axes: reference and each ``q``, then ``|e|`` on a log scale.
 
-    The style of Qiao et al. Figs 3–8, with all controllers on shared axes.
+    The overview of Qiao et al. Figs 3–8 (the paper's own layout, one panel per controller, is
+    :func:`plot_tracking_panels`). The reference is drawn last, dashed, so that a controller
+    that tracks it closely does not hide it; the error panel is ``|e| = |q_ref − q|`` on a log
+    scale, so that errors a hundred times apart are all readable.
 
     Parameters
     ----------
@@ -141,14 +144,16 @@ def plot_joint_comparison(results: dict[str, SimulationResult], joint: int, ax: 
         1-based joint.
     ax : Axes, optional
         Draw only the angle panel into it. Default: a new figure with the angle panel on top
-        and the tracking error ``e = q_ref - q`` (rad) of each controller below.
+        and ``|e|`` (rad, log scale) of each controller below.
     title : str, optional
         Title of the angle panel (default ``"Joint <j>: tracking"``).
+    legend : bool
+        Draw a legend right of the panels (outside the data).
 
     Returns
     -------
     Figure
-        Angle panel: ``1 + len(results)`` lines (reference first); error panel: ``len(results)`` lines.
+        Angle panel: ``len(results)`` lines, then the reference; error panel: ``len(results)`` lines.
 
     Raises
     ------
@@ -162,33 +167,104 @@ def plot_joint_comparison(results: dict[str, SimulationResult], joint: int, ax: 
     for r in results.values():
         _joint_index(r.n, joint)
     if ax is None:
-        fig, grid = _new_figure(2, width=8.5, row_height=2.6, height_ratios=[2.0, 1.2])
+        fig, grid = _new_figure(2, width=9.5, row_height=2.6, height_ratios=[2.0, 1.3])
         top, bottom = grid[0, 0], grid[1, 0]
     else:
         fig, top, bottom = ax.figure, ax, None
     longest = max(results.values(), key=lambda r: r.t.size)
-    top.plot(longest.t, longest.q_ref[:, j], label="reference $q_{ref}$", **REFERENCE_STYLE)
     for name, r in results.items():
-        line, = top.plot(r.t, r.q[:, j], label=name, linewidth=1.3)
+        line, = top.plot(r.t, r.q[:, j], label=name, linewidth=1.6, alpha=0.9)
         if bottom is not None:
-            bottom.plot(r.t, r.q_ref[:, j] - r.q[:, j], label=name, color=line.get_color(), linewidth=1.1)
+            bottom.plot(r.t, np.abs(r.q_ref[:, j] - r.q[:, j]), label=name, color=line.get_color(), linewidth=1.0)
+    top.plot(longest.t, longest.q_ref[:, j], label="reference $q_{ref}$", **{**REFERENCE_STYLE, "zorder": 5})
     top.set_title(title if title is not None else f"Joint {joint}: tracking")
     top.set_ylabel(f"$q_{{{joint}}}$ (rad)")
     top.grid(True, alpha=0.3)
-    top.legend(loc="upper right", fontsize="small")
+    if legend:
+        top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", borderaxespad=0.0)
     _mark_diverged(top, list(results.values()))
     if bottom is not None:
-        bottom.set_ylabel(f"error $e_{{{joint}}}$ (rad)")
+        bottom.set_yscale("log")
+        _floor_log_axis(bottom)
+        bottom.set_ylabel(f"$|e_{{{joint}}}|$ (rad, log)")
         bottom.set_xlabel("time t (s)")
-        bottom.grid(True, alpha=0.3)
-        bottom.legend(loc="upper right", fontsize="small")
+        bottom.grid(True, which="major", alpha=0.3)
     else:
         top.set_xlabel("time t (s)")
     return fig
 
 
+def _floor_log_axis(ax: Axes, decades: float = 6.0) -> None:
+    """Keep a log axis to ``decades`` decades below its top (zero crossings of e would pull it to 1e-16)."""
+    ys = np.concatenate([np.asarray(line.get_ydata(), float) for line in ax.lines]) if ax.lines else np.array([])
+    ys = ys[np.isfinite(ys) & (ys > 0)]
+    if ys.size:
+        top = float(np.max(ys)) * 2.0
+        low = max(float(np.percentile(ys, 1.0)) / 2.0, top * 10.0 ** -decades)
+        ax.set_ylim(low, top)
+
+
+def plot_tracking_panels(results: dict[str, SimulationResult], joint: int, title: str | None = None) -> Figure:
+    """One joint, one column per controller (the layout of Qiao et al. Figs 3–8), with the overview on top.
+
+    Parameters
+    ----------
+    results : dict of str to SimulationResult
+        Controller name to result (``q_ref``, ``q`` shape (N, n), rad).
+    joint : int
+        1-based joint.
+    title : str, optional
+        Figure title (default ``"Joint <j>: tracking"``).
+
+    Returns
+    -------
+    Figure
+        Top, across all columns: :func:`plot_joint_comparison`'s angle panel (every controller).
+        Then per controller (column ``c``): its ``q`` against ``q_ref``, and below its error
+        ``e = q_ref − q`` (rad) on a scale of its own (a start-up peak that would flatten the
+        rest is clipped, and a note gives it).
+
+    Raises
+    ------
+    ValueError
+        No results, or a joint outside 1..n.
+    """
+    if not results:
+        raise ValueError("results: expected at least one result, got none")
+    j = _joint_index(next(iter(results.values())).n, joint)
+    k = len(results)
+    fig = Figure(figsize=(max(8.0, 4.6 * k), 8.6), layout="constrained")
+    spec = fig.add_gridspec(3, k, height_ratios=[1.5, 1.3, 1.0])
+    overview = fig.add_subplot(spec[0, :])
+    plot_joint_comparison(results, joint, ax=overview, title="all controllers (overview)", legend=False)
+    colors = [line.get_color() for line in overview.lines[:k]]
+    overview.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize="small", borderaxespad=0.0)
+    first_angle = None
+    for c, ((name, r), color) in enumerate(zip(results.items(), colors)):
+        angle = fig.add_subplot(spec[1, c], sharey=first_angle, sharex=overview)
+        first_angle = first_angle or angle
+        error = fig.add_subplot(spec[2, c], sharex=angle)
+        angle.plot(r.t, r.q[:, j], color=color, linewidth=1.5, label=name)
+        angle.plot(r.t, r.q_ref[:, j], **{**REFERENCE_STYLE, "zorder": 5})
+        e = r.q_ref[:, j] - r.q[:, j]
+        error.plot(r.t, e, color=color, linewidth=1.1)
+        error.axhline(0.0, color="0.5", linewidth=0.6)
+        _clip_peak(error, e, r.t, "rad")
+        angle.set_title(f"({chr(ord('a') + c)}) {name}", fontsize="medium")
+        angle.grid(True, alpha=0.3)
+        error.grid(True, alpha=0.3)
+        error.set_xlabel("time t (s)")
+        error.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
+        if c == 0:
+            angle.set_ylabel(f"$q_{{{joint}}}$ (rad)")
+            error.set_ylabel(f"$e_{{{joint}}}$ (rad)")
+        _mark_diverged(angle, [r])
+    fig.suptitle(title if title is not None else f"Joint {joint}: tracking")
+    return fig
+
+
 def plot_step_response(result: SimulationResult, joint: int, ax: Axes | None = None,
-                       title: str | None = None) -> Figure:
+                       title: str | None = None, legend: bool = True, t_max: float | None = None) -> Figure:
     """Step target against ``q`` for one joint, with the ±2 % band and the settling time.
 
     The band is ``q_ref(end) ± 2 % · |q_ref(end) - q(0)|`` and the settling time is
@@ -205,6 +281,10 @@ def plot_step_response(result: SimulationResult, joint: int, ax: Axes | None = N
         Axes to draw into (default: a new figure).
     title : str, optional
         Default ``"<controller>, joint <j>: step response"``.
+    legend : bool
+        Draw a legend right of the axes (outside the data).
+    t_max : float, s, optional
+        Show only ``0 <= t <= t_max`` (a zoom on the response), the y-axis fitted to it.
 
     Returns
     -------
@@ -252,12 +332,112 @@ def plot_step_response(result: SimulationResult, joint: int, ax: Axes | None = N
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(f"$q_{{{joint}}}$ (rad)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="center right", fontsize="small")
+    if t_max is not None and t.size:
+        ax.set_xlim(float(t[0]), t_max)
+    if legend:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", borderaxespad=0.0)
     _mark_diverged(ax, [result])
     return fig
 
 
-def _robust_limits(values: np.ndarray, spread: float = 3.0) -> tuple[float, float] | None:
+def step_zoom_time(results: Sequence[SimulationResult], joint: int, factor: float = 1.6) -> float | None:
+    """The end of a time axis that shows where the step responses of ``joint`` live.
+
+    ``factor`` times the longest settling time over ``results`` (at least 20 samples), or
+    ``None`` when a response does not settle or the zoom would cover most of the run.
+
+    Returns
+    -------
+    float or None, s
+    """
+    j = joint - 1
+    times, end, h = [], 0.0, np.inf
+    for r in results:
+        if r.t.size < 2:
+            return None
+        times.append(settling_time(r.t, r.q[:, j], r.q_ref[:, j]))
+        end, h = max(end, float(r.t[-1])), min(h, float(r.t[1] - r.t[0]))
+    if not times or not np.all(np.isfinite(times)):
+        return None
+    t_max = max(factor * max(times), 20 * h)
+    return t_max if t_max < 0.6 * end else None
+
+
+def plot_torque(results: dict[str, SimulationResult], joint: int, ax: Axes | None = None,
+                torque_limit: np.ndarray | None = None, title: str | None = None) -> Figure:
+    """One joint's torque under each controller: applied ``tau`` (solid) and commanded ``tau_cmd`` (dotted).
+
+    Parameters
+    ----------
+    results : dict of str to SimulationResult
+        ``tau`` and (with limits) ``tau_cmd`` shape (N, n), N·m.
+    joint : int
+        1-based joint.
+    ax : Axes, optional
+        Axes to draw into (default: a new figure).
+    torque_limit : ndarray, shape (n,), N·m, optional
+        Drawn as red dashed lines at ``±torque_limit[j]`` where finite.
+    title : str, optional
+        Default ``"Joint <j>: torque"``.
+
+    Returns
+    -------
+    Figure
+        One solid line per controller, one dotted line per controller that has ``tau_cmd``,
+        and the two limit lines. When a start-up peak would flatten the rest, the y-axis shows
+        the bulk of the data (and the limits) and a note gives the peak.
+    """
+    if not results:
+        raise ValueError("results: expected at least one result, got none")
+    j = _joint_index(next(iter(results.values())).n, joint)
+    if ax is None:
+        fig = Figure(figsize=(7.5, 3.6), layout="constrained")
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
+    values = []
+    for name, r in results.items():
+        line, = ax.plot(r.t, r.tau[:, j], label=f"{name} applied", linewidth=1.2)
+        values.append(r.tau[:, j])
+        if r.tau_cmd is not None:
+            ax.plot(r.t, r.tau_cmd[:, j], linestyle=":", color=line.get_color(), linewidth=1.2,
+                    label=f"{name} commanded")
+            values.append(r.tau_cmd[:, j])
+    limit = None if torque_limit is None else float(np.asarray(torque_limit, float)[j])
+    if limit is not None and np.isfinite(limit):
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * limit, color=DIVERGED_COLOR, linestyle="--", linewidth=1.0,
+                       label=f"limit ±{limit:g} N·m" if sign > 0 else None)
+    both = np.concatenate(values)
+    limits = robust_limits(both)
+    if limits is not None:
+        lo, hi = limits
+        if limit is not None and np.isfinite(limit) and limit < 3 * max(abs(lo), abs(hi)):
+            lo, hi = min(lo, -1.08 * limit), max(hi, 1.08 * limit)
+        ax.set_ylim(lo, hi)
+        at = int(np.nanargmax(np.abs(both)))
+        ax.text(0.98, 0.04, f"y-axis clipped: peak {both[at]:.3g} N·m", transform=ax.transAxes, ha="right",
+                va="bottom", fontsize="small", bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.85})
+    ax.set_title(title if title is not None else f"Joint {joint}: torque")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(f"$\\tau_{{{joint}}}$ (N·m)")
+    ax.grid(True, alpha=0.3)
+    _mark_diverged(ax, list(results.values()))
+    return fig
+
+
+def _clip_peak(ax: Axes, values: np.ndarray, t: np.ndarray, unit: str) -> None:
+    """Limit ``ax``'s y-axis to the bulk of ``values`` when a short peak would flatten it; note the peak."""
+    limits = robust_limits(values)
+    if limits is None:
+        return
+    ax.set_ylim(*limits)
+    at = int(np.nanargmax(np.abs(values)))
+    ax.text(0.98, 0.04, f"y clipped: peak {values[at]:.3g} {unit} at t = {t[at]:.3g} s", transform=ax.transAxes,
+            ha="right", va="bottom", fontsize="x-small", bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.85})
+
+
+def robust_limits(values: np.ndarray, spread: float = 3.0) -> tuple[float, float] | None:
     """Y-limits that ignore a short initial peak, or ``None`` when the full range is readable.
 
     The limits are the 0.5–99.5 percentile range with a 15 % margin, used only when the
@@ -275,7 +455,8 @@ def _robust_limits(values: np.ndarray, spread: float = 3.0) -> tuple[float, floa
 
 
 def plot_disturbance_estimate(result: SimulationResult, joint: int, ax: Axes | None = None,
-                              title: str | None = None) -> Figure:
+                              title: str | None = None, tau_d: np.ndarray | None = None,
+                              t_from: float | None = None, legend: bool = True) -> Figure:
     """LESO estimate ``z3_j`` against the true total disturbance ``f_j`` (Qiao et al. Figs 15–20).
 
     Parameters
@@ -288,13 +469,19 @@ def plot_disturbance_estimate(result: SimulationResult, joint: int, ax: Axes | N
         Axes to draw into (default: a new figure).
     title : str, optional
         Default ``"<controller>, joint <j>: LESO disturbance estimate"``.
+    tau_d : ndarray, shape (N,), N·m, optional
+        The external disturbance torque on this joint at ``result.t``, drawn on a right-hand axis.
+    t_from : float, s, optional
+        Show only ``t >= t_from`` (a zoom after the start-up transient), the y-axes fitted to it.
+    legend : bool
+        Draw a legend below the axes (outside the data).
 
     Returns
     -------
     Figure
-        The axes holds two lines: ``f_j`` (true) and ``z3_j`` (estimate). When a short
-        peak (e.g. the start-up transient) would flatten the rest, the y-axis is limited
-        to the bulk of the data and a note gives the peak value.
+        The axes holds two lines: ``f_j`` (true) and ``z3_j`` (estimate); with ``tau_d`` a twin
+        axes holds it. Over the whole run, when a short peak (e.g. the start-up transient) would
+        flatten the rest, the y-axis is limited to the bulk of the data and a note gives the peak value.
 
     Raises
     ------
@@ -313,9 +500,24 @@ def plot_disturbance_estimate(result: SimulationResult, joint: int, ax: Axes | N
     t, f, z3 = result.t, result.f[:, j], result.z[:, 2, j]
     ax.plot(t, f, label=f"true total disturbance $f_{{{joint}}}$", color="black", linewidth=1.6)
     ax.plot(t, z3, label=f"LESO estimate $z_{{3,{joint}}}$", color="tab:orange", linestyle="--", linewidth=1.3)
-    both = np.concatenate([f, z3])
-    limits = _robust_limits(both)
-    if limits is not None:
+    window = np.ones(t.size, bool) if t_from is None else t >= t_from
+    both = np.concatenate([f[window], z3[window]])
+    limits = robust_limits(both) if t_from is None else _fit(both)
+    twin = None
+    if tau_d is not None:
+        twin = ax.twinx()
+        twin.plot(t, tau_d, color="tab:purple", linewidth=1.0, alpha=0.8,
+                  label=f"disturbance torque $\\tau_{{d,{joint}}}$ (right axis)")
+        twin.set_ylabel("$\\tau_d$ (N·m)", color="tab:purple")
+        twin.tick_params(axis="y", colors="tab:purple")
+        fit = _fit(np.asarray(tau_d, float)[window])
+        if fit is not None:
+            twin.set_ylim(*fit)
+    if t_from is not None and t.size:
+        ax.set_xlim(t_from, float(t[-1]))
+        if limits is not None:
+            ax.set_ylim(*limits)
+    elif limits is not None:
         ax.set_ylim(*limits)
         at = int(np.nanargmax(np.abs(both)))
         peak, k = both[at], at % t.size
@@ -326,9 +528,22 @@ def plot_disturbance_estimate(result: SimulationResult, joint: int, ax: Axes | N
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("disturbance (rad/s²)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize="small")
+    if legend:
+        handles = ax.get_legend_handles_labels()[0] + ([] if twin is None else twin.get_legend_handles_labels()[0])
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncols=3, fontsize="small",
+                  frameon=False)
     _mark_diverged(ax, [result])
     return fig
+
+
+def _fit(values: np.ndarray, margin: float = 0.12) -> tuple[float, float] | None:
+    """Limits that fit ``values`` with a margin (``None`` without finite values)."""
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    span = max(hi - lo, 1e-9 * max(1.0, abs(hi)))
+    return lo - margin * span, hi + margin * span
 
 
 def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | int | None = None,
@@ -349,7 +564,7 @@ def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | 
     Returns
     -------
     Figure
-        Each joint's axes holds ``1 + len(results)`` lines (reference first).
+        Each joint's axes holds ``1 + len(results)`` lines (the reference last, on top).
     """
     if not results:
         raise ValueError("results: expected at least one result, got none")
@@ -368,9 +583,9 @@ def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | 
         fig = ax_list[0].figure
     longest = max(results.values(), key=lambda r: r.t.size)
     for ax, j in zip(ax_list, js):
-        ax.plot(longest.t, longest.q_ref[:, j - 1], label="reference", **REFERENCE_STYLE)
         for name, r in results.items():
-            ax.plot(r.t, r.q[:, j - 1], label=name, linewidth=1.2)
+            ax.plot(r.t, r.q[:, j - 1], label=name, linewidth=1.4, alpha=0.9)
+        ax.plot(longest.t, longest.q_ref[:, j - 1], label="reference", **{**REFERENCE_STYLE, "zorder": 5})
         ax.set_title(f"joint {j}", fontsize="medium")
         ax.set_ylabel(f"$q_{{{j}}}$ (rad)")
         ax.grid(True, alpha=0.3)

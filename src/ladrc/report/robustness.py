@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..studies.robustness import RobustnessStudy
 
@@ -16,17 +17,6 @@ _LABELS = {
 }
 
 FIGURE_NAME = "robustness.png"
-
-
-def _plot_x(parameter: str, values: np.ndarray) -> tuple[np.ndarray, float | None]:
-    """x positions; an infinite stiffness (rigid) is drawn one decade right of the stiffest finite one."""
-    x = values.astype(float).copy()
-    rigid_at = None
-    if parameter == "stiffness" and np.isinf(x).any():
-        finite = x[np.isfinite(x)]
-        rigid_at = (finite.max() * 10.0) if finite.size else 1.0
-        x[np.isinf(x)] = rigid_at
-    return x, rigid_at
 
 
 def plot_robustness(study: RobustnessStudy, axes=None) -> Figure:
@@ -41,46 +31,74 @@ def plot_robustness(study: RobustnessStudy, axes=None) -> Figure:
     Returns
     -------
     Figure
-        Diverged runs are drawn as red crosses on the top edge of their panel.
+        One panel per parameter, log y with plain-number ticks. An infinite stiffness (the
+        rigid nominal plant) has no place on a stiffness axis: it is drawn as a dotted
+        horizontal line per controller, labelled "rigid". Diverged runs are red crosses on the
+        top edge of their panel.
     """
     params = study.parameters
     if axes is None:
-        fig = Figure(figsize=(4.2 * len(params), 3.8), layout="constrained")
-        axes = fig.subplots(1, len(params), squeeze=False)[0]
+        fig = Figure(figsize=(4.4 * len(params), 4.0), layout="constrained")
+        axes = fig.subplots(1, len(params), squeeze=False, sharey=True)[0]
     else:
         fig = axes[0].figure
     for ax, param in zip(axes, params):
         label, scale = _LABELS.get(param, (param, "linear"))
-        ymax = 0.0
         diverged_x = []
         for c, marker in zip(study.controllers, "osd^v"):
             values, errs = study.series(param, c)
-            x, rigid_at = _plot_x(param, values)
-            ok = np.isfinite(errs)
-            ax.plot(x[ok], errs[ok], marker=marker, label=c)
-            if ok.any():
-                ymax = max(ymax, float(errs[ok].max()))
-            diverged_x += [(float(xx), c) for xx in x[~ok]]
+            finite = np.isfinite(values)
+            ok = np.isfinite(errs) & finite
+            line, = ax.plot(values[ok], errs[ok], marker=marker, label=c)
+            for e in errs[~finite & np.isfinite(errs)]:
+                ax.axhline(e, color=line.get_color(), linestyle=":", linewidth=1.2)
+                ax.annotate(f"{c}, rigid", xy=(1.0, e), xycoords=("axes fraction", "data"), xytext=(-3, 3),
+                            textcoords="offset points", ha="right", va="bottom", fontsize=7.5,
+                            color=line.get_color())
+            diverged_x += [(float(xx), c) for xx in values[finite & ~np.isfinite(errs)]]
         ax.set_xscale(scale)
         ax.set_yscale("log")
+        _plain_log_ticks(ax.yaxis)
+        if scale == "log":
+            ax.xaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 3.0)))
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.0e}".replace("e+0", "e")))
+            ax.xaxis.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)))
+            ax.xaxis.set_minor_formatter(NullFormatter())
         top = ax.get_ylim()[1]
         for xx, c in diverged_x:
             ax.plot([xx], [top], marker="x", color="red", markersize=10, clip_on=False)
         if diverged_x:
             ax.text(0.02, 0.97, "× diverged: " + ", ".join(sorted({c for _, c in diverged_x})),
                     transform=ax.transAxes, va="top", fontsize=8, color="red")
-        if param == "stiffness":
-            _, rigid_at = _plot_x(param, study.series(param, study.controllers[0])[0])
-            if rigid_at is not None:
-                ticks = [t for t in ax.get_xticks() if t < rigid_at / 3.0 and t > 0]
-                ax.set_xticks(ticks + [rigid_at], [f"{t:.0e}" for t in ticks] + ["rigid"])
         ax.set_xlabel(label)
-        ax.set_ylabel("Σ rms_error over joints (rad)")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
+        ax.grid(True, which="major", alpha=0.35)
+        ax.grid(True, which="minor", alpha=0.12)
+    axes[0].set_ylabel("Σ rms_error over joints (rad, log)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize="small")
     fig.suptitle(f"Robustness at the paper's gains: {study.scenario}, {study.duration:g} s runs"
                  + (", drives with effort and rate limits" if study.limits else ""))
     return fig
+
+
+def _plain_log_ticks(axis) -> None:
+    """Ticks of a log axis at 1, 2, 5 × 10^k, written as plain numbers (0.2, 0.5, 1, 2, 5)."""
+    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_locator(LogLocator(base=10.0, subs=(3.0, 4.0, 6.0, 7.0, 8.0, 9.0)))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def relative_sensitivity(study: RobustnessStudy, parameter: str, controller: str) -> float | None:
+    """Summed rms_error at the last value of ``parameter`` over the one at its first value.
+
+    ``None`` when either run diverged. For the default study's payload, the error with 5 kg
+    over the error without payload.
+    """
+    _, errs = study.series(parameter, controller)
+    if errs.size < 2 or not (np.isfinite(errs[0]) and np.isfinite(errs[-1])) or errs[0] <= 0:
+        return None
+    return float(errs[-1] / errs[0])
 
 
 def robustness_markdown(study: RobustnessStudy) -> list[str]:
@@ -111,4 +129,52 @@ def robustness_markdown(study: RobustnessStudy) -> list[str]:
                 lines.append(f"- {c}: from {fmt(float(ok.min()))} to {fmt(float(ok.max()))} rad "
                              f"(worst/best {fmt(float(ok.max() / ok.min()))}) over the values that did not diverge.")
         lines.append("")
+    lines += _sensitivity_paragraph(study)
     return lines
+
+
+def _sensitivity_paragraph(study: RobustnessStudy) -> list[str]:
+    """Relative sensitivity of each controller to the payload, and the b/b0 mismatch the payload causes."""
+    from ..robot.dynamics import inverse_inertia_diagonal
+    from ..scenario import build, load_scenario
+    from .paper import fmt
+
+    if "payload_mass" not in study.parameters:
+        return []
+    values, _ = study.series("payload_mass", study.controllers[0])
+    ratios = {c: relative_sensitivity(study, "payload_mass", c) for c in study.controllers}
+    known = {c: r for c, r in ratios.items() if r is not None}
+    if len(known) < 1:
+        return []
+    parts = []
+    for c, r in known.items():
+        _, errs = study.series("payload_mass", c)
+        parts.append(f"{c}'s summed rms_error grows ×{r:.2f} ({fmt(float(errs[0]))} → {fmt(float(errs[-1]))} rad)")
+    lines = ["### Relative sensitivity to the payload", "",
+             f"From {fmt(float(values[0]))} to {fmt(float(values[-1]))} kg at the tool point, " + "; ".join(parts) + "."]
+    if len(known) >= 2:
+        most = max(known, key=known.get)
+        least = min(known, key=known.get)
+        e_most = study.series("payload_mass", most)[1][-1]
+        e_least = study.series("payload_mass", least)[1][0]
+        lines[-1] += (f" Relative to its own nominal error, {most} is the more sensitive; in absolute terms "
+                      f"{most} with {fmt(float(values[-1]))} kg ({fmt(float(e_most))} rad) is "
+                      + (f"still {fmt(float(e_least / e_most))} times below {least} without payload."
+                         if e_most < e_least else f"above {least} without payload ({fmt(float(e_least))} rad)."))
+    try:
+        setup = build(load_scenario(study.scenario))
+    except Exception:  # a study of a scenario file that moved: the paragraph goes without the b/b0 numbers
+        setup = None
+    ladrcs = [c for c in study.controllers if setup is not None and c in setup.b0]
+    if ladrcs:
+        b0 = setup.b0[ladrcs[0]]
+        heavy = setup.robot.replace(payload_mass=float(values[-1]))
+        ratio = inverse_inertia_diagonal(heavy, setup.q0) / b0
+        lines[-1] += (f" The payload changes what LADRC's fixed `b0` assumes: at the initial configuration "
+                      f"the true input gain `b = [D(q)⁻¹]_jj` with {fmt(float(values[-1]))} kg is "
+                      f"[{', '.join(f'{x:.3f}' for x in ratio)}] × `b0`. The LESO absorbs `(b − b0)·u` into its "
+                      "estimate of the total disturbance, but the loop's effective gain changes with `b/b0`, and "
+                      "the paper's law, whose error is mostly lag behind the moving reference, feels that. "
+                      "PID's error is mostly its large lag and gravity droop at these gains, to which the "
+                      "payload adds comparatively little.")
+    return lines + [""]

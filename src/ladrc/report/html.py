@@ -1,0 +1,537 @@
+"""``report.html``: one self-contained page of interactive plots, tables and a 3D replay of the arm.
+
+The page holds, per scenario, one Plotly figure per joint (rows: ``q`` against
+``q_ref``; the tracking error ``e = q_ref − q``; the torque applied ``tau`` and
+commanded ``tau_cmd`` with the drive limits and the disturbance ``tau_d``; for
+LADRC, the LESO estimate ``z3`` against the true total disturbance ``f``), a 3D
+view of the arm replaying each controller's ``q`` through the URDF's forward
+kinematics (Pinocchio), and the text of ``report.md`` (metrics tables,
+assumptions). A time cursor (play, pause, scrub, speed) moves the arm and a
+vertical line on every plot of its scenario; a click on a plot moves the cursor.
+
+Everything is inline: plotly.js once, the figures as JSON, a few lines of glue
+script. The page loads nothing over the network. For display each trace is
+decimated to at most :data:`DISPLAY_POINTS` points (the minimum and maximum of
+each bucket are kept, so peaks survive); the CSV files keep every sample.
+
+This module builds text; it writes no file.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import markdown
+import numpy as np
+import pinocchio as pin
+import plotly.graph_objects as go
+import plotly.io as pio
+from plotly.offline import get_plotlyjs
+from plotly.subplots import make_subplots
+
+from ..robot.model import Robot
+from ..scenario import Setup
+from ..simulation import SimulationResult
+from .plots import robust_limits
+
+#: At most this many points per trace on the page (min/max per bucket; the CSVs keep every sample).
+DISPLAY_POINTS = 1600
+
+#: Frames per second of simulated time in the 3D replay (the arm's pose is sampled at these times).
+ARM_FRAME_RATE = 25.0
+
+#: Colours of the controllers, in scenario order (matplotlib's tab10, as in the PNG figures).
+CONTROLLER_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
+
+#: Colour of the reference in every view.
+REFERENCE_COLOR = "#222222"
+
+
+@dataclass(frozen=True)
+class HtmlScenario:
+    """One scenario of the page: its setup and each controller's result.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name (section title, element ids are derived from its position).
+    setup : Setup
+        Supplies the robot (kinematics), drive limits and disturbance.
+    results : dict of str to SimulationResult
+        Controller name to result, in the scenario's order.
+    """
+
+    name: str
+    setup: Setup
+    results: dict[str, SimulationResult]
+
+
+# --------------------------------------------------------------------------- data for display
+
+
+def decimate_minmax(t: np.ndarray, y: np.ndarray, max_points: int = DISPLAY_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the minimum and the maximum of each of ``max_points // 2`` buckets (and the last sample).
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+    y : ndarray, shape (N,)
+    max_points : int
+        At least 4.
+
+    Returns
+    -------
+    t_d, y_d : ndarray, shape (M,), M <= max_points + 1
+        Samples of the input, in time order; the input itself when ``N <= max_points``.
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    n = t.size
+    if n <= max_points:
+        return t, y
+    buckets = max(2, max_points // 2)
+    size = -(-n // buckets)
+    count = -(-n // size)
+    padded = np.full(count * size, np.nan)
+    padded[:n] = y
+    padded = padded.reshape(count, size)
+    finite = np.isfinite(padded)
+    lo = np.where(finite, padded, np.inf).argmin(axis=1)
+    hi = np.where(finite, padded, -np.inf).argmax(axis=1)
+    base = np.arange(count) * size
+    idx = np.unique(np.clip(np.concatenate([base + lo, base + hi, [n - 1]]), 0, n - 1))
+    return t[idx], y[idx]
+
+
+def chain_points(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Base, every joint origin and the tool point of ``robot`` at each row of ``q``.
+
+    Forward kinematics of the URDF model (Pinocchio's ``forwardKinematics``), the
+    points the 3D view joins with straight links.
+
+    Parameters
+    ----------
+    robot : Robot
+    q : ndarray, shape (m, n), rad
+
+    Returns
+    -------
+    ndarray, shape (m, n + 2, 3), m
+        Row ``k``: the world origin, joint 1..n origins, the tool point
+        (:attr:`Robot.payload_point` in the last joint's frame).
+    """
+    model = robot.urdf_model
+    data = model.createData()
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    out = np.empty((q.shape[0], robot.n + 2, 3))
+    tool = pin.SE3(np.eye(3), np.asarray(robot.payload_point, dtype=float))
+    for k, row in enumerate(q):
+        pin.forwardKinematics(model, data, row)
+        out[k, 0] = 0.0
+        for i in range(1, model.njoints):
+            out[k, i] = data.oMi[i].translation
+        out[k, -1] = (data.oMi[model.njoints - 1] * tool).translation
+    return out
+
+
+def _frame_rows(t: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Index of the sample of ``t`` nearest each of ``times`` (the run's last sample past its end)."""
+    if t.size == 0:
+        return np.zeros(times.size, dtype=int)
+    right = np.clip(np.searchsorted(t, times), 0, t.size - 1)
+    left = np.clip(right - 1, 0, t.size - 1)
+    return np.where(np.abs(t[left] - times) <= np.abs(t[right] - times), left, right)
+
+
+def _f32(a: np.ndarray) -> np.ndarray:
+    return np.asarray(a, dtype=np.float32)
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _color(i: int) -> str:
+    return CONTROLLER_COLORS[i % len(CONTROLLER_COLORS)]
+
+
+def _line(t, y, name, color, group, *, show, dash=None, width=1.4, max_points=DISPLAY_POINTS, hover=None):
+    td, yd = decimate_minmax(t, y, max_points)
+    return go.Scatter(x=_f32(td), y=_f32(yd), mode="lines", name=name, legendgroup=group, showlegend=show,
+                      line={"color": color, "dash": dash, "width": width}, hovertemplate=hover)
+
+
+def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_POINTS) -> go.Figure:
+    """The interactive figure of one joint of one scenario.
+
+    A start-up peak that would flatten the rest of the torque or LESO row is left out of
+    that row's initial y-range (:func:`ladrc.report.plots.robust_limits`; double-click
+    the row to see all).
+
+    Rows (shared time axis): ``q`` with ``q_ref`` (rad); ``e = q_ref − q`` (rad); ``tau``
+    applied (solid), ``tau_cmd`` commanded (dotted) with the drive limits and the
+    disturbance ``tau_d`` (N·m); and, when the scenario has an LADRC, ``z3`` against ``f``
+    (rad/s²). Clicking a legend entry toggles a controller in every row.
+
+    Parameters
+    ----------
+    scenario : HtmlScenario
+    joint : int
+        1-based joint.
+    max_points : int
+        Display decimation (see :func:`decimate_minmax`).
+
+    Returns
+    -------
+    plotly Figure
+        ``layout.shapes[0]`` is the time cursor (a vertical line at ``x0 = x1 = t``).
+    """
+    results = scenario.results
+    j = joint - 1
+    leso = [name for name, r in results.items() if r.z is not None and r.f is not None]
+    titles = [f"q{joint} and reference (rad)", f"tracking error e{joint} = q_ref − q (rad)",
+              f"torque tau{joint} (N·m): applied solid, commanded dotted"]
+    if leso:
+        titles.append(f"LESO z3 (dashed) against the total disturbance f{joint} (rad/s²)")
+    rows = len(titles)
+    heights = [0.34, 0.22, 0.24, 0.2][:rows]
+    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.045, subplot_titles=titles,
+                        row_heights=[h / sum(heights) for h in heights])
+    fig.add_shape(type="line", xref="x", yref="paper", x0=0.0, x1=0.0, y0=0.0, y1=1.0,  # the time cursor: first
+                  line={"color": "rgba(200,0,0,0.55)", "width": 1.5})
+    longest = max(results.values(), key=lambda r: r.t.size)
+    ref_hover = "t = %{x:.4g} s<br>q_ref = %{y:.5g} rad"
+    fig.add_trace(_line(longest.t, longest.q_ref[:, j], "reference q_ref", REFERENCE_COLOR, "reference", show=True,
+                        dash="dash", width=1.6, max_points=max_points, hover=ref_hover), row=1, col=1)
+    limit = scenario.setup.torque_limit
+    for i, (name, r) in enumerate(results.items()):
+        c = _color(i)
+        fig.add_trace(_line(r.t, r.q[:, j], name, c, name, show=True, max_points=max_points,
+                            hover=f"{name}<br>q = %{{y:.5g}} rad<extra></extra>"), row=1, col=1)
+        fig.add_trace(_line(r.t, r.q_ref[:, j] - r.q[:, j], f"{name} e", c, name, show=False, max_points=max_points,
+                            hover=f"{name}<br>e = %{{y:.3e}} rad<extra></extra>"), row=2, col=1)
+        fig.add_trace(_line(r.t, r.tau[:, j], f"{name} tau", c, name, show=False, max_points=max_points,
+                            hover=f"{name}<br>tau = %{{y:.4g}} N·m<extra></extra>"), row=3, col=1)
+        if r.tau_cmd is not None:
+            fig.add_trace(_line(r.t, r.tau_cmd[:, j], f"{name} tau_cmd", c, name, show=False, dash="dot", width=1.0,
+                                max_points=max_points, hover=f"{name}<br>tau_cmd = %{{y:.4g}} N·m<extra></extra>"),
+                          row=3, col=1)
+        if name in leso:
+            fig.add_trace(_line(r.t, r.f[:, j], f"{name} f", c, name, show=False, max_points=max_points,
+                                hover=f"{name}<br>f = %{{y:.4g}} rad/s²<extra></extra>"), row=4, col=1)
+            fig.add_trace(_line(r.t, r.z[:, 2, j], f"{name} z3", c, name, show=False, dash="dash", width=1.0,
+                                max_points=max_points, hover=f"{name}<br>z3 = %{{y:.4g}} rad/s²<extra></extra>"),
+                          row=4, col=1)
+    tau_d = scenario.setup.disturbance.evaluate_many(longest.t)[:, j]
+    if np.any(tau_d != 0.0):
+        fig.add_trace(_line(longest.t, tau_d, "disturbance tau_d", "#888888", "disturbance", show=True, dash="dashdot",
+                            width=1.2, max_points=max_points, hover="tau_d = %{y:.4g} N·m<extra></extra>"),
+                      row=3, col=1)
+    if limit is not None and np.isfinite(limit[j]):
+        for sign in (1.0, -1.0):
+            fig.add_hline(y=sign * float(limit[j]), row=3, col=1, line={"color": "#c00000", "dash": "dash", "width": 1},
+                          annotation_text=f"limit ±{limit[j]:g} N·m" if sign > 0 else None,
+                          annotation_position="top left", annotation_font_size=10)
+    for row, key in ((3, "tau"), (4, "f")):  # a start-up peak would flatten the rest: show the bulk first
+        traces = [tr for tr in fig.data if tr.name.endswith(f" {key}") or (key == "f" and tr.name.endswith(" z3"))]
+        if row <= rows and traces:
+            limits = robust_limits(np.concatenate([np.asarray(tr.y, dtype=float) for tr in traces]))
+            if limits is not None:
+                fig.update_yaxes(range=list(limits), row=row, col=1)
+    fig.update_layout(
+        height=260 + 190 * rows, margin={"l": 70, "r": 20, "t": 95, "b": 40},
+        title={"text": f"{scenario.name}: joint {joint}", "x": 0.01, "y": 0.995, "yanchor": "top",
+               "font": {"size": 15}},
+        legend={"orientation": "h", "yanchor": "bottom", "y": 1.04, "x": 0.0, "font": {"size": 11}},
+        hovermode="x", template="plotly_white", uirevision="keep")
+    fig.update_xaxes(title_text="time t (s)", row=rows, col=1)
+    fig.update_annotations(font_size=12)
+    return fig
+
+
+def _chain_trace(points: np.ndarray, name: str, color: str, *, dash=None, width=7, opacity=1.0) -> go.Scatter3d:
+    return go.Scatter3d(x=points[:, 0], y=points[:, 1], z=points[:, 2], mode="lines+markers", name=name,
+                        line={"color": color, "width": width, "dash": dash}, opacity=opacity,
+                        marker={"size": 3.5, "color": color}, hovertemplate=f"{name}<br>(%{{x:.3f}}, %{{y:.3f}}, "
+                        "%{z:.3f}) m<extra></extra>")
+
+
+def arm_replay(scenario: HtmlScenario, frame_rate: float = ARM_FRAME_RATE) -> tuple[go.Figure, dict]:
+    """The 3D view of the arm and the poses it replays.
+
+    Parameters
+    ----------
+    scenario : HtmlScenario
+    frame_rate : float, 1/s of simulated time
+
+    Returns
+    -------
+    figure : plotly Figure
+        Trace 0: the reference pose (``q_ref``, grey, dashed); trace ``1 + i``: controller ``i``,
+        all at ``t = 0``.
+    frames : dict
+        ``{"t": [frame times, s], "arms": [[frame][point][xyz] for each trace]}``, rounded to 0.1 mm.
+    """
+    results = scenario.results
+    robot = scenario.setup.robot
+    longest = max(results.values(), key=lambda r: r.t.size)
+    end = float(longest.t[-1]) if longest.t.size else 0.0
+    times = np.round(np.arange(int(np.floor(end * frame_rate + 1e-9)) + 1) / frame_rate, 9)
+    poses = [chain_points(robot, longest.q_ref[_frame_rows(longest.t, times)])]
+    for r in results.values():  # a diverged run stays at its last logged pose
+        poses.append(chain_points(robot, r.q[_frame_rows(r.t, times)]))
+    fig = go.Figure()
+    fig.add_trace(_chain_trace(poses[0][0], "reference q_ref", "#999999", width=4, opacity=0.8))
+    for i, name in enumerate(results):
+        fig.add_trace(_chain_trace(poses[1 + i][0], name, _color(i)))
+    allp = np.concatenate([p.reshape(-1, 3) for p in poses])
+    center = 0.5 * (allp.max(axis=0) + allp.min(axis=0))
+    half = 0.55 * float(np.max(allp.max(axis=0) - allp.min(axis=0))) or 0.5
+    axis = lambda k, label: {"range": [center[k] - half, center[k] + half], "title": label,  # noqa: E731
+                             "backgroundcolor": "#f4f6f8", "showspikes": False}
+    fig.update_layout(height=460, margin={"l": 0, "r": 0, "t": 30, "b": 0}, uirevision="keep",
+                      title={"text": "arm (forward kinematics of the URDF)", "x": 0.02, "font": {"size": 13}},
+                      legend={"x": 0.0, "y": 0.98, "font": {"size": 11}, "bgcolor": "rgba(255,255,255,0.7)"},
+                      scene={"xaxis": axis(0, "x (m)"), "yaxis": axis(1, "y (m)"), "zaxis": axis(2, "z (m)"),
+                             "aspectmode": "cube", "camera": {"eye": {"x": 1.5, "y": -1.5, "z": 0.9}}})
+    frames = {"t": np.round(times, 6).tolist(),
+              "arms": [np.round(p, 4).tolist() for p in poses]}
+    return fig, frames
+
+
+def robustness_figure(study) -> go.Figure:
+    """Summed rms_error of each controller against each plant change (see :mod:`ladrc.report.robustness`).
+
+    Parameters
+    ----------
+    study : RobustnessStudy
+
+    Returns
+    -------
+    plotly Figure
+        One panel per varied parameter, log y; an infinite stiffness (the rigid nominal plant)
+        is a dotted horizontal line, not a point on the axis.
+    """
+    from .robustness import _LABELS
+
+    params = study.parameters
+    fig = make_subplots(rows=1, cols=len(params), subplot_titles=[_LABELS.get(p, (p, ""))[0] for p in params],
+                        horizontal_spacing=0.07)
+    for k, param in enumerate(params, start=1):
+        _, scale = _LABELS.get(param, (param, "linear"))
+        for i, c in enumerate(study.controllers):
+            values, errs = study.series(param, c)
+            finite_x = np.isfinite(values) & np.isfinite(errs)
+            fig.add_trace(go.Scatter(x=values[finite_x], y=errs[finite_x], mode="lines+markers", name=c,
+                                     legendgroup=c, showlegend=k == 1, line={"color": _color(i)},
+                                     hovertemplate=f"{c}<br>%{{x:.4g}}: Σ rms_error %{{y:.4g}} rad<extra></extra>"),
+                          row=1, col=k)
+            rigid = ~np.isfinite(values) & np.isfinite(errs)
+            for e in errs[rigid]:
+                fig.add_hline(y=float(e), row=1, col=k, line={"color": _color(i), "dash": "dot", "width": 1},
+                              annotation_text=f"{c}, rigid", annotation_font_size=10)
+        fig.update_xaxes(type="log" if scale == "log" else "linear", row=1, col=k)
+        fig.update_yaxes(type="log", row=1, col=k)
+    fig.update_yaxes(title_text="Σ rms_error over joints (rad)", row=1, col=1)
+    fig.update_layout(height=420, template="plotly_white", margin={"l": 70, "r": 20, "t": 60, "b": 40},
+                      legend={"orientation": "h", "y": 1.12, "x": 0.0})
+    return fig
+
+
+# --------------------------------------------------------------------------- page
+
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 0; color: #1b1b1b; background: #fff; }
+header { padding: 14px 24px; border-bottom: 1px solid #ddd; background: #fafafa; }
+header h1 { font-size: 20px; margin: 0 0 6px 0; }
+header p { margin: 4px 0; font-size: 13px; color: #444; max-width: 1100px; }
+nav a { margin-right: 14px; font-size: 13px; }
+section.scenario { padding: 8px 24px 24px 24px; border-bottom: 1px solid #eee; }
+section h2 { font-size: 18px; }
+.layout { display: grid; grid-template-columns: minmax(330px, 32%) 1fr; gap: 16px; align-items: start; }
+.side { position: sticky; top: 0; background: #fff; padding-top: 6px; }
+.player { display: flex; flex-wrap: wrap; gap: 8px; align-items: center; font-size: 13px; margin: 6px 0; }
+.player input[type=range] { flex: 1 1 180px; }
+.player .time { font-variant-numeric: tabular-nums; min-width: 95px; }
+.plots > div { margin-bottom: 10px; }
+.report { padding: 8px 24px 40px 24px; max-width: 1300px; font-size: 14px; }
+.report table { border-collapse: collapse; margin: 8px 0 14px 0; font-size: 12.5px; }
+.report th, .report td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; }
+.report th:first-child, .report td:first-child { text-align: left; }
+.report code { background: #f3f3f3; padding: 0 3px; }
+.note { font-size: 12px; color: #555; }
+"""
+
+# Glue only: the time cursor of each scenario moves its arm (Plotly.restyle) and a line on its plots
+# (Plotly.relayout); play/pause/speed drive the cursor; a click on a plot moves it.
+_GLUE = r"""
+(function () {
+  const DATA = JSON.parse(document.getElementById("ladrc-replay").textContent);
+  const state = {};
+  function nearest(ts, t) {
+    let lo = 0, hi = ts.length - 1;
+    while (lo < hi) { const mid = (lo + hi + 1) >> 1; if (ts[mid] <= t) lo = mid; else hi = mid - 1; }
+    if (lo + 1 < ts.length && ts[lo + 1] - t < t - ts[lo]) lo += 1;
+    return lo;
+  }
+  function setFrame(id, k, fromPlayer) {
+    const d = DATA[id], s = state[id];
+    k = Math.max(0, Math.min(d.t.length - 1, k | 0));
+    s.frame = k;
+    const xs = [], ys = [], zs = [], idx = [];
+    d.arms.forEach(function (arm, i) {
+      const pts = arm[k];
+      xs.push(pts.map(p => p[0])); ys.push(pts.map(p => p[1])); zs.push(pts.map(p => p[2])); idx.push(i);
+    });
+    Plotly.restyle(d.arm, {x: xs, y: ys, z: zs}, idx);
+    const t = d.t[k];
+    d.plots.forEach(function (pid) { Plotly.relayout(pid, {"shapes[0].x0": t, "shapes[0].x1": t}); });
+    s.slider.value = k;
+    s.label.textContent = "t = " + t.toFixed(3) + " s";
+    if (!fromPlayer) s.simTime = t;
+  }
+  function tick(id, now) {
+    const s = state[id], d = DATA[id];
+    if (!s.playing) return;
+    if (s.last !== null) s.simTime += (now - s.last) / 1000 * s.speed;
+    s.last = now;
+    const end = d.t[d.t.length - 1];
+    if (s.simTime > end) s.simTime = 0;
+    const k = nearest(d.t, s.simTime);
+    if (k !== s.frame) setFrame(id, k, true);
+    requestAnimationFrame(n => tick(id, n));
+  }
+  Object.keys(DATA).forEach(function (id) {
+    const root = document.getElementById(id + "-player");
+    const s = state[id] = {frame: 0, simTime: 0, playing: false, last: null, speed: 1,
+      slider: root.querySelector("input"), label: root.querySelector(".time")};
+    const button = root.querySelector("button"), speed = root.querySelector("select");
+    s.slider.max = DATA[id].t.length - 1;
+    s.slider.addEventListener("input", () => setFrame(id, +s.slider.value, false));
+    speed.addEventListener("change", () => { s.speed = +speed.value; });
+    button.addEventListener("click", function () {
+      s.playing = !s.playing; s.last = null;
+      button.textContent = s.playing ? "❚❚ pause" : "▶ play";
+      if (s.playing) requestAnimationFrame(n => tick(id, n));
+    });
+    DATA[id].plots.forEach(function (pid) {
+      document.getElementById(pid).on("plotly_click", function (ev) {
+        if (ev.points && ev.points.length) setFrame(id, nearest(DATA[id].t, +ev.points[0].x), false);
+      });
+    });
+  });
+  window.ladrcReport = {setFrame: (id, k) => setFrame(id, k, false), frames: id => DATA[id].t.length,
+                        sections: () => Object.keys(DATA)};
+})();
+"""
+
+
+def _figure_div(fig: go.Figure, div_id: str) -> str:
+    return pio.to_html(fig, include_plotlyjs=False, full_html=False, div_id=div_id, validate=False,
+                       config={"displaylogo": False, "responsive": True, "scrollZoom": False})
+
+
+def _markdown_body(text: str) -> str:
+    """``report.md`` as HTML, without its image embeds (the PNGs are files beside the page, not in it)."""
+    text = re.sub(r"^!\[[^\]]*\]\([^)]*\)\s*$", "", text, flags=re.M)
+    body = markdown.markdown(text, extensions=["tables"], output_format="html")
+    return re.sub(r"<h1>.*?</h1>", "", body, count=1, flags=re.S)
+
+
+def report_html(scenarios: Sequence[HtmlScenario], report_markdown: str, *, title: str,
+                robustness=None, max_points: int = DISPLAY_POINTS, frame_rate: float = ARM_FRAME_RATE) -> str:
+    """The text of ``report.html``.
+
+    Parameters
+    ----------
+    scenarios : sequence of HtmlScenario
+        In page order.
+    report_markdown : str
+        The text of ``report.md`` (rendered at the end of the page: tables, assumptions).
+    title : str
+    robustness : RobustnessStudy, optional
+        Adds its interactive figure.
+    max_points : int
+        Display decimation of each trace.
+    frame_rate : float, 1/s
+        Poses per second of simulated time in the 3D replay.
+
+    Returns
+    -------
+    str
+        A complete HTML document with every script and style inline.
+    """
+    parts, replay, nav = [], {}, []
+    for s_i, sc in enumerate(scenarios):
+        sid = f"s{s_i}"
+        nav.append(f'<a href="#{sid}">{html.escape(sc.name)}</a>')
+        arm_fig, frames = arm_replay(sc, frame_rate)
+        plot_ids = [f"{sid}-j{j}" for j in range(1, sc.setup.n + 1)]
+        replay[sid] = {"arm": f"{sid}-arm", "plots": plot_ids, **frames}
+        desc = sc.setup.scenario.description
+        controllers = ", ".join(html.escape(c) for c in sc.results)
+        diverged = "".join(f'<p class="note" style="color:#c00000">{html.escape(r.diverged)}</p>'
+                           for r in sc.results.values() if r.diverged)
+        plots = "\n".join(_figure_div(joint_figure(sc, j, max_points), pid)
+                          for j, pid in zip(range(1, sc.setup.n + 1), plot_ids))
+        parts.append(f"""
+<section class="scenario" id="{sid}">
+<h2>{html.escape(sc.name)}</h2>
+<p>{html.escape(desc)} Controllers: {controllers}.</p>{diverged}
+<div class="layout">
+<div class="side">
+{_figure_div(arm_fig, f"{sid}-arm")}
+<div class="player" id="{sid}-player">
+<button type="button">▶ play</button>
+<input type="range" min="0" max="0" step="1" value="0" aria-label="time cursor">
+<span class="time">t = 0.000 s</span>
+<label>speed <select>
+<option value="0.1">0.1×</option><option value="0.25">0.25×</option><option value="0.5">0.5×</option>
+<option value="1" selected>1×</option><option value="2">2×</option><option value="4">4×</option>
+</select></label>
+</div>
+<p class="note">Drag the cursor, or click a plot, to put every controller's arm at that time; the red line on
+the plots follows. Poses every {1.0 / frame_rate:g} s. Drag the view to turn it; click a legend entry to hide a
+controller (in the plots: in every row of that joint).</p>
+</div>
+<div class="plots">
+{plots}
+</div>
+</div>
+</section>""")
+    if robustness is not None:
+        nav.append('<a href="#robustness">robustness</a>')
+        parts.append(f'<section class="scenario" id="robustness"><h2>Robustness to plant changes</h2>'
+                     f'{_figure_div(robustness_figure(robustness), "robustness-plot")}</section>')
+    nav.append('<a href="#report">tables and assumptions</a>')
+    replay_json = json.dumps(replay, separators=(",", ":")).replace("</", "<\\/")
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>{html.escape(title)}</title>
+<style>{_CSS}</style>
+<script>{get_plotlyjs()}</script>
+</head>
+<body>
+<header>
+<h1>{html.escape(title)}</h1>
+<p>Interactive view of the results: drag to zoom (double-click to reset), hover for values, click a legend entry to
+hide a controller. For display every trace is decimated to at most {max_points} points (the minimum and maximum of
+each time bucket, so peaks are kept); the CSV files beside this page hold every sample.</p>
+<nav>{" ".join(nav)}</nav>
+</header>
+{"".join(parts)}
+<section class="report" id="report">
+<h2>Tables and assumptions (the text of report.md)</h2>
+{_markdown_body(report_markdown)}
+</section>
+<script type="application/json" id="ladrc-replay">{replay_json}</script>
+<script>{_GLUE}</script>
+</body>
+</html>
+"""

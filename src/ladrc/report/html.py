@@ -2,8 +2,8 @@
 
 The page holds, per scenario, one Plotly figure per joint (rows: ``q`` against
 ``q_ref``; the tracking error ``e = q_ref − q``; the torque applied ``tau`` and
-commanded ``tau_cmd`` with the drive limits and the disturbance ``tau_d``; for
-LADRC, the LESO estimate ``z3`` against the true total disturbance ``f``), a 3D
+commanded ``tau_cmd`` with the drive limits; for LADRC, the LESO estimate ``z3``
+against the true total disturbance ``f``; the external disturbance ``tau_d``), a 3D
 view of the arm replaying each controller's ``q`` through the URDF's forward
 kinematics (Pinocchio), and the text of ``report.md`` (metrics tables,
 assumptions). A time cursor (play, pause, scrub, speed) moves the arm and a
@@ -191,17 +191,22 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
     results = scenario.results
     j = joint - 1
     leso = [name for name, r in results.items() if r.z is not None and r.f is not None]
+    longest = max(results.values(), key=lambda r: r.t.size)
+    tau_d = scenario.setup.disturbance.evaluate_many(longest.t)[:, j]
     titles = [f"q{joint} and reference (rad)", f"tracking error e{joint} = q_ref − q (rad)",
               f"torque tau{joint} (N·m): applied solid, commanded dotted"]
+    heights = [0.34, 0.22, 0.24]
     if leso:
         titles.append(f"LESO z3 (dashed) against the total disturbance f{joint} (rad/s²)")
+        heights.append(0.2)
+    if np.any(tau_d != 0.0):
+        titles.append(f"external disturbance torque tau_d{joint} (N·m)")
+        heights.append(0.12)
     rows = len(titles)
-    heights = [0.34, 0.22, 0.24, 0.2][:rows]
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.045, subplot_titles=titles,
                         row_heights=[h / sum(heights) for h in heights])
     fig.add_shape(type="line", xref="x", yref="paper", x0=0.0, x1=0.0, y0=0.0, y1=1.0,  # the time cursor: first
                   line={"color": "rgba(200,0,0,0.55)", "width": 1.5})
-    longest = max(results.values(), key=lambda r: r.t.size)
     ref_hover = "t = %{x:.4g} s<br>q_ref = %{y:.5g} rad"
     fig.add_trace(_line(longest.t, longest.q_ref[:, j], "reference q_ref", REFERENCE_COLOR, "reference", show=True,
                         dash="dash", width=1.6, max_points=max_points, hover=ref_hover), row=1, col=1)
@@ -224,11 +229,10 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
             fig.add_trace(_line(r.t, r.z[:, 2, j], f"{name} z3", c, name, show=False, dash="dash", width=1.0,
                                 max_points=max_points, hover=f"{name}<br>z3 = %{{y:.4g}} rad/s²<extra></extra>"),
                           row=4, col=1)
-    tau_d = scenario.setup.disturbance.evaluate_many(longest.t)[:, j]
     if np.any(tau_d != 0.0):
-        fig.add_trace(_line(longest.t, tau_d, "disturbance tau_d", "#888888", "disturbance", show=True, dash="dashdot",
+        fig.add_trace(_line(longest.t, tau_d, "disturbance tau_d", "#7f3fbf", "disturbance", show=True,
                             width=1.2, max_points=max_points, hover="tau_d = %{y:.4g} N·m<extra></extra>"),
-                      row=3, col=1)
+                      row=rows, col=1)
     if limit is not None and np.isfinite(limit[j]):
         for sign in (1.0, -1.0):
             fig.add_hline(y=sign * float(limit[j]), row=3, col=1, line={"color": "#c00000", "dash": "dash", "width": 1},
@@ -241,7 +245,7 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
             if limits is not None:
                 fig.update_yaxes(range=list(limits), row=row, col=1)
     fig.update_layout(
-        height=260 + 190 * rows, margin={"l": 70, "r": 20, "t": 95, "b": 40},
+        height=250 + int(900 * sum(heights)), margin={"l": 70, "r": 20, "t": 95, "b": 40},
         title={"text": f"{scenario.name}: joint {joint}", "x": 0.01, "y": 0.995, "yanchor": "top",
                "font": {"size": 15}},
         legend={"orientation": "h", "yanchor": "bottom", "y": 1.04, "x": 0.0, "font": {"size": 11}},

@@ -161,10 +161,11 @@ def step_figure(results: dict[str, SimulationResult], joint: int, title: str) ->
     return fig
 
 
-def _after_transient(r: SimulationResult, joint: int) -> float:
-    """Start of the zoom of a LESO figure: 2 × the step's settling time, at least 2 s, at most half the run."""
+def _after_transient(r: SimulationResult) -> float:
+    """Start of the zoom of the LESO figures: twice the longest settling time over the joints (the joints
+    are coupled: each one's ``f`` rings while any joint does), at least 2 s, at most half the run."""
     end = float(r.t[-1]) if r.t.size else 0.0
-    ts = settling_time(r.t, r.q[:, joint - 1], r.q_ref[:, joint - 1]) if r.t.size else np.inf
+    ts = max((settling_time(r.t, r.q[:, j], r.q_ref[:, j]) for j in range(r.n)), default=np.inf) if r.t.size else np.inf
     return min(0.5 * end, max(2.0, 2.0 * ts)) if np.isfinite(ts) else 0.5 * end
 
 
@@ -181,7 +182,7 @@ def leso_figure(results: dict[str, SimulationResult], joint: int, title: str, di
             if not np.any(tau_d):
                 tau_d = None
         label = _panel_label(i, name, k)
-        t_from = _after_transient(r, joint)
+        t_from = _after_transient(r)
         plot_disturbance_estimate(r, joint, ax=axes[i, 0], title=f"{label}: whole run", tau_d=tau_d, legend=False)
         plot_disturbance_estimate(r, joint, ax=axes[i, 1], title=f"{label}: after the transient (t ≥ {t_from:.3g} s)",
                                   tau_d=tau_d, t_from=t_from, legend=False)

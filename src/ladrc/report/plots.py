@@ -407,7 +407,7 @@ def plot_torque(results: dict[str, SimulationResult], joint: int, ax: Axes | Non
     if limit is not None and np.isfinite(limit):
         for sign in (1.0, -1.0):
             ax.axhline(sign * limit, color=DIVERGED_COLOR, linestyle="--", linewidth=1.0,
-                       label=f"limit ±{limit:g} N·m" if sign > 0 else None)
+                       label="torque limit ±tau_max" if sign > 0 else None)
     both = np.concatenate(values)
     limits = robust_limits(both)
     if limits is not None:
@@ -418,7 +418,9 @@ def plot_torque(results: dict[str, SimulationResult], joint: int, ax: Axes | Non
         at = int(np.nanargmax(np.abs(both)))
         ax.text(0.98, 0.04, f"y-axis clipped: peak {both[at]:.3g} N·m", transform=ax.transAxes, ha="right",
                 va="bottom", fontsize="small", bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.85})
-    ax.set_title(title if title is not None else f"Joint {joint}: torque")
+    has_limit = limit is not None and np.isfinite(limit)
+    ax.set_title(title if title is not None else
+                 f"Joint {joint}: torque" + (f" (limit ±{limit:g} N·m)" if has_limit else ""))
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(f"$\\tau_{{{joint}}}$ (N·m)")
     ax.grid(True, alpha=0.3)

@@ -566,7 +566,9 @@ def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | 
     Returns
     -------
     Figure
-        Each joint's axes holds ``1 + len(results)`` lines (the reference last, on top).
+        Each joint's axes holds ``1 + len(results)`` lines (the reference last, on top). For
+        step references the shared time axis ends where the slowest joint's response has
+        settled (:func:`step_zoom_time` of each joint, the longest), and the title says so.
     """
     if not results:
         raise ValueError("results: expected at least one result, got none")
@@ -599,6 +601,13 @@ def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | 
         fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize="small")
     else:
         ax_list[0].legend(loc="upper right", fontsize="small")
+    if all(r.reference_kind == "step" for r in results.values()):
+        zooms = [step_zoom_time(list(results.values()), j) for j in js]
+        if zooms and all(z is not None for z in zooms):
+            end = max(float(r.t[-1]) for r in results.values())
+            for ax in ax_list:
+                ax.set_xlim(0.0, max(zooms))
+            title = (title + ", " if title else "") + f"first {max(zooms):.3g} s of {end:g} s"
     if title is not None:
         fig.suptitle(title)
     return fig

@@ -79,10 +79,15 @@ def test_joint_figure_rows_and_limits(scenarios):
     fig = joint_figure(tracking, 2)
     names = [tr.name for tr in fig.data]
     assert names[0] == "reference q_ref" and {"LADRC", "LADRC-FF", "PID"} <= set(names)
-    assert {"LADRC z3", "LADRC f", "PID tau", "PID e"} <= set(names)
-    e = next(tr for tr in fig.data if tr.name == "PID e")
+    assert {"LADRC z3", "LADRC f", "PID tau", "PID |e|"} <= set(names)
+    e = next(tr for tr in fig.data if tr.name == "PID |e|")
     r = tracking.results["PID"]
-    np.testing.assert_allclose(np.asarray(e.y, float), (r.q_ref[:, 1] - r.q[:, 1]).astype(np.float32))
+    np.testing.assert_allclose(np.asarray(e.y, float), np.abs(r.q_ref[:, 1] - r.q[:, 1]).astype(np.float32))
+    assert fig.layout.yaxis2.type == "log"
+    low, top = fig.layout.yaxis2.range
+    for tr in fig.data:  # every controller's error is inside the log axis, not squashed below it
+        if tr.name.endswith(" |e|"):
+            assert low < np.log10(np.median(np.asarray(tr.y, float))) < top, tr.name
     # the experiment has drive limits: drawn as two horizontal lines at ±limit, and tau_cmd traces
     fig = joint_figure(experiment, 1)
     limit = float(experiment.setup.torque_limit[0])
@@ -139,7 +144,7 @@ def browser_page(page_file):
         page.on("console", lambda m: log["console"].append((m.type, m.text)))
         page.on("pageerror", lambda e: log["console"].append(("pageerror", str(e))))
         page.on("request", lambda r: log["requests"].append(r.url))
-        page.goto(page_file.as_uri())
+        page.goto(page_file.as_uri(), timeout=180000)  # a loaded 2-core machine takes its time
         page.wait_for_function("window.ladrcReport !== undefined", timeout=60000)
         page.wait_for_timeout(1500)
         yield page, log

@@ -142,8 +142,10 @@ def cmd_paper(args) -> int:
     (out / "report.md").write_text(md)
     from ..report.html import HtmlScenario, report_html
 
-    (out / "report.html").write_text(report_html([HtmlScenario(n, r.setup, r.results) for n, r in runs.items()], md,
-                                                 title=PAPER_TITLE, robustness=study))
+    pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
+    if raw_step is not None:
+        pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results))
+    (out / "report.html").write_text(report_html(pages, md, title=PAPER_TITLE, robustness=study))
     print(f"paper: {len(figures)} figures, report.md and report.html in {out}/ ({time.perf_counter() - t0:.1f} s)")
     diverged = [r.diverged for run in runs.values() for r in run.results.values() if r.diverged]
     for msg in diverged:

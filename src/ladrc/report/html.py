@@ -1,7 +1,7 @@
 """``report.html``: one self-contained page of interactive plots, tables and a 3D replay of the arm.
 
 The page holds, per scenario, one Plotly figure per joint (rows: ``q`` against
-``q_ref``; the tracking error ``e = q_ref − q``; the torque applied ``tau`` and
+``q_ref``; the tracking error ``|e| = |q_ref − q|`` on a log scale; the torque applied ``tau`` and
 commanded ``tau_cmd`` with the drive limits; for LADRC, the LESO estimate ``z3``
 against the true total disturbance ``f``; the external disturbance ``tau_d``), a 3D
 view of the arm replaying each controller's ``q`` through the URDF's forward
@@ -170,7 +170,8 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
     that row's initial y-range (:func:`ladrc.report.plots.robust_limits`; double-click
     the row to see all).
 
-    Rows (shared time axis): ``q`` with ``q_ref`` (rad); ``e = q_ref − q`` (rad); ``tau``
+    Rows (shared time axis): ``q`` with ``q_ref`` (rad); ``|e| = |q_ref − q|`` on a log scale
+    (rad: every controller's error readable, even a hundred times apart); ``tau``
     applied (solid), ``tau_cmd`` commanded (dotted) with the drive limits and the
     disturbance ``tau_d`` (N·m); and, when the scenario has an LADRC, ``z3`` against ``f``
     (rad/s²). Clicking a legend entry toggles a controller in every row.
@@ -193,7 +194,7 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
     leso = [name for name, r in results.items() if r.z is not None and r.f is not None]
     longest = max(results.values(), key=lambda r: r.t.size)
     tau_d = scenario.setup.disturbance.evaluate_many(longest.t)[:, j]
-    titles = [f"q{joint} and reference (rad)", f"tracking error e{joint} = q_ref − q (rad)",
+    titles = [f"q{joint} and reference (rad)", f"tracking error |e{joint}| = |q_ref − q| (rad, log scale)",
               f"torque tau{joint} (N·m): applied solid, commanded dotted"]
     heights = [0.34, 0.22, 0.24]
     if leso:
@@ -215,8 +216,8 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
         c = _color(i)
         fig.add_trace(_line(r.t, r.q[:, j], name, c, name, show=True, max_points=max_points,
                             hover=f"{name}<br>q = %{{y:.5g}} rad<extra></extra>"), row=1, col=1)
-        fig.add_trace(_line(r.t, r.q_ref[:, j] - r.q[:, j], f"{name} e", c, name, show=False, max_points=max_points,
-                            hover=f"{name}<br>e = %{{y:.3e}} rad<extra></extra>"), row=2, col=1)
+        fig.add_trace(_line(r.t, np.abs(r.q_ref[:, j] - r.q[:, j]), f"{name} |e|", c, name, show=False,
+                            max_points=max_points, hover=f"{name}<br>|e| = %{{y:.3e}} rad<extra></extra>"), row=2, col=1)
         fig.add_trace(_line(r.t, r.tau[:, j], f"{name} tau", c, name, show=False, max_points=max_points,
                             hover=f"{name}<br>tau = %{{y:.4g}} N·m<extra></extra>"), row=3, col=1)
         if r.tau_cmd is not None:
@@ -238,6 +239,12 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
             fig.add_hline(y=sign * float(limit[j]), row=3, col=1, line={"color": "#c00000", "dash": "dash", "width": 1},
                           annotation_text=f"limit ±{limit[j]:g} N·m" if sign > 0 else None,
                           annotation_position="top left", annotation_font_size=10)
+    errors = np.concatenate([np.asarray(tr.y, dtype=float) for tr in fig.data if tr.name.endswith(" |e|")])
+    errors = errors[np.isfinite(errors) & (errors > 0)]
+    if errors.size:  # zero crossings of e would pull a log axis down to 1e-16: at most seven decades
+        top = float(np.log10(errors.max())) + 0.3
+        low = max(float(np.log10(np.percentile(errors, 1.0))) - 0.7, top - 7.0)
+        fig.update_yaxes(type="log", range=[low, top], dtick=1, exponentformat="power", row=2, col=1)
     for row, key in ((3, "tau"), (4, "f")):  # a start-up peak would flatten the rest: show the bulk first
         traces = [tr for tr in fig.data if tr.name.endswith(f" {key}") or (key == "f" and tr.name.endswith(" z3"))]
         if row <= rows and traces:

@@ -501,3 +501,53 @@ def test_real_short_runs_go_through(short_real_runs):
         assert set(run.metrics) == set(run.setup.scenario.controllers)
         for c, m in run.metrics.items():
             assert m.rms_error == pytest.approx(compute_metrics(run.results[c]).rms_error)
+
+
+# --------------------------------------------------------------------------- robustness figure and text
+
+
+def synthetic_study():
+    from ladrc.studies.robustness import RobustnessPoint, RobustnessStudy
+
+    errs = {"payload_mass": ([0.0, 1.0, 5.0], {"LADRC": [1.0, 1.1, 1.3], "PID": [5.0, 5.2, 5.45]}),
+            "stiffness": ([1e4, 3e4, 1e5, float("inf")], {"LADRC": [1.2, 1.1, 1.05, 1.0],
+                                                          "PID": [float("nan"), 5.1, 5.0, 5.0]})}
+    points = []
+    for param, (values, by_c) in errs.items():
+        for k, v in enumerate(values):
+            sums = {c: by_c[c][k] for c in by_c}
+            points.append(RobustnessPoint(param, v, sums, {c: (None if np.isfinite(e) else "PID: joint 1 left")
+                                                           for c, e in sums.items()}))
+    return RobustnessStudy("paper-tracking", 10.0, ("LADRC", "PID"), True, points)
+
+
+def test_robustness_figure_has_no_made_up_rigid_tick():
+    from ladrc.report.robustness import plot_robustness
+
+    fig = plot_robustness(synthetic_study())
+    payload, stiffness = fig.axes
+    assert payload.get_yscale() == "log" and stiffness.get_xscale() == "log"
+    labels = [t.get_text() for t in stiffness.get_xticklabels()]
+    assert "rigid" not in labels
+    assert all(np.isfinite(x) for line in stiffness.lines for x in np.asarray(line.get_xdata(), float)
+               if line.get_linestyle() != ":")
+    rigid = [line for line in stiffness.lines if line.get_linestyle() == ":"]  # the rigid plant: one line each
+    assert sorted(line.get_ydata()[0] for line in rigid) == [1.0, 5.0]
+    assert any("rigid" in t.get_text() for t in stiffness.texts)
+    ylabels = [t.get_text() for t in payload.get_yticklabels() if t.get_text()]
+    assert ylabels and all(re.fullmatch(r"[\d.]+", s) for s in ylabels)  # plain numbers, no 10^x clutter
+
+
+def test_relative_sensitivity_paragraph():
+    from ladrc.report.robustness import relative_sensitivity, robustness_markdown
+
+    study = synthetic_study()
+    assert relative_sensitivity(study, "payload_mass", "LADRC") == pytest.approx(1.3)
+    assert relative_sensitivity(study, "payload_mass", "PID") == pytest.approx(1.09)
+    assert relative_sensitivity(study, "stiffness", "PID") is None  # its first run diverged
+    md = "\n".join(robustness_markdown(study))
+    text = section(md, "### Relative sensitivity to the payload")
+    assert "LADRC's summed rms_error grows ×1.30" in text and "PID's summed rms_error grows ×1.09" in text
+    assert "LADRC is the more sensitive" in text
+    assert f"still {fmt(5.0 / 1.3)} times below PID without payload" in text
+    assert "`b0`" in text  # the b/b0 mismatch the payload causes, computed on the model

@@ -144,7 +144,8 @@ def cmd_paper(args) -> int:
 
     pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
     if raw_step is not None:
-        pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results))
+        pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results,
+                                  note="Table 2's raw-step variant: the targets applied as steps at t = 0."))
     (out / "report.html").write_text(report_html(pages, md, title=PAPER_TITLE, robustness=study))
     print(f"paper: {len(figures)} figures, report.md and report.html in {out}/ ({time.perf_counter() - t0:.1f} s)")
     diverged = [r.diverged for run in runs.values() for r in run.results.values() if r.diverged]

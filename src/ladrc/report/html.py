@@ -63,11 +63,14 @@ class HtmlScenario:
         Supplies the robot (kinematics), drive limits and disturbance.
     results : dict of str to SimulationResult
         Controller name to result, in the scenario's order.
+    note : str
+        A sentence shown under the scenario's description (e.g. how a variant differs).
     """
 
     name: str
     setup: Setup
     results: dict[str, SimulationResult]
+    note: str = ""
 
 
 # --------------------------------------------------------------------------- data for display
@@ -172,9 +175,9 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
 
     Rows (shared time axis): ``q`` with ``q_ref`` (rad); ``|e| = |q_ref − q|`` on a log scale
     (rad: every controller's error readable, even a hundred times apart); ``tau``
-    applied (solid), ``tau_cmd`` commanded (dotted) with the drive limits and the
-    disturbance ``tau_d`` (N·m); and, when the scenario has an LADRC, ``z3`` against ``f``
-    (rad/s²). Clicking a legend entry toggles a controller in every row.
+    applied (solid), ``tau_cmd`` commanded (dotted) with the drive limits (N·m); when the
+    scenario has an LADRC, ``z3`` against ``f`` (rad/s²); when it has one, the external
+    disturbance ``tau_d`` (N·m). Clicking a legend entry toggles a controller in every row.
 
     Parameters
     ----------
@@ -325,13 +328,13 @@ def robustness_figure(study) -> go.Figure:
         One panel per varied parameter, log y; an infinite stiffness (the rigid nominal plant)
         is a dotted horizontal line, not a point on the axis.
     """
-    from .robustness import _LABELS
+    from .robustness import PARAMETER_LABELS
 
     params = study.parameters
-    fig = make_subplots(rows=1, cols=len(params), subplot_titles=[_LABELS.get(p, (p, ""))[0] for p in params],
+    fig = make_subplots(rows=1, cols=len(params), subplot_titles=[PARAMETER_LABELS.get(p, (p, ""))[0] for p in params],
                         horizontal_spacing=0.07)
     for k, param in enumerate(params, start=1):
-        _, scale = _LABELS.get(param, (param, "linear"))
+        _, scale = PARAMETER_LABELS.get(param, (param, "linear"))
         for i, c in enumerate(study.controllers):
             values, errs = study.series(param, c)
             finite_x = np.isfinite(values) & np.isfinite(errs)
@@ -491,7 +494,7 @@ def report_html(scenarios: Sequence[HtmlScenario], report_markdown: str, *, titl
         parts.append(f"""
 <section class="scenario" id="{sid}">
 <h2>{html.escape(sc.name)}</h2>
-<p>{html.escape(desc)} Controllers: {controllers}.</p>{diverged}
+<p>{html.escape(desc)} Controllers: {controllers}.{" " + html.escape(sc.note) if sc.note else ""}</p>{diverged}
 <div class="layout">
 <div class="side">
 {_figure_div(arm_fig, f"{sid}-arm")}

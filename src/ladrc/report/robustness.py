@@ -10,7 +10,8 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..studies.robustness import RobustnessStudy
 
-_LABELS = {
+#: Axis label and x scale of each varied parameter.
+PARAMETER_LABELS = {
     "payload_mass": ("payload at the tool point (kg)", "linear"),
     "friction_scale": ("friction (× nominal)", "linear"),
     "stiffness": ("joint stiffness (N·m/rad)", "log"),
@@ -43,7 +44,7 @@ def plot_robustness(study: RobustnessStudy, axes=None) -> Figure:
     else:
         fig = axes[0].figure
     for ax, param in zip(axes, params):
-        label, scale = _LABELS.get(param, (param, "linear"))
+        label, scale = PARAMETER_LABELS.get(param, (param, "linear"))
         diverged_x = []
         for c, marker in zip(study.controllers, "osd^v"):
             values, errs = study.series(param, c)
@@ -112,7 +113,7 @@ def robustness_markdown(study: RobustnessStudy) -> list[str]:
              + ". Values are the sum over the joints of rms_error (rad).", "",
              f"![{FIGURE_NAME}]({FIGURE_NAME})", ""]
     for param in study.parameters:
-        label, _ = _LABELS.get(param, (param, "linear"))
+        label, _ = PARAMETER_LABELS.get(param, (param, "linear"))
         pts = [p for p in study.points if p.parameter == param]
         lines += [f"### {label}", "", "| value | " + " | ".join(study.controllers) + " |",
                   "|---|" + "---|" * len(study.controllers)]
@@ -174,7 +175,8 @@ def _sensitivity_paragraph(study: RobustnessStudy) -> list[str]:
                       f"the true input gain `b = [D(q)⁻¹]_jj` with {fmt(float(values[-1]))} kg is "
                       f"[{', '.join(f'{x:.3f}' for x in ratio)}] × `b0`. The LESO absorbs `(b − b0)·u` into its "
                       "estimate of the total disturbance, but the loop's effective gain changes with `b/b0`, and "
-                      "the paper's law, whose error is mostly lag behind the moving reference, feels that. "
-                      "PID's error is mostly its large lag and gravity droop at these gains, to which the "
-                      "payload adds comparatively little.")
+                      "the paper's law, whose error is mostly lag behind the moving reference (see the tracking "
+                      "comparison: the feed-forward law removes most of it), feels that. PID's error is large "
+                      "already at these gains (see its gravity note), so the same payload adds less to it in "
+                      "relative terms.")
     return lines + [""]

@@ -7,6 +7,7 @@ Python package (the ``test`` extra), which drives that system browser through
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 import re
@@ -224,3 +225,16 @@ def test_cli_run_writes_report_md_and_html(tmp_path):
     page = (out / "report.html").read_text()
     assert 'id="s0-arm"' in page and 'id="s0-j6"' in page and "ladrc run: paper-experiment" in page
     assert "## paper-experiment" in (out / "report.md").read_text()
+
+
+def test_page_of_a_diverged_run_says_so_and_keeps_its_rows(scenarios):
+    sc = scenarios[0]
+    msg = "joint 2 left |v| <= 100 rad/s at t = 0.2 s"
+    cut = sc.results["PID"].truncated(200)
+    broken = HtmlScenario(sc.name, sc.setup, {"LADRC": sc.results["LADRC"],
+                                              "PID": dataclasses.replace(cut, diverged=msg)})
+    _, frames = arm_replay(broken, frame_rate=20.0)
+    pid = np.asarray(frames["arms"][2])
+    np.testing.assert_allclose(pid[-1], pid[4], atol=1e-4)  # after its last row (t = 0.199 s) it stays put
+    page = report_html([broken], "# t\n", title="t")
+    assert msg.replace("<", "&lt;") in page

@@ -293,9 +293,11 @@ def arm_replay(scenario: HtmlScenario, frame_rate: float = ARM_FRAME_RATE) -> tu
     longest = max(results.values(), key=lambda r: r.t.size)
     end = float(longest.t[-1]) if longest.t.size else 0.0
     times = np.round(np.arange(int(np.floor(end * frame_rate + 1e-9)) + 1) / frame_rate, 9)
-    poses = [chain_points(robot, longest.q_ref[_frame_rows(longest.t, times)])]
-    for r in results.values():  # a diverged run stays at its last logged pose
-        poses.append(chain_points(robot, r.q[_frame_rows(r.t, times)]))
+    q0 = np.broadcast_to(scenario.setup.q0, (times.size, robot.n))
+    at = lambda r, arr: arr[_frame_rows(r.t, times)] if r.t.size else q0  # noqa: E731
+    poses = [chain_points(robot, at(longest, longest.q_ref))]
+    for r in results.values():  # a diverged run stays at its last logged pose (at q0 if it logged none)
+        poses.append(chain_points(robot, at(r, r.q)))
     fig = go.Figure()
     fig.add_trace(_chain_trace(poses[0][0], "reference q_ref", "#999999", width=4, opacity=0.8))
     for i, name in enumerate(results):

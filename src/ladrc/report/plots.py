@@ -510,9 +510,11 @@ def plot_disturbance_estimate(result: SimulationResult, joint: int, ax: Axes | N
         twin = ax.twinx()
         twin.plot(t, tau_d, color="tab:purple", linewidth=1.0, alpha=0.8,
                   label=f"disturbance torque $\\tau_{{d,{joint}}}$ (right axis)")
+        ax.set_zorder(twin.get_zorder() + 1)  # f and z3 in front of the disturbance torque
+        ax.patch.set_visible(False)
         twin.set_ylabel("$\\tau_d$ (N·m)", color="tab:purple")
         twin.tick_params(axis="y", colors="tab:purple")
-        fit = _fit(np.asarray(tau_d, float)[window])
+        fit = _fit(np.asarray(tau_d, float)[window], margin=0.35)  # drawn smaller: f stays visible beside it
         if fit is not None:
             twin.set_ylim(*fit)
     if t_from is not None and t.size:

@@ -94,6 +94,10 @@ def test_joint_figure_rows_and_limits(scenarios):
     limit = float(experiment.setup.torque_limit[0])
     ys = sorted(s.y0 for s in fig.layout.shapes if s.type == "line" and s.y0 == s.y1)
     assert ys == [-limit, limit]
+    band = [s for s in fig.layout.shapes if s.type == "rect"]  # the step's ±2 % band around the target
+    r = experiment.results["LADRC"]
+    target, step = r.q_ref[-1, 0], abs(r.q_ref[-1, 0] - r.q[0, 0])
+    assert len(band) == 1 and (band[0].y0, band[0].y1) == pytest.approx((target - 0.02 * step, target + 0.02 * step))
     assert any(tr.name == "LADRC tau_cmd" for tr in fig.data)
 
 
@@ -191,6 +195,20 @@ def test_browser_every_plot_and_arm_renders(browser_page, scenarios):
         assert img.std() > 10
         for c, color in zip(sc.results, ("#1f77b4", "#ff7f0e", "#2ca02c")):
             assert _count_color(img, color) > 50, (sc.name, c)  # each controller's arm is drawn (WebGL)
+
+
+def test_browser_play_advances_the_cursor(browser_page):
+    page, _ = browser_page
+    page.evaluate("window.ladrcReport.setFrame('s1', 0)")
+    button = page.locator("#s1-player button")
+    button.click()
+    page.wait_for_function("+document.querySelector('#s1-player input').value > 0", timeout=20000)
+    button.click()  # pause: the cursor stops
+    page.wait_for_timeout(200)
+    held = page.evaluate("+document.querySelector('#s1-player input').value")
+    page.wait_for_timeout(500)
+    assert page.evaluate("+document.querySelector('#s1-player input').value") == held
+    assert "play" in button.inner_text()
 
 
 def test_browser_time_cursor_moves_the_arm(browser_page, scenarios):

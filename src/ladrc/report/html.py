@@ -33,6 +33,7 @@ import plotly.io as pio
 from plotly.offline import get_plotlyjs
 from plotly.subplots import make_subplots
 
+from ..analysis.metrics import SETTLING_BAND
 from ..robot.model import Robot
 from ..scenario import Setup
 from ..simulation import SimulationResult
@@ -173,7 +174,7 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
     that row's initial y-range (:func:`ladrc.report.plots.robust_limits`; double-click
     the row to see all).
 
-    Rows (shared time axis): ``q`` with ``q_ref`` (rad); ``|e| = |q_ref − q|`` on a log scale
+    Rows (shared time axis): ``q`` with ``q_ref`` (rad; for a step, the ±2 % settling band); ``|e| = |q_ref − q|`` on a log scale
     (rad: every controller's error readable, even a hundred times apart); ``tau``
     applied (solid), ``tau_cmd`` commanded (dotted) with the drive limits (N·m); when the
     scenario has an LADRC, ``z3`` against ``f`` (rad/s²); when it has one, the external
@@ -237,6 +238,13 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
         fig.add_trace(_line(longest.t, tau_d, "disturbance tau_d", "#7f3fbf", "disturbance", show=True,
                             width=1.2, max_points=max_points, hover="tau_d = %{y:.4g} N·m<extra></extra>"),
                       row=rows, col=1)
+    if longest.reference_kind == "step" and longest.t.size:  # the ±2 % band of the settling time
+        target, step = float(longest.q_ref[-1, j]), abs(float(longest.q_ref[-1, j] - longest.q[0, j]))
+        if step > 0.0:
+            fig.add_hrect(y0=target - SETTLING_BAND * step, y1=target + SETTLING_BAND * step, row=1, col=1,
+                          fillcolor="rgba(44,160,44,0.15)", line_width=0, layer="below",
+                          annotation_text=f"±{100 * SETTLING_BAND:g} % band", annotation_position="bottom right",
+                          annotation_font_size=10)
     if limit is not None and np.isfinite(limit[j]):
         for sign in (1.0, -1.0):
             fig.add_hline(y=sign * float(limit[j]), row=3, col=1, line={"color": "#c00000", "dash": "dash", "width": 1},

@@ -252,9 +252,9 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
                           annotation_position="top left", annotation_font_size=10)
     errors = np.concatenate([np.asarray(tr.y, dtype=float) for tr in fig.data if tr.name.endswith(" |e|")])
     errors = errors[np.isfinite(errors) & (errors > 0)]
-    if errors.size:  # zero crossings of e would pull a log axis down to 1e-16: at most seven decades
+    if errors.size:  # zero crossings of e would pull a log axis down to 1e-16: the bulk, at most nine decades
         top = float(np.log10(errors.max())) + 0.3
-        low = max(float(np.log10(np.percentile(errors, 1.0))) - 0.7, top - 7.0)
+        low = max(float(np.log10(np.percentile(errors, 5.0))) - 0.7, top - 9.0)
         fig.update_yaxes(type="log", range=[low, top], dtick=1, exponentformat="power", row=2, col=1)
     for row, key in ((3, "tau"), (4, "f")):  # a start-up peak would flatten the rest: show the bulk first
         traces = [tr for tr in fig.data if tr.name.endswith(f" {key}") or (key == "f" and tr.name.endswith(" z3"))]

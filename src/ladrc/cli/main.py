@@ -110,7 +110,10 @@ def cmd_run(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from ..report.paper import PAPER_TITLE, PaperRun, paper_figures, paper_report_markdown, save_figures
+    from ..report.html import HtmlScenario, report_html
+    from ..report.paper import (PAPER_TITLE, PaperRun, paper_figures, paper_report_markdown, raw_step_setup,
+                                save_figures)
+    from ..scenario import run_setup
 
     t0 = time.perf_counter()
     out: Path = args.out
@@ -119,9 +122,6 @@ def cmd_paper(args) -> int:
         setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine)
         runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
         print(f"{name}:\n{_summary(results, metrics)}")
-    from ..report.paper import raw_step_setup
-    from ..scenario import run_setup
-
     raw_step = None
     raw_setup = raw_step_setup(runs["paper-experiment"].setup)
     if raw_setup is not None:  # Table 2's raw-step variant: the same experiment, targets as steps at t = 0
@@ -140,8 +140,6 @@ def cmd_paper(args) -> int:
     save_figures(figures, out)
     md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step)
     (out / "report.md").write_text(md)
-    from ..report.html import HtmlScenario, report_html
-
     pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
     if raw_step is not None:
         pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results,

@@ -66,12 +66,22 @@ def scenarios():
     return [short_scenario("paper-tracking", 0.6), short_scenario("paper-experiment", 0.4)]
 
 
+def small_study():
+    """A robustness study written by hand: two controllers, a payload sweep and a stiffness sweep with rigid."""
+    from ladrc.studies.robustness import RobustnessPoint, RobustnessStudy
+
+    points = [RobustnessPoint(p, v, {"LADRC": e1, "PID": e2}, {"LADRC": None, "PID": None})
+              for p, v, e1, e2 in (("payload_mass", 0.0, 1.0, 5.0), ("payload_mass", 5.0, 1.3, 5.4),
+                                   ("stiffness", 1e4, 1.2, 5.1), ("stiffness", float("inf"), 1.0, 5.0))]
+    return RobustnessStudy("paper-tracking", 10.0, ("LADRC", "PID"), True, points)
+
+
 @pytest.fixture(scope="module")
 def page_file(scenarios, tmp_path_factory):
     runs = {s.name: PaperRun.from_setup(s.setup, s.results) for s in scenarios}
     md = paper_report_markdown(runs, paper_figure_names(runs))
     path = tmp_path_factory.mktemp("html") / "report.html"
-    path.write_text(report_html(scenarios, md, title="ladrc test report", frame_rate=50.0))
+    path.write_text(report_html(scenarios, md, title="ladrc test report", robustness=small_study(), frame_rate=50.0))
     return path
 
 
@@ -180,7 +190,7 @@ def test_browser_every_plot_and_arm_renders(browser_page, scenarios):
     page, _ = browser_page
     ids = page.evaluate("Array.from(document.querySelectorAll('.js-plotly-plot')).map(d => d.id)")
     expected = [f"s{i}-{part}" for i, sc in enumerate(scenarios)
-                for part in ["arm"] + [f"j{j}" for j in range(1, sc.setup.n + 1)]]
+                for part in ["arm"] + [f"j{j}" for j in range(1, sc.setup.n + 1)]] + ["robustness-plot"]
     assert sorted(ids) == sorted(expected)
     for pid in expected:
         if pid.endswith("arm"):

@@ -77,7 +77,7 @@ def input_files(loaded) -> list[Path]:
 
 def run_files(controllers, table_format: str = "csv") -> list[str]:
     """The names ``ladrc run`` writes in its output folder."""
-    names = ["scenario.toml", "metrics.json", "tracking.png"]
+    names = ["scenario.toml", "metrics.json", "tracking.png", "torque.png", "report.md", "report.html"]
     for c in controllers:
         names += [f"{c}.{table_format}", f"{c}_leso.png"]
     return names
@@ -106,7 +106,7 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     from ..files import prepare_output_dir
     from ..scenario import build, load_scenario, run_setup
     from ..scenario.budget import check_budget
-    from .outputs import metrics_of, write_run, write_run_figures
+    from .outputs import metrics_of, write_run, write_run_figures, write_run_report
 
     loaded = load_scenario(spec)
     setup = build(loaded)
@@ -130,7 +130,8 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     metrics = metrics_of(results)
     write_run(out_dir, setup, results, metrics, table_format)
     if plots:
-        write_run_figures(out_dir, results)
+        figures = write_run_figures(out_dir, results, torque_limit=setup.torque_limit)
+        write_run_report(out_dir, setup, results, [p.name for p in figures])
     return setup, results, metrics, out_dir
 
 
@@ -159,9 +160,11 @@ def cmd_run(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from ..report.paper import PaperRun, paper_figures, paper_report_markdown, save_figures
-
+    from ..report.html import HtmlScenario, report_html
+    from ..report.paper import (PAPER_TITLE, PaperRun, paper_figures, paper_report_markdown, raw_step_setup,
+                                save_figures)
     from ..files import prepare_output_dir
+    from ..scenario import run_setup
 
     t0 = time.perf_counter()
     out: Path = args.out
@@ -172,6 +175,10 @@ def cmd_paper(args) -> int:
                                               table_format=args.format, decimate=args.decimate)
         runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
         print(f"{name}:\n{_summary(results, metrics)}")
+    raw_step = None
+    raw_setup = raw_step_setup(runs["paper-experiment"].setup)
+    if raw_setup is not None:  # Table 2's raw-step variant: the same experiment, targets as steps at t = 0
+        raw_step = PaperRun.from_setup(raw_setup, run_setup(raw_setup, engine=args.engine, notify=_note))
     from ..report.robustness import FIGURE_NAME, plot_robustness
     from ..studies import run_robustness
 
@@ -184,8 +191,14 @@ def cmd_paper(args) -> int:
     figures = paper_figures(runs)
     figures[FIGURE_NAME] = plot_robustness(study)
     save_figures(figures, out)
-    (out / "report.md").write_text(paper_report_markdown(runs, list(figures), robustness=study))
-    print(f"paper: {len(figures)} figures and report.md in {out}/ ({time.perf_counter() - t0:.1f} s)")
+    md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step)
+    (out / "report.md").write_text(md)
+    pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
+    if raw_step is not None:
+        pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results,
+                                  note="Table 2's raw-step variant: the targets applied as steps at t = 0."))
+    (out / "report.html").write_text(report_html(pages, md, title=PAPER_TITLE, robustness=study))
+    print(f"paper: {len(figures)} figures, report.md and report.html in {out}/ ({time.perf_counter() - t0:.1f} s)")
     diverged = [r.diverged for run in runs.values() for r in run.results.values() if r.diverged]
     for msg in diverged:
         print(f"ladrc: {msg}", file=sys.stderr)

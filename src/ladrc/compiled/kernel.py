@@ -56,7 +56,7 @@ def _stage_angles(cb, sb, c, vel, qs, ws):
             ws[j, WS_SIN] = np.sin(qs[j])
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def _rhs(ctx, xs, c, kprev, k, s, stage, out):
     """The plant's right-hand side: the derivative at ``xs = x + c kprev`` into ``out`` (the stage angles
     from the step's start by :func:`_stage_angles`), at stage ``stage`` of RK4 step ``s`` of interval
@@ -78,14 +78,13 @@ def _rhs(ctx, xs, c, kprev, k, s, stage, out):
         row = samples + 3 * (k * substeps + s) + stage
     link_torque(drives, eps, viscous_only, motor_side, xs[Q], xs[V], xs[THETA], xs[W], tau, dist[row], lin)
     aba_at_angles(chain, xs[V], lin, ws, out[V])
-    if any_flex:
-        motor_acceleration(drives, eps, viscous_only, motor_side, xs[Q], xs[V], xs[THETA], xs[W], tau, out[V],
-                           out[W])
     for j in range(xs.shape[1]):
         out[Q, j] = xs[V, j]
-        out[THETA, j] = xs[W, j]
-        if not any_flex:
-            out[W, j] = out[V, j]
+    if any_flex:  # (without flexible joints the motor rows are not integrated: rows = 2)
+        motor_acceleration(drives, eps, viscous_only, motor_side, xs[Q], xs[V], xs[THETA], xs[W], tau, out[V],
+                           out[W])
+        for j in range(xs.shape[1]):
+            out[THETA, j] = xs[W, j]
 
 
 @njit(**JIT)
@@ -153,12 +152,28 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         for j in range(n):
             x[r, j] = run.x0[r, j]
     tau = unmanaged(ctrl.tau)
+    tau_cmd = unmanaged(ctrl.tau_cmd)
+    par = unmanaged(ctrl.params)
+    limits = unmanaged(ctrl.limits)
+    state = unmanaged(ctrl.state)
     for j in range(n):
         tau[j] = 0.0  # the drive starts unpowered (as after reset)
-        for r in range(ctrl.state.shape[0]):
-            ctrl.state[r, j] = ctrl.state0[r, j]
+        for r in range(state.shape[0]):
+            state[r, j] = ctrl.state0[r, j]
+    ref_tab = unmanaged(inputs.ref)
+    noise_tab = unmanaged(sensor.noise)
+    log_qref = unmanaged(logs.q_ref)
+    log_q = unmanaged(logs.q)
+    log_v = unmanaged(logs.v)
+    log_tau = unmanaged(logs.tau)
+    log_z = unmanaged(logs.z)
+    log_f = unmanaged(logs.f)
+    log_cmd = unmanaged(logs.tau_cmd)
+    log_th = unmanaged(logs.theta)
+    log_ts = unmanaged(logs.tau_sensor)
     meas = THETA if sensor.measure_motor else Q
-    buf = np.empty((sensor.delay + 1, n))
+    buf_ = np.empty((sensor.delay + 1, n))
+    buf = unmanaged(buf_)
     for i in range(sensor.delay + 1):
         for j in range(n):
             buf[i, j] = x[meas, j]
@@ -170,34 +185,34 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     observer = ctrl.code == LADRC_CODE
     started = False
     for k in range(samples):
-        noise = sensor.noise[k] if sensor.noise_std > 0.0 else y
+        noise = noise_tab[k] if sensor.noise_std > 0.0 else y
         kbuf = read_sensor(buf, kbuf, x[meas], sensor.q_step, sensor.noise_std, noise, y)
-        ref = inputs.ref[k]
-        _controller_sample(ctrl.code, ctrl.params, ctrl.limits, ctrl.limited, h, ctrl.state, started, y, ref[0],
-                           ref[1], ref[2], tau, ctrl.tau_cmd)
+        ref = ref_tab[k]
+        _controller_sample(ctrl.code, par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2], tau,
+                           tau_cmd)
         started = True
         _rhs(ctx, x, 0.0, k1, k, 0, STAGE_START, k1)
         if k % dec == 0:
             i = k // dec
             for j in range(n):
-                logs.q_ref[i, j] = ref[0, j]
-                logs.q[i, j] = x[Q, j]
-                logs.v[i, j] = x[V, j]
-                logs.tau[i, j] = tau[j]
+                log_qref[i, j] = ref[0, j]
+                log_q[i, j] = x[Q, j]
+                log_v[i, j] = x[V, j]
+                log_tau[i, j] = tau[j]
             if ctrl.limited:
                 for j in range(n):
-                    logs.tau_cmd[i, j] = ctrl.tau_cmd[j]
+                    log_cmd[i, j] = tau_cmd[j]
             if plant.any_flex:
                 for j in range(n):
-                    logs.theta[i, j] = x[THETA, j]
+                    log_th[i, j] = x[THETA, j]
                 joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, x[Q], x[V], x[THETA],
-                                    x[W], tau, k1[V], logs.tau_sensor[i])
+                                    x[W], tau, k1[V], log_ts[i])
             if observer:
                 for j in range(n):
-                    logs.z[i, 0, j] = ctrl.state[Z1, j]
-                    logs.z[i, 1, j] = ctrl.state[Z2, j]
-                    logs.z[i, 2, j] = ctrl.state[Z3, j]
-                ladrc_total_disturbance(ctrl.params, k1[W] if meas == THETA else k1[V], tau, logs.f[i])
+                    log_z[i, 0, j] = state[Z1, j]
+                    log_z[i, 1, j] = state[Z2, j]
+                    log_z[i, 2, j] = state[Z3, j]
+                ladrc_total_disturbance(par, k1[W] if meas == THETA else k1[V], tau, log_f[i])
         if k == run.steps:
             break
         _interval(ctx, x, k, run.substeps, hs, rows, ks, xs)
@@ -206,8 +221,14 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         j, sp, fin = first_diverged(x, plant.any_flex, run.max_speed)
         if j >= 0:
             _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
-            _keep_alive(vec_, buf, ks_, buf, vec_)
+            _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
+            _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
+            _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
+            _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
             return DIVERGED, k + 1, j + 1, sp, fin
     _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
-    _keep_alive(vec_, buf, ks_, buf, vec_)
+    _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
+    _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
+    _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
+    _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
     return OK, samples, 0, 0.0, True

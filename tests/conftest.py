@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 import textwrap
 from pathlib import Path
 
 import pytest
+
+
+def pytest_configure(config) -> None:
+    """Compiled kernels (JIT cache, ahead-of-time module) go to a temporary folder, never to the
+    user's ``~/.cache/ladrc``, unless ``LADRC_CACHE_DIR`` is set (CI may keep one between runs).
+    Set here, before any test module imports the compiled engine (its cache folder is fixed then)."""
+    if not os.environ.get("LADRC_CACHE_DIR"):
+        os.environ["LADRC_CACHE_DIR"] = tempfile.mkdtemp(prefix="ladrc-test-cache-")
 
 from ladrc.robot import Robot, load_builtin, load_urdf
 

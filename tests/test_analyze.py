@@ -250,3 +250,22 @@ def test_exact_pd_gains_put_the_sampled_pair_at_exp_s_h():
         ctrl = np.asarray(paper.control_poles)
         if wc == 70.0:
             assert np.min(np.abs(ctrl - np.exp(-wc * h))) > 5e-3  # the paper's gains do not map exactly
+
+
+def test_arm_b_ratio_covers_the_whole_reference_against_a_dense_evaluation():
+    from ladrc.robot.dynamics import inverse_inertia_diagonal
+    from ladrc.scenario import build, load_scenario
+
+    setup = build(load_scenario("paper-tracking"))
+    a = analyze_setup(setup, "LADRC")
+    sc = setup.scenario
+    times = np.arange(0.0, sc.duration + 0.5 * 0.01, 0.01)  # every 10 ms of the whole run, and q0
+    qs = [setup.q0] + [setup.reference.evaluate(t)[0] for t in times]
+    dense = np.array([inverse_inertia_diagonal(setup.robot, q) for q in qs]) / setup.b0["LADRC"]
+    lo, hi = dense.min(axis=0), dense.max(axis=0)
+    span = hi - lo
+    assert span[:4].min() > 0.05  # the reference moves the gains of joints 1-4: a range worth checking
+    # the analysis's range is inside the dense one and reaches within 2 % of its extent at both ends
+    assert np.all(a.arm_b_ratio[:, 0] >= lo - 1e-12) and np.all(a.arm_b_ratio[:, 1] <= hi + 1e-12)
+    assert np.all(a.arm_b_ratio[:, 0] <= lo + 0.02 * span)
+    assert np.all(a.arm_b_ratio[:, 1] >= hi - 0.02 * span)

@@ -566,3 +566,87 @@ def test_bench_prints_the_json_contract_last(short_scenario, monkeypatch, capsys
         assert data["engine"] == engine and data["controllers"] == 2 and data["repeat"] == 2
         assert data["simulated_seconds"] == 0.2 and 0 < data["loop_seconds_min"] <= data["loop_seconds_median"]
     assert bench_main([str(short_scenario), "--repeat", "0"]) == 2
+
+
+# ---------------------------------------------------------------------------------------------
+# cases the mutation run found untested; caches that cannot go stale
+
+
+@pytest.mark.parametrize("derivative", ["measurement", "error"])
+def test_pid_first_torque_with_an_initial_velocity_is_the_closed_form_on_both_engines(derivative):
+    robot = ARMS["ur5-like"]()
+    n, h = robot.n, 1e-3
+    q0, v0 = np.full(n, 0.2), np.linspace(-0.6, 0.6, n)
+    kp, kd = np.full(n, 100.0), np.full(n, 10.0)
+    ref = SineReference(np.full(n, 0.3), np.full(n, 0.1), np.full(n, 2.0), np.zeros(n))
+    runs = _both(robot, lambda: PID(h, kp, 0.0, kd, derivative=derivative), ref, ConstantDisturbance(np.zeros(n)),
+                 q0, v0, 0.2, h)
+    e0 = ref.evaluate(0.0)[0] - q0
+    d0 = -v0 if derivative == "measurement" else ref.evaluate(0.0)[1] - v0  # no derivative kick at k = 0
+    for r in runs:
+        np.testing.assert_allclose(r.tau[0], kp * e0 + kd * d0, rtol=1e-14, atol=1e-12)
+    _assert_same_run(*runs)
+
+
+def test_cache_key_covers_every_source_the_compiled_code_depends_on(tmp_path):
+    import inspect
+    import shutil
+
+    import ladrc
+    from ladrc._subset import marked
+    from ladrc.compiled import engine, kernel  # noqa: F401  (imports every marked function)
+
+    root = Path(ladrc.__file__).parent
+    needed = {Path(inspect.getsourcefile(f)).resolve().relative_to(root).as_posix() for f in marked()}
+    needed |= {p.relative_to(root).as_posix() for p in (root / "compiled").glob("*.py")
+               if "numba" in p.read_text() and p.name != "__init__.py"}
+    assert needed <= set(engine.SOURCES), sorted(needed - set(engine.SOURCES))
+    # an edit to any of them changes the key of both caches
+    copy = tmp_path / "ladrc"
+    shutil.copytree(root, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    base = engine.cache_key(copy)
+    assert base == engine.cache_key()
+    for name in ("compiled/dynamics.py", "controllers/ladrc.py", "simulation/plant.py"):
+        f = copy / name
+        text = f.read_text()
+        f.write_text(text + "\n# edited\n")
+        assert engine.cache_key(copy) != base, name
+        f.write_text(text)
+    assert engine.cache_key(copy) == base
+
+
+def test_jit_cache_lives_in_the_keyed_folder():
+    from ladrc.compiled import engine, kernel
+
+    folder = engine.jit_cache_dir()
+    assert folder.name == f"jit-{engine.cache_key()}"
+    for fn in (kernel.closed_loop, cd.aba_at_angles):
+        assert Path(fn._cache._cache_path).resolve().is_relative_to(folder.resolve())
+
+
+@pytest.mark.slow
+def test_an_edit_to_a_dependency_is_not_hidden_by_the_jit_cache(tmp_path):
+    """Numba's own cache checks only the file of the compiled function: edit ``compiled/dynamics.py``
+    (gravity's sign in the ABA) in a copy of the package, keep the JIT cache, run again."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    import ladrc
+
+    pkg = tmp_path / "src" / "ladrc"
+    shutil.copytree(Path(ladrc.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    code = ("import numpy as np; from ladrc import build, load_scenario; from ladrc.compiled import simulate_compiled;"
+            "s = build(load_scenario('paper-tracking')); c = s.make_controller('PID');"
+            "r = simulate_compiled(s.plant, c, s.reference, s.disturbance, s.q0, s.v0, 0.2); print(repr(r.q[-1, 1]))")
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / "src"), LADRC_AOT="0", LADRC_CACHE_DIR=str(tmp_path / "cache"))
+    run = lambda: subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,  # noqa: E731
+                                 check=True).stdout.strip()
+    before = run()
+    dyn = pkg / "compiled" / "dynamics.py"
+    text = dyn.read_text()
+    assert text.count("g2 = -chain[n, GRAVITY + 2]") == 1  # gravity's z component, in the ABA
+    dyn.write_text(text.replace("g2 = -chain[n, GRAVITY + 2]", "g2 = chain[n, GRAVITY + 2]"))
+    after = run()
+    assert after != before

@@ -301,3 +301,61 @@ def test_pid_input_errors(kwargs, field):
         PID(H, **kwargs)
     with pytest.raises(InputError, match="sample_time"):
         PID(0.0, [1.0])
+
+
+# --------------------------------------------------------------------------- input checks, registry
+
+
+def _controllers(n: int = 6):
+    return [LADRC(H, np.full(n, 10.0), np.ones(n)), PID(H, np.full(n, 100.0), 1.0, np.full(n, 10.0))]
+
+
+@pytest.mark.parametrize("bad", [0.5, [0.5], np.zeros(5), np.zeros((1, 6)), None, np.zeros(7)],
+                         ids=["scalar", "len-1", "short", "2-D", "None", "long"])
+def test_update_rejects_a_measurement_of_the_wrong_shape_and_keeps_its_state(bad):
+    for ctrl in _controllers():
+        ctrl.reset(np.full(6, 0.1), np.zeros(6))
+        ctrl.update(0.0, np.full(6, 0.1), np.zeros(6))
+        before = ctrl._state.copy()
+        with pytest.raises(ValueError, match=r"q: expected"):
+            ctrl.update(H, bad, np.zeros(6))
+        np.testing.assert_array_equal(ctrl._state, before)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_update_rejects_non_finite_measurements_and_the_next_sample_is_as_without_it(value):
+    for make in (lambda: _controllers()[0], lambda: _controllers()[1]):
+        clean, hit = make(), make()
+        for c in (clean, hit):
+            c.reset(np.zeros(6), np.zeros(6))
+            c.update(0.0, np.full(6, 0.01), np.full(6, 0.1))
+        y = np.full(6, 0.02)
+        y[3] = value
+        with pytest.raises(ValueError, match="finite"):
+            hit.update(H, y, np.full(6, 0.1))
+        y[3] = 0.02
+        np.testing.assert_array_equal(hit.update(H, y, np.full(6, 0.1)), clean.update(H, y, np.full(6, 0.1)))
+
+
+@pytest.mark.parametrize("h", [0.0, -1e-3, np.inf, np.nan])
+def test_sample_times_must_be_positive_and_finite(h):
+    for make in (lambda: LADRC(h, [10.0], [1.0]), lambda: PID(h, [1.0])):
+        with pytest.raises(ValueError, match="sample_time"):
+            make()
+
+
+def test_controller_types_are_registered_once_with_distinct_codes():
+    from ladrc.controllers import CONTROLLER_TYPES, controller_type, type_named
+
+    assert [t.name for t in CONTROLLER_TYPES] == ["ladrc", "pid"]
+    assert sorted(t.code for t in CONTROLLER_TYPES) == list(range(len(CONTROLLER_TYPES)))
+    lad, pid = _controllers()
+    assert controller_type(lad) is type_named("ladrc") and controller_type(pid) is type_named("pid")
+    assert type_named("ladrc").observer and not type_named("pid").observer
+
+    class Tweaked(LADRC):  # a subclass may change update(): it is not assumed to be the registered type
+        pass
+
+    assert controller_type(Tweaked(H, [10.0], [1.0])) is None
+    with pytest.raises(KeyError, match="no controller type 'mpc'"):
+        type_named("mpc")

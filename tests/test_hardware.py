@@ -708,3 +708,26 @@ def test_ramped_step_reaches_the_target_at_ramp_time_at_rest_and_settles_against
     assert met.settling_time[0] >= 0.9 * tau98 * T
     assert np.max(np.abs(res.q_ref - res.q)) < SETTLING_BAND * target
     np.testing.assert_allclose(met.overshoot_pct[0], 100 * max(0.0, np.max(q - target)) / target)
+
+
+def test_the_plant_gets_the_scenarios_viscous_friction_not_only_the_robot(tmp_path):
+    """``robot.viscous_friction = 0.9 x`` the model's: the simulated plant uses it (checked through the
+    accelerations it integrates), and so does the controller designer's rigid-equivalent arm."""
+    base = build(load_scenario("paper-tracking"))
+    scaled = 0.9 * base.robot.viscous_friction
+    assert np.all(scaled > 0)
+    text = (Path(__file__).parents[1] / "src/ladrc/scenario/builtin/paper-tracking.toml").read_text()
+    line = "viscous_friction = [0.3, 0.4, 0.5, 0.5, 0.4, 0.3]"
+    assert line in text
+    text = text.replace(line, "viscous_friction = [" + ", ".join(repr(float(x)) for x in scaled) + "]")
+    setup = build(load_scenario_text(text, "scaled.toml", tmp_path))
+    np.testing.assert_array_equal(setup.robot.viscous_friction, scaled)
+    np.testing.assert_array_equal(setup.plant.drives.viscous, scaled)
+    q, v, tau = setup.q0, np.linspace(-1.0, 1.0, setup.n), np.zeros(setup.n)
+    a, _ = setup.plant.accelerations(q, v, q, v, tau, np.zeros(setup.n))
+    from ladrc.robot import forward_dynamics
+
+    np.testing.assert_allclose(a, forward_dynamics(setup.robot.replace(viscous_friction=np.zeros(setup.n)), q, v,
+                                                   -scaled * v), rtol=1e-12, atol=1e-12)
+    a_base, _ = base.plant.accelerations(q, v, q, v, tau, np.zeros(setup.n))
+    assert not np.allclose(a, a_base, rtol=1e-6, atol=0)

@@ -412,3 +412,77 @@ def test_sine_constant_and_csv_disturbances(tmp_path):
     np.testing.assert_allclose(d.evaluate(2.0), [5.0, -1.0], rtol=1e-15)
     np.testing.assert_array_equal(d.evaluate(-1.0), [0.0, 1.0])         # ends held
     np.testing.assert_array_equal(d.evaluate(10.0), [5.0, -1.0])
+
+
+# --------------------------------------------------------------------------- one sample time, engines, decimation
+
+from ladrc.simulation import simulate as simulate_any  # noqa: E402  (the public entry point, both engines)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "pinocchio"])
+def test_a_sample_time_other_than_the_controllers_is_an_error_on_both_engines(paper_arm, engine):
+    for ctrl in (LADRC(H, WC, model_b0(paper_arm, Q0)), PID(H, np.full(6, 50.0))):
+        for bad in (2e-3, 0.0, 0):
+            with pytest.raises(ValueError, match=r"sample_time: .* passed but the controller was built for 0\.001"):
+                simulate_any(paper_arm, ctrl, StepReference(STEP), zeros(6), Q0, V0, 0.01, bad, engine=engine)
+        ok = simulate_any(paper_arm, ctrl, StepReference(STEP), zeros(6), Q0, V0, 0.01, engine=engine)
+        assert ok.t.size == 11 and ok.t[1] == H  # the controller's own h, taken when none is passed
+
+
+@pytest.mark.parametrize("engine", ["compiled", "pinocchio"])
+def test_an_initial_state_of_the_wrong_length_is_a_clear_error(paper_arm, engine):
+    ctrl = PID(H, np.full(6, 50.0))
+    for q0, v0, field in ((np.zeros(5), V0, "q0"), (Q0, np.zeros(7), "v0"), (0.1, V0, "q0")):
+        with pytest.raises(ValueError, match=rf"{field}: expected 6 values"):
+            simulate_any(paper_arm, ctrl, StepReference(STEP), zeros(6), q0, v0, 0.01, engine=engine)
+
+
+def test_simulate_runs_the_compiled_engine_unless_told_otherwise(paper_arm):
+    from ladrc.compiled import simulate_compiled
+
+    make = lambda: LADRC(H, WC, model_b0(paper_arm, Q0))  # noqa: E731
+    args = (paper_arm, StepReference(STEP), zeros(6), Q0, V0, 0.2)
+    default = simulate_any(args[0], make(), *args[1:])
+    compiled = simulate_compiled(args[0], make(), *args[1:])
+    reference = simulate_any(args[0], make(), *args[1:], engine="pinocchio")
+    np.testing.assert_array_equal(default.q, compiled.q)
+    np.testing.assert_array_equal(default.z, compiled.z)
+    assert np.abs(reference.q - default.q).max() <= 1e-9
+    assert not np.array_equal(reference.q, default.q)  # two engines (ABA vs Pinocchio), not one run twice
+    with pytest.raises(ValueError, match="engine: expected one of compiled, pinocchio"):
+        simulate_any(args[0], make(), *args[1:], engine="numba")
+
+
+@pytest.mark.parametrize("engine", ["compiled", "pinocchio"])
+@pytest.mark.parametrize("decimate", [1, 7, 10])
+def test_decimation_logs_every_nth_sample_of_the_same_run(paper_arm, engine, decimate):
+    b0 = model_b0(paper_arm, Q0)
+    full = simulate_any(paper_arm, LADRC(H, WC, b0, torque_limit=30.0), StepReference(STEP), zeros(6), Q0, V0, 0.3,
+                        engine=engine)
+    dec = simulate_any(paper_arm, LADRC(H, WC, b0, torque_limit=30.0), StepReference(STEP), zeros(6), Q0, V0, 0.3,
+                       engine=engine, decimate=decimate)
+    assert dec.decimate == decimate and dec.t.size == 300 // decimate + 1
+    for name in ("t", "q_ref", "q", "v", "tau", "tau_cmd", "z", "f"):
+        np.testing.assert_array_equal(getattr(dec, name), getattr(full, name)[::decimate], err_msg=name)
+    from ladrc.analysis import compute_metrics
+
+    rms_full, rms_dec = compute_metrics(full).rms_error, compute_metrics(dec).rms_error
+    assert np.allclose(rms_dec, rms_full, rtol=0.05)  # a coarser log of the same run: same rms to 5 %
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="decimate"):
+            simulate_any(paper_arm, PID(H, [1.0] * 6), StepReference(STEP), zeros(6), Q0, V0, 0.01, engine=engine,
+                         decimate=bad)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "pinocchio"])
+def test_divergence_carries_its_time_and_joint_as_data_also_when_decimated(paper_arm, engine):
+    b0 = 0.1 * model_b0(paper_arm, Q0)
+    runs = [simulate_any(paper_arm, LADRC(H, WC, b0), StepReference(STEP), zeros(6), Q0, np.zeros(6), 2.0,
+                         engine=engine, on_divergence="return", decimate=d) for d in (1, 4)]
+    full, dec = runs
+    assert full.diverged is not None and full.diverged_joint is not None
+    assert dec.diverged == full.diverged and dec.diverged_time == full.diverged_time
+    assert dec.diverged_joint == full.diverged_joint
+    assert f"joint {full.diverged_joint}:" in full.diverged
+    assert full.diverged_time == pytest.approx(full.t.size * H, rel=1e-12)
+    np.testing.assert_array_equal(dec.q, full.q[::4])

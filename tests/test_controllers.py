@@ -345,10 +345,13 @@ def test_sample_times_must_be_positive_and_finite(h):
 
 
 def test_controller_types_are_registered_once_with_distinct_codes():
-    from ladrc.controllers import CONTROLLER_TYPES, controller_type, type_named
+    from ladrc.controllers import controller_type, controller_types, register, type_named
 
-    assert [t.name for t in CONTROLLER_TYPES] == ["ladrc", "pid"]
-    assert sorted(t.code for t in CONTROLLER_TYPES) == list(range(len(CONTROLLER_TYPES)))
+    types = controller_types()
+    assert [t.name for t in types][:2] == ["ladrc", "pid"]
+    assert sorted(t.code for t in types) == list(range(len(types)))
+    with pytest.raises(ValueError, match="already registered"):
+        register(type_named("pid"))
     lad, pid = _controllers()
     assert controller_type(lad) is type_named("ladrc") and controller_type(pid) is type_named("pid")
     assert type_named("ladrc").observer and not type_named("pid").observer
@@ -359,3 +362,21 @@ def test_controller_types_are_registered_once_with_distinct_codes():
     assert controller_type(Tweaked(H, [10.0], [1.0])) is None
     with pytest.raises(KeyError, match="no controller type 'mpc'"):
         type_named("mpc")
+
+
+def test_the_adding_a_controller_type_example_in_the_docs_runs(tmp_path):
+    """docs/controllers.md's worked example, run as written in a fresh process (it registers a type)."""
+    import re
+    import subprocess
+    import sys
+
+    doc = (Path(__file__).parents[1] / "docs" / "controllers.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", doc, flags=re.S)
+    assert len(blocks) == 1
+    script = tmp_path / "example.py"
+    script.write_text(blocks[0] + "\nfrom ladrc.controllers import type_named\nprint(type_named('p').code)\n")
+    src = str(Path(__file__).parents[1] / "src")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          env={**__import__("os").environ, "PYTHONPATH": src})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "2"

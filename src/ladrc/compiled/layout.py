@@ -18,6 +18,9 @@ import numpy as np
 
 #: Status codes returned by the kernel.
 OK, DIVERGED = 0, 1
+#: The registered controller types whose sample function :func:`.kernel._controller_sample` calls
+#: (any other registered type runs on the reference engine).
+KERNEL_CONTROLLERS = ("ladrc", "pid")
 
 
 class PlantArrays(NamedTuple):

@@ -25,7 +25,7 @@ from ..simulation.result import SimulationResult
 from ..simulation.sensors import SensorSpec
 from ..simulation.simulate import (DEFAULT_MAX_SPEED, as_plant, check_decimate, initial_state, logged_rows,
                                    resolve_sample_time)
-from .layout import DIVERGED, ControllerArrays, Inputs, Logs, Outcome, PlantArrays, RunSpec, SensorArrays
+from .layout import DIVERGED, KERNEL_CONTROLLERS, ControllerArrays, Inputs, Logs, Outcome, PlantArrays, RunSpec, SensorArrays
 from .model import ChainModel, chain_array, chain_from_pinocchio, unsupported_model_reason
 
 
@@ -46,9 +46,10 @@ def unsupported_reason(plant: Plant | Robot, controller: object, reference: obje
     limits. References and disturbances of any kind work: they are tabulated
     (objects with ``evaluate(t)``).
     """
-    if controller_type(controller) is None:
-        return (f"controller of type {type(controller).__name__} (the compiled engine runs the registered "
-                "controller types; other controllers run on the Pinocchio path)")
+    ctype = controller_type(controller)
+    if ctype is None or ctype.name not in KERNEL_CONTROLLERS:
+        return (f"controller of type {type(controller).__name__} (the compiled engine runs "
+                f"{', '.join(KERNEL_CONTROLLERS)}; other controllers run on the Pinocchio path)")
     if not isinstance(plant, (Plant, Robot)) or (isinstance(plant, Plant) and type(plant) is not Plant):
         return f"plant of type {type(plant).__name__} (the compiled engine runs ladrc's Plant and Robot)"
     p = as_plant(plant)

@@ -8,7 +8,7 @@ registered in :mod:`.registry`.
 from .b0 import model_b0
 from .ladrc import DEFAULT_WO_RATIO, LADRC, bandwidth_pd_gains, leso_gains, leso_matrices
 from .pid import PID
-from .registry import CONTROLLER_TYPES, ControllerType, controller_type, type_named
+from .registry import ControllerType, controller_type, controller_types, register, type_named
 
 __all__ = ["LADRC", "PID", "leso_gains", "leso_matrices", "bandwidth_pd_gains", "model_b0", "DEFAULT_WO_RATIO",
-           "CONTROLLER_TYPES", "ControllerType", "controller_type", "type_named"]
+           "ControllerType", "controller_type", "controller_types", "register", "type_named"]

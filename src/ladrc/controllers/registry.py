@@ -40,12 +40,33 @@ class ControllerType:
         return CONTROLLER_TYPES.index(self)
 
 
-#: Every controller type, in kernel-code order.
+#: Every controller type, in kernel-code order (:func:`register` appends).
 CONTROLLER_TYPES: tuple[ControllerType, ...] = (
     ControllerType("ladrc", LADRC, ladrc_sample, observer=True),
     ControllerType("pid", PID, pid_sample, observer=False),
 )
 LADRC_CODE, PID_CODE = 0, 1
+
+
+def register(entry: ControllerType) -> ControllerType:
+    """Add a controller type (e.g. from a plug-in module; the built-in ones are listed above).
+
+    Raises
+    ------
+    ValueError
+        A type of that name or class is already registered.
+    """
+    global CONTROLLER_TYPES
+    for t in CONTROLLER_TYPES:
+        if t.name == entry.name or t.cls is entry.cls:
+            raise ValueError(f"controller type {entry.name!r}: already registered as {t.name!r} ({t.cls.__name__})")
+    CONTROLLER_TYPES = CONTROLLER_TYPES + (entry,)
+    return entry
+
+
+def controller_types() -> tuple[ControllerType, ...]:
+    """Every registered controller type, in kernel-code order."""
+    return CONTROLLER_TYPES
 
 
 def controller_type(controller: object) -> ControllerType | None:

@@ -185,7 +185,8 @@ CPP_SOURCE = HERE / "cpp" / "pinocchio_loop.cpp"
 
 def build_cpp() -> Path | None:
     """Compile ``cpp/pinocchio_loop.cpp`` against the Pinocchio of the ``pin`` wheel (headers under
-    ``cmeel.prefix``) and Eigen (``/usr/include/eigen3``, e.g. Debian's ``libeigen3-dev``), with
+    ``cmeel.prefix``) and Eigen (``$EIGEN_INCLUDE``, default ``/usr/include/eigen3``, e.g. Debian's
+    ``libeigen3-dev``; the ``cmeel-eigen`` wheel's ``cmeel.prefix/include/eigen3`` works too), with
     ``-O3 -march=native``; cached next to the ahead-of-time kernels. ``None`` when it cannot."""
     import shutil
 
@@ -195,7 +196,7 @@ def build_cpp() -> Path | None:
 
     here = Path(pinocchio.__file__).resolve()
     prefix = next((p for p in here.parents if p.name == "cmeel.prefix"), here.parents[1] / "cmeel.prefix")
-    eigen = Path("/usr/include/eigen3")
+    eigen = Path(os.environ.get("EIGEN_INCLUDE", "/usr/include/eigen3"))  # or the cmeel-eigen wheel's
     cxx = shutil.which("g++") or shutil.which("c++")
     if cxx is None or not (prefix / "include" / "pinocchio").is_dir() or not eigen.is_dir():
         print("  C++ Pinocchio loop: skipped (needs g++, the pin wheel's headers and Eigen headers)")

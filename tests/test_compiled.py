@@ -517,6 +517,7 @@ def test_kernel_takes_one_named_structure_per_concern():
     assert len(loop.return_type.types) == len(layout.Outcome._fields)
 
 
+@pytest.mark.slow
 def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory):
     import shutil
 

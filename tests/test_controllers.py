@@ -380,3 +380,15 @@ def test_the_adding_a_controller_type_example_in_the_docs_runs(tmp_path):
                           env={**__import__("os").environ, "PYTHONPATH": src})
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip() == "2"
+
+
+def test_the_resolved_scenario_states_wo_the_controller_used():
+    from ladrc.scenario import build, load_scenario
+
+    setup = build(load_scenario("paper-tracking"))  # its LADRC tables give wo_ratio = 5
+    resolved = setup.resolved()["controllers"]
+    for name in ("LADRC", "LADRC-FF"):
+        c = resolved[name]
+        assert "wo_ratio" not in c
+        np.testing.assert_array_equal(c["wo"], setup.make_controller(name).wo)
+        np.testing.assert_allclose(c["wo"], 5.0 * np.asarray(c["wc"]), rtol=1e-15)

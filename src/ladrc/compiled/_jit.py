@@ -34,7 +34,7 @@ def register_marked() -> None:
     (each once)."""
     for fn in marked():
         if fn not in _REGISTERED:
-            register_jitable(fn)
+            register_jitable(error_model=JIT["error_model"], fastmath=JIT["fastmath"])(fn)
             _REGISTERED.add(fn)
 
 

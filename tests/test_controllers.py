@@ -392,3 +392,94 @@ def test_the_resolved_scenario_states_wo_the_controller_used():
         assert "wo_ratio" not in c
         np.testing.assert_array_equal(c["wo"], setup.make_controller(name).wo)
         np.testing.assert_allclose(c["wo"], 5.0 * np.asarray(c["wc"]), rtol=1e-15)
+
+
+# --------------------------------------------------------------------------- model-aware LADRC (issue 10)
+
+
+def _bare(paper_arm):
+    return paper_arm.replace(viscous_friction=np.array([0.3, 0.4, 0.5, 0.5, 0.4, 0.3]))
+
+
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_inverse_dynamics_law_first_torque_is_computed_torque_around_the_observer(paper_arm, feedforward):
+    from ladrc.robot import mass_matrix, nonlinear_effects
+
+    arm = _bare(paper_arm)
+    wc = np.array([70.0, 15, 10, 10, 10, 10])
+    c = LADRC(H, wc, 123.0, feedforward=feedforward, model="inverse-dynamics", nominal=arm)
+    q0, v0 = np.array([0.6, 0.5, 0.8, 0.7, 0.1, 0.2]), np.array([0.3, 0.5, 0.4, 0.5, 0.0, -0.1])
+    q_ref, v_ref, a_ref = q0 + 0.05, np.full(6, 0.2), np.full(6, -0.3)
+    c.reset(q0, v0)
+    tau = c.update(0.0, q0, q_ref, v_ref, a_ref)  # innovation 0: z = [q0, v0, 0]
+    u0 = wc**2 * (q_ref - q0) + 2 * wc * ((v_ref if feedforward else 0.0) - v0) + (a_ref if feedforward else 0.0)
+    expected = mass_matrix(arm, q0) @ u0 + nonlinear_effects(arm, q0, v0) + arm.viscous_friction * v0
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(c.b0, 1.0)  # unit input gain: the observer sees the commanded acceleration
+    np.testing.assert_allclose(c.u_prev, u0, rtol=1e-12)
+    np.testing.assert_allclose(c.tau_model, nonlinear_effects(arm, q0, v0) + arm.viscous_friction * v0, rtol=1e-12)
+
+
+def test_gravity_law_adds_the_model_torque_and_the_observer_sees_the_rest(paper_arm):
+    from ladrc.robot import gravity_torque
+
+    arm = _bare(paper_arm)
+    b0 = model_b0(arm, Q0 := np.array([0.6, 0.5, 0.8, 0.7, 0.0, 0.0]))
+    c = LADRC(H, np.full(6, 10.0), b0, model="gravity", nominal=arm)
+    v0 = np.full(6, 0.1)
+    c.reset(Q0, v0)
+    tau = c.update(0.0, Q0, Q0 + 0.1)
+    k = gravity_torque(arm, Q0) + arm.viscous_friction * v0
+    u0 = 100.0 * 0.1 - 20.0 * v0
+    np.testing.assert_allclose(tau, u0 / b0 + k, rtol=1e-12)
+    np.testing.assert_allclose(c.u_prev, tau - k, rtol=1e-12)  # the LESO is driven by tau - k
+
+
+def test_model_needs_a_nominal_arm_and_is_one_of_three(paper_arm):
+    with pytest.raises(InputError, match="needs the nominal model"):
+        LADRC(H, np.full(6, 10.0), 1.0, model="gravity")
+    with pytest.raises(InputError, match="model: expected one of none, gravity, inverse-dynamics"):
+        LADRC(H, np.full(6, 10.0), 1.0, model="full", nominal=paper_arm)
+
+
+def test_nominal_model_has_no_payload_and_scales_the_link_masses():
+    from ladrc.robot import mass_matrix
+    from ladrc.scenario import build, load_scenario_text
+    from ladrc.scenario.load import builtin_text
+
+    text = builtin_text("paper-tracking-bare").replace('model = "paper-arm"', 'model = "paper-arm"\npayload_mass = 2.0')
+    text = text.replace('\nmodel = "inverse-dynamics"\nfeedforward = false',
+                        '\nmodel = "inverse-dynamics"\nmodel_mass_scale = 1.3\nfeedforward = false')
+    setup = build(load_scenario_text(text, "v.toml", Path(".")))
+    nominal = setup.make_controller("LADRC-ID").nominal
+    bare = setup.robot.replace(payload_mass=0.0)
+    assert nominal.payload_mass == 0.0 and setup.robot.payload_mass == 2.0
+    q = setup.q0
+    D_links = mass_matrix(bare, q) - np.diag(bare.armature)
+    np.testing.assert_allclose(mass_matrix(nominal, q) - np.diag(nominal.armature), 1.3 * D_links, rtol=1e-12)
+    np.testing.assert_array_equal(nominal.viscous_friction, setup.robot.viscous_friction)
+    assert setup.make_controller("LADRC-ID-FF").nominal.payload_mass == 0.0
+
+
+def test_bare_paper_arm_paper_law_diverges_and_inverse_dynamics_tracks():
+    from ladrc.analysis import compute_metrics
+    from ladrc.scenario import build, load_scenario, run_setup
+
+    setup = build(load_scenario("paper-tracking-bare"))
+    notes = []
+    res = run_setup(setup, controllers=["LADRC", "LADRC-ID-FF"], notify=notes.append)  # the whole 20 s
+    assert res["LADRC"].diverged is not None and res["LADRC"].diverged_time < 1.0  # measured: 0.783 s, joint 6
+    ff = res["LADRC-ID-FF"]
+    assert ff.diverged is None and ff.tau_model is not None
+    assert np.sum(compute_metrics(ff).rms_error) <= 0.2  # measured 0.128 rad over the 20 s
+    assert any("LADRC-ID-FF: runs on the Pinocchio path" in m for m in notes)  # said, not silent
+
+
+def test_the_compiled_engine_and_the_c_export_refuse_a_model_they_do_not_run(paper_arm):
+    from ladrc.compiled import unsupported_reason
+    from ladrc.export.c import c_module
+
+    c = LADRC(H, np.full(6, 10.0), 1.0, model="inverse-dynamics", nominal=paper_arm)
+    assert "model = 'inverse-dynamics'" in unsupported_reason(paper_arm, c)
+    with pytest.raises(InputError, match="not exported yet"):
+        c_module(c)

@@ -212,7 +212,7 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
                     log_z[i, 0, j] = state[Z1, j]
                     log_z[i, 1, j] = state[Z2, j]
                     log_z[i, 2, j] = state[Z3, j]
-                ladrc_total_disturbance(par, k1[W] if meas == THETA else k1[V], tau, log_f[i])
+                ladrc_total_disturbance(par, k1[W] if meas == THETA else k1[V], tau, state, log_f[i])
         if k == run.steps:
             break
         _interval(ctx, x, k, run.substeps, hs, rows, ks, xs)

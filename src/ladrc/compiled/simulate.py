@@ -50,6 +50,9 @@ def unsupported_reason(plant: Plant | Robot, controller: object, reference: obje
     if ctype is None or ctype.name not in KERNEL_CONTROLLERS:
         return (f"controller of type {type(controller).__name__} (the compiled engine runs "
                 f"{', '.join(KERNEL_CONTROLLERS)}; other controllers run on the Pinocchio path)")
+    if getattr(controller, "model", "none") != "none":
+        return (f"LADRC with model = {controller.model!r} (the compiled kernel runs model = 'none' only, "
+                "for now)")
     if not isinstance(plant, (Plant, Robot)) or (isinstance(plant, Plant) and type(plant) is not Plant):
         return f"plant of type {type(plant).__name__} (the compiled engine runs ladrc's Plant and Robot)"
     p = as_plant(plant)

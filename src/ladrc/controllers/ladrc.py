@@ -47,22 +47,90 @@ PdGains = Literal["paper", "exact"]
 DEFAULT_WO_RATIO = 5.0
 
 #: Rows of a LADRC's parameter array (shape (LADRC_PARAMS, n)): corrector gains, PD gains,
-#: b0, the prediction's input gains ``g1 = h² b0 / 2``, ``g2 = h b0``, and two flags (1.0 / 0.0).
-L1, L2, L3, KP, KD, B0, G1, G2, FEEDFORWARD, ANTI_WINDUP, LADRC_PARAMS = range(11)
-#: Rows of a LADRC's state array (shape (LADRC_STATE, n)): ``ẑ1, ẑ2, ẑ3`` and the torque the next
-#: prediction uses.
+#: b0, the prediction's input gains ``g1 = h² b0 / 2``, ``g2 = h b0``, two flags (1.0 / 0.0) and
+#: the law (:data:`MODEL_NONE`, :data:`MODEL_GRAVITY`, :data:`MODEL_INVERSE_DYNAMICS`).
+L1, L2, L3, KP, KD, B0, G1, G2, FEEDFORWARD, ANTI_WINDUP, MODEL, LADRC_PARAMS = range(12)
+#: Rows of a LADRC's state array (shape (LADRC_STATE, n)): ``ẑ1, ẑ2, ẑ3`` and the observer's input for
+#: its next prediction (torque N·m, or acceleration rad/s² with ``model = "inverse-dynamics"``).
 Z1, Z2, Z3, U_PREV, LADRC_STATE = range(5)
+#: The three laws (``model`` = "none", "gravity", "inverse-dynamics"; module doc).
+MODEL_NONE, MODEL_GRAVITY, MODEL_INVERSE_DYNAMICS = 0, 1, 2
+Model = Literal["none", "gravity", "inverse-dynamics"]
+MODELS: tuple[str, ...] = ("none", "gravity", "inverse-dynamics")
+
+
+@numba_subset
+def ladrc_observe(par, h, state, started, y):
+    """The LESO's sample on every joint: predict from the last input (unless ``started`` is False),
+    then correct with the measurement ``y`` (shape (n,), rad). ``state`` (LADRC_STATE, n) in place."""
+    hh = 0.5 * h * h
+    for j in range(y.shape[0]):
+        if started:
+            z0 = state[Z1, j]
+            z1 = state[Z2, j]
+            z2 = state[Z3, j]
+            state[Z1, j] = ((z0 + h * z1) + hh * z2) + par[G1, j] * state[U_PREV, j]
+            state[Z2, j] = (z1 + h * z2) + par[G2, j] * state[U_PREV, j]
+        innov = y[j] - state[Z1, j]
+        state[Z1, j] = state[Z1, j] + par[L1, j] * innov
+        state[Z2, j] = state[Z2, j] + par[L2, j] * innov
+        state[Z3, j] = state[Z3, j] + par[L3, j] * innov
+
+
+@numba_subset
+def ladrc_law(par, limits, limited, h, state, q_ref, v_ref, a_ref, k, D, tau, tau_cmd):
+    """The control law of every joint after :func:`ladrc_observe`, the output stage and the observer's
+    input for the next prediction.
+
+    ``k`` (n,), N·m: the model torque (``model = "gravity"``: ``Ĝ(q) + F̂_v ẑ2``; "inverse-dynamics":
+    ``n̂(q, ẑ2)``); ``D`` (n, n), kg·m²: ``D̂(q)`` ("inverse-dynamics" only). Neither is read with
+    ``model = "none"`` (any arrays will do). ``tau`` in: the previous applied torque, out: this
+    sample's; ``tau_cmd`` out: the command before the limits (N·m).
+    """
+    n = q_ref.shape[0]
+    for j in range(n):  # the commanded acceleration u0 - z3, kept in tau_cmd until the torque is known
+        u0 = par[KP, j] * (q_ref[j] - state[Z1, j]) - par[KD, j] * state[Z2, j]
+        if par[FEEDFORWARD, j] != 0.0:
+            u0 = u0 + par[KD, j] * v_ref[j]
+            u0 = u0 + a_ref[j]
+        tau_cmd[j] = u0 - state[Z3, j]
+    mode = par[MODEL, 0]
+    if mode == MODEL_INVERSE_DYNAMICS:
+        for j in range(n):  # U_PREV holds the commanded acceleration until the output stage
+            state[U_PREV, j] = tau_cmd[j]
+        for j in range(n):
+            cmd = k[j]
+            for i in range(n):
+                cmd = cmd + D[j, i] * state[U_PREV, i]
+            tau_cmd[j] = cmd
+    for j in range(n):
+        if mode == MODEL_INVERSE_DYNAMICS:
+            cmd = tau_cmd[j]
+        elif mode == MODEL_GRAVITY:
+            cmd = tau_cmd[j] / par[B0, j] + k[j]
+        else:
+            cmd = tau_cmd[j] / par[B0, j]
+        applied = limit_torque(j, cmd, tau[j], limits, h) if limited else cmd
+        tau_cmd[j] = cmd
+        tau[j] = applied
+        fed = applied if par[ANTI_WINDUP, j] != 0.0 else cmd
+        if mode == MODEL_INVERSE_DYNAMICS:  # the applied acceleration, to first order in the limit's cut
+            state[U_PREV, j] = state[U_PREV, j] + (fed - cmd) / D[j, j]
+        elif mode == MODEL_GRAVITY:
+            state[U_PREV, j] = fed - k[j]
+        else:
+            state[U_PREV, j] = fed
 
 
 @numba_subset
 def ladrc_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd):
-    """One LADRC sample on every joint: LESO predict (unless it is the first sample) and correct,
-    the control law, the output stage, the observer's input for the next prediction.
+    """One LADRC sample with ``model = "none"`` on every joint: :func:`ladrc_observe`, then
+    :func:`ladrc_law`. The registered sample function (:mod:`.registry`).
 
     Parameters
     ----------
     par : ndarray, shape (LADRC_PARAMS, n)
-        Rows :data:`L1` .. :data:`ANTI_WINDUP`.
+        Rows :data:`L1` .. :data:`MODEL`.
     limits : ndarray, shape (2, n)
         :func:`~.limits.limit_torque`'s array; used when ``limited``.
     h : float, s
@@ -77,35 +145,21 @@ def ladrc_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref
     tau_cmd : ndarray, shape (n,), N·m
         Out: the law's command before the limits.
     """
-    hh = 0.5 * h * h
-    for j in range(y.shape[0]):
-        if started:
-            z0 = state[Z1, j]
-            z1 = state[Z2, j]
-            z2 = state[Z3, j]
-            state[Z1, j] = ((z0 + h * z1) + hh * z2) + par[G1, j] * state[U_PREV, j]
-            state[Z2, j] = (z1 + h * z2) + par[G2, j] * state[U_PREV, j]
-        innov = y[j] - state[Z1, j]
-        state[Z1, j] = state[Z1, j] + par[L1, j] * innov
-        state[Z2, j] = state[Z2, j] + par[L2, j] * innov
-        state[Z3, j] = state[Z3, j] + par[L3, j] * innov
-        u0 = par[KP, j] * (q_ref[j] - state[Z1, j]) - par[KD, j] * state[Z2, j]
-        if par[FEEDFORWARD, j] != 0.0:
-            u0 = u0 + par[KD, j] * v_ref[j]
-            u0 = u0 + a_ref[j]
-        cmd = (u0 - state[Z3, j]) / par[B0, j]
-        applied = limit_torque(j, cmd, tau[j], limits, h) if limited else cmd
-        tau_cmd[j] = cmd
-        tau[j] = applied
-        state[U_PREV, j] = applied if par[ANTI_WINDUP, j] != 0.0 else cmd
+    ladrc_observe(par, h, state, started, y)
+    ladrc_law(par, limits, limited, h, state, q_ref, v_ref, a_ref, y, limits, tau, tau_cmd)
 
 
 @numba_subset
-def ladrc_total_disturbance(par, acceleration, tau, out):
-    """The true total disturbance ``f = q̈ − b0 τ`` (rad/s²) the observer's ``ẑ3`` estimates, into
-    ``out``; ``acceleration``: of the measured coordinate (rad/s²), ``tau`` applied (N·m), shape (n,)."""
+def ladrc_total_disturbance(par, acceleration, tau, state, out):
+    """The true total disturbance (rad/s²) the observer's ``ẑ3`` estimates, into ``out``: ``q̈ − b0 τ``
+    with ``model = "none"``, ``q̈ − b0 (τ − k)`` with "gravity", ``q̈ − (u0 − ẑ3)`` with
+    "inverse-dynamics" (the observer's input, :data:`U_PREV`, after the sample).
+    ``acceleration``: of the measured coordinate (rad/s²); ``tau``: applied (N·m); shape (n,)."""
     for j in range(out.shape[0]):
-        out[j] = acceleration[j] - par[B0, j] * tau[j]
+        if par[MODEL, 0] == MODEL_NONE:
+            out[j] = acceleration[j] - par[B0, j] * tau[j]
+        else:
+            out[j] = acceleration[j] - par[B0, j] * state[U_PREV, j]
 
 
 def bandwidth_pd_gains(wc: np.ndarray, xi: np.ndarray, sample_time: float, design: PdGains = "paper"
@@ -208,6 +262,13 @@ class LADRC:
         disturbance estimate under saturation (for comparison only).
     pd_gains : {"paper", "exact"}
         How ``K_p, K_d`` follow from ``ω_c, ξ`` (see :func:`bandwidth_pd_gains`).
+    model : {"none", "gravity", "inverse-dynamics"}
+        What the controller knows of the arm (``docs/controllers.md``, "Three laws"): nothing (the
+        paper's law, default); gravity and viscous friction, added to the command; the whole
+        rigid-body model, as computed torque around the observer (``b0`` is then 1: the observer's
+        input is the commanded acceleration).
+    nominal : Robot, optional
+        The controller's model of the arm (required unless ``model = "none"``).
 
     Notes
     -----
@@ -218,7 +279,8 @@ class LADRC:
 
     def __init__(self, sample_time: float, wc, b0, wo=None, wo_ratio=None, xi=1.0,
                  feedforward: bool = False, torque_limit=None, torque_rate_limit=None,
-                 anti_windup: bool = True, pd_gains: PdGains = "paper") -> None:
+                 anti_windup: bool = True, pd_gains: PdGains = "paper", model: Model = "none",
+                 nominal=None) -> None:
         if not (np.isfinite(sample_time) and sample_time > 0):
             raise InputError(f"sample_time: must be > 0, got {sample_time!r}")
         self.sample_time = float(sample_time)
@@ -230,7 +292,16 @@ class LADRC:
             ratio = joint_vector(DEFAULT_WO_RATIO if wo_ratio is None else wo_ratio, n, "wo_ratio", positive=True)
             wo = ratio * self.wc
         self.wo = joint_vector(wo, n, "wo", positive=True)
-        self.b0 = joint_vector(b0, n, "b0", positive=True)
+        if model not in MODELS:
+            raise InputError(f"model: expected one of {', '.join(MODELS)}, got {model!r}")
+        if model != "none" and (nominal is None or getattr(nominal, "n", None) != n):
+            raise InputError(f"model: {model!r} needs the nominal model of the arm (a Robot with {n} joints)")
+        #: The law: "none" (the paper's), "gravity" or "inverse-dynamics" (module doc).
+        self.model: Model = model
+        #: The controller's nominal model (a :class:`~ladrc.robot.Robot`), or None with ``model = "none"``.
+        self.nominal = nominal if model != "none" else None
+        # inverse dynamics: the observer's input is the commanded acceleration, with unit gain
+        self.b0 = joint_vector(1.0 if model == "inverse-dynamics" else b0, n, "b0", positive=True)
         self.xi = joint_vector(xi, n, "xi", positive=True)
         self.feedforward = bool(feedforward)
         self.pd_gains = pd_gains
@@ -246,6 +317,7 @@ class LADRC:
         par[G2] = h * self.b0
         par[FEEDFORWARD] = float(self.feedforward)
         par[ANTI_WINDUP] = float(self.anti_windup)
+        par[MODEL] = float(MODELS.index(model))
         par.setflags(write=False)
         #: Parameter array of :func:`ladrc_sample`, shape (LADRC_PARAMS, n) (read-only).
         self.params = par
@@ -254,11 +326,12 @@ class LADRC:
         self._state = np.zeros((LADRC_STATE, n))
         self._tau = np.zeros(n)
         self._tau_cmd = np.zeros(n)
+        self._tau_model = np.zeros(n)
         self._started = False
 
     @classmethod
     def from_spec(cls, spec, n: int, sample_time: float, *, b0: np.ndarray, torque_limit=None,
-                  torque_rate_limit=None, where: str = "controllers.LADRC") -> "LADRC":
+                  torque_rate_limit=None, where: str = "controllers.LADRC", nominal=None) -> "LADRC":
         """The controller of a scenario's ``[controllers.NAME] type = "ladrc"`` table (its fields:
         ``wc, wo | wo_ratio, xi, feedforward, anti_windup, pd_gains``), ``b0`` resolved by the caller;
         errors name ``where.field``."""
@@ -266,7 +339,8 @@ class LADRC:
         return cls(sample_time, vec("wc", spec.wc), b0, wo=None if spec.wo is None else vec("wo", spec.wo),
                    wo_ratio=None if spec.wo_ratio is None else vec("wo_ratio", spec.wo_ratio),
                    xi=vec("xi", spec.xi), feedforward=spec.feedforward, torque_limit=torque_limit,
-                   torque_rate_limit=torque_rate_limit, anti_windup=spec.anti_windup, pd_gains=spec.pd_gains)
+                   torque_rate_limit=torque_rate_limit, anti_windup=spec.anti_windup, pd_gains=spec.pd_gains,
+                   model=spec.model, nominal=nominal)
 
     @property
     def n(self) -> int:
@@ -301,6 +375,7 @@ class LADRC:
         self._state[Z2] = 0.0 if v0 is None else joint_vector(v0, n, "v0")
         self._state[Z3] = 0.0
         self._state[U_PREV] = 0.0
+        self._tau_model[:] = 0.0
         self._tau[:] = 0.0
         self._tau_cmd[:] = 0.0
         self._started = False
@@ -333,7 +408,30 @@ class LADRC:
         y = measurement(q, n, "q")
         q_ref, v_ref, a_ref = (np.zeros(n) if x is None else np.broadcast_to(np.asarray(x, dtype=float), (n,))
                                for x in (q_ref, v_ref, a_ref))
-        ladrc_sample(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
-                     self._started, y, q_ref, v_ref, a_ref, self._tau, self._tau_cmd)
+        if self.model == "none":
+            ladrc_sample(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
+                         self._started, y, q_ref, v_ref, a_ref, self._tau, self._tau_cmd)
+        else:
+            ladrc_observe(self.params, self.sample_time, self._state, self._started, y)
+            k, D = self.model_terms(y, self._state[Z2])
+            self._tau_model[:] = k
+            ladrc_law(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
+                      q_ref, v_ref, a_ref, k, D, self._tau, self._tau_cmd)
         self._started = True
         return self._tau.copy()
+
+    def model_terms(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal model at the measured ``q`` (rad) and the observer's velocity ``v`` (rad/s), shape (n,):
+        ``(k, D)`` with ``k = Ĝ(q) + F̂_v v`` ("gravity") or ``n̂ = Ĉ(q, v) v + Ĝ(q) + F̂_v v``
+        ("inverse-dynamics"), N·m, and ``D = D̂(q)`` (n, n), kg·m² (zeros with "gravity")."""
+        from ..robot.dynamics import gravity_torque, mass_matrix, nonlinear_effects
+
+        m = self.nominal
+        if self.model == "gravity":
+            return gravity_torque(m, q) + m.viscous_friction * v, np.zeros((self.n, self.n))
+        return nonlinear_effects(m, q, v) + m.viscous_friction * v, mass_matrix(m, q)
+
+    @property
+    def tau_model(self) -> np.ndarray:
+        """The model torque ``k`` (or ``n̂``) of the last update, shape (n,), N·m (zeros with ``model = "none"``)."""
+        return self._tau_model.copy()

@@ -466,6 +466,9 @@ def c_module(controller: LADRC | PID, *, precision: Precision = "double", origin
     num = _Num(precision)
     lines = list(origin or [])
     if isinstance(controller, LADRC):
+        if controller.model != "none":
+            raise InputError(f"export-c: LADRC with model = {controller.model!r} is not exported yet "
+                             "(only model = 'none')")
         return _ladrc_module(controller, num, lines, __version__)
     if isinstance(controller, PID):
         return _pid_module(controller, num, lines, __version__)

@@ -79,12 +79,21 @@ class Setup:
         """A fresh controller (its state is reset by the simulator)."""
         spec = self.controller_specs[name]
         try:
+            extra = {} if getattr(spec, "model", "none") == "none" else {"nominal": self.nominal_model(name)}
             return type_named(spec.type).cls.from_spec(spec, self.n, self.scenario.sample_time,
                                                        b0=self.b0.get(name), torque_limit=self.torque_limit,
                                                        torque_rate_limit=self.torque_rate_limit,
-                                                       where=f"controllers.{name}")
+                                                       where=f"controllers.{name}", **extra)
         except InputError as exc:
             raise ScenarioError(str(exc)) from None
+
+    def nominal_model(self, name: str) -> Robot:
+        """The model controller ``name`` knows (``model = "gravity"`` or ``"inverse-dynamics"``): the
+        rigid-body arm of ``[robot]`` with its viscous friction and every drive's reflected inertia,
+        without the payload, each link's mass and inertia times ``model_mass_scale``. Not in it:
+        Coulomb/Stribeck friction, joint flexibility, sensor effects."""
+        return scaled_links(self.robot.replace(payload_mass=0.0),
+                            float(getattr(self.controller_specs[name], "model_mass_scale", 1.0)))
 
     def resolved(self) -> dict:
         """The scenario as a plain dict with every default filled, vectors expanded to
@@ -116,7 +125,7 @@ class Setup:
                     sec[key] = per_joint(value, n, f"{section}.{key}").tolist()
         for name, c in d["controllers"].items():
             for key, value in list(c.items()):
-                if isinstance(value, (bool, str)) and key != "b0":
+                if (isinstance(value, (bool, str)) and key != "b0") or key == "model_mass_scale":
                     continue
                 c[key] = per_joint(value, n, f"controllers.{name}.{key}").tolist() if key != "b0" else None
             if c["type"] == "ladrc":
@@ -124,6 +133,20 @@ class Setup:
                 c.pop("wo_ratio", None)  # resolved once, by the controller: the run used these wo
                 c["wo"] = self.make_controller(name).wo.tolist()
         return d
+
+
+def scaled_links(robot: Robot, scale: float) -> Robot:
+    """``robot`` with every link's mass and rotational inertia times ``scale`` (centres of mass kept)."""
+    if scale == 1.0:
+        return robot
+    import pinocchio as pin
+
+    model = pin.Model(robot.urdf_model)
+    for i in range(1, model.njoints):
+        inertia = model.inertias[i]
+        model.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever, scale * inertia.inertia)
+    return Robot(robot.name, model, robot.joint_names, robot.viscous_friction.copy(), robot.effort_limit.copy(),
+                 robot.velocity_limit.copy(), robot.source, robot.armature.copy(), robot.payload_mass)
 
 
 def _load_plant(spec, base_dir: Path) -> tuple[Plant, np.ndarray | None, np.ndarray | None]:

@@ -181,6 +181,8 @@ class LadrcSpec(_Strict):
     feedforward: bool = False
     anti_windup: bool = True
     pd_gains: Literal["paper", "exact"] = "paper"
+    model: Literal["none", "gravity", "inverse-dynamics"] = "none"  # what the controller knows (docs/controllers.md)
+    model_mass_scale: float = Field(1.0, gt=0, allow_inf_nan=False)  # links' mass and inertia in that model
 
     @model_validator(mode="after")
     def _one_wo(self) -> "LadrcSpec":

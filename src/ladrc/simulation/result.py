@@ -51,6 +51,8 @@ class SimulationResult:
         When the run diverged: the 1-based joint.
     decimate : int
         Every ``decimate``-th controller sample is logged (1: all).
+    tau_model : ndarray, shape (N, n) or None, N·m
+        LADRC with a model: the model torque of each sample (``k`` or ``n̂``, ``docs/controllers.md``).
     """
 
     controller: str
@@ -72,11 +74,12 @@ class SimulationResult:
     diverged_time: float | None = None
     diverged_joint: int | None = None
     decimate: int = 1
+    tau_model: np.ndarray | None = None
 
     @classmethod
     def allocate(cls, controller: str, kind: str, t: np.ndarray, n: int, *, observer: bool, limited: bool,
                  flexible: bool, b0: np.ndarray | None, reference_kind: str, substeps: int,
-                 decimate: int = 1) -> "SimulationResult":
+                 decimate: int = 1, modeled: bool = False) -> "SimulationResult":
         """A result with uninitialized arrays for the samples at times ``t`` (shape (N,), s), the fields
         present as the run needs them: ``z, f, b0`` for an observer, ``tau_cmd`` under limits,
         ``theta, tau_sensor`` with flexible joints. Both engines fill it."""
@@ -86,7 +89,8 @@ class SimulationResult:
                    z=np.empty((rows, 3, n)) if observer else None, f=empty() if observer else None,
                    b0=None if b0 is None else np.array(b0, dtype=float), reference_kind=reference_kind,
                    tau_cmd=empty() if limited else None, theta=empty() if flexible else None,
-                   tau_sensor=empty() if flexible else None, substeps=substeps, decimate=decimate)
+                   tau_sensor=empty() if flexible else None, substeps=substeps, decimate=decimate,
+                   tau_model=empty() if modeled else None)
 
     def log_row(self, i: int, q_ref: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         """Copy one sample's ``q_ref, q, v, tau`` (shape (n,)) into row ``i``."""
@@ -117,20 +121,22 @@ class SimulationResult:
                                 cut(self.v), cut(self.tau), cut(self.z), cut(self.f),
                                 None if self.b0 is None else self.b0.copy(), self.reference_kind, self.diverged,
                                 cut(self.tau_cmd), cut(self.theta), cut(self.tau_sensor), self.substeps,
-                                self.diverged_time, self.diverged_joint, self.decimate)
+                                self.diverged_time, self.diverged_joint, self.decimate, cut(self.tau_model))
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """CSV column names and the matching (N, columns) table.
 
         Columns: ``t``, then ``q_ref_j, q_j, v_j, tau_j`` for j = 1..n; then, when
         present, ``tau_cmd_j`` (command before limits), ``theta_j`` and
-        ``tau_sensor_j`` (flexible joints); and for LADRC ``z1_j, z2_j, z3_j`` and ``f_j``.
+        ``tau_sensor_j`` (flexible joints), ``tau_model_j`` (LADRC with a model); and for LADRC
+        ``z1_j, z2_j, z3_j`` and ``f_j``.
         """
         n = self.n
         names = ["t"]
         blocks = [self.t[:, None]]
         for label, arr in (("q_ref", self.q_ref), ("q", self.q), ("v", self.v), ("tau", self.tau),
-                           ("tau_cmd", self.tau_cmd), ("theta", self.theta), ("tau_sensor", self.tau_sensor)):
+                           ("tau_cmd", self.tau_cmd), ("theta", self.theta), ("tau_sensor", self.tau_sensor),
+                           ("tau_model", self.tau_model)):
             if arr is None:
                 continue
             names += [f"{label}_{j}" for j in range(1, n + 1)]

@@ -293,7 +293,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
     res = SimulationResult.allocate(name, ctype.name if ctype is not None else type(controller).__name__,
                                     np.arange(0, rows, decimate) * h, n, observer=observer, limited=limited,
                                     flexible=flex, b0=b0, reference_kind=reference_kind, substeps=substeps,
-                                    decimate=decimate)
+                                    decimate=decimate, modeled=observer and getattr(controller, "model", "none") != "none")
     x = np.zeros((STATE_ROWS, n))
     x[Q], x[V], x[THETA], x[W] = q0, v0, q0, v0
     ks = np.zeros((RK4_STAGES,) + x.shape)
@@ -324,7 +324,10 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
                 res.tau_sensor[i] = plant.sensor_torque(x[Q], x[V], x[THETA], x[W], tau, k1[V])
             if observer:
                 res.z[i] = controller.z
-                ladrc_total_disturbance(controller.params, k1[W] if meas == THETA else k1[V], tau, res.f[i])
+                ladrc_total_disturbance(controller.params, k1[W] if meas == THETA else k1[V], tau,
+                                        controller._state, res.f[i])
+                if res.tau_model is not None:
+                    res.tau_model[i] = controller.tau_model
         if progress is not None and k % every == 0:
             progress(k / rows)
         if k == steps:

@@ -247,8 +247,10 @@ def cpp_params(setup, names, repeat: int) -> str:
         c = setup.make_controller(name)
         assert c.limits is None
         if isinstance(c, LADRC):
+            from ladrc.controllers.ladrc import G1, G2
+
             lines.append(f"0 {int(c.feedforward)} {fmt(c.L[0])} {fmt(c.L[1])} {fmt(c.L[2])} {fmt(c.kp)} {fmt(c.kd)} "
-                         f"{fmt(c.b0)} {fmt(c._g1)} {fmt(c._g2)} {fmt(np.zeros(n))}")
+                         f"{fmt(c.b0)} {fmt(c.params[G1])} {fmt(c.params[G2])} {fmt(np.zeros(n))}")
         else:
             assert c.derivative == "error" and c._i_max is None
             z = fmt(np.zeros(n))

@@ -185,7 +185,8 @@ CPP_SOURCE = HERE / "cpp" / "pinocchio_loop.cpp"
 
 def build_cpp() -> Path | None:
     """Compile ``cpp/pinocchio_loop.cpp`` against the Pinocchio of the ``pin`` wheel (headers under
-    ``cmeel.prefix``) and Eigen (``/usr/include/eigen3``, e.g. Debian's ``libeigen3-dev``), with
+    ``cmeel.prefix``) and Eigen (``$EIGEN_INCLUDE``, default ``/usr/include/eigen3``, e.g. Debian's
+    ``libeigen3-dev``; the ``cmeel-eigen`` wheel's ``cmeel.prefix/include/eigen3`` works too), with
     ``-O3 -march=native``; cached next to the ahead-of-time kernels. ``None`` when it cannot."""
     import shutil
 
@@ -195,7 +196,7 @@ def build_cpp() -> Path | None:
 
     here = Path(pinocchio.__file__).resolve()
     prefix = next((p for p in here.parents if p.name == "cmeel.prefix"), here.parents[1] / "cmeel.prefix")
-    eigen = Path("/usr/include/eigen3")
+    eigen = Path(os.environ.get("EIGEN_INCLUDE", "/usr/include/eigen3"))  # or the cmeel-eigen wheel's
     cxx = shutil.which("g++") or shutil.which("c++")
     if cxx is None or not (prefix / "include" / "pinocchio").is_dir() or not eigen.is_dir():
         print("  C++ Pinocchio loop: skipped (needs g++, the pin wheel's headers and Eigen headers)")
@@ -246,8 +247,10 @@ def cpp_params(setup, names, repeat: int) -> str:
         c = setup.make_controller(name)
         assert c.limits is None
         if isinstance(c, LADRC):
+            from ladrc.controllers.ladrc import G1, G2
+
             lines.append(f"0 {int(c.feedforward)} {fmt(c.L[0])} {fmt(c.L[1])} {fmt(c.L[2])} {fmt(c.kp)} {fmt(c.kd)} "
-                         f"{fmt(c.b0)} {fmt(c._g1)} {fmt(c._g2)} {fmt(np.zeros(n))}")
+                         f"{fmt(c.b0)} {fmt(c.params[G1])} {fmt(c.params[G2])} {fmt(np.zeros(n))}")
         else:
             assert c.derivative == "error" and c._i_max is None
             z = fmt(np.zeros(n))

@@ -2,7 +2,8 @@
 
 * dynamics: inverse dynamics, mass matrix and forward dynamics of the compiled
   serial-chain code against Pinocchio's RNEA, CRBA and ABA at random states, on
-  the paper arm and three other URDF arms (1e-10, relative to the quantity's size);
+  the paper arm and five URDF arms, two of them published ones (UR10, xArm7; 1e-10,
+  relative to the quantity's size);
 * whole runs: ``simulate_compiled`` against ``simulate`` on the paper scenarios and on
   other arms, every logged field, 1e-9 rad on the angles over the whole run;
 * the tables that replace Python calls in the loop (reference, disturbance, noise,
@@ -45,6 +46,8 @@ ARMS = {
     "arm7": lambda: load_urdf(DATA / "arm7.urdf"),
     "ur5-like": lambda: load_urdf(DATA / "ur5_like.urdf"),
     "chain12": lambda: load_urdf(DATA / "chain12.urdf"),
+    "ur10": lambda: load_urdf(DATA / "ur10.urdf"),
+    "xarm7": lambda: load_urdf(DATA / "xarm7.urdf"),
 }
 
 # ---------------------------------------------------------------------------------------------

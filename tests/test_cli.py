@@ -133,3 +133,20 @@ def test_help_lists_commands(tmp_path):
     assert r.returncode == 0
     for cmd in ("run", "paper", "scenarios", "show"):
         assert cmd in r.stdout
+
+
+@pytest.mark.parametrize("engine", ["compiled", "pinocchio"])
+def test_run_uses_the_engine_it_is_given(short_scenario, tmp_path, monkeypatch, engine):
+    # --engine pinocchio once ran the compiled engine silently: the flag must reach run_setup
+    import ladrc.scenario as scenario
+
+    seen = []
+    real = scenario.run_setup
+
+    def spy(setup, **kwargs):
+        seen.append(kwargs.get("engine", "compiled"))
+        return real(setup, **kwargs)
+
+    monkeypatch.setattr(scenario, "run_setup", spy)
+    assert main(["run", str(short_scenario), "--out", str(tmp_path / "o"), "--no-plots", "--engine", engine]) == 0
+    assert seen == [engine]

@@ -124,7 +124,7 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     else:
         progress = _Progress(len(setup.scenario.controllers), label or name)
         try:
-            results = run_setup(setup, progress=progress, **kwargs)
+            results = run_setup(setup, engine=engine, progress=progress, **kwargs)
         finally:
             progress.close()
     metrics = metrics_of(results)

@@ -651,3 +651,24 @@ def test_an_edit_to_a_dependency_is_not_hidden_by_the_jit_cache(tmp_path):
     dyn.write_text(text.replace("g2 = -chain[n, GRAVITY + 2]", "g2 = chain[n, GRAVITY + 2]"))
     after = run()
     assert after != before
+
+
+@pytest.mark.parametrize("model", ["gravity", "inverse-dynamics"])
+@pytest.mark.parametrize("arm_name", ["paper-arm", "arm7", "ur5-like"])
+def test_model_aware_ladrc_agrees_between_the_engines(model, arm_name):
+    from ladrc.controllers import model_b0
+    from ladrc.scenario.build import scaled_links
+
+    robot = ARMS[arm_name]().replace(payload_mass=0.0)
+    n, h = robot.n, 1e-3
+    robot = robot.replace(viscous_friction=np.full(n, 0.2), armature=np.full(n, 0.05))
+    nominal = scaled_links(robot, 0.9)  # a model error, so the observer has something to estimate
+    q0 = np.linspace(0.1, 0.4, n)
+    ref = SineReference(q0, np.full(n, 0.2), np.full(n, 2.0), np.linspace(0, 1, n))
+    make = lambda: LADRC(h, np.full(n, 10.0), model_b0(robot, q0), wo_ratio=5.0, feedforward=True,  # noqa: E731
+                         torque_limit=np.full(n, 50.0), model=model, nominal=nominal)
+    rp, rc = _both(robot, make, ref, ConstantDisturbance(np.zeros(n)), q0, np.zeros(n), 1.0, h)
+    assert rp.diverged is None and rp.tau_model is not None
+    _assert_same_run(rp, rc)
+    scale = max(1.0, float(np.abs(rp.tau_model).max()))
+    assert float(np.abs(rp.tau_model - rc.tau_model).max()) <= 1e-9 * scale

@@ -472,14 +472,14 @@ def test_bare_paper_arm_paper_law_diverges_and_inverse_dynamics_tracks():
     ff = res["LADRC-ID-FF"]
     assert ff.diverged is None and ff.tau_model is not None
     assert np.sum(compute_metrics(ff).rms_error) <= 0.2  # measured 0.128 rad over the 20 s
-    assert any("LADRC-ID-FF: runs on the Pinocchio path" in m for m in notes)  # said, not silent
+    assert not notes  # both run on the compiled engine
 
 
-def test_the_compiled_engine_and_the_c_export_refuse_a_model_they_do_not_run(paper_arm):
+def test_the_c_export_refuses_a_model_it_does_not_export(paper_arm):
     from ladrc.compiled import unsupported_reason
     from ladrc.export.c import c_module
 
     c = LADRC(H, np.full(6, 10.0), 1.0, model="inverse-dynamics", nominal=paper_arm)
-    assert "model = 'inverse-dynamics'" in unsupported_reason(paper_arm, c)
+    assert unsupported_reason(paper_arm, c) is None  # the compiled engine runs it (compared in test_compiled)
     with pytest.raises(InputError, match="not exported yet"):
         c_module(c)

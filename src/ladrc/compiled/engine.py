@@ -188,11 +188,11 @@ def _signatures():
     nt = lambda cls, *fields: T.NamedTuple(list(fields), cls)  # noqa: E731
     loop = T.Tuple([i, i, i, f, b])(
         nt(layout.PlantArrays, A2, A2, f, b, b, b),
-        nt(layout.ControllerArrays, i, A2, A2, b, A2, A2, A1, A1),
+        nt(layout.ControllerArrays, i, A2, A2, b, A2, A2, A1, A1, A2, A1, A1),
         nt(layout.SensorArrays, f, f, i, A2, b),
         nt(layout.Inputs, A3, b, A2),
         nt(layout.RunSpec, A2, f, i, i, f, i),
-        nt(layout.Logs, A2, A2, A2, A2, A3, A2, A2, A2, A2))
+        nt(layout.Logs, A2, A2, A2, A2, A3, A2, A2, A2, A2, A2))
     U1 = T.Array(T.uint64, 1, "C")
     shortest = T.void(U1, U1, T.Array(T.int64, 1, "C"))
     rows = T.int64(A2, U1, U1, T.Array(T.int64, 1, "C"), T.Array(T.uint8, 1, "C"))

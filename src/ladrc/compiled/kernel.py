@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..controllers.ladrc import Z1, Z2, Z3, ladrc_sample, ladrc_total_disturbance
+from ..controllers.ladrc import (MODEL, MODEL_GRAVITY, MODEL_NONE, Z1, Z2, Z3, ladrc_law, ladrc_observe,
+                                 ladrc_sample, ladrc_total_disturbance)
 from ..controllers.pid import pid_sample
 from ..controllers.registry import LADRC_CODE
 from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
@@ -26,7 +27,7 @@ from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor
 from ..simulation.sensors import read_sensor
 from ._jit import JIT, register_marked
 from ._unmanaged import unmanaged
-from .dynamics import WS_COLS, aba_at_angles, set_angles
+from .dynamics import WS_COLS, aba_at_angles, crba, rnea, set_angles
 from .layout import DIVERGED, OK
 from .model import WS_COS, WS_SIN
 
@@ -112,6 +113,19 @@ def _controller_sample(code, par, limits, limited, h, state, started, y, q_ref, 
 
 
 @njit(**JIT)
+def _model_terms(mode, chain, q, v, viscous, zero, ws, k, D):
+    """The nominal model's terms of a LADRC with a model (:meth:`ladrc.controllers.LADRC.model_terms`) at
+    ``q`` (rad) and ``v`` (rad/s): ``k`` (N·m) and, with inverse dynamics, ``D`` (kg·m²)."""
+    if mode == MODEL_GRAVITY:
+        rnea(chain, q, zero, zero, ws, k)
+    else:
+        rnea(chain, q, v, zero, ws, k)
+        crba(chain, q, ws, D)
+    for j in range(q.shape[0]):
+        k[j] = k[j] + viscous[j] * v[j]
+
+
+@njit(**JIT)
 def _keep_alive(a, b, c, d, e):
     """A use of the arrays whose borrowed views the loop works on (so they are freed only after it)."""
     return a.shape[0] + b.shape[0] + c.shape[0] + d.shape[0] + e.shape[0]
@@ -160,6 +174,12 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         tau[j] = 0.0  # the drive starts unpowered (as after reset)
         for r in range(state.shape[0]):
             state[r, j] = ctrl.state0[r, j]
+    modeled = ctrl.code == LADRC_CODE and par[MODEL, 0] != MODEL_NONE
+    kmod_ = np.zeros((2, n))
+    kmod = unmanaged(kmod_)
+    zero = kmod[1]
+    Dm_ = np.zeros((n, n))
+    ws_nom_ = np.zeros((n, WS_COLS))
     ref_tab = unmanaged(inputs.ref)
     noise_tab = unmanaged(sensor.noise)
     log_qref = unmanaged(logs.q_ref)
@@ -188,8 +208,14 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         noise = noise_tab[k] if sensor.noise_std > 0.0 else y
         kbuf = read_sensor(buf, kbuf, x[meas], sensor.q_step, sensor.noise_std, noise, y)
         ref = ref_tab[k]
-        _controller_sample(ctrl.code, par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2], tau,
-                           tau_cmd)
+        if modeled:
+            ladrc_observe(par, h, state, started, y)
+            _model_terms(par[MODEL, 0], ctrl.nominal, y, state[Z2], ctrl.nominal_viscous, zero, ws_nom_, kmod[0],
+                         Dm_)
+            ladrc_law(par, limits, ctrl.limited, h, state, ref[0], ref[1], ref[2], kmod[0], Dm_, tau, tau_cmd)
+        else:
+            _controller_sample(ctrl.code, par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2],
+                               tau, tau_cmd)
         started = True
         _rhs(ctx, x, 0.0, k1, k, 0, STAGE_START, k1)
         if k % dec == 0:
@@ -213,6 +239,9 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
                     log_z[i, 1, j] = state[Z2, j]
                     log_z[i, 2, j] = state[Z3, j]
                 ladrc_total_disturbance(par, k1[W] if meas == THETA else k1[V], tau, state, log_f[i])
+            if modeled:
+                for j in range(n):
+                    logs.tau_model[i, j] = kmod[0, j]
         if k == run.steps:
             break
         _interval(ctx, x, k, run.substeps, hs, rows, ks, xs)
@@ -225,10 +254,16 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
             _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
             _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
             _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
+            for j in range(n):
+                ctrl.tau_model[j] = kmod[0, j]
+            _keep_alive(kmod_, kmod_, kmod_, kmod_, kmod_)
             return DIVERGED, k + 1, j + 1, sp, fin
     _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
     _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
     _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
     _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
     _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
+    for j in range(n):
+        ctrl.tau_model[j] = kmod[0, j]
+    _keep_alive(kmod_, kmod_, kmod_, kmod_, kmod_)
     return OK, samples, 0, 0.0, True

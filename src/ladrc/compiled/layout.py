@@ -45,6 +45,9 @@ class ControllerArrays(NamedTuple):
     state: np.ndarray  #: (rows, n): out, the state after the last update
     tau: np.ndarray  #: (n,) N·m: out, the last applied torque
     tau_cmd: np.ndarray  #: (n,) N·m: out, the last command before the limits
+    nominal: np.ndarray  #: (n + 1, CHAIN_COLS): LADRC with a model: the nominal arm (else one unused row)
+    nominal_viscous: np.ndarray  #: (n,) N·m·s/rad: its viscous friction
+    tau_model: np.ndarray  #: (n,) N·m: out, the last model torque (k or n̂)
 
 
 class SensorArrays(NamedTuple):
@@ -89,6 +92,7 @@ class Logs(NamedTuple):
     tau_cmd: np.ndarray
     theta: np.ndarray
     tau_sensor: np.ndarray
+    tau_model: np.ndarray
 
 
 class Outcome(NamedTuple):

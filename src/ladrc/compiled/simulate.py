@@ -26,7 +26,7 @@ from ..simulation.sensors import SensorSpec
 from ..simulation.simulate import (DEFAULT_MAX_SPEED, as_plant, check_decimate, initial_state, logged_rows,
                                    resolve_sample_time)
 from .layout import DIVERGED, KERNEL_CONTROLLERS, ControllerArrays, Inputs, Logs, Outcome, PlantArrays, RunSpec, SensorArrays
-from .model import ChainModel, chain_array, chain_from_pinocchio, unsupported_model_reason
+from .model import CHAIN_COLS, ChainModel, chain_array, chain_from_pinocchio, unsupported_model_reason
 
 
 class UnsupportedByCompiled(InputError):
@@ -50,9 +50,9 @@ def unsupported_reason(plant: Plant | Robot, controller: object, reference: obje
     if ctype is None or ctype.name not in KERNEL_CONTROLLERS:
         return (f"controller of type {type(controller).__name__} (the compiled engine runs "
                 f"{', '.join(KERNEL_CONTROLLERS)}; other controllers run on the Pinocchio path)")
-    if getattr(controller, "model", "none") != "none":
-        return (f"LADRC with model = {controller.model!r} (the compiled kernel runs model = 'none' only, "
-                "for now)")
+    nominal = getattr(controller, "nominal", None)
+    if nominal is not None and unsupported_model_reason(nominal.model) is not None:
+        return f"the controller's nominal model: {unsupported_model_reason(nominal.model)}"
     if not isinstance(plant, (Plant, Robot)) or (isinstance(plant, Plant) and type(plant) is not Plant):
         return f"plant of type {type(plant).__name__} (the compiled engine runs ladrc's Plant and Robot)"
     p = as_plant(plant)
@@ -130,9 +130,15 @@ def controller_arrays(controller, n: int) -> ControllerArrays:
     """The controller as the kernel takes it, after ``controller.reset`` (its state arrays are copied)."""
     if controller.n != n:
         raise InputError(f"controller: has {controller.n} joints, the plant {n}")
+    nominal = getattr(controller, "nominal", None)
+    if nominal is None:
+        chain, viscous = np.zeros((1, CHAIN_COLS)), np.zeros(n)
+    else:
+        chain, viscous = chain_array(chain_from_pinocchio(nominal.model)), np.array(nominal.viscous_friction)
     return ControllerArrays(int(controller_type(controller).code), np.ascontiguousarray(controller.params),
                             np.ascontiguousarray(controller.limits_array), controller.limits is not None,
-                            controller._state.copy(), np.zeros_like(controller._state), np.zeros(n), np.zeros(n))
+                            controller._state.copy(), np.zeros_like(controller._state), np.zeros(n), np.zeros(n),
+                            chain, viscous, np.zeros(n))
 
 
 def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, duration: float,
@@ -176,14 +182,16 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     ctype = controller_type(controller)
     limited = controller.limits is not None
     flex = plant.any_flexible
+    modeled = getattr(controller, "nominal", None) is not None
     res = SimulationResult.allocate(name, ctype.name, np.arange(0, rows, decimate) * h, n, observer=ctype.observer,
                                     limited=limited, flexible=flex,
                                     b0=controller.b0 if ctype.observer else None, reference_kind=reference_kind,
-                                    substeps=substeps, decimate=decimate)
+                                    substeps=substeps, decimate=decimate, modeled=modeled)
     none2 = np.empty((0, n))
     logs = Logs(res.q_ref, res.q, res.v, res.tau, res.z if ctype.observer else np.empty((0, 3, n)),
                 res.f if ctype.observer else none2, res.tau_cmd if limited else none2,
-                res.theta if flex else none2, res.tau_sensor if flex else none2)
+                res.theta if flex else none2, res.tau_sensor if flex else none2,
+                res.tau_model if modeled else none2)
     args = (plant_arrays(plant, chain), ctrl,
             SensorArrays(float(q_step), float(spec.noise_std), int(spec.delay_samples), sensor_noise(spec, rows, n),
                          spec.measure == "motor"),
@@ -205,6 +213,8 @@ def restore_controller(controller, args: tuple) -> None:
     controller._state[:] = ctrl.state
     controller._tau[:] = ctrl.tau
     controller._tau_cmd[:] = ctrl.tau_cmd
+    if hasattr(controller, "_tau_model"):
+        controller._tau_model[:] = ctrl.tau_model
     controller._started = True
 
 

@@ -118,7 +118,7 @@ def compiled_runner(setup, names, duration=None):
 
 
 def pinocchio_runner(setup, names, duration=None):
-    from ladrc.simulation import simulate
+    from ladrc.simulation import simulate_reference as simulate  # the reference engine (Python loop, Pinocchio)
 
     sc = setup.scenario
     ctrls = [(n, setup.make_controller(n)) for n in names]

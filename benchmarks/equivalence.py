@@ -23,7 +23,7 @@ from bench_engines import DATA, arm_scenario  # noqa: E402
 
 def compare(setup, duration=None):
     from ladrc.compiled import setup_cases, simulate_batch
-    from ladrc.simulation import simulate
+    from ladrc.simulation import simulate_reference as simulate  # the reference engine (Python loop, Pinocchio)
 
     cases = setup_cases(setup)
     if duration is not None:

@@ -653,9 +653,10 @@ def test_an_edit_to_a_dependency_is_not_hidden_by_the_jit_cache(tmp_path):
     assert after != before
 
 
-@pytest.mark.parametrize("model", ["gravity", "inverse-dynamics"])
+@pytest.mark.parametrize("model, scheduled", [("gravity", False), ("inverse-dynamics", False), ("none", True),
+                                              ("gravity", True)])
 @pytest.mark.parametrize("arm_name", ["paper-arm", "arm7", "ur5-like"])
-def test_model_aware_ladrc_agrees_between_the_engines(model, arm_name):
+def test_model_aware_ladrc_agrees_between_the_engines(model, scheduled, arm_name):
     from ladrc.controllers import model_b0
     from ladrc.scenario.build import scaled_links
 
@@ -666,9 +667,10 @@ def test_model_aware_ladrc_agrees_between_the_engines(model, arm_name):
     q0 = np.linspace(0.1, 0.4, n)
     ref = SineReference(q0, np.full(n, 0.2), np.full(n, 2.0), np.linspace(0, 1, n))
     make = lambda: LADRC(h, np.full(n, 10.0), model_b0(robot, q0), wo_ratio=5.0, feedforward=True,  # noqa: E731
-                         torque_limit=np.full(n, 50.0), model=model, nominal=nominal)
+                         torque_limit=np.full(n, 50.0), model=model, nominal=nominal, scheduled_b0=scheduled)
     rp, rc = _both(robot, make, ref, ConstantDisturbance(np.zeros(n)), q0, np.zeros(n), 1.0, h)
-    assert rp.diverged is None and rp.tau_model is not None
+    assert rp.diverged is None and (rp.tau_model is not None) == (model != "none")
     _assert_same_run(rp, rc)
-    scale = max(1.0, float(np.abs(rp.tau_model).max()))
-    assert float(np.abs(rp.tau_model - rc.tau_model).max()) <= 1e-9 * scale
+    if model != "none":
+        scale = max(1.0, float(np.abs(rp.tau_model).max()))
+        assert float(np.abs(rp.tau_model - rc.tau_model).max()) <= 1e-9 * scale

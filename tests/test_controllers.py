@@ -483,3 +483,20 @@ def test_the_c_export_refuses_a_model_it_does_not_export(paper_arm):
     assert unsupported_reason(paper_arm, c) is None  # the compiled engine runs it (compared in test_compiled)
     with pytest.raises(InputError, match="not exported yet"):
         c_module(c)
+
+
+def test_scheduled_b0_is_the_inverse_inertia_diagonal_at_each_measured_q(paper_arm):
+    from ladrc.robot import inverse_inertia_diagonal
+
+    arm = _bare(paper_arm).replace(armature=np.full(6, 0.5))
+    q0 = np.array([0.6, 0.5, 0.8, 0.7, 0.0, 0.0])
+    c = LADRC(H, np.full(6, 10.0), model_b0(arm, q0), scheduled_b0=True, nominal=arm)
+    c.reset(q0, np.zeros(6))
+    for k, q in enumerate((q0, q0 + 0.3, q0 - 0.2)):
+        c.update(k * H, q, q0)
+        np.testing.assert_allclose(c.b0_now, inverse_inertia_diagonal(arm, q), rtol=1e-12)
+    assert not np.allclose(inverse_inertia_diagonal(arm, q0 + 0.3), inverse_inertia_diagonal(arm, q0), rtol=1e-3)
+    with pytest.raises(InputError, match="scheduled"):
+        LADRC(H, np.full(6, 10.0), 1.0, scheduled_b0=True, model="inverse-dynamics", nominal=arm)
+    with pytest.raises(InputError, match="needs the nominal model"):
+        LADRC(H, np.full(6, 10.0), 1.0, scheduled_b0=True)

@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..controllers.ladrc import (MODEL, MODEL_GRAVITY, MODEL_NONE, Z1, Z2, Z3, ladrc_law, ladrc_observe,
-                                 ladrc_sample, ladrc_total_disturbance)
+from ..controllers.ladrc import (MODEL, MODEL_GRAVITY, MODEL_NONE, SCHEDULED, Z1, Z2, Z3, ladrc_law, ladrc_observe,
+                                 ladrc_sample, ladrc_schedule_b0, ladrc_total_disturbance)
 from ..controllers.pid import pid_sample
 from ..controllers.registry import LADRC_CODE
 from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
@@ -174,7 +174,10 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         tau[j] = 0.0  # the drive starts unpowered (as after reset)
         for r in range(state.shape[0]):
             state[r, j] = ctrl.state0[r, j]
-    modeled = ctrl.code == LADRC_CODE and par[MODEL, 0] != MODEL_NONE
+    has_model = ctrl.code == LADRC_CODE and par[MODEL, 0] != MODEL_NONE
+    scheduled = ctrl.code == LADRC_CODE and par[SCHEDULED, 0] != 0.0
+    modeled = has_model or scheduled
+    sched_ = np.zeros((n + 1, n))
     kmod_ = np.zeros((2, n))
     kmod = unmanaged(kmod_)
     zero = kmod[1]
@@ -210,8 +213,12 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         ref = ref_tab[k]
         if modeled:
             ladrc_observe(par, h, state, started, y)
-            _model_terms(par[MODEL, 0], ctrl.nominal, y, state[Z2], ctrl.nominal_viscous, zero, ws_nom_, kmod[0],
-                         Dm_)
+            if scheduled:
+                crba(ctrl.nominal, y, ws_nom_, Dm_)
+                ladrc_schedule_b0(par, h, Dm_, sched_)
+            if has_model:
+                _model_terms(par[MODEL, 0], ctrl.nominal, y, state[Z2], ctrl.nominal_viscous, zero, ws_nom_,
+                             kmod[0], Dm_)
             ladrc_law(par, limits, ctrl.limited, h, state, ref[0], ref[1], ref[2], kmod[0], Dm_, tau, tau_cmd)
         else:
             _controller_sample(ctrl.code, par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2],
@@ -239,7 +246,7 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
                     log_z[i, 1, j] = state[Z2, j]
                     log_z[i, 2, j] = state[Z3, j]
                 ladrc_total_disturbance(par, k1[W] if meas == THETA else k1[V], tau, state, log_f[i])
-            if modeled:
+            if has_model:
                 for j in range(n):
                     logs.tau_model[i, j] = kmod[0, j]
         if k == run.steps:

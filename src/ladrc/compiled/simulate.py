@@ -135,7 +135,8 @@ def controller_arrays(controller, n: int) -> ControllerArrays:
         chain, viscous = np.zeros((1, CHAIN_COLS)), np.zeros(n)
     else:
         chain, viscous = chain_array(chain_from_pinocchio(nominal.model)), np.array(nominal.viscous_friction)
-    return ControllerArrays(int(controller_type(controller).code), np.ascontiguousarray(controller.params),
+    params = getattr(controller, "_par", controller.params)  # LADRC: the working copy (scheduled b0)
+    return ControllerArrays(int(controller_type(controller).code), np.array(params, dtype=float, order="C"),
                             np.ascontiguousarray(controller.limits_array), controller.limits is not None,
                             controller._state.copy(), np.zeros_like(controller._state), np.zeros(n), np.zeros(n),
                             chain, viscous, np.zeros(n))
@@ -182,7 +183,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     ctype = controller_type(controller)
     limited = controller.limits is not None
     flex = plant.any_flexible
-    modeled = getattr(controller, "nominal", None) is not None
+    modeled = getattr(controller, "model", "none") != "none"
     res = SimulationResult.allocate(name, ctype.name, np.arange(0, rows, decimate) * h, n, observer=ctype.observer,
                                     limited=limited, flexible=flex,
                                     b0=controller.b0 if ctype.observer else None, reference_kind=reference_kind,
@@ -215,6 +216,7 @@ def restore_controller(controller, args: tuple) -> None:
     controller._tau_cmd[:] = ctrl.tau_cmd
     if hasattr(controller, "_tau_model"):
         controller._tau_model[:] = ctrl.tau_model
+        controller._par[:] = ctrl.params
     controller._started = True
 
 

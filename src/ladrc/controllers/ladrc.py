@@ -47,9 +47,10 @@ PdGains = Literal["paper", "exact"]
 DEFAULT_WO_RATIO = 5.0
 
 #: Rows of a LADRC's parameter array (shape (LADRC_PARAMS, n)): corrector gains, PD gains,
-#: b0, the prediction's input gains ``g1 = h² b0 / 2``, ``g2 = h b0``, two flags (1.0 / 0.0) and
-#: the law (:data:`MODEL_NONE`, :data:`MODEL_GRAVITY`, :data:`MODEL_INVERSE_DYNAMICS`).
-L1, L2, L3, KP, KD, B0, G1, G2, FEEDFORWARD, ANTI_WINDUP, MODEL, LADRC_PARAMS = range(12)
+#: b0, the prediction's input gains ``g1 = h² b0 / 2``, ``g2 = h b0``, two flags (1.0 / 0.0), the
+#: law (:data:`MODEL_NONE`, :data:`MODEL_GRAVITY`, :data:`MODEL_INVERSE_DYNAMICS`) and whether b0 is
+#: scheduled (1.0: ``b0_j = [D̂(q)⁻¹]_jj`` every sample, :func:`ladrc_schedule_b0`).
+L1, L2, L3, KP, KD, B0, G1, G2, FEEDFORWARD, ANTI_WINDUP, MODEL, SCHEDULED, LADRC_PARAMS = range(13)
 #: Rows of a LADRC's state array (shape (LADRC_STATE, n)): ``ẑ1, ẑ2, ẑ3`` and the observer's input for
 #: its next prediction (torque N·m, or acceleration rad/s² with ``model = "inverse-dynamics"``).
 Z1, Z2, Z3, U_PREV, LADRC_STATE = range(5)
@@ -75,6 +76,36 @@ def ladrc_observe(par, h, state, started, y):
         state[Z1, j] = state[Z1, j] + par[L1, j] * innov
         state[Z2, j] = state[Z2, j] + par[L2, j] * innov
         state[Z3, j] = state[Z3, j] + par[L3, j] * innov
+
+
+@numba_subset
+def ladrc_schedule_b0(par, h, D, scratch):
+    """``b0 = "scheduled"``: ``b0_j = [D̂(q)⁻¹]_jj`` from the nominal mass matrix ``D`` (n, n) at the measured
+    ``q``, into ``par``'s rows :data:`B0`, :data:`G1`, :data:`G2` (so the next prediction uses this
+    sample's gain with this sample's input). ``[D⁻¹]_jj = |L⁻¹ e_j|²`` with ``D = L Lᵀ`` (Cholesky);
+    ``scratch``: shape (n + 1, n)."""
+    n = D.shape[0]
+    for j in range(n):  # L into scratch[:n] (lower triangle)
+        for i in range(j + 1):
+            acc = D[j, i]
+            for m in range(i):
+                acc = acc - scratch[j, m] * scratch[i, m]
+            scratch[j, i] = np.sqrt(acc) if i == j else acc / scratch[i, i]
+    x = scratch[n]
+    for j in range(n):
+        total = 0.0
+        for r in range(n):  # x = L⁻¹ e_j by forward substitution (x_r = 0 for r < j)
+            if r < j:
+                x[r] = 0.0
+                continue
+            acc = 1.0 if r == j else 0.0
+            for m in range(j, r):
+                acc = acc - scratch[r, m] * x[m]
+            x[r] = acc / scratch[r, r]
+            total = total + x[r] * x[r]
+        par[B0, j] = total
+        par[G1, j] = 0.5 * h * h * total
+        par[G2, j] = h * total
 
 
 @numba_subset
@@ -280,7 +311,7 @@ class LADRC:
     def __init__(self, sample_time: float, wc, b0, wo=None, wo_ratio=None, xi=1.0,
                  feedforward: bool = False, torque_limit=None, torque_rate_limit=None,
                  anti_windup: bool = True, pd_gains: PdGains = "paper", model: Model = "none",
-                 nominal=None) -> None:
+                 nominal=None, scheduled_b0: bool = False) -> None:
         if not (np.isfinite(sample_time) and sample_time > 0):
             raise InputError(f"sample_time: must be > 0, got {sample_time!r}")
         self.sample_time = float(sample_time)
@@ -294,12 +325,18 @@ class LADRC:
         self.wo = joint_vector(wo, n, "wo", positive=True)
         if model not in MODELS:
             raise InputError(f"model: expected one of {', '.join(MODELS)}, got {model!r}")
-        if model != "none" and (nominal is None or getattr(nominal, "n", None) != n):
-            raise InputError(f"model: {model!r} needs the nominal model of the arm (a Robot with {n} joints)")
+        if (model != "none" or scheduled_b0) and (nominal is None or getattr(nominal, "n", None) != n):
+            what = f"model: {model!r}" if model != "none" else "b0: 'scheduled'"
+            raise InputError(f"{what} needs the nominal model of the arm (a Robot with {n} joints)")
+        if scheduled_b0 and model == "inverse-dynamics":
+            raise InputError("b0: 'scheduled' is for model = 'none' or 'gravity' (inverse dynamics has unit gain)")
+        #: ``b0 = "scheduled"``: ``b0_j = [D̂(q)⁻¹]_jj`` at the measured ``q`` every sample (``b0`` is then
+        #: the initial gain; the current one is ``params[B0]`` of a working copy, see :attr:`b0_now`).
+        self.scheduled_b0 = bool(scheduled_b0)
         #: The law: "none" (the paper's), "gravity" or "inverse-dynamics" (module doc).
         self.model: Model = model
         #: The controller's nominal model (a :class:`~ladrc.robot.Robot`), or None with ``model = "none"``.
-        self.nominal = nominal if model != "none" else None
+        self.nominal = nominal if (model != "none" or scheduled_b0) else None
         # inverse dynamics: the observer's input is the commanded acceleration, with unit gain
         self.b0 = joint_vector(1.0 if model == "inverse-dynamics" else b0, n, "b0", positive=True)
         self.xi = joint_vector(xi, n, "xi", positive=True)
@@ -318,7 +355,9 @@ class LADRC:
         par[FEEDFORWARD] = float(self.feedforward)
         par[ANTI_WINDUP] = float(self.anti_windup)
         par[MODEL] = float(MODELS.index(model))
+        par[SCHEDULED] = float(self.scheduled_b0)
         par.setflags(write=False)
+        self._par = par.copy()  # the working copy the scheduled gain is written into
         #: Parameter array of :func:`ladrc_sample`, shape (LADRC_PARAMS, n) (read-only).
         self.params = par
         #: Limits array of :func:`~.limits.limit_torque`, shape (2, n).
@@ -340,7 +379,7 @@ class LADRC:
                    wo_ratio=None if spec.wo_ratio is None else vec("wo_ratio", spec.wo_ratio),
                    xi=vec("xi", spec.xi), feedforward=spec.feedforward, torque_limit=torque_limit,
                    torque_rate_limit=torque_rate_limit, anti_windup=spec.anti_windup, pd_gains=spec.pd_gains,
-                   model=spec.model, nominal=nominal)
+                   model=spec.model, nominal=nominal, scheduled_b0=spec.b0 == "scheduled")
 
     @property
     def n(self) -> int:
@@ -375,6 +414,7 @@ class LADRC:
         self._state[Z2] = 0.0 if v0 is None else joint_vector(v0, n, "v0")
         self._state[Z3] = 0.0
         self._state[U_PREV] = 0.0
+        self._par[:] = self.params  # scheduled gains start from b0 again
         self._tau_model[:] = 0.0
         self._tau[:] = 0.0
         self._tau_cmd[:] = 0.0
@@ -408,14 +448,22 @@ class LADRC:
         y = measurement(q, n, "q")
         q_ref, v_ref, a_ref = (np.zeros(n) if x is None else np.broadcast_to(np.asarray(x, dtype=float), (n,))
                                for x in (q_ref, v_ref, a_ref))
-        if self.model == "none":
+        if self.model == "none" and not self.scheduled_b0:
             ladrc_sample(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
                          self._started, y, q_ref, v_ref, a_ref, self._tau, self._tau_cmd)
         else:
-            ladrc_observe(self.params, self.sample_time, self._state, self._started, y)
-            k, D = self.model_terms(y, self._state[Z2])
-            self._tau_model[:] = k
-            ladrc_law(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
+            par = self._par
+            ladrc_observe(par, self.sample_time, self._state, self._started, y)
+            if self.scheduled_b0:
+                from ..robot.dynamics import mass_matrix
+
+                ladrc_schedule_b0(par, self.sample_time, mass_matrix(self.nominal, y), np.empty((self.n + 1, self.n)))
+            if self.model == "none":
+                k, D = self._tau_model, self._tau_model[None, :]  # not read by the law
+            else:
+                k, D = self.model_terms(y, self._state[Z2])
+                self._tau_model[:] = k
+            ladrc_law(par, self.limits_array, self.limits is not None, self.sample_time, self._state,
                       q_ref, v_ref, a_ref, k, D, self._tau, self._tau_cmd)
         self._started = True
         return self._tau.copy()
@@ -430,6 +478,11 @@ class LADRC:
         if self.model == "gravity":
             return gravity_torque(m, q) + m.viscous_friction * v, np.zeros((self.n, self.n))
         return nonlinear_effects(m, q, v) + m.viscous_friction * v, mass_matrix(m, q)
+
+    @property
+    def b0_now(self) -> np.ndarray:
+        """The ``b0`` the last update used, shape (n,), 1/(kg·m²) (``b0`` unless scheduled)."""
+        return self._par[B0].copy()
 
     @property
     def tau_model(self) -> np.ndarray:

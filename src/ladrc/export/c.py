@@ -466,6 +466,8 @@ def c_module(controller: LADRC | PID, *, precision: Precision = "double", origin
     num = _Num(precision)
     lines = list(origin or [])
     if isinstance(controller, LADRC):
+        if controller.scheduled_b0:
+            raise InputError("export-c: LADRC with b0 = 'scheduled' is not exported yet")
         if controller.model != "none":
             raise InputError(f"export-c: LADRC with model = {controller.model!r} is not exported yet "
                              "(only model = 'none')")

@@ -79,7 +79,8 @@ class Setup:
         """A fresh controller (its state is reset by the simulator)."""
         spec = self.controller_specs[name]
         try:
-            extra = {} if getattr(spec, "model", "none") == "none" else {"nominal": self.nominal_model(name)}
+            knows = getattr(spec, "model", "none") != "none" or getattr(spec, "b0", None) == "scheduled"
+            extra = {"nominal": self.nominal_model(name)} if knows else {}
             return type_named(spec.type).cls.from_spec(spec, self.n, self.scenario.sample_time,
                                                        b0=self.b0.get(name), torque_limit=self.torque_limit,
                                                        torque_rate_limit=self.torque_rate_limit,
@@ -129,7 +130,7 @@ class Setup:
                     continue
                 c[key] = per_joint(value, n, f"controllers.{name}.{key}").tolist() if key != "b0" else None
             if c["type"] == "ladrc":
-                c["b0"] = self.b0[name].tolist()
+                c["b0"] = "scheduled" if self.controller_specs[name].b0 == "scheduled" else self.b0[name].tolist()
                 c.pop("wo_ratio", None)  # resolved once, by the controller: the run used these wo
                 c["wo"] = self.make_controller(name).wo.tolist()
         return d
@@ -243,6 +244,8 @@ def build(loaded: LoadedScenario) -> Setup:
     for name, spec in sc.controllers.items():
         if isinstance(spec, LadrcSpec):
             b0[name] = (model_b0(robot, q0) if spec.b0 == "model"
+                        else model_b0(scaled_links(robot.replace(payload_mass=0.0), spec.model_mass_scale), q0)
+                        if spec.b0 == "scheduled"
                         else per_joint(spec.b0, n, f"controllers.{name}.b0", positive=True))
     sens = sc.sensors
     sensor = SensorSpec(sens.encoder_counts, sens.noise_std, sens.delay_samples, sens.seed, sens.measure)

@@ -49,7 +49,12 @@ _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 #: A per-joint quantity: one number (every joint) or a list with one value per joint.
 Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
-B0 = Annotated[object, PlainValidator(_keyword_or_vec("model", False)), PlainSerializer(lambda v: v)]
+def _b0_value(x: object) -> str | float | list[float]:
+    """``b0``: ``"model"``, ``"scheduled"`` (recomputed every sample) or a per-joint vector."""
+    return "scheduled" if x == "scheduled" else _keyword_or_vec("model", False)(x)
+
+
+B0 = Annotated[object, PlainValidator(_b0_value), PlainSerializer(lambda v: v)]
 #: Like ``Vec``, and ``inf`` is allowed (e.g. "rigid", "no limit").
 VecInf = Annotated[object, PlainValidator(lambda x: _vec(x, True)), PlainSerializer(lambda v: v)]
 Limit = Annotated[object, PlainValidator(_keyword_or_vec("urdf", True)), PlainSerializer(lambda v: v)]

@@ -324,7 +324,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
                 res.tau_sensor[i] = plant.sensor_torque(x[Q], x[V], x[THETA], x[W], tau, k1[V])
             if observer:
                 res.z[i] = controller.z
-                ladrc_total_disturbance(controller.params, k1[W] if meas == THETA else k1[V], tau,
+                ladrc_total_disturbance(controller._par, k1[W] if meas == THETA else k1[V], tau,
                                         controller._state, res.f[i])
                 if res.tau_model is not None:
                     res.tau_model[i] = controller.tau_model

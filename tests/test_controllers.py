@@ -500,3 +500,43 @@ def test_scheduled_b0_is_the_inverse_inertia_diagonal_at_each_measured_q(paper_a
         LADRC(H, np.full(6, 10.0), 1.0, scheduled_b0=True, model="inverse-dynamics", nominal=arm)
     with pytest.raises(InputError, match="needs the nominal model"):
         LADRC(H, np.full(6, 10.0), 1.0, scheduled_b0=True)
+
+
+def test_bare_paper_arm_numbers_of_the_issue():
+    """paper-tracking-bare, 20 s: the inverse-dynamics law within its bounds (measured 0.406 / 0.128 rad),
+    and a 2 kg payload it does not know costs at most 1.25x (measured 1.11x)."""
+    from ladrc.analysis import compute_metrics
+    from ladrc.scenario import build, load_scenario, load_scenario_text, run_setup
+    from ladrc.scenario.load import builtin_text
+
+    total = lambda r: float(np.sum(compute_metrics(r).rms_error))  # noqa: E731
+    names = ["LADRC-ID", "LADRC-ID-FF"]
+    nominal = run_setup(build(load_scenario("paper-tracking-bare")), controllers=names)
+    text = builtin_text("paper-tracking-bare").replace('model = "paper-arm"', 'model = "paper-arm"\npayload_mass = 2.0')
+    loaded = run_setup(build(load_scenario_text(text, "payload.toml", Path("."))), controllers=["LADRC-ID"])
+    assert all(r.diverged is None for r in (*nominal.values(), *loaded.values()))
+    assert total(nominal["LADRC-ID"]) <= 0.45
+    assert total(nominal["LADRC-ID-FF"]) <= 0.2
+    assert total(loaded["LADRC-ID"]) <= 1.25 * total(nominal["LADRC-ID"])
+
+
+@pytest.mark.parametrize("urdf, viscous", [("ur5_like.urdf", 0.5), ("arm7.urdf", None)])
+def test_inverse_dynamics_tracks_light_arms_where_the_decentralized_law_does_not(urdf, viscous):
+    """0.3 sin(2t) on every joint from rest, 10 s at 1 kHz, wc = 10, wo = 50, feed-forward: with the arm's
+    model every joint within 5 mrad rms (measured 3.1 and 3.0 mrad); the same gains without it, Σ > 1 rad."""
+    from ladrc.analysis import compute_metrics
+
+    arm = load_urdf(Path(__file__).parent / "data" / urdf)
+    if viscous is not None:  # the UR-like arm with 0.5 N·m·s/rad on every joint; arm7 keeps its URDF damping
+        arm = arm.replace(viscous_friction=np.full(arm.n, viscous))
+    n = arm.n
+    ref = SineReference(np.zeros(n), np.full(n, 0.3), np.full(n, 2.0), np.zeros(n))
+    rms = {}
+    for model in ("none", "inverse-dynamics"):
+        c = LADRC(H, np.full(n, 10.0), model_b0(arm, np.zeros(n)), wo=np.full(n, 50.0), feedforward=True,
+                  model=model, nominal=None if model == "none" else arm)
+        r = simulate(arm, c, ref, ConstantDisturbance(np.zeros(n)), np.zeros(n), np.zeros(n), 10.0,
+                     reference_kind="sine", on_divergence="return")
+        rms[model] = compute_metrics(r).rms_error
+    assert rms["inverse-dynamics"].max() <= 0.005
+    assert rms["none"].sum() > 1.0

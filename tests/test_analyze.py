@@ -184,7 +184,8 @@ def test_cli_analyze_prints_the_table_writes_plots_and_ends_with_json(tmp_path, 
     lines = capsys.readouterr().out.strip().splitlines()
     assert "observer poles" in "\n".join(lines[:3])
     data = json.loads(lines[-1])
-    assert list(data) == ["joints"] and len(data["joints"]) == 6
+    assert list(data) == ["joints", "coupled", "stable_along_reference", "margins_with_delay"]
+    assert len(data["joints"]) == 6 and data["stable_along_reference"] is True
     keys = ["observer_poles", "closed_loop_poles", "b_ratio_range", "gain_margin_db", "phase_margin_deg",
             "crossover_rad_s", "noise_gain_nyquist"]
     for joint in data["joints"]:
@@ -198,7 +199,7 @@ def test_cli_analyze_prints_the_table_writes_plots_and_ends_with_json(tmp_path, 
     assert json.loads((out / "analysis.json").read_text()) == data
 
 
-def test_cli_analyze_rejects_controllers_it_cannot_analyze(tmp_path, capsys):
+def test_cli_analyze_takes_pid_and_rejects_unknown_names(tmp_path, capsys):
     pid_only = tmp_path / "pid.toml"
     pid_only.write_text(textwrap.dedent("""
         name = "pid-only"
@@ -211,11 +212,10 @@ def test_cli_analyze_rejects_controllers_it_cannot_analyze(tmp_path, capsys):
         type = "pid"
         kp = 100
     """))
-    assert main(["analyze", str(pid_only), "--no-plots"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "has no LADRC controller" in err
-    assert main(["analyze", "paper-tracking", "--controller", "PID", "--no-plots"]) == 2
-    assert "is a PID controller" in capsys.readouterr().err
+    assert main(["analyze", str(pid_only), "--no-plots"]) == 0  # PID: the coupled loop and the margins
+    assert "PID: the whole sampled loop" in capsys.readouterr().out
+    assert main(["analyze", "paper-tracking", "--controller", "PID", "--no-plots"]) == 0
+    assert "start pose q0: coupled loop UNSTABLE" in capsys.readouterr().out
     assert main(["analyze", "paper-tracking", "--controller", "nope", "--no-plots"]) == 2
     assert "no controller named 'nope'" in capsys.readouterr().err
     with pytest.raises(InputError, match="wc: must be > 0"):

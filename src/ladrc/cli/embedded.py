@@ -35,25 +35,54 @@ def cmd_export_c(args) -> int:
     return EXIT_OK
 
 
+def _analyzed_controller(setup, name: str | None) -> str:
+    """``--controller``, else the scenario's first LADRC controller, else its first controller."""
+    from ..errors import InputError
+
+    sc = setup.scenario
+    if name is None:
+        ladrcs = [c for c, spec in sc.controllers.items() if spec.type == "ladrc"]
+        return ladrcs[0] if ladrcs else next(iter(sc.controllers))
+    if name not in sc.controllers:
+        raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
+                         f"(available: {', '.join(sc.controllers)})")
+    return name
+
+
 def cmd_analyze(args) -> int:
-    """Print the linear read-out of a LADRC controller, write its plots, optionally its JSON."""
+    """Print the linear read-out of a controller (single-joint loops for LADRC; the coupled loop for
+    every controller), write its plots, optionally its JSON."""
+    from ..analysis.coupled import analyze_coupled, measurement_std
     from ..analysis.linear import analyze_setup, plot_bode, plot_stability_range
+    from ..errors import InputError
     from ..scenario import build, load_scenario
 
+    if args.poses < 0:
+        raise InputError(f"--poses: must be >= 0, got {args.poses}")
     setup = build(load_scenario(args.scenario))
-    analysis = analyze_setup(setup, args.controller)
-    print(analysis.table())
+    name = _analyzed_controller(setup, args.controller)
+    is_ladrc = setup.scenario.controllers[name].type == "ladrc"
+    analysis = analyze_setup(setup, name) if is_ladrc else None
+    coupled = analyze_coupled(setup, name, args.poses)
+    if analysis is not None:
+        print(analysis.table())
+    s = setup.sensor
+    print(coupled.text(s.delay_samples, measurement_std(s.encoder_counts, s.noise_std)))
+    data = analysis.to_dict() if analysis is not None else {"joints": []}
+    data.update(coupled.to_dict())
     if not args.no_plots:
         out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "analysis"
         out.mkdir(parents=True, exist_ok=True)
         written = []
-        for fname, fig in (("bode.png", plot_bode(analysis)), ("stability_range.png", plot_stability_range(analysis))):
-            fig.savefig(out / fname, dpi=110)
-            written.append(fname)
-        (out / "analysis.json").write_text(json.dumps(analysis.to_dict(), indent=2) + "\n")
-        print(f"wrote {', '.join(written)} and analysis.json in {out}/")
+        if analysis is not None:
+            for fname, fig in (("bode.png", plot_bode(analysis)),
+                               ("stability_range.png", plot_stability_range(analysis))):
+                fig.savefig(out / fname, dpi=110)
+                written.append(fname)
+        (out / "analysis.json").write_text(json.dumps(data, indent=2) + "\n")
+        print(f"wrote {', '.join(written + ['analysis.json'])} in {out}/")
     if args.json:
-        print(json.dumps(analysis.to_dict()))
+        print(json.dumps(data))
     return EXIT_OK
 
 
@@ -70,13 +99,18 @@ def add_parsers(subparsers) -> None:
     e.add_argument("--float", dest="single", action="store_true",
                    help="single precision (float) instead of double")
     e.set_defaults(func=cmd_export_c)
-    a = subparsers.add_parser("analyze", help="linear analysis of a LADRC controller: poles, b/b0 range, margins",
-                              description="For each joint of a LADRC controller, the sampled single-joint loop "
-                              "q'' = b u: observer and closed-loop poles, the stable range of b/b0, gain and "
-                              "phase margins and crossover at the plant input, and the noise gain at Nyquist.")
+    a = subparsers.add_parser("analyze", help="linear analysis of a controller: the coupled loop along the "
+                              "reference, poles, b/b0 range, margins",
+                              description="The whole sampled closed loop (coupled arm, every joint's controller, "
+                              "zero-order hold, sensor delay) linearized at the start pose and at poses along the "
+                              "reference: stable or not, and which joint's mode is the worst; per joint the margins "
+                              "with the delay and the torque noise from the encoder. For LADRC also the single-joint "
+                              "loops q'' = b u: observer and closed-loop poles, the stable range of b/b0.")
     a.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     a.add_argument("--controller", default=None, metavar="NAME",
-                   help="a LADRC controller of the scenario (default: the first)")
+                   help="a controller of the scenario, LADRC or PID (default: the first LADRC)")
+    a.add_argument("--poses", type=int, default=8, metavar="N",
+                   help="poses along the reference for the coupled analysis, besides the start pose (default 8)")
     a.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="folder for bode.png, stability_range.png, analysis.json (default results/<name>/analysis/)")
     a.add_argument("--no-plots", action="store_true", help="print only, write nothing")

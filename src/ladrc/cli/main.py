@@ -65,6 +65,10 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     from .outputs import metrics_of, write_run, write_run_figures
 
     setup = build(load_scenario(spec))
+    from ..analysis.coupled import start_pose_warnings
+
+    for msg in start_pose_warnings(setup):  # the linearized loop at q0: say so before a run goes wrong
+        _note(msg)
     name = setup.scenario.name
     out_dir = out if out is not None else Path("results") / name
     if engine == "compiled":  # a run takes a fraction of a second: no progress bar (tqdm costs 70 ms to import)

@@ -1,0 +1,535 @@
+"""Linear analysis of the whole sampled closed loop on the coupled arm (``ladrc analyze``, ``ladrc run``).
+
+:mod:`.linear` analyses each joint alone as ``q̈ = b u``. This module linearizes what is
+really simulated, at a pose ``q*`` (and velocity ``v*``), with time frozen:
+
+**Plant** (:class:`~ladrc.simulation.Plant`), continuous, state
+``x = [δq (n), δv (n), δθ (n_f), δw (n_f)]`` (``n_f`` flexible joints, motor angle and velocity,
+link side), input ``δτ`` (n), about the operating torque ``τ*`` that gives the reference
+acceleration (``τ* = ID(q*, v*, a*)``, gravity included):
+
+    δq̇ = δv
+    δv̇ = ∂a/∂q δq + ∂a/∂v δv + D⁻¹ δτ_link          (Pinocchio's ``computeABADerivatives``)
+    δτ_link = δτ − F_v δv                  on rigid joints (armature in D)
+            = k (δθ − δq) + d (δw − δv) − [F_v δv if friction on the link side]   on flexible joints
+    B_m δẇ = δτ − k (δθ − δq) − d (δw − δv) − [F_v δw if friction on the motor side]
+
+so gravity (in ``∂a/∂q``), the coupling between joints (the full ``D⁻¹`` and its derivatives),
+viscous friction, drive inertia (armature) and flexible transmissions are all in it. Coulomb and
+Stribeck friction are left out: their smoothed sign has a slope ``(F_c + F_s)/ε`` at rest that is
+an artefact of the regularization, not a damping the real joint has.
+
+**Zero-order hold**: exact, ``[[A_d, B_d], [0, I]] = expm([[A, B], [0, 0]] h)``.
+
+**Sensor**: ``y(k) = C_m x(k − d)`` with ``C_m`` picking the link angle or, for
+``measure = "motor"``, the motor angle; ``d = delay_samples`` becomes ``d·n`` shift-register
+states. Quantization and noise are not in the loop (they set the noise gain below).
+
+**Controllers**: each joint's controller as a discrete state-space system from its measured angle
+``y_j`` to its torque ``u_j``: ``w(k+1) = A_c w(k) + B_c y(k)``, ``u(k) = C_c w(k) + D_c y(k)``
+(the reference is an exogenous input: it does not change the loop). One function per controller
+law (:data:`CONTROLLER_REALIZATIONS`) returns those four matrices, built from the controllers'
+own gain functions (:func:`~ladrc.controllers.leso_gains`,
+:func:`~ladrc.controllers.bandwidth_pd_gains`, :func:`~ladrc.controllers.ladrc.leso_matrices`):
+
+* LADRC, paper and tracking law (they differ only in the exogenous reference terms): with
+  ``ẑ(k) = (I − L C)(Φ ẑ(k−1) + Γ u(k−1)) + L y(k)`` and ``u(k) = −(K/b0) ẑ(k)``,
+  ``K = [K_p, K_d, 1]``, the state ``w(k) = ẑ(k−1)`` gives
+  ``A_c = (I − L C)(Φ − Γ K/b0)``, ``B_c = L``, ``C_c = −(K/b0) A_c``, ``D_c = −(K/b0) L``.
+* PID: with ``e = −y`` and the state ``w(k) = [I(k−1), y(k−1)]``,
+  ``u = K_i I(k−1) + (K_d/h) y(k−1) − (K_p + K_i h + K_d/h) y(k)`` (both derivative forms
+  coincide for a constant reference).
+
+The closed-loop transition matrix (plant, delay line, controllers) is assembled by
+:func:`closed_loop`; its eigenvalues ``z_i`` give ``max_real_s = max Re(ln z_i)/h`` (1/s,
+positive: unstable) and the *worst joint*, the joint whose angle carries the largest share of
+the worst mode's eigenvector. Actuator limits are not in the model.
+
+Per joint, :func:`joint_margins` adds the delay to the single-joint loop of :mod:`.linear`:
+the loop broken at joint ``j``'s input, ``L(z) = −C_j(z) z^{−d} P_j(z)``, ``P_j`` the ZOH double
+integrator with the joint's model gain ``b_j = [D(q0)⁻¹]_jj``; its phase margin, its gain margin at
+the phase crossovers, and the torque noise ``|C_j(−1)|·σ_y`` that the encoder step ``Δ`` and
+the noise ``σ`` put on the torque (``σ_y² = σ² + Δ²/12``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import expm
+
+from ..controllers import LADRC, PID, bandwidth_pd_gains, leso_gains
+from ..controllers.ladrc import leso_matrices
+from ..errors import InputError
+
+#: Poses along the reference (besides the start pose) analysed by default.
+DEFAULT_POSES = 8
+
+#: ``(A_c, B_c, C_c, D_c)`` of one joint's controller, shapes (m, m), (m,), (m,), scalar.
+JointSS = tuple[np.ndarray, np.ndarray, np.ndarray, float]
+
+
+# --- controllers: one function per law --------------------------------------------------------------
+
+def ladrc_joint_ss(ctrl: LADRC, j: int) -> JointSS:
+    """Joint ``j`` (0-based) of a LADRC (paper or tracking law) as ``(A_c, B_c, C_c, D_c)`` from
+    the measured angle (rad) to the torque (N·m); state ``ẑ(k−1)`` (see the module docstring)."""
+    h = ctrl.sample_time
+    L = leso_gains(np.array([ctrl.wo[j]]), h)[:, 0]
+    Phi, Gamma = leso_matrices(float(ctrl.b0[j]), h)
+    kp, kd = bandwidth_pd_gains(np.array([ctrl.wc[j]]), np.array([ctrl.xi[j]]), h, ctrl.pd_gains)
+    K = np.array([kp[0], kd[0], 1.0]) / ctrl.b0[j]
+    F = np.eye(3) - np.outer(L, [1.0, 0.0, 0.0])
+    A = F @ (Phi - np.outer(Gamma, K))
+    return A, L, -K @ A, float(-K @ L)
+
+
+def pid_joint_ss(ctrl: PID, j: int) -> JointSS:
+    """Joint ``j`` (0-based) of a PID as ``(A_c, B_c, C_c, D_c)``; state ``[I(k−1), y(k−1)]``."""
+    h = ctrl.sample_time
+    kp, ki, kd = float(ctrl.kp[j]), float(ctrl.ki[j]), float(ctrl.kd[j])
+    return (np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([-h, 1.0]), np.array([ki, kd / h]),
+            -(kp + ki * h + kd / h))
+
+
+#: The realization of each controller class; a new law (e.g. a model-based LADRC mode) adds one entry.
+CONTROLLER_REALIZATIONS: dict[type, Callable[[object, int], JointSS]] = {LADRC: ladrc_joint_ss, PID: pid_joint_ss}
+
+
+def controller_ss(ctrl) -> list[JointSS]:
+    """Every joint's ``(A_c, B_c, C_c, D_c)`` of a controller (see :data:`CONTROLLER_REALIZATIONS`)."""
+    for cls, fn in CONTROLLER_REALIZATIONS.items():
+        if isinstance(ctrl, cls):
+            return [fn(ctrl, j) for j in range(ctrl.n)]
+    raise InputError(f"analyze: no linear model of a {type(ctrl).__name__} controller")
+
+
+# --- plant ------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PlantLinearization:
+    """The continuous linearized plant at one operating point.
+
+    Attributes
+    ----------
+    A : ndarray, shape (nx, nx)
+        State ``[δq, δv, δθ_f, δw_f]`` (rad, rad/s, rad, rad/s), ``nx = 2n + 2 n_f``.
+    B : ndarray, shape (nx, n), input ``δτ`` (N·m)
+    C : ndarray, shape (n, nx), the measured angles (rad)
+    flexible : ndarray, shape (n,), bool
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    flexible: np.ndarray
+
+
+def linearize_plant(plant, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None,
+                    measure: str = "link") -> PlantLinearization:
+    """Linearize the plant about ``(q, v)`` moving with acceleration ``a`` (see the module docstring).
+
+    Parameters
+    ----------
+    plant : Plant
+    q : ndarray, shape (n,), rad
+    v : ndarray, shape (n,), rad/s, optional (default 0)
+    a : ndarray, shape (n,), rad/s², optional (default 0): the operating torque is ``ID(q, v, a)``
+    measure : {"link", "motor"}
+        What the encoder reads on flexible joints.
+    """
+    n = plant.n
+    q = np.asarray(q, dtype=float)
+    v = np.zeros(n) if v is None else np.asarray(v, dtype=float)
+    a = np.zeros(n) if a is None else np.asarray(a, dtype=float)
+    robot = plant.robot  # armature on rigid joints, no friction (the drives carry it)
+    model = robot.model
+    data = model.createData()
+    tau_link = np.array(pin.rnea(model, data, q, v, a))
+    dq, dv, minv = (np.array(m, dtype=float) for m in pin.computeABADerivatives(model, data, q, v, tau_link))
+    minv = np.triu(minv) + np.triu(minv, 1).T
+    d = plant.drives
+    flex = np.asarray(plant.flexible, dtype=bool)
+    fi = np.flatnonzero(flex)
+    nf = fi.size
+    nx = 2 * n + 2 * nf
+    iq, iv = np.arange(n), n + np.arange(n)
+    ith, iw = 2 * n + np.arange(nf), 2 * n + nf + np.arange(nf)
+    A = np.zeros((nx, nx))
+    B = np.zeros((nx, n))
+    A[iq, iv] = 1.0
+    # δτ_link = S_x x + S_u δτ, row per joint
+    S_x = np.zeros((n, nx))
+    S_u = np.zeros((n, n))
+    motor_side = d.friction_side == "motor"
+    for j in range(n):
+        if not flex[j]:
+            S_u[j, j] = 1.0
+            S_x[j, iv[j]] -= d.viscous[j]
+        else:
+            f = int(np.searchsorted(fi, j))
+            k, c = d.stiffness[j], d.damping[j]
+            S_x[j, ith[f]] += k
+            S_x[j, iq[j]] -= k
+            S_x[j, iw[f]] += c
+            S_x[j, iv[j]] -= c
+            if not motor_side:
+                S_x[j, iv[j]] -= d.viscous[j]
+    A[iv, :] = minv @ S_x
+    A[np.ix_(iv, iq)] += dq
+    A[np.ix_(iv, iv)] += dv
+    B[iv, :] = minv @ S_u
+    for f, j in enumerate(fi):
+        k, c, bm = d.stiffness[j], d.damping[j], d.rotor_inertia[j]
+        A[ith[f], iw[f]] = 1.0
+        A[iw[f], ith[f]] -= k / bm
+        A[iw[f], iq[j]] += k / bm
+        A[iw[f], iw[f]] -= c / bm
+        A[iw[f], iv[j]] += c / bm
+        if motor_side:
+            A[iw[f], iw[f]] -= d.viscous[j] / bm
+        B[iw[f], j] = 1.0 / bm
+    C = np.zeros((n, nx))
+    for j in range(n):
+        if flex[j] and measure == "motor":
+            C[j, ith[int(np.searchsorted(fi, j))]] = 1.0
+        else:
+            C[j, iq[j]] = 1.0
+    return PlantLinearization(A, B, C, flex)
+
+
+def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization: ``expm([[A, B], [0, 0]] h) = [[A_d, B_d], [0, I]]``.
+
+    Returns
+    -------
+    A_d : ndarray, shape (nx, nx)
+    B_d : ndarray, shape (nx, nu)
+    """
+    nx, nu = B.shape
+    M = np.zeros((nx + nu, nx + nu))
+    M[:nx, :nx] = A
+    M[:nx, nx:] = B
+    E = expm(M * h)
+    return E[:nx, :nx], E[:nx, nx:]
+
+
+# --- closed loop ------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The sampled closed loop at one operating point.
+
+    Attributes
+    ----------
+    matrix : ndarray, shape (N, N)
+        Transition matrix, state ``[plant x (nx), delay line (d·n), controllers (Σ m_j)]``.
+    sample_time : float, s
+    n, nx, delay : int
+        Joints, plant states, delay in samples.
+    angle_index : ndarray, shape (n,), int
+        Where each joint's link angle sits in the state.
+    """
+
+    matrix: np.ndarray
+    sample_time: float
+    n: int
+    nx: int
+    delay: int
+    angle_index: np.ndarray
+
+    def eigenvalues(self) -> np.ndarray:
+        """Closed-loop eigenvalues ``z``, shape (N,), complex."""
+        return np.linalg.eigvals(self.matrix)
+
+    def worst_mode(self) -> tuple[float, int, complex]:
+        """``(max_real_s, worst joint (1-based), z)``: the largest ``Re(ln z)/h`` (1/s), the joint whose
+        angle carries the largest share of that mode's eigenvector, and the eigenvalue."""
+        w, V = np.linalg.eig(self.matrix)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.log(w.astype(complex)) / self.sample_time
+        re = np.where(np.abs(w) > 0, s.real, -np.inf)
+        i = int(np.argmax(re))
+        share = np.abs(V[self.angle_index, i])
+        return float(re[i]), int(np.argmax(share)) + 1, complex(w[i])
+
+
+def closed_loop(Ad: np.ndarray, Bd: np.ndarray, Cm: np.ndarray, ctrl: list[JointSS], delay: int, h: float,
+                angle_index: np.ndarray | None = None) -> ClosedLoop:
+    """Assemble plant ``(A_d, B_d, C_m)``, a ``delay``-sample line and per-joint controllers.
+
+    Parameters
+    ----------
+    Ad, Bd, Cm : ndarray, shapes (nx, nx), (nx, n), (n, nx)
+    ctrl : list of JointSS, length n
+    delay : int, samples
+    h : float, s
+    """
+    nx, n = Bd.shape
+    nd = delay * n
+    sizes = [c[0].shape[0] for c in ctrl]
+    nc = sum(sizes)
+    N = nx + nd + nc
+    Ac = np.zeros((nc, nc))
+    Bc = np.zeros((nc, n))
+    Cc = np.zeros((n, nc))
+    Dc = np.zeros((n, n))
+    o = 0
+    for j, (a, b, c, dd) in enumerate(ctrl):
+        m = sizes[j]
+        Ac[o:o + m, o:o + m] = a
+        Bc[o:o + m, j] = b
+        Cc[j, o:o + m] = c
+        Dc[j, j] = dd
+        o += m
+    # y(k) = Y z(k): the measured angles, from the plant (no delay) or the line's last stage
+    Y = np.zeros((n, N))
+    if delay == 0:
+        Y[:, :nx] = Cm
+    else:
+        Y[:, nx + (delay - 1) * n:nx + delay * n] = np.eye(n)
+    U = Cc @ np.hstack([np.zeros((nc, nx + nd)), np.eye(nc)]) if nc else np.zeros((n, N))
+    U = U + Dc @ Y  # u(k) = U z(k)
+    T = np.zeros((N, N))
+    T[:nx, :nx] = Ad
+    T[:nx] += Bd @ U
+    if delay:
+        T[nx:nx + n, :nx] = Cm
+        for s in range(1, delay):
+            T[nx + s * n:nx + (s + 1) * n, nx + (s - 1) * n:nx + s * n] = np.eye(n)
+    T[nx + nd:, nx + nd:] += Ac
+    T[nx + nd:] += Bc @ Y
+    idx = np.arange(n) if angle_index is None else np.asarray(angle_index)
+    return ClosedLoop(T, float(h), n, nx, int(delay), idx)
+
+
+def loop_at(setup, ctrl, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> ClosedLoop:
+    """The closed loop of controller object ``ctrl`` on ``setup``'s plant about ``(q, v, a)``."""
+    sens = setup.sensor.for_plant(setup.plant.any_flexible)
+    lin = linearize_plant(setup.plant, q, v, a, sens.measure)
+    h = setup.scenario.sample_time
+    Ad, Bd = zoh(lin.A, lin.B, h)
+    return closed_loop(Ad, Bd, lin.C, controller_ss(ctrl), sens.delay_samples, h)
+
+
+@dataclass(frozen=True)
+class PoseStability:
+    """The coupled loop at one pose.
+
+    Attributes
+    ----------
+    t : float, s
+        Time on the reference (0 for the start pose).
+    pose : {"start", "reference"}
+    q : ndarray, shape (n,), rad
+    max_real_s : float, 1/s
+    worst_joint : int (1-based)
+    """
+
+    t: float
+    pose: str
+    q: np.ndarray
+    max_real_s: float
+    worst_joint: int
+
+    @property
+    def stable(self) -> bool:
+        """All closed-loop eigenvalues strictly inside the unit circle."""
+        return self.max_real_s < 0.0
+
+    def to_dict(self) -> dict:
+        return {"t": float(self.t), "pose": self.pose, "q": [float(x) for x in self.q],
+                "max_real_s": float(self.max_real_s), "stable": bool(self.stable), "worst_joint": self.worst_joint}
+
+    def line(self) -> str:
+        where = "start pose q0" if self.pose == "start" else f"reference at t = {self.t:g} s"
+        verdict = "stable" if self.stable else "UNSTABLE"
+        return (f"{where}: coupled loop {verdict}, slowest mode Re(s) = {self.max_real_s:+.4g} 1/s "
+                f"(mostly joint {self.worst_joint})")
+
+
+def start_pose_stability(setup, name: str) -> PoseStability:
+    """The coupled loop of controller ``name`` at the start pose (``q0``, at rest, holding gravity)."""
+    cl = loop_at(setup, setup.make_controller(name), setup.q0)
+    mr, worst, _ = cl.worst_mode()
+    return PoseStability(0.0, "start", setup.q0.copy(), mr, worst)
+
+
+def coupled_stability(setup, name: str, poses: int = DEFAULT_POSES) -> list[PoseStability]:
+    """The start pose, then ``poses`` poses of the reference at ``t = k·duration/poses`` (k = 0..poses−1),
+    each linearized about the reference's angle, velocity and acceleration (frozen time)."""
+    ctrl = setup.make_controller(name)
+    out = [start_pose_stability(setup, name)]
+    for t in np.arange(poses) * setup.scenario.duration / max(poses, 1):
+        qr, vr, ar = setup.reference.evaluate(float(t))
+        mr, worst, _ = loop_at(setup, ctrl, qr, vr, ar).worst_mode()
+        out.append(PoseStability(float(t), "reference", np.array(qr, dtype=float), mr, worst))
+    return out
+
+
+# --- per-joint margins with the delay, noise gain with the encoder ----------------------------------
+
+@dataclass(frozen=True)
+class JointMargins:
+    """Single-joint loop ``L(z) = −C_j(z) z^{−d} P_j(z)`` at ``b_j`` (see the module docstring).
+
+    Attributes
+    ----------
+    joint : int (1-based)
+    b : float, 1/(kg·m²), the plant gain used
+    phase_margin_deg, crossover_rad_s : float (``inf``, ``nan`` without a crossover)
+    gain_margin_db : float: ``−20 log10 |L|`` at the phase crossover nearest 0 dB (``inf`` if none)
+    noise_gain_nyquist : float, N·m/rad, ``|C_j(−1)|``
+    torque_noise : float, N·m, ``|C_j(−1)| σ_y`` (0 with an ideal sensor)
+    """
+
+    joint: int
+    b: float
+    phase_margin_deg: float
+    crossover_rad_s: float
+    gain_margin_db: float
+    noise_gain_nyquist: float
+    torque_noise: float
+
+    def to_dict(self) -> dict:
+        num = lambda x: float(x) if math.isfinite(x) else None  # noqa: E731
+        return {"joint": self.joint, "b": self.b, "phase_margin_deg": num(self.phase_margin_deg),
+                "crossover_rad_s": num(self.crossover_rad_s), "gain_margin_db": num(self.gain_margin_db),
+                "noise_gain_nyquist": num(self.noise_gain_nyquist), "torque_noise": num(self.torque_noise)}
+
+
+def _siso(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float, z: np.ndarray) -> np.ndarray:
+    z = np.asarray(z, dtype=complex).reshape(-1)
+    M = z[:, None, None] * np.eye(A.shape[0]) - A
+    x = np.linalg.solve(M, np.broadcast_to(B.astype(complex)[:, None], (z.size, B.size, 1)))
+    return (C @ x)[:, 0] + D
+
+
+def measurement_std(encoder_counts: int | None, noise_std: float) -> float:
+    """``σ_y = sqrt(σ² + Δ²/12)``, rad, with ``Δ = 2π/encoder_counts`` (0 without an encoder)."""
+    step = 0.0 if encoder_counts is None else 2.0 * math.pi / encoder_counts
+    return math.sqrt(noise_std**2 + step**2 / 12.0)
+
+
+def joint_margins(css: JointSS, b: float, h: float, delay: int, sigma_y: float, joint: int = 1,
+                  points: int = 4000) -> JointMargins:
+    """Phase and gain margins of one joint's loop with ``delay`` samples, and its torque noise.
+
+    Parameters
+    ----------
+    css : JointSS
+    b : float, 1/(kg·m²)
+        The joint's plant gain.
+    h : float, s
+    delay : int, samples
+    sigma_y : float, rad
+    """
+    from scipy.optimize import brentq
+
+    Ac, Bc, Cc, Dc = css
+    Ap = np.array([[1.0, h], [0.0, 1.0]])
+    Bp = b * np.array([0.5 * h * h, h])
+    Cp = np.array([1.0, 0.0])
+
+    def L(w: np.ndarray) -> np.ndarray:
+        z = np.exp(1j * np.asarray(w, dtype=float) * h)
+        return -_siso(Ac, Bc, Cc, Dc, z) * _siso(Ap, Bp, Cp, 0.0, z) * z ** (-delay)
+
+    nyq = math.pi / h
+    omega = np.logspace(math.log10(nyq * 1e-6), math.log10(nyq * (1 - 1e-9)), points)
+    resp = L(omega)
+    g = np.log(np.abs(resp))
+    pm, wgc = math.inf, math.nan
+    for k in np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0):
+        w = brentq(lambda x: float(np.log(np.abs(L(np.array([x]))[0]))), omega[k], omega[k + 1], xtol=1e-12)
+        p = (math.degrees(float(np.angle(L(np.array([w]))[0]))) + 360.0) % 360.0 - 180.0
+        if abs(p) < abs(pm):
+            pm, wgc = p, w
+    im = resp.imag
+    gm = math.inf
+    for k in np.flatnonzero((np.sign(im[:-1]) * np.sign(im[1:]) < 0) & (resp.real[:-1] < 0)):
+        w = brentq(lambda x: float(L(np.array([x]))[0].imag), omega[k], omega[k + 1], xtol=1e-12)
+        val = L(np.array([w]))[0]
+        if val.real < 0:
+            m = -20.0 * math.log10(abs(val))
+            if abs(m) < abs(gm):
+                gm = m
+    cn = float(abs(_siso(Ac, Bc, Cc, Dc, np.array([-1.0]))[0]))
+    return JointMargins(joint, float(b), pm, wgc, gm, cn, cn * sigma_y)
+
+
+def margins_of(setup, name: str) -> list[JointMargins]:
+    """:func:`joint_margins` of every joint of controller ``name``, ``b_j = [D(q0)⁻¹]_jj`` of the
+    rigid-equivalent arm, the scenario's delay, encoder and noise."""
+    from ..robot.dynamics import inverse_inertia_diagonal
+
+    ctrl = setup.make_controller(name)
+    b = inverse_inertia_diagonal(setup.robot, setup.q0)
+    s = setup.sensor
+    sig = measurement_std(s.encoder_counts, s.noise_std)
+    h = setup.scenario.sample_time
+    return [joint_margins(c, float(b[j]), h, s.delay_samples, sig, j + 1) for j, c in enumerate(controller_ss(ctrl))]
+
+
+@dataclass(frozen=True)
+class CoupledAnalysis:
+    """The coupled-loop read-out of one controller of a scenario.
+
+    Attributes
+    ----------
+    controller : str
+    poses : list of PoseStability (the start pose first)
+    margins : list of JointMargins
+    """
+
+    controller: str
+    poses: list[PoseStability]
+    margins: list[JointMargins]
+
+    @property
+    def stable_along_reference(self) -> bool:
+        """Stable at every analysed pose (the start pose included)."""
+        return all(p.stable for p in self.poses)
+
+    def to_dict(self) -> dict:
+        return {"coupled": [p.to_dict() for p in self.poses], "stable_along_reference": self.stable_along_reference,
+                "margins_with_delay": [m.to_dict() for m in self.margins]}
+
+    def text(self, delay: int, sigma_y: float) -> str:
+        out = [f"{self.controller}: the whole sampled loop linearized on the coupled arm (gravity, coupling, "
+               f"viscous friction, drive inertia, flexible joints, ZOH, {delay} sample(s) of delay; frozen time):"]
+        out += [f"  {p.line()}" for p in self.poses]
+        out.append(f"  stable along the reference: {'yes' if self.stable_along_reference else 'NO'}")
+        out.append(f"  per-joint margins with the delay, torque noise with sigma_y = {sigma_y:.3g} rad:")
+        for m in self.margins:
+            pm = "none" if not math.isfinite(m.phase_margin_deg) else f"{m.phase_margin_deg:.1f} deg"
+            gm = "inf" if not math.isfinite(m.gain_margin_db) else f"{m.gain_margin_db:.2f} dB"
+            wc = "-" if not math.isfinite(m.crossover_rad_s) else f"{m.crossover_rad_s:.3g} rad/s"
+            out.append(f"    joint {m.joint}: PM {pm} at {wc}, GM {gm}, |C(-1)| {m.noise_gain_nyquist:.4g} N m/rad, "
+                       f"torque noise {m.torque_noise:.3g} N m")
+        return "\n".join(out)
+
+
+def analyze_coupled(setup, name: str, poses: int = DEFAULT_POSES) -> CoupledAnalysis:
+    """:func:`coupled_stability` and :func:`margins_of` of controller ``name`` (LADRC or PID)."""
+    if name not in setup.scenario.controllers:
+        raise InputError(f"--controller: no controller named {name!r} in scenario {setup.scenario.name!r} "
+                         f"(available: {', '.join(setup.scenario.controllers)})")
+    return CoupledAnalysis(name, coupled_stability(setup, name, poses), margins_of(setup, name))
+
+
+def start_pose_warnings(setup) -> list[str]:
+    """One line per controller of ``setup`` whose coupled loop is unstable at the start pose
+    (``ladrc run`` prints them on stderr before it runs)."""
+    out = []
+    for name in setup.scenario.controllers:
+        p = start_pose_stability(setup, name)
+        if not p.stable:
+            out.append(f"warning: {name}: the coupled loop is unstable at the start pose (linearized: "
+                       f"Re(s) = {p.max_real_s:+.3g} 1/s, mostly joint {p.worst_joint}); running anyway "
+                       f"(ladrc analyze explains)")
+    return out

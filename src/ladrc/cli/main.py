@@ -187,6 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .sweep import add_parsers as add_sweep_parsers
 
     add_sweep_parsers(sub)
+    from .tune import add_parser as add_tune_parser
+
+    add_tune_parser(sub)
     return p
 
 

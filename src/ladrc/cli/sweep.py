@@ -1,4 +1,4 @@
-"""``ladrc sweep``, ``ladrc sweep-report`` and ``ladrc tune``.
+"""``ladrc sweep`` and ``ladrc sweep-report`` (``ladrc tune`` is in :mod:`.tune`).
 
 Wired into the ``ladrc`` command by :func:`add_parsers`; :func:`main` runs the
 three commands on their own (``python -m ladrc.cli.sweep sweep STUDY --out DIR``).
@@ -119,59 +119,8 @@ def cmd_sweep_report(args) -> int:
     return EXIT_OK
 
 
-def cmd_tune(args) -> int:
-    from ..studies.runner import open_client
-    from ..studies.tune import DEFAULT_WC_GRID, DEFAULT_WO_RATIOS, fragment, tune
-
-    t0 = time.perf_counter()
-    wc_grid = DEFAULT_WC_GRID if args.wc_grid is None else _floats(args.wc_grid, "--wc-grid")
-    ratios = DEFAULT_WO_RATIOS if args.wo_ratios is None else _floats(args.wo_ratios, "--wo-ratios")
-    limit = None if args.torque_limit is None else _floats(args.torque_limit, "--torque-limit")
-    noise_bound = None if args.max_torque_noise is None else _floats(args.max_torque_noise, "--max-torque-noise")
-    client = cluster = None
-    bar = None
-
-    def progress(done: int, total: int) -> None:
-        nonlocal bar
-        if bar is None:
-            from tqdm import tqdm
-
-            bar = tqdm(total=total, desc="tune", unit="candidate", file=sys.stderr, disable=None, leave=False)
-        bar.update(done - bar.n)
-
-    if args.workers is not None and args.workers < 0:
-        from ..errors import InputError
-
-        raise InputError(f"--workers: must be >= 0, got {args.workers}")
-    try:
-        map_fn = None
-        if args.workers != 0:
-            client, cluster, _ = open_client(args.workers, args.scheduler)
-            map_fn = lambda fn, items: client.gather(client.map(fn, items, pure=False))  # noqa: E731
-        result = tune(args.scenario, controller=args.controller, plants=args.plants, seed=args.seed,
-                      duration=args.duration, wc_grid=wc_grid, wo_ratios=ratios, passes=args.passes,
-                      torque_limit=None if limit is None else (limit[0] if len(limit) == 1 else limit),
-                      noise_std=args.noise_std,
-                      max_torque_noise=None if noise_bound is None else
-                      (noise_bound[0] if len(noise_bound) == 1 else noise_bound),
-                      engine=args.engine, map_fn=map_fn, progress=progress)
-    finally:
-        if bar is not None:
-            bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-    sys.stdout.write(fragment(result))
-    print(f"# {result.evaluations} candidates × {len(result.plants)} plants in {time.perf_counter() - t0:.1f} s",
-          file=sys.stderr)
-    if not result.best.feasible:
-        print("ladrc: tune: no candidate met every limit (the fragment exceeds them least)", file=sys.stderr)
-    return EXIT_OK
-
-
 def add_parsers(sub) -> None:
-    """Add ``sweep``, ``sweep-report`` and ``tune`` to the ``ladrc`` sub-command parsers."""
+    """Add ``sweep`` and ``sweep-report`` to the ``ladrc`` sub-command parsers."""
     s = sub.add_parser("sweep", help="run a Monte Carlo / gain sweep (a study file or a built-in study)",
                        description="Run every sample of a study (a scenario plus a [sweep] table, docs/sweeps.md) "
                        "and record each one as it finishes in DIR/results.sqlite. Run again after an interruption: "
@@ -198,36 +147,10 @@ def add_parsers(sub) -> None:
     r.add_argument("--out", type=Path, default=None, metavar="DIR2", help="write them here instead of DIR")
     r.add_argument("--no-plots", action="store_true", help="table only, no figures")
     r.set_defaults(func=cmd_sweep_report)
-    t = sub.add_parser("tune", help="search wc and wo_ratio per joint within torque and noise limits",
-                       description="Coordinate search of a LADRC controller's wc and wo_ratio per joint over a "
-                       "few sampled plants, minimizing the mean summed rms_error with the peak commanded torque "
-                       "and the torque noise within limits. Prints a scenario fragment.")
-    t.add_argument("scenario", metavar="SCENARIO", help="a scenario (path or built-in name) or a study file")
-    t.add_argument("--controller", default=None, metavar="NAME", help="the LADRC controller (default: the first)")
-    t.add_argument("--plants", type=int, default=3, metavar="K", help="sampled plants per candidate (default 3)")
-    t.add_argument("--seed", type=int, default=None, help="seed of the plant draws (default: the study's, or 0)")
-    t.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="seconds per run (default: the scenario's, at most 4)")
-    t.add_argument("--torque-limit", default=None, metavar="N·m",
-                   help="bound on max |tau_cmd|, one value or one per joint (default: the scenario's "
-                   "torque_limit, else the URDF effort)")
-    t.add_argument("--noise-std", type=float, default=None, metavar="RAD",
-                   help="measurement noise of the runs (default: the scenario's sensors.noise_std)")
-    t.add_argument("--max-torque-noise", default=None, metavar="N·m",
-                   help="bound on rms(Δtau)/√2, one value or one per joint (default: 5%% of the torque limit)")
-    t.add_argument("--wc-grid", default=None, metavar="A,B,...", help="candidate wc values (rad/s)")
-    t.add_argument("--wo-ratios", default=None, metavar="A,B,...", help="candidate wo_ratio values")
-    t.add_argument("--passes", type=int, default=1, metavar="P", help="sweeps over the joints (default 1)")
-    t.add_argument("--engine", choices=("auto", "compiled", "pinocchio"), default=None,
-                   help="simulator path (default: the study's sweep.engine, else auto)")
-    t.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: the number of cores; 0: in this process)")
-    t.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a running Dask scheduler")
-    t.set_defaults(func=cmd_tune)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``sweep``, ``sweep-report`` or ``tune`` (the same as ``ladrc ...``)."""
+    """Run ``sweep`` or ``sweep-report`` (the same as ``ladrc ...``)."""
     from .main import main as ladrc_main
 
     return ladrc_main(argv)

@@ -1,91 +1,103 @@
-"""A tuning helper: ``ω_c`` and ``ω_o/ω_c`` per joint for the best tracking within torque and noise limits.
+"""``ladrc tune``: per-joint gains of one controller for the scenario's own task, within limits.
 
-The search is a coordinate search over fixed candidate grids: joint by joint,
-every candidate ``wc_j`` of :data:`DEFAULT_WC_GRID` (and the current value),
-then every ``wo_ratio_j`` of :data:`DEFAULT_WO_RATIOS`, each candidate run on
-the same few sampled plants; the best candidate is kept before moving on to the
-next joint. ``passes`` repeats the sweep over the joints.
+What is tuned, per joint: LADRC ``wc`` (rad/s), ``wo_ratio`` (``ω_o/ω_c``) and ``b0_scale`` (the
+factor on the scenario's ``b0``); PID ``kp``, ``ki``, ``kd``.
 
-A candidate is judged by
+The task is the scenario itself (its plant, initial state, reference, disturbance and sensor) over
+``duration`` (default: the scenario's, at most :data:`MAX_TUNE_DURATION`). A candidate is judged by
 
-* its **cost**: the mean over the plants of the summed rms_error (rad);
-* its **violation**: the sum over the joints of ``max(0, peak/limit - 1)``, ``peak``
-  being the worst plant's peak commanded torque ``max |tau_cmd|`` against
-  ``torque_limit``, plus the same sum for the torque noise ``rms(Δtau)/√2`` (the
-  sample-to-sample jitter that measurement noise puts on the torque) against
-  ``max_torque_noise``, the runs having the sensor noise ``noise_std``; a run that
-  diverges has an infinite violation. (A sum, not a maximum, so that lowering one
-  joint's excess counts while another joint is still over its limit.)
+* its **cost**: the summed ``rms_error`` over the joints (rad);
+* its **violation**: the sum over the joints of ``max(0, peak/limit − 1)``, ``peak`` the peak
+  commanded torque ``max |tau_cmd|`` against the torque limit (the scenario's
+  ``robot.joints.torque_limit``, else the URDF's effort), plus the same sum for the torque noise
+  ``rms(Δtau)/√2`` against ``noise_share × limit``. The runs have the scenario's sensor; when it has
+  neither an encoder nor noise, a stated default encoder (:data:`DEFAULT_ENCODER_COUNTS` counts per
+  revolution) so that the noise bound means something; and, for LADRC, of
+  ``max(0, ω_o h / max_wo_h − 1)`` (the sampling bound). A diverged run has a violation of
+  :data:`DIVERGED_VIOLATION` (more the earlier it diverged).
 
-Candidates compare by violation first, then by cost: a feasible candidate always
-beats an infeasible one, and among infeasible ones the search moves towards the
-limits. The plants are the first draws of a study's ``[sweep.vary]`` when the
-scenario is a study file, else :data:`DEFAULT_PLANTS` (payload and friction).
+Candidates compare by violation first, then by cost (:meth:`Evaluation.key`).
+
+The search is a coordinate search in log space: each pass visits every joint and every parameter
+and tries the current value times ``f^k``, ``k = ±1, ±2`` (``f = 2`` on the first pass, then its
+square root on each next pass). When the best value is the outermost one tried, the range is
+widened one step at a time in that direction while it keeps improving; a parameter that ends on a
+hard bound is reported (:attr:`TuneResult.notes`), never silently. The hard bounds: the sampling
+bound ``ω_o h = wo_ratio·wc·h <= max_wo_h`` on LADRC, ``wo_ratio`` in [:data:`WO_RATIO_BOUNDS`],
+``b0_scale`` in [:data:`B0_SCALE_BOUNDS`], PID gains within ``10^±4`` of their start.
+
+Each stage's candidates run together on the compiled engine's batch path
+(:func:`ladrc.compiled.simulate_batch`, threads). Finally the scenario's gains and the tuned ones
+run once more over the whole scenario duration; the tuned ones are kept only if they are no worse
+there (else the result is the start and a note says so).
 """
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import math
-import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..analysis import compute_metrics
-from ..errors import ScenarioError
-from ..scenario import build, builtin_names, builtin_text, parse_scenario
-from ..scenario.load import LoadedScenario
-from .sweep import Study, StudyError, _with_link_masses, engine_runner, sample_table, study_from_data, variant
+from ..errors import InputError
+from ..scenario.build import Setup
+from ..scenario.schema import LadrcSpec
+from ..simulation import SensorSpec
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-#: Candidate closed-loop bandwidths ω_c (rad/s), tried on each joint (with its current value).
-DEFAULT_WC_GRID = (1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0, 70.0, 100.0)
-#: Candidate observer ratios ω_o/ω_c (the paper recommends 5…10).
-DEFAULT_WO_RATIOS = (3.0, 5.0, 8.0, 10.0)
-#: Plant variations used when the scenario is not a study file.
-DEFAULT_PLANTS = {"robot.payload_mass": {"dist": "uniform", "low": 0.0, "high": 2.0},
-                  "robot.viscous_friction": {"dist": "uniform", "low": 0.5, "high": 2.0, "scale": True}}
-#: Default bound on the torque noise, as a share of the torque limit.
+#: Longest run used while searching (s); the final comparison uses the whole scenario.
+MAX_TUNE_DURATION = 5.0
+#: The encoder assumed when the scenario has neither ``sensors.encoder_counts`` nor ``noise_std``.
+DEFAULT_ENCODER_COUNTS = 2**16
+#: Bound on the torque noise ``rms(Δtau)/√2``, as a share of each joint's torque limit.
 DEFAULT_NOISE_SHARE = 0.05
+#: Sampling bound: ``ω_o h`` at most this.
+DEFAULT_MAX_WO_H = 0.5
+WO_RATIO_BOUNDS = (2.0, 20.0)
+B0_SCALE_BOUNDS = (1.0 / 16.0, 16.0)
+WC_MIN = 0.1  # rad/s
+PID_SPAN = 1e4
+#: Violation of a diverged run: ``DIVERGED_VIOLATION · (2 − share of the run simulated)``, so that
+#: any finished run beats it and a run that lasts longer beats one that diverges earlier.
+DIVERGED_VIOLATION = 1e9
+#: Natural frequency (rad/s) of the model-based seed: PID ``kp = D_jj ω²``, ``kd = 2 D_jj ω``,
+#: ``ki = kp ω / 10``; LADRC ``wc = ω``, ``wo_ratio = 5``, ``b0`` unchanged.
+SEED_OMEGA = 10.0
+DEFAULT_PASSES = 2
 
-#: ``map_fn(function, argument_tuples) -> list of results``: how candidates are evaluated.
-MapFn = Callable[[Callable, list[tuple]], list]
+#: ``progress(stage, done, total)``: ``stage`` names the joint and parameter being searched.
+Progress = Callable[[str, int, int], None]
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """One candidate on every plant.
+    """One candidate on the task.
 
     Attributes
     ----------
-    wc, wo_ratio : tuple of float, length n
+    params : dict of str to tuple of float
+        Per-joint values of each tuned parameter (length n).
     cost : float, rad
-        Mean over the plants of the summed rms_error (``inf`` if a run diverged).
+        Summed rms_error (``inf`` if the run diverged).
     violation : float
-        See the module docstring (0: within every limit; a sum of relative excesses).
-    max_torque : ndarray, shape (n,), N·m
-        Peak commanded torque, worst plant.
-    torque_noise : ndarray, shape (n,), N·m
-        ``rms(Δtau)/√2``, worst plant.
+        Sum of relative excesses over the limits (0: within them).
+    max_torque, torque_noise : ndarray, shape (n,), N·m
+    diverged : str or None
     """
 
-    wc: tuple[float, ...]
-    wo_ratio: tuple[float, ...]
+    params: dict
     cost: float
     violation: float
     max_torque: np.ndarray
     torque_noise: np.ndarray
+    rms_error: np.ndarray
+    diverged: str | None = None
 
     @property
     def feasible(self) -> bool:
-        """Within the torque and noise limits on every plant."""
+        """Within the torque and noise limits."""
         return self.violation == 0.0
 
     def key(self) -> tuple[float, float]:
@@ -99,266 +111,335 @@ class TuneResult:
 
     Attributes
     ----------
-    controller : str
-    best, start : Evaluation
-        The tuned gains and the scenario's own.
+    controller, kind : str
+        The tuned controller and its type (``"ladrc"`` or ``"pid"``).
+    start, best : Evaluation
+        On the search runs (``duration``).
+    start_full, best_full : Evaluation
+        The same two over the whole scenario duration.
     torque_limit, max_torque_noise : ndarray, shape (n,), N·m (``inf``: none)
-    noise_std : float, rad
-    plants : ndarray, shape (K, P)
-        The plants' varied values, columns :attr:`plant_keys`.
-    plant_keys : tuple of str
+    sensor : SensorSpec
+        The sensor of the runs.
+    sensor_note : str
+        Where the sensor came from.
     duration : float, s
     evaluations : int
-        Candidates evaluated (each on every plant).
-    scenario : str
+    notes : list of str
+        Optima on the edge of a range (widened or stopped at a bound), and the final comparison.
+    tuned : dict
+        The tuned scenario (resolved form, loads back to the same run).
     """
 
     controller: str
-    best: Evaluation
+    kind: str
     start: Evaluation
+    best: Evaluation
+    start_full: Evaluation
+    best_full: Evaluation
     torque_limit: np.ndarray
     max_torque_noise: np.ndarray
-    noise_std: float
-    plants: np.ndarray
-    plant_keys: tuple[str, ...]
+    sensor: SensorSpec
+    sensor_note: str
     duration: float
     evaluations: int
-    scenario: str
+    notes: list[str] = field(default_factory=list)
+    tuned: dict = field(default_factory=dict)
 
 
-def _read_scenario(spec: str | Path) -> tuple[dict, str, str, Path]:
-    p = Path(spec)
-    if p.suffix == ".toml" or p.exists():
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise ScenarioError(f"scenario: cannot read {str(p)!r} ({exc.strerror})") from None
-        source, folder = str(p), p.resolve().parent
-    elif str(spec) in builtin_names():
-        text, source, folder = builtin_text(str(spec)), f"builtin:{spec}", Path.cwd()
+def parameter_names(kind: str) -> tuple[str, ...]:
+    """The tuned parameters of a controller type."""
+    return ("wc", "wo_ratio", "b0_scale") if kind == "ladrc" else ("kp", "ki", "kd")
+
+
+def start_parameters(setup: Setup, name: str) -> dict[str, np.ndarray]:
+    """The scenario's own values of :func:`parameter_names`, each shape (n,)."""
+    ctrl = setup.make_controller(name)
+    if isinstance(setup.controller_specs[name], LadrcSpec):
+        return {"wc": np.array(ctrl.wc), "wo_ratio": np.array(ctrl.wo) / np.array(ctrl.wc),
+                "b0_scale": np.ones(setup.n)}
+    return {"kp": np.array(ctrl.kp), "ki": np.array(ctrl.ki), "kd": np.array(ctrl.kd)}
+
+
+def with_parameters(setup: Setup, name: str, params: dict[str, Sequence[float]]) -> Setup:
+    """``setup`` with controller ``name``'s parameters replaced (see :func:`parameter_names`)."""
+    spec = setup.controller_specs[name]
+    vec = lambda k: [float(x) for x in params[k]]  # noqa: E731
+    if isinstance(spec, LadrcSpec):
+        new = spec.model_copy(update={"wc": vec("wc"), "wo_ratio": vec("wo_ratio"), "wo": None})
+        b0 = dict(setup.b0)
+        b0[name] = np.asarray(setup.b0[name]) * np.asarray(vec("b0_scale"))
     else:
-        raise ScenarioError(f"scenario: no file {str(p)!r} and no built-in scenario of that name "
-                            f"(built-in: {', '.join(builtin_names())})")
-    try:
-        return tomllib.loads(text), text, source, folder
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML ({exc})") from None
+        new = spec.model_copy(update={"kp": vec("kp"), "ki": vec("ki"), "kd": vec("kd")})
+        b0 = setup.b0
+    specs = {**setup.controller_specs, name: new}
+    scenario = setup.scenario.model_copy(update={"controllers": {**setup.scenario.controllers, name: new}})
+    return dataclasses.replace(setup, scenario=scenario, controller_specs=specs, b0=b0)
 
 
-def plants_study(spec: str | Path, controller: str | None, plants: int, seed: int | None,
-                 engine: str | None = None) -> tuple[Study, str]:
-    """The study whose first ``plants`` draws are the tuning plants, and the controller to tune."""
-    data, text, source, folder = _read_scenario(spec)
-    if "sweep" not in data:
-        data = copy.deepcopy(data)
-        data["sweep"] = {"samples": plants, "seed": 0 if seed is None else seed,
-                         "tolerance": {"rms_error": math.inf}, "vary": copy.deepcopy(DEFAULT_PLANTS)}
-    else:
-        data = copy.deepcopy(data)
-        sweep = data["sweep"]
-        if isinstance(sweep, dict):
-            sweep.pop("controllers", None)
-            if seed is not None:
-                sweep["seed"] = seed
-            # the gains being tuned are not plant variations
-    study = study_from_data(data, text, source, folder, samples=plants, engine=engine)
-    ladrcs = [c for c, d in study.nominal["controllers"].items() if d["type"] == "ladrc"]
-    if controller is None:
-        if not ladrcs:
-            raise StudyError(f"{source}: controllers: no LADRC controller to tune")
-        controller = ladrcs[0]
-    elif controller not in ladrcs:
-        raise StudyError(f"--controller: {controller!r} is not a LADRC controller of {source} "
-                         f"(LADRC controllers: {', '.join(ladrcs) or 'none'})")
-    return study, controller
+def tuning_sensor(setup: Setup) -> tuple[SensorSpec, str]:
+    """The scenario's sensor, or (without encoder and noise) the default encoder; and a note saying which."""
+    s = setup.sensor
+    if s.encoder_counts is None and s.noise_std == 0.0:
+        return (SensorSpec(DEFAULT_ENCODER_COUNTS, 0.0, s.delay_samples, s.seed, s.measure),
+                f"the scenario has no encoder or noise: runs use a {DEFAULT_ENCODER_COUNTS}-count encoder "
+                f"({int(round(math.log2(DEFAULT_ENCODER_COUNTS)))} bit)")
+    return s, "the scenario's sensor"
 
 
-def evaluate(study: Study, controller: str, values: Sequence[float], wc: Sequence[float],
-             wo_ratio: Sequence[float], duration: float, noise_std: float) -> tuple[np.ndarray, np.ndarray,
-                                                                                 np.ndarray, str | None]:
-    """One candidate on one plant.
-
-    Returns
-    -------
-    rms_error : ndarray, shape (n,), rad (``inf`` if diverged)
-    max_torque : ndarray, shape (n,), N·m: peak of the command before any limit
-    torque_noise : ndarray, shape (n,), N·m: ``rms(Δtau)/√2`` of the applied torque
-    diverged : str or None
-    """
-    d, masses = variant(study, values)
-    d["duration"] = float(duration)
-    c = d["controllers"][controller]
-    c["wc"] = [float(x) for x in wc]
-    c.pop("wo", None)
-    c["wo_ratio"] = [float(x) for x in wo_ratio]
-    d["controllers"] = {controller: c}
-    d["sensors"]["noise_std"] = float(noise_std)
-    setup = build(LoadedScenario(parse_scenario(d, f"{study.source} (tune)"), study.base_dir, study.source))
-    if masses is not None:
-        setup = _with_link_masses(setup, masses)
-    run, _ = engine_runner(study.engine)
-    r = run(setup, controller)
-    n = study.n
-    if r.diverged:
-        return np.full(n, np.inf), np.full(n, np.inf), np.full(n, np.inf), str(r.diverged)
-    cmd = r.tau if r.tau_cmd is None else r.tau_cmd
-    jitter = (np.sqrt(np.mean(np.diff(r.tau, axis=0) ** 2, axis=0)) / math.sqrt(2.0) if r.tau.shape[0] > 1
-              else np.zeros(n))
-    return compute_metrics(r).rms_error, np.abs(cmd).max(axis=0), jitter, None
+def torque_bound(setup: Setup) -> np.ndarray:
+    """The torque limit the tuning respects: the scenario's, else the URDF effort (``inf``: none), shape (n,)."""
+    if setup.torque_limit is not None:
+        return np.array(setup.torque_limit, dtype=float)
+    return np.array(setup.plant.rigid_equivalent.effort_limit, dtype=float)
 
 
-def _evaluate_star(args: tuple):
-    return evaluate(*args)
+def run_candidates(setup: Setup, name: str, params_list: list[dict], duration: float, sensor: SensorSpec,
+                   workers: int | None = None) -> list:
+    """Simulate controller ``name`` with each parameter set (compiled batch path, threads), in order."""
+    from ..compiled import setup_cases, simulate_batch
+    from ..compiled.simulate import unsupported_reason
+    from ..simulation import simulate
+
+    cases = []
+    for p in params_list:
+        s = with_parameters(setup, name, p)
+        cases.append(dataclasses.replace(setup_cases(s, [name])[0], duration=float(duration), sensor=sensor))
+    if not cases:
+        return []
+    if all(unsupported_reason(c.plant, c.controller, c.reference, c.disturbance) is None for c in cases):
+        return simulate_batch(cases, workers=workers)
+    return [simulate(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, c.sample_time,
+                     name=c.name, reference_kind=c.reference_kind, sensor=c.sensor, substeps=c.substeps,
+                     max_speed=c.max_speed, on_divergence="return") for c in cases]
 
 
-def _serial_map(fn: Callable, args: list[tuple]) -> list:
-    return [fn(a) for a in args]
+def judge(result, params: dict, limit: np.ndarray, noise_bound: np.ndarray, duration: float) -> Evaluation:
+    """The :class:`Evaluation` of one run (see the module docstring)."""
+    n = result.n
+    frozen = {k: tuple(float(x) for x in v) for k, v in params.items()}
+    if result.diverged:
+        inf = np.full(n, np.inf)
+        survived = result.t.size / max(1.0, round(duration / result.t[1]) + 1.0) if result.t.size > 1 else 0.0
+        return Evaluation(frozen, math.inf, DIVERGED_VIOLATION * (2.0 - survived), inf, inf, inf, str(result.diverged))
+    cmd = result.tau if result.tau_cmd is None else result.tau_cmd
+    peak = np.abs(cmd).max(axis=0)
+    jitter = (np.sqrt(np.mean(np.diff(result.tau, axis=0) ** 2, axis=0)) / math.sqrt(2.0)
+              if result.tau.shape[0] > 1 else np.zeros(n))
+    rms = compute_metrics(result).rms_error
+    with np.errstate(invalid="ignore", divide="ignore"):
+        over = np.concatenate([np.where(np.isfinite(limit), peak / limit - 1.0, 0.0),
+                               np.where(np.isfinite(noise_bound), jitter / noise_bound - 1.0, 0.0)])
+    violation = float(np.sum(np.maximum(0.0, np.nan_to_num(over, nan=0.0))))
+    return Evaluation(frozen, float(np.sum(rms)), violation, peak, jitter, rms)
 
 
-def tune(spec: str | Path, *, controller: str | None = None, plants: int = 3, seed: int | None = None,
-         duration: float | None = None, wc_grid: Sequence[float] = DEFAULT_WC_GRID,
-         wo_ratios: Sequence[float] = DEFAULT_WO_RATIOS, passes: int = 1, torque_limit: Sequence[float] | float | None = None,
-         noise_std: float | None = None, max_torque_noise: Sequence[float] | float | None = None,
-         engine: str | None = None, map_fn: MapFn | None = None,
-         progress: Callable[[int, int], None] | None = None) -> TuneResult:
-    """Search ``wc`` and ``wo_ratio`` per joint of one LADRC controller (see the module docstring).
+def model_seed(setup: Setup, name: str) -> dict[str, np.ndarray]:
+    """The model-based starting gains (see :data:`SEED_OMEGA`), from the inertia diagonal at ``q0``."""
+    from ..robot.dynamics import mass_matrix
+
+    w, n = SEED_OMEGA, setup.n
+    if isinstance(setup.controller_specs[name], LadrcSpec):
+        return {"wc": np.full(n, w), "wo_ratio": np.full(n, 5.0), "b0_scale": np.ones(n)}
+    d = np.diag(mass_matrix(setup.robot, setup.q0))
+    return {"kp": d * w * w, "ki": d * w**3 / 10.0, "kd": 2.0 * d * w}
+
+
+def _bounds(kind: str, pname: str, j: int, params: dict, start: dict, h: float, max_wo_h: float
+            ) -> tuple[float, float, str, str]:
+    """Hard ``(low, high)`` of one parameter of joint ``j``, and why each bound is there."""
+    if pname == "wc":
+        return WC_MIN, max_wo_h / (h * params["wo_ratio"][j]), f"wc >= {WC_MIN:g} rad/s", \
+            f"the sampling bound wo·h <= {max_wo_h:g}"
+    if pname == "wo_ratio":
+        hi = min(WO_RATIO_BOUNDS[1], max_wo_h / (h * params["wc"][j]))
+        why = (f"the sampling bound wo·h <= {max_wo_h:g}" if hi < WO_RATIO_BOUNDS[1]
+               else f"wo_ratio <= {WO_RATIO_BOUNDS[1]:g}")
+        return WO_RATIO_BOUNDS[0], hi, f"wo_ratio >= {WO_RATIO_BOUNDS[0]:g}", why
+    if pname == "b0_scale":
+        return B0_SCALE_BOUNDS[0], B0_SCALE_BOUNDS[1], f"b0_scale >= {B0_SCALE_BOUNDS[0]:g}", \
+            f"b0_scale <= {B0_SCALE_BOUNDS[1]:g}"
+    ref = start[pname][j] if start[pname][j] > 0 else _seed(pname, j, params)
+    return ref / PID_SPAN, ref * PID_SPAN, f"{pname} >= start/{PID_SPAN:g}", f"{pname} <= start·{PID_SPAN:g}"
+
+
+def _seed(pname: str, j: int, params: dict) -> float:
+    """A starting value for a PID gain that is 0 in the scenario."""
+    kp = params["kp"][j] if params["kp"][j] > 0 else 1.0
+    return {"kp": 1.0, "ki": 0.2 * kp, "kd": 0.1 * kp}[pname]
+
+
+def tune(setup: Setup, name: str | None = None, *, duration: float | None = None, passes: int = DEFAULT_PASSES,
+         noise_share: float = DEFAULT_NOISE_SHARE, max_wo_h: float = DEFAULT_MAX_WO_H,
+         torque_limit: np.ndarray | None = None, workers: int | None = None,
+         progress: Progress | None = None) -> TuneResult:
+    """Tune controller ``name`` of a built scenario (see the module docstring).
 
     Parameters
     ----------
-    spec : str or Path
-        A scenario (path or built-in name), or a study file (its ``[sweep.vary]`` gives the plants).
-    controller : str, optional
-        The LADRC controller to tune (default: the scenario's first).
-    plants : int
-        Number of sampled plants every candidate runs on.
-    seed : int, optional
-        Seed of the plant draws (default: the study's, or 0).
+    setup : Setup
+    name : str, optional
+        Default: the scenario's first LADRC controller, else its first controller.
     duration : float, s, optional
-        Length of each run (default ``min(scenario duration, 4 s)``).
-    wc_grid, wo_ratios : sequences of float
-        Candidates tried on each joint.
+        Length of the search runs (default ``min(scenario duration, MAX_TUNE_DURATION)``).
     passes : int
-        Sweeps over the joints.
-    torque_limit : float or sequence of float, N·m, optional
-        Bound on the peak commanded torque (default: the scenario's
-        ``robot.joints.torque_limit``, else the URDF's effort limits).
-    noise_std : float, rad, optional
-        Measurement noise of the runs (default: the scenario's ``sensors.noise_std``).
-    max_torque_noise : float or sequence of float, N·m, optional
-        Bound on ``rms(Δtau)/√2`` (default :data:`DEFAULT_NOISE_SHARE` × the torque limit).
-    engine : {"auto", "compiled", "pinocchio"}, optional
-        The simulator (default: the study's, else ``"auto"``; see :func:`~.sweep.engine_runner`).
-    map_fn : callable, optional
-        ``map_fn(function, list of argument tuples)`` (default: in this process); the
-        command line passes a Dask client's map.
+        Passes over the joints (step factor 2, then √2, ...).
+    noise_share : float
+        Torque-noise bound as a share of the torque limit.
+    max_wo_h : float
+        Sampling bound on ``ω_o h`` (LADRC).
+    torque_limit : ndarray, shape (n,), N·m, optional
+        Default :func:`torque_bound`.
+    workers : int, optional
+        Threads of the batch engine (default: every CPU).
     progress : callable, optional
-        ``progress(done, total)`` in candidate evaluations.
+        ``progress(stage, done, total)`` after every batch of runs.
+
+    Raises
+    ------
+    InputError
+        An unknown controller, or a bad option value.
     """
-    if plants < 1:
-        raise StudyError(f"--plants: must be >= 1, got {plants}")
+    sc = setup.scenario
+    if name is None:
+        ladrcs = [c for c, s in sc.controllers.items() if s.type == "ladrc"]
+        name = ladrcs[0] if ladrcs else next(iter(sc.controllers))
+    if name not in sc.controllers:
+        raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
+                         f"(available: {', '.join(sc.controllers)})")
     if passes < 1:
-        raise StudyError(f"--passes: must be >= 1, got {passes}")
-    wc_grid = tuple(float(x) for x in wc_grid)
-    wo_ratios = tuple(float(x) for x in wo_ratios)
-    if not wc_grid or any(not (x > 0 and math.isfinite(x)) for x in wc_grid):
-        raise StudyError(f"--wc-grid: values must be finite and > 0, got {list(wc_grid)}")
-    if not wo_ratios or any(not (x > 0 and math.isfinite(x)) for x in wo_ratios):
-        raise StudyError(f"--wo-ratios: values must be finite and > 0, got {list(wo_ratios)}")
-    study, controller = plants_study(spec, controller, plants, seed, engine)
-    n = study.n
-    nom = study.nominal
-    c = nom["controllers"][controller]
-    duration = float(min(nom["duration"], 4.0) if duration is None else duration)
-    if not duration > 0:
-        raise StudyError(f"--duration: must be > 0, got {duration}")
-    noise = float(nom["sensors"]["noise_std"] if noise_std is None else noise_std)
-    if not (noise >= 0 and math.isfinite(noise)):
-        raise StudyError(f"--noise-std: must be >= 0, got {noise}")
-    if torque_limit is None:
-        limit = nom["robot"].get("joints", {}).get("torque_limit")
-        if limit is None:
-            setup = build(LoadedScenario(parse_scenario(nom, study.source), study.base_dir, study.source))
-            limit = setup.plant.rigid_equivalent.effort_limit
-    else:
-        limit = torque_limit
-    limit = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
-    if np.any(~(limit > 0)):
-        raise StudyError(f"--torque-limit: values must be > 0, got {limit.tolist()}")
-    noise_bound = (DEFAULT_NOISE_SHARE * limit if max_torque_noise is None
-                   else np.broadcast_to(np.asarray(max_torque_noise, dtype=float), (n,)).copy())
-    values = sample_table(study, np.arange(plants) * study.grid_points)
-    run_map = map_fn or _serial_map
+        raise InputError(f"--passes: must be >= 1, got {passes}")
+    if not (noise_share > 0 and math.isfinite(noise_share)):
+        raise InputError(f"--noise-share: must be > 0, got {noise_share}")
+    if not (max_wo_h > 0 and math.isfinite(max_wo_h)):
+        raise InputError(f"--max-wo-h: must be > 0, got {max_wo_h}")
+    duration = float(min(sc.duration, MAX_TUNE_DURATION) if duration is None else duration)
+    if not (duration >= sc.sample_time and math.isfinite(duration)):
+        raise InputError(f"--duration: must be at least the sample time {sc.sample_time:g} s, got {duration}")
+    kind = sc.controllers[name].type
+    n, h = setup.n, sc.sample_time
+    limit = torque_bound(setup) if torque_limit is None else np.broadcast_to(
+        np.asarray(torque_limit, dtype=float), (n,)).copy()
+    noise_bound = noise_share * limit
+    sensor, sensor_note = tuning_sensor(setup)
+    names = parameter_names(kind)
+    start_p = start_parameters(setup, name)
+    notes: list[str] = []
+    if kind == "ladrc":
+        wo_h = start_p["wc"] * start_p["wo_ratio"] * h
+        for j in np.flatnonzero(wo_h > max_wo_h):
+            notes.append(f"joint {j + 1}: the scenario's wo·h = {wo_h[j]:.3g} is above the sampling bound "
+                         f"{max_wo_h:g}; the search starts there and moves inside it")
     cache: dict[tuple, Evaluation] = {}
-    done = [0]
-    total = 1 + passes * n * (len(wc_grid) + len(wo_ratios))
+    counter = [0]
+    steps = passes * n * len(names)
+    stage_no = [0]
 
-    def judge(cands: list[tuple[tuple[float, ...], tuple[float, ...]]]) -> list[Evaluation]:
-        new = [k for k in dict.fromkeys(cands) if k not in cache]
-        args = [(study, controller, v, k[0], k[1], duration, noise) for k in new for v in values]
-        outs = run_map(_evaluate_star, args) if args else []
-        for i, k in enumerate(new):
-            rows = outs[i * plants:(i + 1) * plants]
-            rms = np.array([r[0] for r in rows])
-            peak = np.array([r[1] for r in rows]).max(axis=0)
-            jit = np.array([r[2] for r in rows]).max(axis=0)
-            if any(r[3] is not None for r in rows):
-                cost, viol = math.inf, math.inf
-            else:
-                cost = float(np.mean(rms.sum(axis=1)))
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    over = np.concatenate([np.where(np.isinf(limit), 0.0, peak / limit - 1.0),
-                                           np.where(np.isinf(noise_bound), 0.0,
-                                                    jit / np.where(noise_bound > 0, noise_bound, 1.0) - 1.0)])
-                viol = float(np.sum(np.maximum(0.0, np.nan_to_num(over, nan=0.0))))
-            cache[k] = Evaluation(k[0], k[1], cost, viol, peak, jit)
-        done[0] += len(new)
+    def keyof(p: dict) -> tuple:
+        return tuple(float(x) for k in names for x in p[k])
+
+    def evaluate(plist: list[dict], stage: str) -> list[Evaluation]:
+        new = [p for p in {keyof(p): p for p in plist}.values() if keyof(p) not in cache]
+        for p, r in zip(new, run_candidates(setup, name, new, duration, sensor, workers)):
+            cache[keyof(p)] = sampling_excess(judge(r, p, limit, noise_bound, duration))
+        counter[0] += len(new)
         if progress is not None:
-            progress(min(done[0], total), total)
-        return [cache[k] for k in cands]
+            progress(stage, stage_no[0], steps)
+        return [cache[keyof(p)] for p in plist]
 
-    wc0 = tuple(float(x) for x in c["wc"])
-    ratio0 = tuple(float(x) for x in (c["wo_ratio"] if "wo_ratio" in c else
-                                      ([w / x for w, x in zip(c["wo"], c["wc"])] if "wo" in c else [5.0] * n)))
-    start = judge([(wc0, ratio0)])[0]
-    best = start
-    for _ in range(passes):
+    def sampling_excess(e: Evaluation) -> Evaluation:
+        if kind != "ladrc":
+            return e
+        wo_h = np.asarray(e.params["wc"]) * np.asarray(e.params["wo_ratio"]) * h
+        extra = float(np.sum(np.maximum(0.0, wo_h / max_wo_h - 1.0)))
+        return dataclasses.replace(e, violation=e.violation + extra) if extra > 0 else e
+
+    def copy_params(p: dict) -> dict:
+        return {k: np.array(v, dtype=float) for k, v in p.items()}
+
+    start = evaluate([start_p], "scenario gains")[0]
+    seed = model_seed(setup, name)
+    best = min([start, evaluate([seed], "model-based seed")[0]], key=Evaluation.key)
+    if best is not start:
+        notes.append(f"the search starts from the model-based seed (natural frequency {SEED_OMEGA:g} rad/s), "
+                     f"which does better than the scenario's gains")
+    for pas in range(passes):
+        f = 2.0 ** (0.5 ** pas)
         for j in range(n):
-            for axis, grid in ((0, wc_grid), (1, wo_ratios)):
-                cands = []
-                for g in dict.fromkeys(grid + ((best.wc, best.wo_ratio)[axis][j],)):
-                    vec = list((best.wc, best.wo_ratio)[axis])
-                    vec[j] = g
-                    cands.append((tuple(vec), best.wo_ratio) if axis == 0 else (best.wc, tuple(vec)))
-                best = min(judge(cands), key=Evaluation.key)
-    return TuneResult(controller, best, start, limit, noise_bound, noise, values, study.parameter_keys, duration,
-                      len(cache), study.name)
+            for pname in names:
+                stage_no[0] += 1
+                stage = f"pass {pas + 1}/{passes}, joint {j + 1}/{n}, {pname}"
+                cur = copy_params(best.params)
+                lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, max_wo_h)
+                x0 = cur[pname][j]
+                base = x0 if x0 > 0 else _seed(pname, j, cur)
+                values = sorted({float(np.clip(base * f**k, lo, hi)) for k in (-2, -1, 0, 1, 2)} | {float(x0)})
+                trials = []
+                for v in values:
+                    p = copy_params(cur)
+                    p[pname][j] = v
+                    trials.append(p)
+                evals = evaluate(trials, stage)
+                best = min([best, *evals], key=Evaluation.key)
+                widened = 0
+                while True:
+                    bv = best.params[pname][j]
+                    tried = sorted(values)
+                    if bv == tried[-1] and bv < hi * (1 - 1e-12):
+                        nv = float(min(bv * f, hi))
+                    elif bv == tried[0] and bv > lo * (1 + 1e-12) and bv > 0:
+                        nv = float(max(bv / f, lo))
+                    else:
+                        break
+                    p = copy_params(best.params)
+                    p[pname][j] = nv
+                    values.append(nv)
+                    widened += 1
+                    e = evaluate([p], stage)[0]
+                    if e.key() < best.key():
+                        best = e
+                    else:
+                        break
+                bv = best.params[pname][j]
+                if widened and bv not in (lo, hi):
+                    notes.append(f"pass {pas + 1}, joint {j + 1} {pname}: optimum on the edge of its first range; "
+                                 f"widened {widened} step(s) to {bv:.4g}")
+                if pas == passes - 1:
+                    if math.isclose(bv, hi, rel_tol=1e-9):
+                        notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_hi}); stopped there")
+                    elif math.isclose(bv, lo, rel_tol=1e-9):
+                        notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_lo}); stopped there")
+    full = run_candidates(setup, name, [start.params, best.params], sc.duration, sensor, workers)
+    start_full, best_full = (sampling_excess(judge(r, p, limit, noise_bound, sc.duration))
+                             for r, p in zip(full, [start.params, best.params]))
+    if best_full.key() > start_full.key():
+        notes.append(f"over the whole {sc.duration:g} s the tuned gains did worse than the scenario's "
+                     f"(violation {best_full.violation:.3g}, cost {best_full.cost:.4g} rad against "
+                     f"{start_full.violation:.3g}, {start_full.cost:.4g} rad): kept the scenario's")
+        best, best_full = start, start_full
+    tuned = with_parameters(setup, name, {k: list(v) for k, v in best.params.items()}).resolved()
+    return TuneResult(name, kind, start, best, start_full, best_full, limit, noise_bound, sensor, sensor_note,
+                      duration, counter[0] + 2, notes, tuned)
 
 
-def _num(x: float) -> str:
-    return "inf" if math.isinf(x) else f"{x:.6g}"
+def _vec(v) -> str:
+    return "[" + ", ".join("inf" if math.isinf(float(x)) else f"{float(x):.4g}" for x in v) + "]"
 
 
-def _vec(v: Sequence[float]) -> str:
-    return "[" + ", ".join(_num(float(x)) for x in v) + "]"
-
-
-def fragment(result: TuneResult) -> str:
-    """The tuned gains as a TOML fragment for the scenario, with the evidence as comments."""
-    b, s = result.best, result.start
+def summary(result: TuneResult) -> str:
+    """The evidence, as ``#`` comment lines (the head of the written TOML and the command's output)."""
+    r = result
     status = lambda e: ("within the limits" if e.feasible  # noqa: E731
-                        else f"limits exceeded, relative excesses summing to {e.violation:.3g}")
-    plants = ", ".join(f"{k} {_num(result.plants[:, i].min())}…{_num(result.plants[:, i].max())}"
-                       for i, k in enumerate(result.plant_keys))
-    lines = [f"# ladrc tune: {result.controller} of {result.scenario}, {len(result.plants)} plant(s) ({plants}), "
-             f"{result.duration:g} s runs, {result.evaluations} candidates",
-             f"# limits: max |tau_cmd| <= {_vec(result.torque_limit)} N·m; rms(Δtau)/√2 <= "
-             f"{_vec(result.max_torque_noise)} N·m with noise_std = {_num(result.noise_std)} rad",
-             f"# mean Σ rms_error: scenario gains {_num(s.cost)} rad ({status(s)}) -> tuned {_num(b.cost)} rad "
-             f"({status(b)})",
-             f"# tuned: max |tau_cmd| {_vec(np.round(b.max_torque, 3))} N·m, rms(Δtau)/√2 "
-             f"{_vec(np.round(b.torque_noise, 4))} N·m"]
-    if not b.feasible:
+                        else ("diverged" if e.diverged else f"limits exceeded by {e.violation:.3g} (sum of relative excesses)"))
+    lines = [f"# ladrc tune: {r.controller} ({r.kind.upper()}), {r.evaluations} runs of {r.duration:g} s, "
+             f"then both gain sets over the whole scenario",
+             f"# limits: max |tau_cmd| <= {_vec(r.torque_limit)} N·m; rms(Δtau)/√2 <= {_vec(r.max_torque_noise)} N·m; "
+             f"{r.sensor_note}",
+             f"# scenario gains: Σ rms_error {r.start_full.cost:.4g} rad ({status(r.start_full)})",
+             f"# tuned gains:    Σ rms_error {r.best_full.cost:.4g} rad ({status(r.best_full)})",
+             f"# tuned: max |tau_cmd| {_vec(r.best_full.max_torque)} N·m, rms(Δtau)/√2 {_vec(r.best_full.torque_noise)} N·m"]
+    for k, v in r.best.params.items():
+        lines.append(f"# {k} = {_vec(v)}")
+    lines += [f"# note: {msg}" for msg in r.notes]
+    if not r.best_full.feasible:
         lines.append("# WARNING: no candidate met every limit; these gains exceed them least")
-    lines += [f"[controllers.{result.controller}]", f"wc = {_vec(b.wc)}", f"wo_ratio = {_vec(b.wo_ratio)}",
-              "# (remove any `wo = ...` line of this table: wo and wo_ratio exclude each other)"]
     return "\n".join(lines) + "\n"

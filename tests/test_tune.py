@@ -1,0 +1,143 @@
+"""``ladrc tune``: per-joint gains for the scenario's task, within the limits, never worse than the start,
+on any scenario the runner accepts (a URDF without damping included); edges of the search said aloud."""
+
+from __future__ import annotations
+
+import math
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ladrc.analysis import compute_metrics
+from ladrc.cli.main import main
+from ladrc.scenario import build, load_scenario, run_setup
+from ladrc.studies.tune import DEFAULT_ENCODER_COUNTS, Evaluation, tune
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+DATA = Path(__file__).parent / "data"
+
+#: The 7-joint test arm with its URDF damping removed (viscous_friction = 0), no sensor, no limits given.
+UNDAMPED = textwrap.dedent(f"""
+    name = "undamped"
+    duration = 0.6
+    sample_time = 0.001
+    [robot]
+    urdf = "{DATA / 'arm7.urdf'}"
+    viscous_friction = 0.0
+    [initial]
+    q = 0.05
+    [reference]
+    kind = "sine"
+    amplitude = 0.2
+    omega = 3.0
+    [controllers.LADRC]
+    type = "ladrc"
+    wc = 10
+    [controllers.PID]
+    type = "pid"
+    kp = 200
+    kd = 20
+""")
+
+
+@pytest.fixture(scope="module")
+def undamped(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("tune") / "undamped.toml"
+    p.write_text(UNDAMPED)
+    return p
+
+
+@pytest.mark.parametrize("controller", ["LADRC", "PID"])
+def test_tune_on_an_undamped_urdf_is_no_worse_than_the_start_and_within_the_bounds(undamped, controller):
+    setup = build(load_scenario(undamped))
+    assert np.all(setup.plant.drives.viscous == 0)
+    r = tune(setup, controller, passes=1)
+    assert r.controller == controller and r.kind == controller.lower()
+    assert r.best_full.key() <= r.start_full.key()          # no worse on the whole scenario
+    assert r.best.key() <= r.start.key()                    # nor on the search runs
+    assert r.sensor.encoder_counts == DEFAULT_ENCODER_COUNTS  # stated default encoder: the scenario has none
+    assert "encoder" in r.sensor_note
+    if r.best_full.feasible:
+        assert np.all(r.best_full.max_torque <= r.torque_limit)
+        assert np.all(r.best_full.torque_noise <= r.max_torque_noise)
+    if controller == "LADRC":
+        wo_h = np.array(r.best.params["wc"]) * np.array(r.best.params["wo_ratio"]) * setup.scenario.sample_time
+        assert np.all(wo_h <= 0.5 * (1 + 1e-9))
+    # The tuned scenario loads and, re-run through the ordinary runner with the tuning's encoder,
+    # reproduces the reported cost.
+    d = dict(r.tuned)
+    d["sensors"] = {**d.get("sensors", {}), "encoder_counts": DEFAULT_ENCODER_COUNTS}
+    tuned = load_scenario_from_dict(d, undamped.parent)
+    res = run_setup(tuned, controllers=[controller], engine="compiled")[controller]
+    assert res.diverged is None
+    assert compute_metrics(res).rms_error.sum() == pytest.approx(r.best_full.cost, rel=1e-9)
+
+
+def load_scenario_from_dict(d: dict, folder: Path):
+    import tomli_w
+
+    p = folder / "tuned_from_dict.toml"
+    p.write_text(tomli_w.dumps(d))
+    return build(load_scenario(p))
+
+
+def test_an_optimum_on_a_hard_bound_is_reported(undamped):
+    # A light arm without torque limits, tuned fast: the sampling bound wo·h stops wc, and says so.
+    setup = build(load_scenario(undamped))
+    r = tune(setup, "LADRC", passes=1, max_wo_h=0.05)
+    at_bound = [n for n in r.notes if "stopped there" in n]
+    assert at_bound and any("sampling bound wo·h <= 0.05" in n for n in at_bound)
+    wo_h = np.array(r.best.params["wc"]) * np.array(r.best.params["wo_ratio"]) * 1e-3
+    assert np.all(wo_h <= 0.05 * (1 + 1e-9))
+
+
+def test_a_start_outside_the_sampling_bound_is_a_violation_the_search_removes(tmp_path):
+    p = tmp_path / "fast.toml"
+    p.write_text(UNDAMPED.replace("wc = 10", "wc = 150"))   # wo·h = 0.75 at wo_ratio 5
+    r = tune(build(load_scenario(p)), "LADRC", passes=1, duration=0.3)
+    assert r.start.violation > 0 and any("above the sampling bound" in n for n in r.notes)
+    assert r.best.violation < r.start.violation
+
+
+def test_evaluation_order_is_violation_then_cost():
+    z = np.zeros(1)
+    a = Evaluation({}, 10.0, 0.0, z, z, z)
+    b = Evaluation({}, 1.0, 0.1, z, z, z)
+    assert min([b, a], key=Evaluation.key) is a and a.feasible and not b.feasible
+
+
+def test_tune_command_writes_the_scenario_shows_stages_and_checks(undamped, tmp_path, capsys):
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", str(undamped), "--controller", "PID", "--passes", "1", "--out", str(out), "--check"]) == 0
+    cap = capsys.readouterr()
+    assert "stage 1/" in cap.err            # not a terminal: one line per stage
+    assert "check: PID" in cap.out and "before:" in cap.out and "after :" in cap.out
+    data = tomllib.loads(out.read_text())
+    assert set(data["controllers"]) == {"LADRC", "PID"} and len(data["controllers"]["PID"]["kp"]) == 7
+    assert out.read_text().startswith("# ladrc tune: PID (PID)")
+
+
+@pytest.mark.parametrize("argv,message", [(["--passes", "0"], "--passes: must be >= 1"),
+                                          (["--controller", "nope"], "no controller named 'nope'"),
+                                          (["--max-wo-h", "-1"], "--max-wo-h: must be > 0"),
+                                          (["--workers", "0"], "--workers: must be >= 1")])
+def test_tune_bad_options_are_one_line_errors(undamped, tmp_path, capsys, argv, message):
+    assert main(["tune", str(undamped), "--out", str(tmp_path / "x.toml"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not (tmp_path / "x.toml").exists()
+
+
+def test_noise_bound_is_active_with_the_default_encoder(undamped):
+    # With a tight noise share the torque jitter bound binds: the tuned gains respect it (or say they cannot).
+    r = tune(build(load_scenario(undamped)), "PID", passes=1, noise_share=1e-3)
+    assert math.isfinite(r.best_full.cost)
+    if r.best_full.feasible:
+        assert np.all(r.best_full.torque_noise <= r.max_torque_noise * (1 + 1e-12))

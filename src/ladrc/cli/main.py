@@ -190,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .tune import add_parser as add_tune_parser
 
     add_tune_parser(sub)
+    from .identify import add_parser as add_identify_parser
+
+    add_identify_parser(sub)
     return p
 
 

@@ -1,0 +1,167 @@
+"""``ladrc identify``: ``b``, friction and delay from a log; and an excitation scenario to log.
+
+    ladrc identify LOG.csv --scenario S.toml [--out DIR] [--json]
+    ladrc identify --excite S.toml [--out DIR] [--joints 1,3]
+
+This is the only place these commands touch the disk (:mod:`ladrc.identify` computes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+EXIT_OK = 0
+
+
+def _joint_list(text: str | None, n: int | None = None) -> list[int] | None:
+    from ..errors import InputError
+
+    if text is None:
+        return None
+    try:
+        joints = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"--joints: expected joint numbers like 1,3, got {text!r}") from None
+    if not joints or (n is not None and any(not 1 <= j <= n for j in joints)):
+        raise InputError(f"--joints: expected joint numbers 1..{n}, got {text!r}")
+    return joints
+
+
+def _fmt_ci(ci) -> str:
+    return f"[{ci[0]:.5g}, {ci[1]:.5g}]"
+
+
+def cmd_identify(args) -> int:
+    """Identify a log (or write an excitation scenario with ``--excite``)."""
+    import tomli_w
+
+    from ..analysis.coupled import controller_ss
+    from ..errors import InputError
+    from ..identify import excitation_scenario, excited_joints, identify_joint, read_log, stable_ratio_interval
+    from ..scenario import build, load_scenario
+
+    if args.excite is not None:
+        if args.log is not None or args.scenario is not None:
+            raise InputError("--excite: give the scenario to excite alone (no LOG, no --scenario)")
+        setup = build(load_scenario(args.excite))
+        out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "excite"
+        path, ex = excitation_scenario(setup, out, _joint_list(args.joints, setup.n), args.excite_duration,
+                                       args.amplitude, args.f0, args.f1)
+        print(f"wrote {path} and {out / 'excite_reference.csv'}: joints {ex.joints} one after another, "
+              f"{ex.duration:g} s each, chirp {ex.f0:g}-{ex.f1:g} Hz, LADRC-FF at {ex.f_ctrl:g} Hz")
+        for j in ex.joints:
+            print(f"  joint {j}: stroke {ex.amplitude[j - 1]:.4g} rad, acceleration <= "
+                  f"{ex.max_acceleration[j - 1]:.4g} rad/s², peak torque {ex.peak_torque[j - 1]:.4g} N·m "
+                  f"(limit {ex.torque_limit[j - 1]:.4g})")
+        print(f"next: ladrc run {path} --no-plots, then ladrc identify <out>/EXCITE.csv --scenario {args.excite}")
+        return EXIT_OK
+    if args.log is None or args.scenario is None:
+        raise InputError("identify: give LOG.csv and --scenario S.toml (or --excite S.toml)")
+    setup = build(load_scenario(args.scenario))
+    log = read_log(args.log)
+    if log.n != setup.n:
+        raise InputError(f"LOG: {args.log} has {log.n} joints, the scenario's robot {setup.n}")
+    joints = _joint_list(args.joints, setup.n)
+    joints = [j - 1 for j in joints] if joints is not None else excited_joints(log)
+    if not joints:
+        raise InputError(f"LOG: no joint of {args.log} moves enough to be identified")
+    eps = float(setup.plant.drives.friction_smoothing)
+    est = {j: identify_joint(log, j, setup.robot, args.window, args.max_delay, friction_smoothing=eps) for j in joints}
+    from ..robot.dynamics import inverse_inertia_diagonal
+
+    b_model = inverse_inertia_diagonal(setup.robot, setup.q0)
+    h = setup.scenario.sample_time
+    print(f"identify {args.log}: joints {[j + 1 for j in joints]} of {setup.scenario.name} "
+          f"({log.t.size} samples, h = {log.sample_time:g} s); 95 % block-bootstrap intervals"
+          + ("; the log's q_ref is the instrument of the acceleration" if log.q_ref is not None else ""))
+    for j, e in est.items():
+        print(f"  joint {j + 1}: b = {e.b:.6g} 1/(kg m²) {_fmt_ci(e.ci95['b'])} (model [D(q0)^-1]_jj "
+              f"{b_model[j]:.6g}), viscous {e.viscous_friction:.5g} N m s/rad {_fmt_ci(e.ci95['viscous_friction'])}, "
+              f"Coulomb {e.coulomb_friction:.5g} N m {_fmt_ci(e.ci95['coulomb_friction'])}, gravity offset "
+              f"{e.gravity_offset:.4g} N m {_fmt_ci(e.ci95['gravity_offset'])}, delay {e.delay_samples} sample(s); "
+              f"{e.samples} samples, rms residual {e.rms_residual:.3g} N m")
+    if h != log.sample_time and not math.isclose(h, log.sample_time, rel_tol=1e-6):
+        print(f"  note: the log's sample time {log.sample_time:g} s differs from the scenario's {h:g} s: "
+              f"the delay is in the log's samples")
+    for name, spec in setup.scenario.controllers.items():
+        ctrl = setup.make_controller(name)
+        css = controller_ss(ctrl)
+        for j, e in est.items():
+            b0 = float(ctrl.b0[j]) if spec.type == "ladrc" else e.b
+            rng = stable_ratio_interval(css[j], b0, e.viscous_friction, e.delay_samples, h)
+            r = e.b / b0
+            where = ("unstable even at b = b0" if rng is None else
+                     f"stable for b/b0 in [{rng[0]:.4g}, {rng[1]:.4g}]; the estimate b/b0 = {r:.4g} is "
+                     + ("inside" if rng[0] < r < rng[1] else "OUTSIDE"))
+            label = f"b0 = {b0:.5g}" if spec.type == "ladrc" else "its plant b at the estimate"
+            print(f"  {name} ({spec.type.upper()}), joint {j + 1}, {label}, {e.delay_samples}-sample delay: {where}")
+    out = args.out if args.out is not None else Path("results") / setup.scenario.name / "identify"
+    out.mkdir(parents=True, exist_ok=True)
+    resolved = setup.resolved()
+    viscous = list(resolved["robot"]["viscous_friction"])
+    coulomb = list(resolved["robot"]["joints"]["coulomb_friction"])
+    for j, e in est.items():
+        viscous[j] = e.viscous_friction
+        coulomb[j] = e.coulomb_friction
+    delays = sorted({e.delay_samples for e in est.values()})
+    frag = {"robot": {"viscous_friction": viscous, "joints": {"coulomb_friction": coulomb}},
+            "sensors": {"delay_samples": max(delays)}, "controllers": {}}
+    for name, spec in setup.scenario.controllers.items():
+        if spec.type == "ladrc":
+            b0 = [float(x) for x in setup.b0[name]]
+            for j, e in est.items():
+                b0[j] = e.b
+            frag["controllers"][name] = {"b0": b0}
+    if not frag["controllers"]:
+        del frag["controllers"]
+    head = [f"# ladrc identify {args.log}: joints {[j + 1 for j in joints]} identified, the scenario's values elsewhere"]
+    if len(delays) > 1:
+        head.append(f"# the joints' delays differ ({delays} samples): delay_samples is the largest")
+    head += [f"# joint {e.joint}: gravity offset the model does not give: {e.gravity_offset:.5g} N·m"
+             for e in est.values()]
+    (out / "identified.toml").write_text("\n".join(head) + "\n" + tomli_w.dumps(frag))
+    full = {"log": str(args.log), "scenario": setup.scenario.name,
+            "joints": {str(e.joint): {**e.to_dict(), "gravity_offset": e.gravity_offset,
+                                      "ci95_gravity_offset": list(e.ci95["gravity_offset"]), "samples": e.samples,
+                                      "rms_residual": e.rms_residual,
+                                      "delay_rms_residuals": [float(x) for x in e.delay_residuals],
+                                      "b_model": float(b_model[e.joint - 1])} for e in est.values()}}
+    (out / "identified.json").write_text(json.dumps(full, indent=2) + "\n")
+    print(f"wrote identified.toml (the scenario fragment: [robot] viscous_friction, [robot.joints] "
+          f"coulomb_friction, [sensors] delay_samples, b0) and identified.json in {out}/")
+    if args.json:
+        print(json.dumps({"joints": {str(e.joint): e.to_dict() for e in est.values()}}))
+    return EXIT_OK
+
+
+def add_parser(sub) -> None:
+    """Add ``identify`` to the ``ladrc`` sub-command parsers."""
+    p = sub.add_parser("identify", help="identify b (1/inertia), friction and delay per joint from a log; "
+                       "or write an excitation scenario (--excite)",
+                       description="From a CSV log with columns t, q_j, tau_j (this toolkit's CSV, or a user's), "
+                       "estimate per excited joint the input gain b, viscous and Coulomb friction, the gravity "
+                       "offset the model does not give and the delay in whole samples, with 95 %% intervals; write a "
+                       "scenario fragment and print the stable b/b0 interval of the scenario's controllers. "
+                       "With --excite S.toml, write an excitation scenario whose log identifies well "
+                       "(docs/identify.md).")
+    p.add_argument("log", nargs="?", default=None, metavar="LOG.csv", help="the log (columns t, q_j, tau_j)")
+    p.add_argument("--scenario", default=None, metavar="S.toml", help="the scenario of the logged arm")
+    p.add_argument("--excite", default=None, metavar="S.toml", help="write an excitation scenario for S instead")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default results/<name>/identify/ or .../excite/)")
+    p.add_argument("--json", action="store_true", help="print the estimates as one JSON object on the last line")
+    p.add_argument("--joints", default=None, metavar="1,3",
+                   help="joints to identify or excite (default: those that move / every joint)")
+    p.add_argument("--window", type=int, default=None, metavar="N",
+                   help="Savitzky–Golay window, odd, in samples (default about 0.3 s)")
+    p.add_argument("--max-delay", type=int, default=10, metavar="D", help="largest delay tried, samples (default 10)")
+    p.add_argument("--excite-duration", type=float, default=20.0, metavar="S",
+                   help="seconds of chirp per joint (default 20)")
+    p.add_argument("--amplitude", type=float, default=1.0, metavar="RAD",
+                   help="largest stroke per joint, capped to the position limits (default 1)")
+    p.add_argument("--f0", type=float, default=0.1, metavar="HZ", help="chirp start frequency (default 0.1)")
+    p.add_argument("--f1", type=float, default=8.0, metavar="HZ", help="chirp end frequency (default 8)")
+    p.set_defaults(func=cmd_identify)

@@ -1,0 +1,326 @@
+"""Per-joint input gain, friction, gravity offset and delay from a log of ``t, q_j, tau_j``.
+
+Model of joint ``j`` while it moves and the other joints are (nearly) still, in link units:
+
+    J_j q̈_j + F_v q̇_j + F_c sign(q̇_j) + g_j = tau_j(k − d) − c_j(q, q̇, q̈)
+
+with ``J_j = 1/b_j`` the effective inertia (``b_j``, 1/(kg·m²), is what LADRC's ``b0`` should be),
+viscous ``F_v`` (N·m·s/rad) and Coulomb ``F_c`` (N·m) friction, ``c_j`` the scenario model's torque
+from gravity, velocity terms and the other joints' accelerations (0 when no model is given) and
+``g_j`` a constant offset: the gravity the model does not give. ``d`` is the delay, in whole samples, between the logged torque and the logged angle
+(``q_log(k) = q(k − d)``: a sensor's transport delay).
+
+Every term is passed through the same linear filter ``S``, Savitzky–Golay smoothing (SciPy
+``savgol_filter``, polynomial order 3, window ``window``, default about 0.3 s), so that the
+regression is exact for linear terms whatever the filter does to them: ``S q`` is differenced
+(central differences) for ``q̇`` and ``q̈``; the logged torque is shifted by the half sample of a
+zero-order hold (``(tau(k−1) + tau(k))/2``: for a held torque a double integrator obeys
+``q(k+1) − 2q(k) + q(k−1) = b h² (tau(k−1) + tau(k))/2``) and smoothed; the Coulomb regressor is
+``S sign(q̇)`` (or the scenario's smooth sign ``tanh(q̇/ε)``) with ``q̇`` from a light smoothing
+(window :data:`LIGHT_WINDOW`), and the model's
+terms, ``G_j(q)`` and, when a model is given, the velocity terms and the coupling of the other
+joints' accelerations (:func:`coupling_torque`), are smoothed the same way. The wide common
+filter is what makes the quantized angle's second derivative usable: its noise falls as
+``window^−2.5`` while the regression stays exact.
+
+The four parameters are the linear least-squares solution (``scipy.linalg.lstsq``) or, when the
+log holds the reference the controller followed (``q_ref_j`` columns, as this toolkit's CSV does),
+the instrumental-variable solution with the reference's acceleration as the instrument of the
+acceleration (the other regressors are their own instruments): the data are closed loop (the
+controller turns the angle's quantization and noise into torque) and the acceleration of a
+quantized angle is noisy, both of which bias plain least squares (towards a smaller inertia, a
+larger ``b``); the reference is correlated with the motion and not with the noise. The delay is
+chosen first, as the trial ``d = 0..max_delay`` with the smallest residual of the lone-joint
+least-squares regression. The 95 % intervals come from a moving-block bootstrap over the rows (blocks of
+``10·window`` samples, 400 resamples, seeded): the residuals of smoothed signals are correlated,
+so the textbook ``σ²(AᵀA)⁻¹`` would be too narrow.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+#: Savitzky–Golay window of the regression's common filter, in seconds (rounded to an odd sample count).
+DEFAULT_WINDOW_S = 0.3
+#: Window (samples) of the light smoothing behind the velocity's sign and the model's coupling terms.
+LIGHT_WINDOW = 21
+DEFAULT_MAX_DELAY = 10
+BOOTSTRAP_SAMPLES = 400
+#: A joint is "excited" when at least this many samples pass the velocity test.
+MIN_SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class Log:
+    """A measured log.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,), s (uniformly sampled)
+    q : ndarray, shape (N, n), rad
+    tau : ndarray, shape (N, n), N·m
+    source : str
+    q_ref : ndarray, shape (N, n), rad, or None
+        The reference the controller followed, when the log has it (``q_ref_j`` columns): the
+        instruments of the regression (see the module docstring).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    source: str = "<log>"
+    q_ref: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[1]
+
+    @property
+    def sample_time(self) -> float:
+        return float(np.median(np.diff(self.t)))
+
+
+def read_log(path: str | Path) -> Log:
+    """Read ``t``, ``q_1..q_n``, ``tau_1..tau_n`` from a CSV with a header (other columns are ignored).
+
+    Raises
+    ------
+    InputError
+        Unreadable file, missing columns, fewer than 3 rows, non-uniform sampling.
+    """
+    p = Path(path)
+    try:
+        with open(p) as fh:
+            header = [h.strip() for h in fh.readline().strip().split(",")]
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except OSError as exc:
+        raise InputError(f"LOG: cannot read {str(p)!r} ({exc.strerror})") from None
+    except ValueError as exc:
+        raise InputError(f"LOG: {str(p)!r} is not a numeric CSV ({exc})") from None
+    if "t" not in header:
+        raise InputError(f"LOG: {str(p)!r} has no column 't' (columns: {','.join(header)})")
+    n = 0
+    while f"q_{n + 1}" in header and f"tau_{n + 1}" in header:
+        n += 1
+    if n == 0:
+        raise InputError(f"LOG: {str(p)!r} needs columns q_1, tau_1, ... (columns: {','.join(header)})")
+    if data.shape[0] < 3 or data.shape[1] != len(header):
+        raise InputError(f"LOG: {str(p)!r} needs at least 3 rows of {len(header)} numbers, got shape {data.shape}")
+    col = lambda name: data[:, header.index(name)]  # noqa: E731
+    t = col("t")
+    dt = np.diff(t)
+    if not np.all(dt > 0) or np.ptp(dt) > 1e-6 * np.median(dt) + 1e-12:
+        raise InputError(f"LOG: {str(p)!r}: t must be uniformly sampled and increasing")
+    q = np.column_stack([col(f"q_{j}") for j in range(1, n + 1)])
+    tau = np.column_stack([col(f"tau_{j}") for j in range(1, n + 1)])
+    q_ref = (np.column_stack([col(f"q_ref_{j}") for j in range(1, n + 1)])
+             if all(f"q_ref_{j}" in header for j in range(1, n + 1)) else None)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(tau))):
+        raise InputError(f"LOG: {str(p)!r} holds non-finite q or tau values")
+    return Log(t, q, tau, str(p), q_ref)
+
+
+def write_log(path: str | Path, log: Log) -> None:
+    """Write ``t, q_1..q_n, tau_1..tau_n`` (and ``q_ref_1..q_ref_n`` when the log has them): the columns
+    :func:`read_log` reads."""
+    n = log.n
+    names = ["t"] + [f"q_{j}" for j in range(1, n + 1)] + [f"tau_{j}" for j in range(1, n + 1)]
+    blocks = [log.t[:, None], log.q, log.tau]
+    if log.q_ref is not None:
+        names += [f"q_ref_{j}" for j in range(1, n + 1)]
+        blocks.append(log.q_ref)
+    np.savetxt(path, np.hstack(blocks), delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+
+
+def measured_log(result, sensor) -> Log:
+    """What a hardware log of a simulated run would hold: the torque applied and the angle the sensor
+    read (:class:`~ladrc.simulation.sensors.Sensor`: delay, encoder quantization, noise).
+
+    Parameters
+    ----------
+    result : SimulationResult
+    sensor : SensorSpec
+    """
+    from ..simulation.sensors import Sensor
+
+    s = Sensor(sensor, result.n)
+    s.reset(result.q[0])
+    q = np.array([s.read(row) for row in result.q])
+    return Log(result.t.copy(), q, result.tau.copy(), f"{result.controller} (measured)", result.q_ref.copy())
+
+
+@dataclass(frozen=True)
+class JointEstimate:
+    """The identified parameters of one joint.
+
+    Attributes
+    ----------
+    joint : int (1-based)
+    b : float, 1/(kg·m²)
+    viscous_friction : float, N·m·s/rad
+    coulomb_friction : float, N·m
+    gravity_offset : float, N·m (what the model's gravity leaves)
+    delay_samples : int
+    ci95 : dict of str to (float, float)
+        Bootstrap 95 % intervals of ``b``, ``viscous_friction``, ``coulomb_friction``, ``gravity_offset``.
+    samples : int
+        Samples used.
+    rms_residual : float, N·m
+    delay_residuals : ndarray, shape (max_delay + 1,), N·m: rms residual of each trial delay
+    """
+
+    joint: int
+    b: float
+    viscous_friction: float
+    coulomb_friction: float
+    gravity_offset: float
+    delay_samples: int
+    ci95: dict
+    samples: int
+    rms_residual: float
+    delay_residuals: np.ndarray
+
+    def to_dict(self) -> dict:
+        """The ``--json`` entry: ``b``, ``viscous_friction``, ``coulomb_friction``, ``delay_samples``, ``ci95``."""
+        keys = ("b", "viscous_friction", "coulomb_friction")
+        return {"b": self.b, "viscous_friction": self.viscous_friction, "coulomb_friction": self.coulomb_friction,
+                "delay_samples": self.delay_samples, "ci95": {k: [float(x) for x in self.ci95[k]] for k in keys}}
+
+
+def _smooth(x: np.ndarray, window: int, deriv: int = 0, h: float = 1.0) -> np.ndarray:
+    from scipy.signal import savgol_filter
+
+    return savgol_filter(x, window, 3, deriv=deriv, delta=h, axis=0, mode="interp")
+
+
+def coupling_torque(robot, q: np.ndarray, h: float, j: int, window: int = LIGHT_WINDOW) -> np.ndarray:
+    """The model's torque on joint ``j`` (0-based) from everything but its own acceleration:
+    ``[rnea(q, q̇, q̈ with q̈_j = 0)]_j`` = gravity, Coriolis and centrifugal terms and the other joints'
+    accelerations through ``D_jk``; shape (N,), N·m. ``q̇, q̈`` are Savitzky–Golay derivatives (window
+    ``window``) of the logged ``q`` (shape (N, n), rad)."""
+    import pinocchio as pin
+
+    qs, v, a = (_smooth(q, window, d, h) for d in (0, 1, 2))
+    a[:, j] = 0.0
+    model = robot.model
+    data = model.createData()
+    return np.array([pin.rnea(model, data, qs[k], v[k], a[k])[j] for k in range(q.shape[0])])
+
+
+def _rows(x: np.ndarray, h: float, window: int, smoothing: float | None) -> np.ndarray:
+    """``S[ẍ, ẋ, sign ẋ, 1]`` of one angle signal ``x`` (shape (N,)), rows for samples 1..N-2."""
+    qs = _smooth(x, window)
+    acc = (qs[2:] - 2.0 * qs[1:-1] + qs[:-2]) / (h * h)
+    vel = (qs[2:] - qs[:-2]) / (2.0 * h)
+    v_light = _smooth(x, LIGHT_WINDOW, 1, h)
+    sign = np.sign(v_light) if smoothing is None else np.tanh(v_light / smoothing)
+    return np.column_stack([acc, vel, _smooth(sign, window)[1:-1], np.ones_like(vel)])
+
+
+def _regression(q: np.ndarray, tau: np.ndarray, other: np.ndarray | None, j: int, h: float, window: int,
+                smoothing: float | None = None, q_ref: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Rows ``A = S[q̈, q̇, sign q̇, 1]``, right-hand side ``S[tau] − S[other]`` of joint ``j`` and, with
+    ``q_ref``, the instruments ``Z`` (the same rows of the reference): every signal smoothed by the same
+    filter ``S`` (aligned samples, the filter's ends dropped)."""
+    A = _rows(q[:, j], h, window, smoothing)
+    tau_mid = 0.5 * (tau[:-1, j] + tau[1:, j])  # held torque of the intervals before and after sample k
+    rhs = _smooth(tau_mid, window)[:-1] - (0.0 if other is None else _smooth(other, window)[1:-1])
+    keep = slice(window, A.shape[0] - window)
+    Z = None
+    if q_ref is not None:  # the acceleration is the noisy regressor: its instrument is the reference's
+        Z = A.copy()
+        Z[:, 0] = _rows(q_ref[:, j], h, window, smoothing)[:, 0]
+        Z = Z[keep]
+    return A[keep], rhs[keep], Z
+
+
+def _solve(A: np.ndarray, y: np.ndarray, Z: np.ndarray | None) -> np.ndarray:
+    """Least squares ``min |A θ − y|`` or, with instruments, the instrumental-variable ``(ZᵀA) θ = Zᵀy``."""
+    from scipy.linalg import lstsq
+
+    if Z is None:
+        return lstsq(A, y)[0]
+    return lstsq(Z.T @ A, Z.T @ y)[0]
+
+
+def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_delay: int = DEFAULT_MAX_DELAY,
+                   friction_smoothing: float | None = None, seed: int = 0) -> JointEstimate:
+    """Identify joint ``j`` (0-based) from ``log`` (see the module docstring).
+
+    Parameters
+    ----------
+    log : Log
+    j : int
+    robot : Robot, optional
+        The model whose gravity, velocity terms and coupling (:func:`coupling_torque`) are taken as
+        known (default: none, a lone joint).
+    window : int, optional
+        Savitzky–Golay window (odd, samples; default about 0.3 s).
+    max_delay : int
+        Largest delay tried, samples.
+    friction_smoothing : float, rad/s, optional
+        ``ε`` of the scenario's smooth sign ``tanh(q̇/ε)`` (``robot.joints.friction_smoothing``);
+        default: the plain sign.
+    seed : int
+        Seed of the bootstrap.
+
+    Raises
+    ------
+    InputError
+        A bad window or delay, or a log too short for them.
+    """
+    h = log.sample_time
+    if window is None:
+        window = max(5, int(round(DEFAULT_WINDOW_S / h)) | 1)
+    if window < 5 or window % 2 == 0:
+        raise InputError(f"--window: must be odd and >= 5, got {window}")
+    if max_delay < 0:
+        raise InputError(f"--max-delay: must be >= 0, got {max_delay}")
+    N = log.t.size
+    if N - max_delay < 4 * window + MIN_SAMPLES:
+        raise InputError(f"LOG: {N} samples are too few for a {window}-sample window and {max_delay} samples of delay")
+    residuals = np.full(max_delay + 1, np.inf)
+    for d in range(max_delay + 1):  # q_log(k + d) is the angle the torque tau(k) moved
+        A, y, _ = _regression(log.q[d:], log.tau[:N - d], None, j, h, window, friction_smoothing)
+        r = y - A @ _solve(A, y, None)
+        residuals[d] = float(np.sqrt(np.mean(r**2)))
+    d = int(np.argmin(residuals))
+    q = log.q[d:]
+    other = None if robot is None else coupling_torque(robot, q, h, j)
+    A, y, Z = _regression(q, log.tau[:N - d], other, j, h, window, friction_smoothing,
+                          None if log.q_ref is None else log.q_ref[:N - d])
+    theta = _solve(A, y, Z)
+    rms = float(np.sqrt(np.mean((y - A @ theta) ** 2)))
+    m = A.shape[0]
+    block = min(m, 10 * window)
+    rng = np.random.default_rng(seed)
+    boots = np.empty((BOOTSTRAP_SAMPLES, 4))
+    nblocks = max(1, m // block)
+    for i in range(BOOTSTRAP_SAMPLES):
+        idx = (rng.integers(0, m - block + 1, nblocks)[:, None] + np.arange(block)).reshape(-1)
+        boots[i] = _solve(A[idx], y[idx], None if Z is None else Z[idx])
+    J, fv, fc, g = (float(x) for x in theta)
+    with np.errstate(divide="ignore"):
+        bb = 1.0 / boots[:, 0]
+    pct = lambda x: (float(np.percentile(x, 2.5)), float(np.percentile(x, 97.5)))  # noqa: E731
+    ci = {"b": pct(bb), "viscous_friction": pct(boots[:, 1]), "coulomb_friction": pct(boots[:, 2]),
+          "gravity_offset": pct(boots[:, 3])}
+    return JointEstimate(j + 1, 1.0 / J, fv, fc, g, d, ci, m, rms, residuals)
+
+
+def excited_joints(log: Log, window: int = LIGHT_WINDOW, min_samples: int = MIN_SAMPLES) -> list[int]:
+    """Joints (0-based) that move: at least ``min_samples`` samples faster than 20 % of the fastest joint's
+    peak velocity (the others are taken as held)."""
+    h = log.sample_time
+    vel = np.abs(np.diff(_smooth(log.q, window), axis=0)) / h
+    peak = float(vel.max()) if vel.size else 0.0
+    if peak == 0.0:
+        return []
+    return [j for j in range(log.n) if int(np.sum(vel[:, j] > 0.2 * peak)) >= min_samples]

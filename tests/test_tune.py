@@ -141,3 +141,56 @@ def test_noise_bound_is_active_with_the_default_encoder(undamped):
     assert math.isfinite(r.best_full.cost)
     if r.best_full.feasible:
         assert np.all(r.best_full.torque_noise <= r.max_torque_noise * (1 + 1e-12))
+
+
+ROTOR_SINE = textwrap.dedent(f"""
+    name = "rotor-sine"
+    duration = 12.0
+    sample_time = 0.001
+    [robot]
+    urdf = "{DATA / 'rotor.urdf'}"
+    viscous_friction = 0.01
+    [reference]
+    kind = "sine"
+    amplitude = 0.1
+    omega = 5.0
+    [controllers.PID]
+    type = "pid"
+    kp = 2.0
+    ki = 0.5
+    kd = 0.1
+""")
+
+
+def test_pid_explanation_error_gain_predicts_the_simulated_tracking_error(tmp_path):
+    from ladrc.report.pid_baseline import pid_explanation
+
+    p = tmp_path / "rotor.toml"
+    p.write_text(ROTOR_SINE)
+    setup = build(load_scenario(p))
+    e = pid_explanation(setup, "PID")
+    assert e.inertia[0] == pytest.approx(0.05) and e.omega_n[0] == pytest.approx(math.sqrt(2.0 / 0.05))
+    assert e.zeta[0] == pytest.approx((0.1 + 0.01) / (2 * math.sqrt(2.0 * 0.05)))
+    r = run_setup(setup, engine="pinocchio")["PID"]
+    tail = r.t > 8.0
+    err = (r.q_ref - r.q)[tail, 0]
+    measured = 0.5 * (err.max() - err.min())        # steady-state amplitude of the error
+    assert measured == pytest.approx(e.predicted_error[0], rel=0.02)
+    assert e.gravity_max[0] < 1e-12                  # the rotor's axis is vertical
+
+
+@pytest.mark.slow
+def test_tuned_pid_baseline_beats_the_paper_gains_and_the_section_shows_four_controllers():
+    from ladrc.cli.outputs import metrics_of
+    from ladrc.report.pid_baseline import TUNED_LABEL, pid_baseline_markdown, tuned_pid_baseline
+
+    setup = build(load_scenario("paper-tracking"))
+    res = run_setup(setup, engine="compiled")
+    met = metrics_of(res)
+    base = tuned_pid_baseline(setup)
+    assert base.metrics is not None
+    assert base.metrics.rms_error.sum() <= met["PID"].rms_error.sum()
+    assert np.all(base.metrics.max_torque <= base.tune.torque_limit * (1 + 1e-9)) or not base.tune.best_full.feasible
+    text = "\n".join(pid_baseline_markdown(base, res, met))
+    assert f"| joint | LADRC | LADRC-FF | PID | {TUNED_LABEL} |" in text
+    assert "√(K_p/D_jj)" in text and "|G|/K_p" in text

@@ -134,7 +134,12 @@ def cmd_paper(args) -> int:
     figures = paper_figures(runs)
     figures[FIGURE_NAME] = plot_robustness(study)
     save_figures(figures, out)
-    (out / "report.md").write_text(paper_report_markdown(runs, list(figures), robustness=study))
+    from ..report.pid_baseline import pid_baseline_markdown, tuned_pid_baseline
+
+    track = runs["paper-tracking"]
+    baseline = tuned_pid_baseline(track.setup)  # "PID (tuned)": the same task and limits (ladrc tune)
+    (out / "report.md").write_text(paper_report_markdown(runs, list(figures), robustness=study) + "\n"
+                                   + "\n".join(pid_baseline_markdown(baseline, track.results, track.metrics)) + "\n")
     print(f"paper: {len(figures)} figures and report.md in {out}/ ({time.perf_counter() - t0:.1f} s)")
     diverged = [r.diverged for run in runs.values() for r in run.results.values() if r.diverged]
     for msg in diverged:

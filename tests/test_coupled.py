@@ -230,3 +230,27 @@ def test_controller_ss_refuses_unknown_controllers():
 
     with pytest.raises(InputError, match="no linear model"):
         controller_ss(object())
+
+
+def test_the_nonlinear_simulation_grows_at_the_predicted_rate():
+    """paper-experiment without Coulomb/Stribeck friction, holding the upright start pose: the linear
+    analysis predicts a slowly growing oscillation (Re(s) ≈ +0.28 /s, mostly joint 3); the real
+    simulator, from a 1 mrad nudge of joint 3, shows its envelope growing at that rate."""
+    from ladrc.scenario import builtin_text, run_setup
+
+    d = tomllib.loads(builtin_text("paper-experiment"))
+    d["robot"]["joints"].pop("coulomb_friction")
+    d["robot"]["joints"].pop("stribeck_friction")
+    d["reference"] = {"kind": "step", "value": 0.0}
+    d["initial"] = {"q": [0.0, 0.0, 1e-3, 0.0, 0.0, 0.0]}
+    d["sensors"] = {"measure": "motor", "delay_samples": 1}
+    setup = build(LoadedScenario(parse_scenario(d, "nudge"), Path("."), "nudge"))
+    p = start_pose_stability(setup, "LADRC")
+    assert p.max_real_s > 0 and p.worst_joint == 3
+    r = run_setup(setup, engine="compiled")["LADRC"]
+    assert r.diverged is None
+    env = np.abs(r.q[:20000, 2]).reshape(20, 1000).max(axis=1)  # the oscillation's envelope, per second
+    t = np.arange(20) + 0.5
+    window = slice(6, 20)  # after the start transient
+    rate = np.polyfit(t[window], np.log(env[window]), 1)[0]
+    assert rate == pytest.approx(p.max_real_s, rel=0.05)  # measured 0.2785 /s against 0.2789 /s

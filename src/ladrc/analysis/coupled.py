@@ -527,7 +527,10 @@ def start_pose_warnings(setup) -> list[str]:
     (``ladrc run`` prints them on stderr before it runs)."""
     out = []
     for name in setup.scenario.controllers:
-        p = start_pose_stability(setup, name)
+        try:
+            p = start_pose_stability(setup, name)
+        except InputError:  # a controller law without a linear model: nothing to say about it
+            continue
         if not p.stable:
             out.append(f"warning: {name}: the coupled loop is unstable at the start pose (linearized: "
                        f"Re(s) = {p.max_real_s:+.3g} 1/s, mostly joint {p.worst_joint}); running anyway "

@@ -13,7 +13,10 @@ The task is the scenario itself (its plant, initial state, reference, disturbanc
   ``rms(Δtau)/√2`` against ``noise_share × limit``. The runs have the scenario's sensor; when it has
   neither an encoder nor noise, a stated default encoder (:data:`DEFAULT_ENCODER_COUNTS` counts per
   revolution) so that the noise bound means something; and, for LADRC, of
-  ``max(0, ω_o h / max_wo_h − 1)`` (the sampling bound). A diverged run has a violation of
+  ``max(0, ω_o h / max_wo_h − 1)`` (the sampling bound); and the largest positive ``Re(s)`` (1/s)
+  of the coupled closed loop linearized at the start pose and :data:`LINEAR_POSES` poses along the
+  reference (:mod:`ladrc.analysis.coupled`), so that a tuned loop is stable wherever that analysis
+  can tell (a short run can hide a slow divergence). A diverged run has a violation of
   :data:`DIVERGED_VIOLATION` (more the earlier it diverged).
 
 Candidates compare by violation first, then by cost (:meth:`Evaluation.key`).
@@ -66,6 +69,8 @@ DIVERGED_VIOLATION = 1e9
 #: ``ki = kp ω / 10``; LADRC ``wc = ω``, ``wo_ratio = 5``, ``b0`` unchanged.
 SEED_OMEGA = 10.0
 DEFAULT_PASSES = 2
+#: Poses along the reference (besides the start pose) at which the coupled loop must be stable.
+LINEAR_POSES = 8
 
 #: ``progress(stage, done, total)``: ``stage`` names the joint and parameter being searched.
 Progress = Callable[[str, int, int], None]
@@ -85,6 +90,9 @@ class Evaluation:
         Sum of relative excesses over the limits (0: within them).
     max_torque, torque_noise : ndarray, shape (n,), N·m
     diverged : str or None
+    linear_growth : float, 1/s
+        The largest ``Re(s)`` of the coupled linearized loop over :func:`linear_poses`
+        (:mod:`ladrc.analysis.coupled`; positive: unstable somewhere).
     """
 
     params: dict
@@ -94,6 +102,7 @@ class Evaluation:
     torque_noise: np.ndarray
     rms_error: np.ndarray
     diverged: str | None = None
+    linear_growth: float = math.nan
 
     @property
     def feasible(self) -> bool:
@@ -233,6 +242,36 @@ def judge(result, params: dict, limit: np.ndarray, noise_bound: np.ndarray, dura
     return Evaluation(frozen, float(np.sum(rms)), violation, peak, jitter, rms)
 
 
+def linear_poses(setup: Setup, poses: int) -> list[tuple]:
+    """The ZOH plant ``(A_d, B_d, C_m)`` linearized at the start pose and at ``poses`` poses along the
+    reference (:func:`ladrc.analysis.coupled.coupled_stability`'s poses), computed once per tuning."""
+    from ..analysis.coupled import linearize_plant, zoh
+
+    sens = setup.sensor.for_plant(setup.plant.any_flexible)
+    h = setup.scenario.sample_time
+    points = [(setup.q0, None, None)]
+    for t in np.arange(poses) * setup.scenario.duration / max(poses, 1):
+        points.append(setup.reference.evaluate(float(t)))
+    out = []
+    for q, v, a in points:
+        lin = linearize_plant(setup.plant, q, v, a, sens.measure)
+        Ad, Bd = zoh(lin.A, lin.B, h)
+        out.append((Ad, Bd, lin.C, sens.delay_samples, h))
+    return out
+
+
+def linear_growth(setup: Setup, name: str, params: dict, poses: list[tuple]) -> float:
+    """The largest ``Re(ln z)/h`` (1/s) of the coupled closed loop with these gains over ``poses``."""
+    from ..analysis.coupled import closed_loop, controller_ss
+
+    css = controller_ss(with_parameters(setup, name, params).make_controller(name))
+    worst = -math.inf
+    for Ad, Bd, C, delay, h in poses:
+        rho = float(np.max(np.abs(closed_loop(Ad, Bd, C, css, delay, h).eigenvalues())))
+        worst = max(worst, math.log(rho) / h if rho > 0 else -math.inf)
+    return worst
+
+
 def model_seed(setup: Setup, name: str) -> dict[str, np.ndarray]:
     """The model-based starting gains (see :data:`SEED_OMEGA`), from the inertia diagonal at ``q0``."""
     from ..robot.dynamics import mass_matrix
@@ -346,12 +385,16 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
             progress(stage, stage_no[0], steps)
         return [cache[keyof(p)] for p in plist]
 
+    poses = linear_poses(setup, LINEAR_POSES)
+
     def sampling_excess(e: Evaluation) -> Evaluation:
-        if kind != "ladrc":
-            return e
-        wo_h = np.asarray(e.params["wc"]) * np.asarray(e.params["wo_ratio"]) * h
-        extra = float(np.sum(np.maximum(0.0, wo_h / max_wo_h - 1.0)))
-        return dataclasses.replace(e, violation=e.violation + extra) if extra > 0 else e
+        extra = 0.0
+        if kind == "ladrc":
+            wo_h = np.asarray(e.params["wc"]) * np.asarray(e.params["wo_ratio"]) * h
+            extra = float(np.sum(np.maximum(0.0, wo_h / max_wo_h - 1.0)))
+        growth = linear_growth(setup, name, e.params, poses)
+        extra += max(0.0, growth)
+        return dataclasses.replace(e, violation=e.violation + extra, linear_growth=growth)
 
     def copy_params(p: dict) -> dict:
         return {k: np.array(v, dtype=float) for k, v in p.items()}
@@ -429,14 +472,19 @@ def summary(result: TuneResult) -> str:
     """The evidence, as ``#`` comment lines (the head of the written TOML and the command's output)."""
     r = result
     status = lambda e: ("within the limits" if e.feasible  # noqa: E731
-                        else ("diverged" if e.diverged else f"limits exceeded by {e.violation:.3g} (sum of relative excesses)"))
+                        else ("diverged" if e.diverged else
+                              f"violation {e.violation:.3g}: torque or noise limits, the wo·h bound or an unstable "
+                              f"coupled loop; see below"))
     lines = [f"# ladrc tune: {r.controller} ({r.kind.upper()}), {r.evaluations} runs of {r.duration:g} s, "
              f"then both gain sets over the whole scenario",
              f"# limits: max |tau_cmd| <= {_vec(r.torque_limit)} N·m; rms(Δtau)/√2 <= {_vec(r.max_torque_noise)} N·m; "
              f"{r.sensor_note}",
              f"# scenario gains: Σ rms_error {r.start_full.cost:.4g} rad ({status(r.start_full)})",
              f"# tuned gains:    Σ rms_error {r.best_full.cost:.4g} rad ({status(r.best_full)})",
-             f"# tuned: max |tau_cmd| {_vec(r.best_full.max_torque)} N·m, rms(Δtau)/√2 {_vec(r.best_full.torque_noise)} N·m"]
+             f"# tuned: max |tau_cmd| {_vec(r.best_full.max_torque)} N·m, rms(Δtau)/√2 {_vec(r.best_full.torque_noise)} N·m",
+             f"# coupled linearized loop at the start pose and {LINEAR_POSES} poses along the reference: slowest "
+             f"Re(s) {r.start_full.linear_growth:+.3g} 1/s with the scenario's gains, {r.best_full.linear_growth:+.3g} 1/s "
+             f"tuned ({'stable' if r.best_full.linear_growth < 0 else 'UNSTABLE'})"]
     for k, v in r.best.params.items():
         lines.append(f"# {k} = {_vec(v)}")
     lines += [f"# note: {msg}" for msg in r.notes]

@@ -194,3 +194,16 @@ def test_tuned_pid_baseline_beats_the_paper_gains_and_the_section_shows_four_con
     text = "\n".join(pid_baseline_markdown(base, res, met))
     assert f"| joint | LADRC | LADRC-FF | PID | {TUNED_LABEL} |" in text
     assert "√(K_p/D_jj)" in text and "|G|/K_p" in text
+
+
+def test_tuned_pid_is_stable_in_the_coupled_analysis_of_the_written_scenario(undamped, tmp_path):
+    from ladrc.analysis.coupled import analyze_coupled
+
+    setup = build(load_scenario(undamped))
+    r = tune(setup, "PID", passes=1)
+    assert r.start_full.linear_growth > 0          # the scenario's PID (200, 0, 20): unstable on the wrist
+    assert r.best_full.linear_growth < 0
+    tuned = load_scenario_from_dict(r.tuned, tmp_path)
+    a = analyze_coupled(tuned, "PID", poses=8)       # the command's own path agrees with the tuner's
+    assert a.stable_along_reference
+    assert max(p.max_real_s for p in a.poses) == pytest.approx(r.best_full.linear_growth, rel=1e-6, abs=1e-9)

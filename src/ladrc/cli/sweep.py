@@ -11,7 +11,6 @@ worker; running the same command again runs what is missing).
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 EXIT_OK, EXIT_INCOMPLETE, EXIT_INPUT = 0, 1, 2

@@ -38,7 +38,6 @@ so the textbook ``σ²(AᵀA)⁻¹`` would be too narrow.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 

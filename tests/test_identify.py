@@ -199,3 +199,20 @@ def test_identify_rejects_a_log_without_the_columns_or_of_another_arm(tmp_path, 
     one.write_text("t,q_1,tau_1\n" + "".join(f"{k * 1e-3},0,0\n" for k in range(10)))
     assert main(["identify", str(one), "--scenario", "paper-tracking", "--out", str(tmp_path / "o")]) == 2
     assert "has 1 joints, the scenario's robot 6" in capsys.readouterr().err
+
+
+def test_a_torque_the_model_does_not_give_comes_out_as_the_gravity_offset(tmp_path):
+    # The rotor with a constant 0.1 N·m external torque the identification's model knows nothing of:
+    # J q̈ + F = tau + tau_d, so the offset is g = -tau_d.
+    p = tmp_path / "rotor.toml"
+    p.write_text(ROTOR)
+    setup = build(load_scenario(p))
+    path, _ = excitation_scenario(setup, tmp_path / "excite", joints=[1], duration=10.0)
+    text = path.read_text().replace('[disturbance]\nkind = "none"', '[disturbance]\nkind = "constant"\nvalue = [0.1]')
+    assert 'kind = "constant"' in text
+    path.write_text(text)
+    result = run_setup(build(load_scenario(path)), engine="compiled")["EXCITE"]
+    e = identify_joint(measured_log(result, NOISY["rotor"]), 0, setup.robot,
+                       friction_smoothing=setup.plant.drives.friction_smoothing)
+    assert e.gravity_offset == pytest.approx(-0.1, rel=0.02)
+    assert e.b == pytest.approx(20.0, rel=0.03)

@@ -216,3 +216,22 @@ def test_a_torque_the_model_does_not_give_comes_out_as_the_gravity_offset(tmp_pa
                        friction_smoothing=setup.plant.drives.friction_smoothing)
     assert e.gravity_offset == pytest.approx(-0.1, rel=0.02)
     assert e.b == pytest.approx(20.0, rel=0.03)
+
+
+@pytest.mark.slow
+def test_every_joint_of_the_paper_arm_excited_in_turn_16_bit(tmp_path):
+    p = tmp_path / "arm.toml"
+    p.write_text(ARM)
+    setup = build(load_scenario(p))
+    path, ex = excitation_scenario(setup, tmp_path / "excite")
+    assert np.all(ex.peak_torque <= ex.torque_limit)  # the gravity-loaded joints end between 80 and 100 %
+    result = run_setup(build(load_scenario(path)), engine="compiled")["EXCITE"]
+    log = measured_log(result, NOISY["arm"])
+    D = mass_matrix(setup.robot, setup.q0)
+    viscous, coulomb = [0.3, 0.4, 0.5, 0.5, 0.4, 0.3], [4.5, 4.5, 3.0, 1.5, 0.75, 0.3]
+    for j in range(6):
+        e = identify_joint(log, j, setup.robot, friction_smoothing=setup.plant.drives.friction_smoothing)
+        assert e.delay_samples == 1, j
+        assert e.b == pytest.approx(1.0 / D[j, j], rel=0.03), j
+        assert e.viscous_friction == pytest.approx(viscous[j], rel=0.10), j
+        assert e.coulomb_friction == pytest.approx(coulomb[j], rel=0.10), j

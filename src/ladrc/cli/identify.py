@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 EXIT_OK = 0
@@ -55,6 +56,10 @@ def cmd_identify(args) -> int:
             print(f"  joint {j}: stroke {ex.amplitude[j - 1]:.4g} rad, acceleration <= "
                   f"{ex.max_acceleration[j - 1]:.4g} rad/s², peak torque {ex.peak_torque[j - 1]:.4g} N·m "
                   f"(limit {ex.torque_limit[j - 1]:.4g})")
+        high = [j for j in ex.joints if ex.peak_torque[j - 1] > 0.8 * ex.torque_limit[j - 1]]
+        if high:
+            print(f"ladrc: identify: joints {high} peak above 80 % of their torque limit after the amplitude "
+                  f"rounds (see above)", file=sys.stderr)
         print(f"next: ladrc run {path} --no-plots, then ladrc identify <out>/EXCITE.csv --scenario {args.excite}")
         return EXIT_OK
     if args.log is None or args.scenario is None:

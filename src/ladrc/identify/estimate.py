@@ -18,20 +18,22 @@ zero-order hold (``(tau(k−1) + tau(k))/2``: for a held torque a double integra
 ``q(k+1) − 2q(k) + q(k−1) = b h² (tau(k−1) + tau(k))/2``) and smoothed; the Coulomb regressor is
 ``S sign(q̇)`` (or the scenario's smooth sign ``tanh(q̇/ε)``) with ``q̇`` from a light smoothing
 (window :data:`LIGHT_WINDOW`), and the model's
-terms, ``G_j(q)`` and, when a model is given, the velocity terms and the coupling of the other
-joints' accelerations (:func:`coupling_torque`), are smoothed the same way. The wide common
+terms (:func:`coupling_torque`: gravity, velocity terms and the coupling of the other joints'
+accelerations) are evaluated on the angle smoothed by the same filter. The wide common
 filter is what makes the quantized angle's second derivative usable: its noise falls as
 ``window^−2.5`` while the regression stays exact.
 
-The four parameters are the linear least-squares solution (``scipy.linalg.lstsq``) or, when the
+Only the samples where the joint moves (smoothed speed above :data:`ACTIVE_SHARE` of its peak, and
+a window around them) enter: held, a joint's torque is mostly the controller's answer to the
+quantization of its angle. The four parameters are the linear least-squares solution (``scipy.linalg.lstsq``) or, when the
 log holds the reference the controller followed (``q_ref_j`` columns, as this toolkit's CSV does),
 the instrumental-variable solution with the reference's acceleration as the instrument of the
 acceleration (the other regressors are their own instruments): the data are closed loop (the
 controller turns the angle's quantization and noise into torque) and the acceleration of a
 quantized angle is noisy, both of which bias plain least squares (towards a smaller inertia, a
 larger ``b``); the reference is correlated with the motion and not with the noise. The delay is
-chosen first, as the trial ``d = 0..max_delay`` with the smallest residual of the lone-joint
-least-squares regression. The 95 % intervals come from a moving-block bootstrap over the rows (blocks of
+chosen first, as the trial ``d = 0..max_delay`` with the smallest residual of the least-squares
+regression (the model's torque, computed once on the logged angle, shifted with it). The 95 % intervals come from a moving-block bootstrap over the rows (blocks of
 ``10·window`` samples, 400 resamples, seeded): the residuals of smoothed signals are correlated,
 so the textbook ``σ²(AᵀA)⁻¹`` would be too narrow.
 """
@@ -53,6 +55,9 @@ DEFAULT_MAX_DELAY = 10
 BOOTSTRAP_SAMPLES = 400
 #: A joint is "excited" when at least this many samples pass the velocity test.
 MIN_SAMPLES = 200
+#: The regression keeps the samples within a window of those where the joint's smoothed speed exceeds
+#: this share of its peak: where it is excited, not where it is held while others move.
+ACTIVE_SHARE = 0.05
 
 
 @dataclass(frozen=True)
@@ -198,14 +203,28 @@ def _smooth(x: np.ndarray, window: int, deriv: int = 0, h: float = 1.0) -> np.nd
     return savgol_filter(x, window, 3, deriv=deriv, delta=h, axis=0, mode="interp")
 
 
-def coupling_torque(robot, q: np.ndarray, h: float, j: int, window: int = LIGHT_WINDOW) -> np.ndarray:
+def _common(x: np.ndarray, window: int) -> np.ndarray:
+    """The regression's common filter ``S``: Savitzky–Golay smoothing applied twice (the cascade
+    squares the filter's stopband, which matters: the second difference multiplies what leaks
+    through at high frequency by up to ``4/h²``)."""
+    return _smooth(_smooth(x, window), window)
+
+
+def coupling_torque(robot, q: np.ndarray, h: float, j: int, window: int) -> np.ndarray:
     """The model's torque on joint ``j`` (0-based) from everything but its own acceleration:
     ``[rnea(q, q̇, q̈ with q̈_j = 0)]_j`` = gravity, Coriolis and centrifugal terms and the other joints'
-    accelerations through ``D_jk``; shape (N,), N·m. ``q̇, q̈`` are Savitzky–Golay derivatives (window
-    ``window``) of the logged ``q`` (shape (N, n), rad)."""
+    accelerations through ``D_jk``; shape (N,), N·m, evaluated on the angle smoothed by the regression's
+    own filter ``S`` (``q̇``, ``q̈`` its central differences, as for the regressors), so that it stands
+    for ``S`` of the model torque without differentiating a noisy angle twice on a short window.
+    ``q``: shape (N, n), rad; the two end samples repeat their neighbours."""
     import pinocchio as pin
 
-    qs, v, a = (_smooth(q, window, d, h) for d in (0, 1, 2))
+    qs = _common(q, window)
+    v = np.empty_like(qs)
+    a = np.empty_like(qs)
+    v[1:-1] = (qs[2:] - qs[:-2]) / (2.0 * h)
+    a[1:-1] = (qs[2:] - 2.0 * qs[1:-1] + qs[:-2]) / (h * h)
+    v[0], v[-1], a[0], a[-1] = v[1], v[-2], a[1], a[-2]
     a[:, j] = 0.0
     model = robot.model
     data = model.createData()
@@ -214,12 +233,12 @@ def coupling_torque(robot, q: np.ndarray, h: float, j: int, window: int = LIGHT_
 
 def _rows(x: np.ndarray, h: float, window: int, smoothing: float | None) -> np.ndarray:
     """``S[ẍ, ẋ, sign ẋ, 1]`` of one angle signal ``x`` (shape (N,)), rows for samples 1..N-2."""
-    qs = _smooth(x, window)
+    qs = _common(x, window)
     acc = (qs[2:] - 2.0 * qs[1:-1] + qs[:-2]) / (h * h)
     vel = (qs[2:] - qs[:-2]) / (2.0 * h)
     v_light = _smooth(x, LIGHT_WINDOW, 1, h)
     sign = np.sign(v_light) if smoothing is None else np.tanh(v_light / smoothing)
-    return np.column_stack([acc, vel, _smooth(sign, window)[1:-1], np.ones_like(vel)])
+    return np.column_stack([acc, vel, _common(sign, window)[1:-1], np.ones_like(vel)])
 
 
 def _regression(q: np.ndarray, tau: np.ndarray, other: np.ndarray | None, j: int, h: float, window: int,
@@ -230,8 +249,13 @@ def _regression(q: np.ndarray, tau: np.ndarray, other: np.ndarray | None, j: int
     filter ``S`` (aligned samples, the filter's ends dropped)."""
     A = _rows(q[:, j], h, window, smoothing)
     tau_mid = 0.5 * (tau[:-1, j] + tau[1:, j])  # held torque of the intervals before and after sample k
-    rhs = _smooth(tau_mid, window)[:-1] - (0.0 if other is None else _smooth(other, window)[1:-1])
-    keep = slice(window, A.shape[0] - window)
+    rhs = _common(tau_mid, window)[:-1] - (0.0 if other is None else other[1:-1])  # other: already S-smoothed
+    # Rows where the joint itself moves (and the window around them); not the filter's ends.
+    speed = np.abs(A[:, 1])
+    moving = speed > ACTIVE_SHARE * speed.max() if speed.size else speed.astype(bool)
+    keep = np.convolve(moving.astype(float), np.ones(2 * window + 1), mode="same") > 0
+    keep[:window] = False
+    keep[A.shape[0] - window:] = False
     Z = None
     if q_ref is not None:  # the acceleration is the noisy regressor: its instrument is the reference's
         Z = A.copy()
@@ -285,16 +309,18 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     N = log.t.size
     if N - max_delay < 4 * window + MIN_SAMPLES:
         raise InputError(f"LOG: {N} samples are too few for a {window}-sample window and {max_delay} samples of delay")
+    # The model's torque is a function of the angle's path: computed once on the logged angle, then
+    # shifted with it for each trial delay.
+    other_all = None if robot is None else coupling_torque(robot, log.q, h, j, window)
     residuals = np.full(max_delay + 1, np.inf)
     for d in range(max_delay + 1):  # q_log(k + d) is the angle the torque tau(k) moved
-        A, y, _ = _regression(log.q[d:], log.tau[:N - d], None, j, h, window, friction_smoothing)
+        other = None if other_all is None else other_all[d:]
+        A, y, _ = _regression(log.q[d:], log.tau[:N - d], other, j, h, window, friction_smoothing)
         r = y - A @ _solve(A, y, None)
         residuals[d] = float(np.sqrt(np.mean(r**2)))
     d = int(np.argmin(residuals))
-    q = log.q[d:]
-    other = None if robot is None else coupling_torque(robot, q, h, j)
-    A, y, Z = _regression(q, log.tau[:N - d], other, j, h, window, friction_smoothing,
-                          None if log.q_ref is None else log.q_ref[:N - d])
+    A, y, Z = _regression(log.q[d:], log.tau[:N - d], None if other_all is None else other_all[d:], j, h, window,
+                          friction_smoothing, None if log.q_ref is None else log.q_ref[:N - d])
     theta = _solve(A, y, Z)
     rms = float(np.sqrt(np.mean((y - A @ theta) ** 2)))
     m = A.shape[0]

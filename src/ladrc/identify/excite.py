@@ -18,10 +18,13 @@ derivative turns each encoder step into about 90 N·m of torque, and the closed-
 biased the viscous friction by 2–180 % depending on the window (``docs/identify.md``).
 
 Limits: ``A_j`` starts at ``amplitude`` (rad), capped to 80 % of the room to the joint's position
-limits; ``a_j = 0.5 · torque limit / D_jj`` (``D_jj`` the inertia diagonal at ``q0``; the
-scenario's limit, else the URDF effort; none without either). The scenario is then simulated, and while a joint's peak torque is above 80 % of
-its limit its ``a_j`` and ``A_j`` are scaled down and the run repeated (at most
-:data:`MAX_ROUNDS` times).
+limits; ``a_j = 0.5 (0.8 · torque limit − |G_j(q0)|) / D_jj`` (at least a tenth of the limit's
+worth; ``D_jj`` the inertia diagonal and ``G_j`` the gravity torque at ``q0``; the scenario's limit,
+else the URDF effort; none without either). The scenario is then simulated, and while a joint's peak torque within its own window
+(past the first taper: the start-up transient, while the observer learns gravity, is not the
+excitation's) is above 80 % of its limit, its ``a_j`` and ``A_j`` are divided by the ratio and
+the run repeated (at most :data:`MAX_ROUNDS` times; a joint whose gravity load changes along the
+stroke may end between 80 % and 100 % of its limit: the command says so).
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ class Excitation:
     max_acceleration : ndarray, shape (n,), rad/s² (``inf``: none)
     duration : float, s per joint
     f0, f1, f_ctrl : float, Hz
-    peak_torque : ndarray, shape (n,), N·m (of the last simulated run)
+    peak_torque : ndarray, shape (n,), N·m: each excited joint's peak in its own window (last run)
     torque_limit : ndarray, shape (n,), N·m
     """
 
@@ -120,7 +123,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     import tomli_w
 
     from ..compiled import setup_cases, simulate_batch
-    from ..robot.dynamics import mass_matrix
+    from ..robot.dynamics import gravity_torque, mass_matrix
     from ..scenario import build, load_scenario
 
     n, h = setup.n, setup.scenario.sample_time
@@ -149,7 +152,9 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     d = np.diag(mass_matrix(setup.robot, q0))
     limit = (np.array(setup.torque_limit, dtype=float) if setup.torque_limit is not None
              else np.array(setup.robot.effort_limit, dtype=float))
-    a_max = np.where(np.isfinite(limit), 0.5 * limit / d, np.inf)
+    g0 = np.abs(gravity_torque(setup.robot, q0))  # what holding the start pose already takes
+    budget = np.maximum(LIMIT_SHARE * limit - g0, 0.1 * limit)
+    a_max = np.where(np.isfinite(limit), 0.5 * budget / d, np.inf)
     v_max = LIMIT_SHARE * np.array(setup.robot.velocity_limit, dtype=float)
     out.mkdir(parents=True, exist_ok=True)
     ref_path = out / "excite_reference.csv"
@@ -174,8 +179,13 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
         r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
         if r.diverged:
             raise InputError(f"--excite: the excitation run diverged ({r.diverged}); try a smaller --amplitude")
-        peak = np.abs(r.tau).max(axis=0)
-        over = np.where(np.isfinite(limit), peak / (LIMIT_SHARE * limit), 0.0)
+        # Each joint's peak within its own window, past its first taper: the start-up transient (the
+        # observer learning gravity) and the other joints' windows are not its excitation's doing.
+        peak = np.zeros(n)
+        for w, j in enumerate(joints):
+            inside = (r.t >= (w + 0.05) * duration) & (r.t <= (w + 1) * duration)
+            peak[j - 1] = np.abs(r.tau[inside, j - 1]).max()
+        over = np.where(np.isfinite(limit) & (peak > 0), peak / (LIMIT_SHARE * limit), 0.0)
         if np.all(over <= 1.0):
             break
         amp = np.where(over > 1.0, amp / over, amp)

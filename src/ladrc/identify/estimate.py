@@ -7,34 +7,36 @@ Model of joint ``j`` while it moves and the other joints are (nearly) still, in 
 with ``J_j = 1/b_j`` the effective inertia (``b_j``, 1/(kg·m²), is what LADRC's ``b0`` should be),
 viscous ``F_v`` (N·m·s/rad) and Coulomb ``F_c`` (N·m) friction, ``c_j`` the scenario model's torque
 from gravity, velocity terms and the other joints' accelerations (0 when no model is given) and
-``g_j`` a constant offset: the gravity the model does not give. ``d`` is the delay, in whole samples, between the logged torque and the logged angle
-(``q_log(k) = q(k − d)``: a sensor's transport delay).
+``g_j`` a constant offset: the gravity the model does not give. ``d`` is the delay, in whole
+samples, between the logged torque and the logged angle (``q_log(k) = q(k − d)``: a sensor's
+transport delay).
 
-Every term is passed through the same linear filter ``S``, Savitzky–Golay smoothing (SciPy
-``savgol_filter``, polynomial order 3, window ``window``, default about 0.3 s), so that the
-regression is exact for linear terms whatever the filter does to them: ``S q`` is differenced
-(central differences) for ``q̇`` and ``q̈``; the logged torque is shifted by the half sample of a
-zero-order hold (``(tau(k−1) + tau(k))/2``: for a held torque a double integrator obeys
-``q(k+1) − 2q(k) + q(k−1) = b h² (tau(k−1) + tau(k))/2``) and smoothed; the Coulomb regressor is
-``S sign(q̇)`` (or the scenario's smooth sign ``tanh(q̇/ε)``) with ``q̇`` from a light smoothing
-(window :data:`LIGHT_WINDOW`), and the model's
-terms (:func:`coupling_torque`: gravity, velocity terms and the coupling of the other joints'
-accelerations) are evaluated on the angle smoothed by the same filter. The wide common
-filter is what makes the quantized angle's second derivative usable: its noise falls as
-``window^−2.5`` while the regression stays exact.
+Every term is passed through the same linear filter ``S`` (:func:`_common`: Savitzky–Golay
+smoothing, SciPy ``savgol_filter``, polynomial order 3, window ``window``, default about 0.3 s,
+applied twice), so that the regression is exact for linear terms whatever the filter does to them:
+``S q`` is differenced (central differences) for ``q̇`` and ``q̈``; the logged torque is shifted by
+the half sample of a zero-order hold (``(tau(k−1) + tau(k))/2``: for a held torque a double
+integrator obeys ``q(k+1) − 2q(k) + q(k−1) = b h² (tau(k−1) + tau(k))/2``) and filtered; the
+Coulomb regressor is ``S sign(q̇)`` (or the scenario's smooth sign ``tanh(q̇/ε)``) with ``q̇`` from a
+light smoothing (window :data:`LIGHT_WINDOW`); the model's terms (:func:`coupling_torque`:
+gravity, velocity terms and the coupling of the other joints' accelerations) are evaluated on the
+filtered angle. The wide common filter is what makes the quantized angle's second derivative
+usable; the second pass matters because the second difference multiplies what leaks through a
+single pass's sidelobes by up to ``4/h²`` (on the paper arm: 8 N·m of residual with one pass,
+0.05–0.08 N·m with two).
 
 Only the samples where the joint moves (smoothed speed above :data:`ACTIVE_SHARE` of its peak, and
 a window around them) enter: held, a joint's torque is mostly the controller's answer to the
-quantization of its angle. The four parameters are the linear least-squares solution (``scipy.linalg.lstsq``) or, when the
-log holds the reference the controller followed (``q_ref_j`` columns, as this toolkit's CSV does),
+quantization of its angle. The four parameters are the linear least-squares solution
+(``scipy.linalg.lstsq``) or, when the log holds the reference the controller followed (``q_ref_j`` columns, as this toolkit's CSV does),
 the instrumental-variable solution with the reference's acceleration as the instrument of the
 acceleration (the other regressors are their own instruments): the data are closed loop (the
 controller turns the angle's quantization and noise into torque) and the acceleration of a
 quantized angle is noisy, both of which bias plain least squares (towards a smaller inertia, a
 larger ``b``); the reference is correlated with the motion and not with the noise. The delay is
 chosen first, as the trial ``d = 0..max_delay`` with the smallest residual of the least-squares
-regression (the model's torque, computed once on the logged angle, shifted with it). The 95 % intervals come from a moving-block bootstrap over the rows (blocks of
-``10·window`` samples, 400 resamples, seeded): the residuals of smoothed signals are correlated,
+regression (the model's torque, computed once on the logged angle, shifted with it). The 95 %
+intervals come from a moving-block bootstrap over the rows (blocks of ``10·window`` samples, 400 resamples, seeded): the residuals of smoothed signals are correlated,
 so the textbook ``σ²(AᵀA)⁻¹`` would be too narrow.
 """
 

@@ -146,7 +146,8 @@ def write_log(path: str | Path, log: Log) -> None:
 
 def measured_log(result, sensor) -> Log:
     """What a hardware log of a simulated run would hold: the torque applied and the angle the sensor
-    read (:class:`~ladrc.simulation.sensors.Sensor`: delay, encoder quantization, noise).
+    read (:class:`~ladrc.simulation.sensors.Sensor`: delay, encoder quantization, noise; the motor
+    angle when ``sensor.measure`` is ``"motor"`` and the run has one).
 
     Parameters
     ----------
@@ -155,9 +156,10 @@ def measured_log(result, sensor) -> Log:
     """
     from ..simulation.sensors import Sensor
 
+    x = result.theta if (sensor.measure == "motor" and result.theta is not None) else result.q
     s = Sensor(sensor, result.n)
-    s.reset(result.q[0])
-    q = np.array([s.read(row) for row in result.q])
+    s.reset(x[0])
+    q = np.array([s.read(row) for row in x])
     return Log(result.t.copy(), q, result.tau.copy(), f"{result.controller} (measured)", result.q_ref.copy())
 
 

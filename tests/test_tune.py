@@ -207,3 +207,16 @@ def test_tuned_pid_is_stable_in_the_coupled_analysis_of_the_written_scenario(und
     a = analyze_coupled(tuned, "PID", poses=8)       # the command's own path agrees with the tuner's
     assert a.stable_along_reference
     assert max(p.max_real_s for p in a.poses) == pytest.approx(r.best_full.linear_growth, rel=1e-6, abs=1e-9)
+
+
+def test_a_wrong_b0_in_the_scenario_is_recovered_through_the_model_seed(tmp_path):
+    # b0 a hundred times off on the wrist: the scenario's LADRC diverges; the model-based seed brings b0
+    # back to [D(q0)^-1]_jj and the search reaches a finished run. (On this arm no decentralized LADRC of
+    # the search is linearly stable at every pose, docs/sweeps.md; the growth rate still falls.)
+    p = tmp_path / "wrong_b0.toml"
+    p.write_text(UNDAMPED.replace('wc = 10\n', 'wc = 10\nb0 = [0.1, 0.1, 0.2, 0.5, 1.0, 1.0, 1.0]\n'))
+    setup = build(load_scenario(p))
+    r = tune(setup, "LADRC", passes=1)
+    assert r.start_full.diverged is not None
+    assert r.best_full.diverged is None and r.best_full.linear_growth < r.start_full.linear_growth
+    assert any("model-based seed" in n for n in r.notes)

@@ -27,7 +27,8 @@ square root on each next pass). When the best value is the outermost one tried, 
 widened one step at a time in that direction while it keeps improving; a parameter that ends on a
 hard bound is reported (:attr:`TuneResult.notes`), never silently. The hard bounds: the sampling
 bound ``ω_o h = wo_ratio·wc·h <= max_wo_h`` on LADRC, ``wo_ratio`` in [:data:`WO_RATIO_BOUNDS`],
-``b0_scale`` in [:data:`B0_SCALE_BOUNDS`], PID gains within ``10^±4`` of their start.
+``b0_scale`` within :data:`B0_SCALE_BOUNDS` of both the scenario's ``b0`` and the model's, PID gains
+within ``10^±4`` of their start.
 
 Each stage's candidates run together on the compiled engine's batch path
 (:func:`ladrc.compiled.simulate_batch`, threads). Finally the scenario's gains and the tuned ones
@@ -66,7 +67,7 @@ PID_SPAN = 1e4
 #: any finished run beats it and a run that lasts longer beats one that diverges earlier.
 DIVERGED_VIOLATION = 1e9
 #: Natural frequency (rad/s) of the model-based seed: PID ``kp = D_jj ω²``, ``kd = 2 D_jj ω``,
-#: ``ki = kp ω / 10``; LADRC ``wc = ω``, ``wo_ratio = 5``, ``b0`` unchanged.
+#: ``ki = kp ω / 10``; LADRC ``wc = ω``, ``wo_ratio = 5``, ``b0`` the model's ``[D(q0)⁻¹]_jj``.
 SEED_OMEGA = 10.0
 DEFAULT_PASSES = 2
 #: Poses along the reference (besides the start pose) at which the coupled loop must be stable.
@@ -276,15 +277,18 @@ def model_seed(setup: Setup, name: str) -> dict[str, np.ndarray]:
     """The model-based starting gains (see :data:`SEED_OMEGA`), from the inertia diagonal at ``q0``."""
     from ..robot.dynamics import mass_matrix
 
+    from ..controllers import model_b0
+
     w, n = SEED_OMEGA, setup.n
-    if isinstance(setup.controller_specs[name], LadrcSpec):
-        return {"wc": np.full(n, w), "wo_ratio": np.full(n, 5.0), "b0_scale": np.ones(n)}
+    if isinstance(setup.controller_specs[name], LadrcSpec):  # b0 back to the model's [D(q0)^-1]_jj
+        scale = np.asarray(model_b0(setup.robot, setup.q0)) / np.asarray(setup.b0[name])
+        return {"wc": np.full(n, w), "wo_ratio": np.full(n, 5.0), "b0_scale": scale}
     d = np.diag(mass_matrix(setup.robot, setup.q0))
     return {"kp": d * w * w, "ki": d * w**3 / 10.0, "kd": 2.0 * d * w}
 
 
-def _bounds(kind: str, pname: str, j: int, params: dict, start: dict, h: float, max_wo_h: float
-            ) -> tuple[float, float, str, str]:
+def _bounds(kind: str, pname: str, j: int, params: dict, start: dict, h: float, max_wo_h: float,
+            seed: dict | None = None) -> tuple[float, float, str, str]:
     """Hard ``(low, high)`` of one parameter of joint ``j``, and why each bound is there."""
     if pname == "wc":
         return WC_MIN, max_wo_h / (h * params["wo_ratio"][j]), f"wc >= {WC_MIN:g} rad/s", \
@@ -295,8 +299,9 @@ def _bounds(kind: str, pname: str, j: int, params: dict, start: dict, h: float, 
                else f"wo_ratio <= {WO_RATIO_BOUNDS[1]:g}")
         return WO_RATIO_BOUNDS[0], hi, f"wo_ratio >= {WO_RATIO_BOUNDS[0]:g}", why
     if pname == "b0_scale":
-        return B0_SCALE_BOUNDS[0], B0_SCALE_BOUNDS[1], f"b0_scale >= {B0_SCALE_BOUNDS[0]:g}", \
-            f"b0_scale <= {B0_SCALE_BOUNDS[1]:g}"
+        r = 1.0 if seed is None else float(seed["b0_scale"][j])  # around the scenario's b0 and the model's
+        lo, hi = min(1.0, r) * B0_SCALE_BOUNDS[0], max(1.0, r) * B0_SCALE_BOUNDS[1]
+        return lo, hi, f"b0_scale >= {lo:.4g}", f"b0_scale <= {hi:.4g}"
     ref = start[pname][j] if start[pname][j] > 0 else _seed(pname, j, params)
     return ref / PID_SPAN, ref * PID_SPAN, f"{pname} >= start/{PID_SPAN:g}", f"{pname} <= start·{PID_SPAN:g}"
 
@@ -412,7 +417,7 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                 stage_no[0] += 1
                 stage = f"pass {pas + 1}/{passes}, joint {j + 1}/{n}, {pname}"
                 cur = copy_params(best.params)
-                lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, max_wo_h)
+                lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, max_wo_h, seed)
                 x0 = cur[pname][j]
                 base = x0 if x0 > 0 else _seed(pname, j, cur)
                 values = sorted({float(np.clip(base * f**k, lo, hi)) for k in (-2, -1, 0, 1, 2)} | {float(x0)})

@@ -116,6 +116,10 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
                        writes=run_files(setup.scenario.controllers, table_format))
     check_budget(setup, decimate)
     kwargs = _decimate_kwargs(decimate)
+    from ..analysis.coupled import start_pose_warnings
+
+    for msg in start_pose_warnings(setup):  # the linearized loop at q0: say so before a run goes wrong
+        _note(msg)
     if engine == "compiled":  # a run takes a fraction of a second: no progress bar (tqdm costs 70 ms to import)
         from ..compiled.engine import ensure_aot
 
@@ -191,7 +195,12 @@ def cmd_paper(args) -> int:
     figures = paper_figures(runs)
     figures[FIGURE_NAME] = plot_robustness(study)
     save_figures(figures, out)
-    md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step)
+    from ..report.pid_baseline import pid_baseline_markdown, tuned_pid_baseline
+
+    track = runs["paper-tracking"]
+    baseline = tuned_pid_baseline(track.setup)  # "PID (tuned)": the same task and limits (ladrc tune)
+    md = (paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step) + "\n"
+          + "\n".join(pid_baseline_markdown(baseline, track.results, track.metrics)) + "\n")
     (out / "report.md").write_text(md)
     pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
     if raw_step is not None:
@@ -274,6 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
     from .sweep import add_parsers as add_sweep_parsers
 
     add_sweep_parsers(sub)
+    from .tune import add_parser as add_tune_parser
+
+    add_tune_parser(sub)
+    from .identify import add_parser as add_identify_parser
+
+    add_identify_parser(sub)
     return p
 
 

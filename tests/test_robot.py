@@ -374,3 +374,31 @@ def test_inertia_checks_accept_the_triangle_limit_and_refuse_past_it():
         check_inertial(link(1.0, 1.0, 2.001), "t")
     with pytest.raises(RobotModelError, match="positive definite"):
         check_inertial(link(1.0, 0.0, 1.0), "t")
+
+
+def test_massless_frames_load_but_a_joint_must_move_some_inertia(tmp_path):
+    # published URDFs mark frames such as ee_link with mass 0 and an all-zero inertia: accepted;
+    # a revolute joint whose whole subtree is such frames moves nothing: refused, naming the joint
+    from ladrc.errors import RobotModelError
+    from ladrc.robot import load_urdf
+
+    def urdf(tip_mass: str, tip_inertia: str) -> Path:
+        p = tmp_path / f"r{len(list(tmp_path.iterdir()))}.urdf"
+        p.write_text(f"""<robot name="r">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="3"/></joint>
+  <link name="l1"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><axis xyz="0 1 0"/>
+    <origin xyz="0.2 0 0"/><limit lower="-3" upper="3" effort="10" velocity="3"/></joint>
+  <link name="l2"><inertial><mass value="{tip_mass}"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="{tip_inertia}" ixy="0" ixz="0" iyy="{tip_inertia}" iyz="0" izz="{tip_inertia}"/></inertial></link>
+</robot>""")
+        return p
+
+    assert load_urdf(urdf("0.5", "0.0")).n == 2  # a point mass
+    with pytest.raises(RobotModelError, match="j2"):
+        load_urdf(urdf("0.0", "0.0"))  # a massless frame on a moving joint: j2 moves nothing
+    with pytest.raises(RobotModelError, match="link 'l2': mass must be > 0 kg, got 0.0 with a non-zero inertia"):
+        load_urdf(urdf("0.0", "0.01"))

@@ -199,6 +199,10 @@ def check_inertial(link: ET.Element, source: str) -> None:
     """Check a link's ``<inertial>``: finite origin, mass > 0, inertia positive definite with
     principal moments satisfying the triangle inequality (``I1 + I2 >= I3``).
 
+    Two forms that published URDFs use for frames and tool points are accepted as well: a massless
+    frame (mass 0 *and* an all-zero inertia, e.g. ``ee_link`` of the UR descriptions) and a point
+    mass (mass > 0, all-zero inertia). A joint that moves no inertia at all is refused elsewhere.
+
     Raises
     ------
     RobotModelError
@@ -215,13 +219,18 @@ def check_inertial(link: ET.Element, source: str) -> None:
     if mass_elem is None or mass_elem.get("value") is None:
         raise RobotModelError(f"{where}: <inertial> needs <mass value=...>")
     mass = _float_attr(mass_elem, "value", f"{where}: mass", 0.0)
-    if mass <= 0:
+    if mass < 0:
         raise RobotModelError(f"{where}: mass must be > 0 kg, got {mass!r} (leave <inertial> out of a massless link)")
     elem = inertial.find("inertia")
     if elem is None:
         raise RobotModelError(f"{where}: <inertial> needs <inertia ixx=... iyy=... izz=...>")
     keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     v = {k: _float_attr(elem, k, f"{where}: inertia", 0.0) for k in keys}
+    if all(x == 0.0 for x in v.values()):
+        return  # a massless frame (mass 0) or a point mass
+    if mass == 0:
+        raise RobotModelError(f"{where}: mass must be > 0 kg, got 0.0 with a non-zero inertia "
+                              f"({', '.join(f'{k}={v[k]:g}' for k in keys)}); a massless frame has an all-zero inertia")
     inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                         [v["ixz"], v["iyz"], v["izz"]]])
     moments = np.linalg.eigvalsh(inertia)

@@ -226,6 +226,7 @@ HARDWARE = textwrap.dedent("""
     torque_rate_limit = 1e4
     [sensors]
     measure = "{measure}"
+    {extra}
     encoder_counts = 524288
     noise_std = 5e-6
     delay_samples = 2
@@ -260,9 +261,15 @@ HARDWARE = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("side, measure", [("motor", "motor"), ("link", "link")])
+BLEND_KEYS = {"motor+link": "wf = 5.0", "motor+torque": "wf = 5.0\ntorque_resolution = 0.01\ntorque_noise_std = 0.05"}
+
+
+@pytest.mark.parametrize("side, measure", [("motor", "motor"), ("link", "link"), ("motor", "motor+link"),
+                                           ("motor", "motor+torque")])
 def test_flexible_joints_friction_limits_and_sensors_agree(tmp_path, side, measure):
-    setup = build(load_scenario_text(HARDWARE.format(side=side, measure=measure), "hardware", tmp_path))
+    text = HARDWARE.format(side=side, measure=measure, extra=BLEND_KEYS.get(measure, ""))
+    setup = build(load_scenario_text(text, "hardware", tmp_path))
+    assert setup.sensor.measure == measure
     assert setup.plant.any_flexible
     for rp, rc in _scenario_runs(setup):
         assert rp.substeps > 1 and rp.tau_cmd is not None and rp.theta is not None
@@ -460,7 +467,18 @@ def test_noise_table_is_the_sensor_sequence():
     sensor = Sensor(spec, 6)
     sensor.reset(np.zeros(6))
     reads = np.array([sensor.read(np.zeros(6)) for _ in range(500)])
-    np.testing.assert_array_equal(reads, 1e-3 * sensor_noise(spec, 500, 6))
+    np.testing.assert_array_equal(reads, 1e-3 * sensor_noise(spec, 500, 6)[:, 0])
+
+
+def test_noise_table_of_two_channels_is_the_sensor_sequence():
+    # motor+link with a = 1 (wf h huge): y = m_q exactly, so it shows the second channel's draws
+    spec = SensorSpec(noise_std=1e-3, seed=5, measure="motor+link", wf=1e9)
+    sensor = Sensor(spec, 6, sample_time=1e-3)
+    sensor.reset(np.zeros((2, 6)))
+    reads = np.array([sensor.read(np.zeros((2, 6))) for _ in range(500)])
+    table = sensor_noise(spec, 500, 6)
+    assert table.shape == (500, 2, 6)
+    np.testing.assert_allclose(reads, 1e-3 * table[:, 1], rtol=0, atol=1e-18)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -498,7 +516,7 @@ def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory
     folder = tmp_path_factory.mktemp("aot") / "module"
     aot = engine._load_module(engine.build_aot(folder))
     jit = engine.jit_kernels()
-    setup = build(load_scenario_text(HARDWARE.format(side="motor", measure="motor"), "hardware", folder.parent))
+    setup = build(load_scenario_text(HARDWARE.format(side="motor", measure="motor", extra=""), "hardware", folder.parent))
     for name in ("LADRC", "PID"):
         outs = []
         for loop in (jit.closed_loop, aot.closed_loop):

@@ -186,7 +186,7 @@ def _signatures():
     loop = T.Tuple([i, i, i, f, b])(
         nt(layout.PlantArrays, A2, A2, f, b, b, b),
         nt(layout.ControllerArrays, i, A2, A2, b, A2, A2, A1, A1),
-        nt(layout.SensorArrays, f, f, i, A2, b),
+        nt(layout.SensorArrays, f, f, i, A3, i, f, f, f, A1),
         nt(layout.Inputs, A3, b, A2),
         nt(layout.RunSpec, A2, f, i, i, f, i),
         nt(layout.Logs, A2, A2, A2, A2, A3, A2, A2, A2, A2))

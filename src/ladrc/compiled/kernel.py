@@ -2,7 +2,8 @@
 
 :func:`closed_loop` is the sample loop of :func:`ladrc.simulation.simulate_reference`
 around the same per-sample functions (registered from :mod:`ladrc._subset`): the
-sensor (:func:`~ladrc.simulation.sensors.read_sensor`), the controller (its
+sensor (:func:`~ladrc.simulation.sensors.read_sensor` per channel and
+:func:`~ladrc.simulation.sensors.blend`), the controller (its
 registered ``sample`` function), the plant's right-hand side
 (:mod:`ladrc.simulation.plant`), the RK4 interval and the divergence test
 (:mod:`ladrc.simulation.integrate`). What is its own: the loop, the logging
@@ -23,7 +24,7 @@ from ..controllers.registry import LADRC_CODE
 from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
                                     first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
-from ..simulation.sensors import read_sensor
+from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor, true_channels
 from ._jit import JIT, register_marked
 from ._unmanaged import unmanaged
 from .dynamics import WS_COLS, aba_at_angles, set_angles
@@ -171,13 +172,24 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     log_cmd = unmanaged(logs.tau_cmd)
     log_th = unmanaged(logs.theta)
     log_ts = unmanaged(logs.tau_sensor)
-    meas = THETA if sensor.measure_motor else Q
-    buf_ = np.empty((sensor.delay + 1, n))
+    meas = Q if sensor.measure == LINK else THETA
+    chans = 2 if sensor.measure == MOTOR_LINK or sensor.measure == MOTOR_TORQUE else 1
+    sens_ = np.zeros((3 * CHANNELS + 1, n))  # true channels, readings, low-pass state
+    sens = unmanaged(sens_)
+    chan = sens[0:CHANNELS]
+    m = sens[CHANNELS:2 * CHANNELS]
+    p = sens[2 * CHANNELS]
+    for j in range(n):
+        p[j] = sensor.p0[j]
+    true_channels(sensor.measure, drives, x, chan)
+    buf_ = np.empty((CHANNELS, sensor.delay + 1, n))
     buf = unmanaged(buf_)
-    for i in range(sensor.delay + 1):
-        for j in range(n):
-            buf[i, j] = x[meas, j]
+    for c in range(CHANNELS):
+        for i in range(sensor.delay + 1):
+            for j in range(n):
+                buf[c, i, j] = chan[c, j]
     kbuf = 0
+    noisy = noise_tab.shape[0] > 0
     ctx = (chain, drives, plant.eps, plant.viscous_only, plant.motor_side, plant.any_flex, tau, dist,
            inputs.dist_const, samples, run.substeps, ws, lin, cb, sb)
     hs = h / run.substeps
@@ -185,8 +197,14 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     observer = ctrl.code == LADRC_CODE
     started = False
     for k in range(samples):
-        noise = noise_tab[k] if sensor.noise_std > 0.0 else y
-        kbuf = read_sensor(buf, kbuf, x[meas], sensor.q_step, sensor.noise_std, noise, y)
+        true_channels(sensor.measure, drives, x, chan)
+        noise = noise_tab[k, FAST] if noisy else y
+        kb = read_sensor(buf[FAST], kbuf, chan[FAST], sensor.q_step, sensor.noise_std, noise, m[FAST])
+        if chans == 2:
+            noise = noise_tab[k, SECOND] if noisy else y
+            read_sensor(buf[SECOND], kbuf, chan[SECOND], sensor.second_step, sensor.second_noise_std, noise, m[SECOND])
+        kbuf = kb
+        blend(sensor.measure, m, drives, sensor.a, p, y)
         ref = ref_tab[k]
         _controller_sample(ctrl.code, par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2], tau,
                            tau_cmd)
@@ -222,12 +240,14 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         if j >= 0:
             _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
             _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
+            _keep_alive(sens_, sensor.p0, sens_, sens_, sens_)
             _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
             _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
             _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
             return DIVERGED, k + 1, j + 1, sp, fin
     _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
     _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
+    _keep_alive(sens_, sensor.p0, sens_, sens_, sens_)
     _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
     _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
     _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)

@@ -48,13 +48,18 @@ class ControllerArrays(NamedTuple):
 
 
 class SensorArrays(NamedTuple):
-    """The measurement equation's constants and the noise draws."""
+    """The measurement equation's constants, the noise draws and the low-pass state at reset
+    (:mod:`ladrc.simulation.sensors`)."""
 
     q_step: float  #: encoder step, rad (0: none)
     noise_std: float  #: rad
     delay: int  #: samples
-    noise: np.ndarray  #: (samples, n) standard normal draws, or (0, n)
-    measure_motor: bool  #: the motor angle (else the link angle) is measured
+    noise: np.ndarray  #: (samples, channels, n) standard normal draws, or (0, channels, n)
+    measure: int  #: the ``measure`` code (:data:`ladrc.simulation.sensors.LINK` ...)
+    second_step: float  #: the second channel's resolution, rad or N·m (0: none)
+    second_noise_std: float  #: rad or N·m
+    a: float  #: the low-pass coefficient ``1 − exp(−wf h)`` (blended modes)
+    p0: np.ndarray  #: (n,) the low-pass state at reset, rad
 
 
 class Inputs(NamedTuple):

@@ -22,7 +22,7 @@ from ..signals import ConstantDisturbance
 from ..simulation.integrate import Q, STATE_ROWS, THETA, V, W
 from ..simulation.plant import Plant, auto_substeps
 from ..simulation.result import SimulationResult
-from ..simulation.sensors import SensorSpec
+from ..simulation.sensors import SensorSpec, initial_deflection, initial_measurement
 from ..simulation.simulate import (DEFAULT_MAX_SPEED, as_plant, check_decimate, initial_state, logged_rows,
                                    resolve_sample_time)
 from .layout import DIVERGED, KERNEL_CONTROLLERS, ControllerArrays, Inputs, Logs, Outcome, PlantArrays, RunSpec, SensorArrays
@@ -111,11 +111,13 @@ def stage_times(steps: int, sample_time: float, substeps: int) -> np.ndarray:
 
 
 def sensor_noise(spec: SensorSpec, rows: int, n: int) -> np.ndarray:
-    """The noise draws :class:`~ladrc.simulation.Sensor` makes, one row per sample, shape (rows, n)
-    (``(0, n)`` without noise): ``default_rng(seed).standard_normal(n)`` per read, in order."""
-    if spec.noise_std > 0:
-        return np.random.default_rng(spec.seed).standard_normal((rows, n))
-    return np.empty((0, n))
+    """The noise draws :class:`~ladrc.simulation.Sensor` makes, one row per sample, shape
+    (rows, channels, n) (``(0, channels, n)`` without noise): ``default_rng(seed).standard_normal(n)``
+    (one channel) or ``.standard_normal((2, n))`` (two) per read, in order."""
+    c = spec.channels
+    if spec.noisy:
+        return np.random.default_rng(spec.seed).standard_normal((rows, c, n))
+    return np.empty((0, c, n))
 
 
 def plant_arrays(plant: Plant, chain: ChainModel | None = None) -> PlantArrays:
@@ -161,7 +163,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
     x0 = np.zeros((STATE_ROWS, n))
     x0[Q], x0[V], x0[THETA], x0[W] = q0, v0, q0, v0
-    controller.reset((x0[THETA] if spec.measure == "motor" else x0[Q]).copy(), v0.copy())
+    controller.reset(initial_measurement(spec, plant.drive_array, x0), v0.copy())
     ctrl = controller_arrays(controller, n)
     times = np.arange(rows) * h
     ref = np.ascontiguousarray(reference_table(reference, times, n))
@@ -172,7 +174,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
         dist_const = False
         dist = np.concatenate([disturbance_table(disturbance, times, n),
                                disturbance_table(disturbance, stage_times(steps, h, substeps), n).reshape(-1, n)])
-    q_step = 0.0 if spec.encoder_counts is None else 2.0 * np.pi / spec.encoder_counts
+    q_step = spec.encoder_step
     ctype = controller_type(controller)
     limited = controller.limits is not None
     flex = plant.any_flexible
@@ -186,7 +188,9 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
                 res.theta if flex else none2, res.tau_sensor if flex else none2)
     args = (plant_arrays(plant, chain), ctrl,
             SensorArrays(float(q_step), float(spec.noise_std), int(spec.delay_samples), sensor_noise(spec, rows, n),
-                         spec.measure == "motor"),
+                         int(spec.code), float(spec.second_step), float(spec.second_noise_std),
+                         float(spec.filter_coefficient(h)),
+                         np.ascontiguousarray(initial_deflection(spec, plant.drive_array, x0))),
             Inputs(ref, dist_const, dist),
             RunSpec(x0, float(h), int(steps), substeps, float(max_speed), int(decimate)), logs)
     return args, res

@@ -245,9 +245,10 @@ def build(loaded: LoadedScenario) -> Setup:
             b0[name] = (model_b0(robot, q0) if spec.b0 == "model"
                         else per_joint(spec.b0, n, f"controllers.{name}.b0", positive=True))
     sens = sc.sensors
-    sensor = SensorSpec(sens.encoder_counts, sens.noise_std, sens.delay_samples, sens.seed, sens.measure)
-    if sens.measure == "motor" and not plant.any_flexible:
-        raise ScenarioError("sensors.measure: 'motor' needs flexible joints (robot.joints.stiffness); "
+    sensor = SensorSpec(sens.encoder_counts, sens.noise_std, sens.delay_samples, sens.seed, sens.measure, sens.wf,
+                        sens.torque_resolution, sens.torque_noise_std)
+    if sens.measure != "link" and not plant.any_flexible:
+        raise ScenarioError(f"sensors.measure: {sens.measure!r} needs flexible joints (robot.joints.stiffness); "
                             "on rigid joints the motor angle is the link angle")
     setup = Setup(sc, robot, q0, v0, _reference(sc.reference, n, base, q0), _disturbance(sc.disturbance, n, base),
                   dict(sc.controllers), b0, base, plant, sensor, limit, rate)

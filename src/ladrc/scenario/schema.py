@@ -131,7 +131,26 @@ class SensorsSpec(_Strict):
     noise_std: float = Field(0.0, ge=0)  # rad
     delay_samples: int = Field(0, ge=0, le=1000)
     seed: int = Field(0, ge=0)  # numpy.random.default_rng needs a non-negative seed
-    measure: Literal["link", "motor"] = "link"
+    # "link", "motor", or the motor encoder blended with the link encoder / the joint torque sensor
+    # through a low-pass of bandwidth wf (ladrc.simulation.sensors)
+    measure: Literal["link", "motor", "motor+link", "motor+torque"] = "link"
+    wf: float | None = Field(None, gt=0)  # rad/s, the blended modes' low-pass
+    torque_resolution: float | None = Field(None, gt=0)  # N·m, the torque sensor's step
+    torque_noise_std: float = Field(0.0, ge=0)  # N·m
+
+    @model_validator(mode="after")
+    def _blend_keys(self) -> "SensorsSpec":
+        blended = self.measure in ("motor+link", "motor+torque")
+        if blended and self.wf is None:
+            raise ValueError(f"wf: measure = {self.measure!r} needs the low-pass bandwidth wf (rad/s)")
+        if not blended and self.wf is not None:
+            raise ValueError(f"wf: only the blended measures ('motor+link', 'motor+torque') use it, "
+                             f"measure is {self.measure!r}")
+        torque = self.measure == "motor+torque"
+        if not torque and (self.torque_resolution is not None or self.torque_noise_std != 0.0):
+            raise ValueError(f"torque_resolution, torque_noise_std: only measure = 'motor+torque' reads the "
+                             f"torque sensor, measure is {self.measure!r}")
+        return self
 
 
 class RobotSpec(_Strict):

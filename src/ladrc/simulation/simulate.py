@@ -25,7 +25,7 @@ from .integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_MID, STAGE_START, S
                         first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
 from .plant import FLEXIBLE, Drives, Plant, auto_substeps
 from .result import SimulationResult
-from .sensors import Sensor, SensorSpec
+from .sensors import CHANNELS, Sensor, SensorSpec, initial_deflection, initial_measurement, true_channels
 
 #: Which engine runs a closed loop: ``"compiled"`` (:mod:`ladrc.compiled`, one compiled kernel, the
 #: default everywhere) or ``"pinocchio"`` (this module's Python loop on Pinocchio, the reference).
@@ -283,9 +283,10 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
     if not (isinstance(substeps, int) and substeps >= 1):
         raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
     spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
-    reader = Sensor(spec, n)
+    reader = Sensor(spec, n, plant.drive_array, h)
     flex = plant.any_flexible
-    meas = THETA if spec.measure == "motor" else Q
+    meas = Q if spec.measure == "link" else THETA  # the coordinate whose acceleration the logged f uses
+    chan = np.zeros((CHANNELS, n))
     ctype = controller_type(controller)
     observer = ctype is not None and ctype.observer
     limited = getattr(controller, "limits", None) is not None
@@ -304,14 +305,16 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
     ctx = [plant, disturbance, hs, tau, 0.0]
     state_rows = 4 if flex else 2
     flexible = plant.drive_array[FLEXIBLE]
-    reader.reset(x[meas].copy())
-    controller.reset(x[meas].copy(), x[V].copy())
+    true_channels(spec.code, plant.drive_array, x, chan)
+    reader.reset(chan[:spec.channels].copy(), initial_deflection(spec, plant.drive_array, x))
+    controller.reset(initial_measurement(spec, plant.drive_array, x), x[V].copy())
     every = max(1, rows // 100)
     for k in range(rows):
         t = k * h
         ctx[4] = t
         q_ref, v_ref, a_ref = reference.evaluate(t)
-        y = reader.read(x[meas])
+        true_channels(spec.code, plant.drive_array, x, chan)
+        y = reader.read(chan[:spec.channels])
         tau[:] = controller.update(t, y, q_ref, v_ref, a_ref)
         _reference_accel(ctx, x, 0, STAGE_START, k1)
         if k % decimate == 0:

@@ -1,7 +1,7 @@
 """Which assumptions the paper-experiment scenario's results depend on.
 
-Runs the built-in ``paper-experiment`` (flexible joints, friction, torque limits, motor-side
-feedback, a 5 s minimum-jerk move) and variants that undo one assumption at a time, and prints
+Runs the built-in ``paper-experiment`` (flexible joints, friction, torque limits, the motor encoder
+blended with the link encoder, a 5 s minimum-jerk move) and variants that undo one assumption at a time, and prints
 a Markdown table (used in docs/paper-arm.md). Usage:
 
     python docs/studies/experiment_variants.py
@@ -20,21 +20,38 @@ from ladrc.scenario import build, builtin_text, load_scenario_text, run_setup
 BASE = builtin_text("paper-experiment")
 
 
+def _measure(text: str, sensors: str) -> str:
+    """``text`` with its ``measure`` line (and the blend's keys) replaced by ``sensors``."""
+    text = re.sub(r"^(wf|torque_resolution|torque_noise_std) = .*\n", "", text, flags=re.M)
+    return re.sub(r"^measure = .*$", lambda _: sensors, text, flags=re.M)
+
+
 def _variant(edit: str) -> str:
     text = BASE
-    if edit == "link":
-        text = text.replace('measure = "motor"', 'measure = "link"')
+    if edit == "motor":
+        text = _measure(text, 'measure = "motor"')
+    elif edit == "torque":
+        text = _measure(text, 'measure = "motor+torque"\nwf = 5.0\ntorque_resolution = 0.01\ntorque_noise_std = 0.05')
+    elif edit == "wf20":
+        text = text.replace("wf = 5.0", "wf = 20.0")
+    elif edit == "wf50":
+        text = text.replace("wf = 5.0", "wf = 50.0")
+    elif edit == "link":
+        text = _measure(text, 'measure = "link"')
     elif edit == "step":
         text = re.sub(r"^ramp_time = .*$", "", text, flags=re.M)
     elif edit == "rigid":
-        text = re.sub(r"^(stiffness|damping) = .*$", "", text, flags=re.M).replace('measure = "motor"',
-                                                                                  'measure = "link"')
+        text = _measure(re.sub(r"^(stiffness|damping) = .*$", "", text, flags=re.M), 'measure = "link"')
     return text
 
 
 VARIANTS = {
-    "as built in (flexible, motor encoder, 5 s move)": "",
-    "link encoder instead of motor encoder": "link",
+    "as built in (flexible, motor + link encoder, wf = 5 rad/s, 5 s move)": "",
+    "motor encoder alone (the built-in before dual feedback)": "motor",
+    "motor encoder + joint torque sensor, wf = 5 rad/s": "torque",
+    "motor + link encoder, wf = 20 rad/s": "wf20",
+    "motor + link encoder, wf = 50 rad/s": "wf50",
+    "link encoder alone": "link",
     "raw step instead of the 5 s move": "step",
     "rigid joints (link encoder)": "rigid",
 }

@@ -516,7 +516,8 @@ def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory
     folder = tmp_path_factory.mktemp("aot") / "module"
     aot = engine._load_module(engine.build_aot(folder))
     jit = engine.jit_kernels()
-    setup = build(load_scenario_text(HARDWARE.format(side="motor", measure="motor", extra=""), "hardware", folder.parent))
+    text = HARDWARE.format(side="motor", measure="motor", extra="")
+    setup = build(load_scenario_text(text, "hardware", folder.parent))
     for name in ("LADRC", "PID"):
         outs = []
         for loop in (jit.closed_loop, aot.closed_loop):

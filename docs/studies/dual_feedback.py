@@ -136,7 +136,8 @@ def largest_stable_wf(setup, j: int, qstar: np.ndarray, mode: str) -> float:
 
 def _brute_force(measure: str) -> tuple[np.ndarray, np.ndarray]:
     text = re.sub(r"^(wf|torque_resolution|torque_noise_std) = .*\n", "", BASE, flags=re.M)
-    extra = {"motor+link": "\nwf = 5.0", "motor+torque": "\nwf = 5.0\ntorque_resolution = 0.01\ntorque_noise_std = 0.05"}
+    extra = {"motor+link": "\nwf = 5.0",
+             "motor+torque": "\nwf = 5.0\ntorque_resolution = 0.01\ntorque_noise_std = 0.05"}
     text = re.sub(r"^measure = .*$", f'measure = "{measure}"' + extra.get(measure, ""), text, flags=re.M)
     text = re.sub(r"^ramp_time = .*\n", "", text, flags=re.M)
     text = re.sub(r"^duration = .*$", "duration = 3.0", text, flags=re.M)

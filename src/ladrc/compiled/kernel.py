@@ -24,7 +24,8 @@ from ..controllers.registry import LADRC_CODE
 from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
                                     first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
-from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor, true_channels
+from ..simulation.sensors import (CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor,
+                                  true_channels)
 from ._jit import JIT, register_marked
 from ._unmanaged import unmanaged
 from .dynamics import WS_COLS, aba_at_angles, set_angles
@@ -202,7 +203,8 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         kb = read_sensor(buf[FAST], kbuf, chan[FAST], sensor.q_step, sensor.noise_std, noise, m[FAST])
         if chans == 2:
             noise = noise_tab[k, SECOND] if noisy else y
-            read_sensor(buf[SECOND], kbuf, chan[SECOND], sensor.second_step, sensor.second_noise_std, noise, m[SECOND])
+            read_sensor(buf[SECOND], kbuf, chan[SECOND], sensor.second_step, sensor.second_noise_std, noise,
+                        m[SECOND])
         kbuf = kb
         blend(sensor.measure, m, drives, sensor.a, p, y)
         ref = ref_tab[k]
@@ -240,14 +242,14 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         if j >= 0:
             _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
             _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
-            _keep_alive(sens_, sensor.p0, sens_, sens_, sens_)
+            _keep_alive(sens_, sensor.p0, buf_, sens_, buf_)
             _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
             _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
             _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
             return DIVERGED, k + 1, j + 1, sp, fin
     _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
     _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
-    _keep_alive(sens_, sensor.p0, sens_, sens_, sens_)
+    _keep_alive(sens_, sensor.p0, buf_, sens_, buf_)
     _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
     _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
     _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)

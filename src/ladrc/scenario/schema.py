@@ -16,6 +16,7 @@ from typing import Annotated, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
 
 from ..simulation.plant import MAX_SUBSTEPS  # the cap of "auto" too
+from ..simulation.sensors import BLENDED, Measure
 
 
 def _number(x: object, allow_inf: bool = False) -> float:
@@ -133,14 +134,14 @@ class SensorsSpec(_Strict):
     seed: int = Field(0, ge=0)  # numpy.random.default_rng needs a non-negative seed
     # "link", "motor", or the motor encoder blended with the link encoder / the joint torque sensor
     # through a low-pass of bandwidth wf (ladrc.simulation.sensors)
-    measure: Literal["link", "motor", "motor+link", "motor+torque"] = "link"
+    measure: Measure = "link"
     wf: float | None = Field(None, gt=0)  # rad/s, the blended modes' low-pass
     torque_resolution: float | None = Field(None, gt=0)  # N·m, the torque sensor's step
     torque_noise_std: float = Field(0.0, ge=0)  # N·m
 
     @model_validator(mode="after")
     def _blend_keys(self) -> "SensorsSpec":
-        blended = self.measure in ("motor+link", "motor+torque")
+        blended = self.measure in BLENDED
         if blended and self.wf is None:
             raise ValueError(f"wf: measure = {self.measure!r} needs the low-pass bandwidth wf (rad/s)")
         if not blended and self.wf is not None:

@@ -57,6 +57,8 @@ Measure = Literal["link", "motor", "motor+link", "motor+torque"]
 #: The ``measure`` options in the order of their codes (:data:`LINK` .. :data:`MOTOR_TORQUE`).
 MEASURES: tuple[str, ...] = ("link", "motor", "motor+link", "motor+torque")
 LINK, MOTOR, MOTOR_LINK, MOTOR_TORQUE = range(4)
+#: The modes that blend the motor encoder with a second channel.
+BLENDED: tuple[str, ...] = ("motor+link", "motor+torque")
 #: Rows of the channel arrays: the fast (collocated) angle, the second channel of the blended modes.
 FAST, SECOND, CHANNELS = 0, 1, 2
 
@@ -189,7 +191,7 @@ class SensorSpec:
     @property
     def blended(self) -> bool:
         """True for the modes that blend the motor encoder with a second channel."""
-        return self.measure in ("motor+link", "motor+torque")
+        return self.measure in BLENDED
 
     @property
     def channels(self) -> int:

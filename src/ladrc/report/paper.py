@@ -481,9 +481,8 @@ def _hardware_note(run: PaperRun) -> list[str]:
         facts.append(f"torque limits {vec(setup.torque_limit)} N·m, rate limits {vec(setup.torque_rate_limit)} N·m/s")
     sens = setup.sensor
     second = {"motor+link": "the link encoder", "motor+torque": "the joint torque sensor"}.get(sens.measure)
-    facts.append((f"feedback from the motor encoder blended with {second} through a {fmt(sens.wf)} rad/s low-pass "
-                  "(the link angle at rest, the motor angle in fast motion)" if second
-                  else f"feedback from the {sens.measure} encoder")
+    facts.append((f"feedback from the motor encoder blended with {second} through a {fmt(sens.wf)} rad/s low-pass"
+                  if second else f"feedback from the {sens.measure} encoder")
                  + (f" ({sens.encoder_counts} counts/rev)" if sens.encoder_counts else "")
                  + (f", noise {fmt(sens.noise_std)} rad" if sens.noise_std else "")
                  + (f", {sens.delay_samples} sample(s) of delay" if sens.delay_samples else ""))
@@ -612,8 +611,8 @@ def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
     elif plant is not None and plant.any_flexible and measure in ("motor+link", "motor+torque"):
         static = ("the controller blends the motor encoder with "
                   + ("the link encoder" if measure == "motor+link" else "the joint torque sensor")
-                  + " through a low-pass, so at rest it sees the link angle: the transmission's deflection, which "
-                  "motor-side feedback alone leaves as static error, is corrected as on the paper's arm.")
+                  + " through a low-pass, so at rest it sees the link angle and corrects the transmission's "
+                  "deflection, which motor-side feedback alone would leave as static error.")
     else:
         static = f"here the controller feeds back the {measure} measurement."
     settle = "along our move it is mostly the move's length"

@@ -106,6 +106,8 @@ def test_blended_measures_need_wf_and_the_torque_keys_belong_to_the_torque_senso
         SensorSpec(measure="motor+link")
     with pytest.raises(InputError, match="sensors.measure"):
         SensorSpec(measure="torque")
+    with pytest.raises(InputError, match="sensors.torque_noise_std"):
+        SensorSpec(measure="motor+torque", wf=5.0, torque_noise_std=-0.1)
     for sensors, match in (('measure = "motor+link"', "wf"),
                            ('measure = "motor"\nwf = 5.0', "wf"),
                            ('measure = "motor+link"\nwf = 5.0\ntorque_noise_std = 0.1', "torque_noise_std"),

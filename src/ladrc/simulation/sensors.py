@@ -179,6 +179,11 @@ class SensorSpec:
 
         if self.measure not in MEASURES:
             raise InputError(f"sensors.measure: expected one of {', '.join(MEASURES)}, got {self.measure!r}")
+        if self.torque_resolution is not None and not (math.isfinite(self.torque_resolution)
+                                                       and self.torque_resolution > 0):
+            raise InputError(f"sensors.torque_resolution: must be > 0 (N·m), got {self.torque_resolution!r}")
+        if not (math.isfinite(self.torque_noise_std) and self.torque_noise_std >= 0):
+            raise InputError(f"sensors.torque_noise_std: must be >= 0 (N·m), got {self.torque_noise_std!r}")
         if self.blended and not (self.wf is not None and math.isfinite(self.wf) and self.wf > 0):
             raise InputError(f"sensors.wf: measure = {self.measure!r} needs a positive finite low-pass "
                              f"bandwidth (rad/s), got {self.wf!r}")

@@ -32,7 +32,7 @@ def compare(setup, duration=None):
     for c, rc in zip(cases, compiled):
         rp = simulate(c.plant, setup.make_controller(c.name), c.reference, c.disturbance, c.q0, c.v0, c.duration,
                       c.sample_time, name=c.name, reference_kind=c.reference_kind, sensor=c.sensor,
-                      substeps=c.substeps, max_speed=c.max_speed, on_divergence="return")
+                      substeps=c.substeps, max_speed=c.max_speed, on_divergence="return", engine="pinocchio")
         assert rp.q.shape == rc.q.shape and rp.diverged == rc.diverged
         dq = float(np.abs(rp.q - rc.q).max())
         dtau = float(np.abs(rp.tau - rc.tau).max() / max(1.0, np.abs(rp.tau).max()))

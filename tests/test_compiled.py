@@ -511,13 +511,18 @@ def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory
     if shutil.which("cc") is None and shutil.which("gcc") is None:
         pytest.skip("no C compiler")
     from ladrc.compiled import engine
-    from ladrc.compiled.simulate import finish, prepare
 
     folder = tmp_path_factory.mktemp("aot") / "module"
     aot = engine._load_module(engine.build_aot(folder))
     jit = engine.jit_kernels()
-    text = HARDWARE.format(side="motor", measure="motor", extra="")
-    setup = build(load_scenario_text(text, "hardware", folder.parent))
+    for measure in ("motor", "motor+torque"):  # one channel; two channels and the low-pass
+        text = HARDWARE.format(side="motor", measure=measure, extra=BLEND_KEYS.get(measure, ""))
+        _aot_matches_jit(build(load_scenario_text(text, "hardware", folder.parent)), jit, aot)
+
+
+def _aot_matches_jit(setup, jit, aot):
+    from ladrc.compiled.simulate import finish, prepare
+
     for name in ("LADRC", "PID"):
         outs = []
         for loop in (jit.closed_loop, aot.closed_loop):

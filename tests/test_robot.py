@@ -374,3 +374,20 @@ def test_inertia_checks_accept_the_triangle_limit_and_refuse_past_it():
         check_inertial(link(1.0, 1.0, 2.001), "t")
     with pytest.raises(RobotModelError, match="positive definite"):
         check_inertial(link(1.0, 0.0, 1.0), "t")
+
+
+def test_a_massless_link_written_out_in_full_loads(tmp_path):
+    """mass 0 with an all-zero inertia (the published UR10's ee_link) is a massless link; mass 0 with an
+    inertia stays an error."""
+    from ladrc.robot import load_urdf
+
+    data = Path(__file__).parent / "data" / "ur10.urdf"
+    assert 'mass value="0.0"' in data.read_text()
+    robot = load_urdf(data)
+    assert robot.n == 6
+    text = data.read_text().replace('<inertia ixx="0.0" ixy="0.0" ixz="0.0" iyy="0.0" iyz="0.0" izz="0.0" />',
+                                    '<inertia ixx="0.001" ixy="0.0" ixz="0.0" iyy="0.001" iyz="0.0" izz="0.001" />', 1)
+    bad = tmp_path / "ur10.urdf"
+    bad.write_text(text)
+    with pytest.raises(RobotModelError, match="mass must be > 0 kg, got 0.0"):
+        load_urdf(bad)

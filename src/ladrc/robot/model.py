@@ -197,7 +197,8 @@ INERTIA_TOLERANCE = 1e-9
 
 def check_inertial(link: ET.Element, source: str) -> None:
     """Check a link's ``<inertial>``: finite origin, mass > 0, inertia positive definite with
-    principal moments satisfying the triangle inequality (``I1 + I2 >= I3``).
+    principal moments satisfying the triangle inequality (``I1 + I2 >= I3``). A mass of 0 with an
+    all-zero inertia is a massless link written out in full (as published URDFs do) and passes.
 
     Raises
     ------
@@ -215,12 +216,14 @@ def check_inertial(link: ET.Element, source: str) -> None:
     if mass_elem is None or mass_elem.get("value") is None:
         raise RobotModelError(f"{where}: <inertial> needs <mass value=...>")
     mass = _float_attr(mass_elem, "value", f"{where}: mass", 0.0)
+    elem = inertial.find("inertia")
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    if mass == 0 and elem is not None and all(_float_attr(elem, k, f"{where}: inertia", 0.0) == 0 for k in keys):
+        return  # a massless link written out in full (mass and inertia all 0), as published URDFs do
     if mass <= 0:
         raise RobotModelError(f"{where}: mass must be > 0 kg, got {mass!r} (leave <inertial> out of a massless link)")
-    elem = inertial.find("inertia")
     if elem is None:
         raise RobotModelError(f"{where}: <inertial> needs <inertia ixx=... iyy=... izz=...>")
-    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     v = {k: _float_attr(elem, k, f"{where}: inertia", 0.0) for k in keys}
     inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                         [v["ixz"], v["iyz"], v["izz"]]])

@@ -475,14 +475,23 @@ def test_bare_paper_arm_paper_law_diverges_and_inverse_dynamics_tracks():
     assert not notes  # both run on the compiled engine
 
 
-def test_the_c_export_refuses_a_model_it_does_not_export(paper_arm):
-    from ladrc.compiled import unsupported_reason
-    from ladrc.export.c import c_module
+def test_the_c_export_bakes_in_the_controllers_nominal_model(paper_arm):
+    """export-c writes the nominal model the controller holds (masses times model_mass_scale), not the plant's."""
+    import re
 
-    c = LADRC(H, np.full(6, 10.0), 1.0, model="inverse-dynamics", nominal=paper_arm)
+    from ladrc.compiled import unsupported_reason
+    from ladrc.compiled.model import chain_from_pinocchio
+    from ladrc.export.c import c_module
+    from ladrc.scenario.build import scaled_links
+
+    nominal = scaled_links(paper_arm, 0.7)
+    c = LADRC(H, np.full(6, 10.0), 1.0, model="inverse-dynamics", nominal=nominal)
     assert unsupported_reason(paper_arm, c) is None  # the compiled engine runs it (compared in test_compiled)
-    with pytest.raises(InputError, match="not exported yet"):
-        c_module(c)
+    src = c_module(c).source
+    masses = re.search(r"LADRC_MODEL_MASS\[6\] = \{([^}]*)\}", src).group(1)
+    written = np.array([float(x) for x in masses.split(",")])
+    np.testing.assert_array_equal(written, chain_from_pinocchio(nominal.model).mass)
+    np.testing.assert_allclose(written, 0.7 * chain_from_pinocchio(paper_arm.model).mass, rtol=1e-15)
 
 
 def test_scheduled_b0_is_the_inverse_inertia_diagonal_at_each_measured_q(paper_arm):

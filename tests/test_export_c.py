@@ -11,7 +11,10 @@ gain turns that into torque). The ``float`` comparison replays the first ``FLOAT
 samples: in an open-loop replay the LADRC's integrator (its controller has a pole at z = 1)
 lets the float-vs-double rounding differences random-walk, about as the square root of the
 number of samples, which the feedback of a real loop removes. Measured: ``double`` is
-bit-for-bit equal on x86-64 (asserted there); ``float`` stays below 6e-5 of full scale.
+bit-for-bit equal on x86-64 (asserted there) for ``model = "none"``; with a model (or ``b0 =
+"scheduled"``) the C module evaluates the nominal model with its generated RNEA/CRBA where Python
+calls Pinocchio, and ``double`` agrees to at most 1.6e-13 of full scale (1e-12 asserted); ``float``
+stays below 1e-4 of full scale (measured up to 9.8e-5 with a model under limits).
 """
 
 from __future__ import annotations
@@ -118,10 +121,74 @@ LIMITED = textwrap.dedent('name = "export-limited"' + _COMMON.format(limits="""
     integral_limit = 3
 """)
 
-SCENARIOS = {"free": FREE, "limited": LIMITED}
+# The model-aware laws (issue 10): a plant the controller's model does not fully know (a 2 kg payload
+# at the tool, viscous friction it does know), every mode, with and without b0 = "scheduled", one
+# with a 30 % mass error.
+MODEL = textwrap.dedent('name = "export-model"' + _COMMON.format(limits="").replace('model = "paper-arm"', """model = "paper-arm"
+    viscous_friction = [2.0, 1.5, 1.0, 0.5, 0.3, 0.2]
+    payload_mass = 2.0""") + """
+    [controllers.LADRC-S]
+    type = "ladrc"
+    wc = [30, 15, 10, 10, 10, 10]
+    b0 = "scheduled"
+    [controllers.LADRC-G]
+    type = "ladrc"
+    wc = 20
+    model = "gravity"
+    [controllers.LADRC-GS]
+    type = "ladrc"
+    wc = 20
+    model = "gravity"
+    b0 = "scheduled"
+    feedforward = true
+    [controllers.LADRC-ID]
+    type = "ladrc"
+    wc = [30, 15, 10, 10, 10, 10]
+    model = "inverse-dynamics"
+    [controllers.LADRC-IDFF]
+    type = "ladrc"
+    wc = 20
+    wo = 100
+    model = "inverse-dynamics"
+    feedforward = true
+    model_mass_scale = 0.7
+""")
+
+# The model-aware laws under limits: saturation and rate limit cut the computed torque.
+LIMITED_MODEL = textwrap.dedent('name = "export-limited-model"' + _COMMON.format(limits="""
+    torque_limit = [150, 400, 200, 60, 40, 30]
+    torque_rate_limit = [2e4, 2e4, 2e4, 1e4, 1e4, 1e4]
+""") + """
+    [controllers.LADRC-G]
+    type = "ladrc"
+    wc = 20
+    model = "gravity"
+    feedforward = true
+    [controllers.LADRC-S-NAW]
+    type = "ladrc"
+    wc = 20
+    b0 = "scheduled"
+    anti_windup = false
+    [controllers.LADRC-ID]
+    type = "ladrc"
+    wc = 20
+    model = "inverse-dynamics"
+    feedforward = true
+    [controllers.LADRC-ID-NAW]
+    type = "ladrc"
+    wc = 20
+    model = "inverse-dynamics"
+    anti_windup = false
+""")
+
+SCENARIOS = {"free": FREE, "limited": LIMITED, "model": MODEL, "limited-model": LIMITED_MODEL}
+#: Controllers whose C module evaluates the nominal model (generated RNEA/CRBA) where Python calls
+#: Pinocchio: equal to rounding, not bit for bit.
+MODELED = {("model", name) for name in ("LADRC-S", "LADRC-G", "LADRC-GS", "LADRC-ID", "LADRC-IDFF")} | {
+    ("limited-model", name) for name in ("LADRC-G", "LADRC-S-NAW", "LADRC-ID", "LADRC-ID-NAW")}
 CASES = [("free", "LADRC"), ("free", "LADRC-FF"), ("free", "PID"), ("free", "PID-M"),
          ("limited", "LADRC"), ("limited", "LADRC-FF"), ("limited", "LADRC-NAW"), ("limited", "PID"),
-         ("limited", "PID-M")]
+         ("limited", "PID-M"), *sorted(MODELED)]
 
 DRIVER = r"""
 /* Test driver: replays logged controller inputs through the exported module and writes, per
@@ -290,7 +357,7 @@ def test_exported_c_reproduces_the_python_torques(key, name, precision, workdir)
         rel, worst = _errors(c_val, py_val, precision)
         print(f"{key}/{name}/{precision}: {label} max error {rel:.3g} of full scale")
         assert worst <= 1.0, f"{label}: max error {rel:.3g} of full scale, {worst:.3g} times the allowance"
-        if precision == "double" and BIT_EXACT:  # the same operations in the same order
+        if precision == "double" and BIT_EXACT and (key, name) not in MODELED:  # same operations, same order
             np.testing.assert_array_equal(c_val, py_val)
 
 
@@ -305,6 +372,13 @@ def test_the_limited_runs_exercise_every_branch(workdir):
         steps = np.abs(np.diff(np.vstack([np.zeros(tau.shape[1]), tau]), axis=0))
         assert np.isclose(steps, rate * h, rtol=1e-9).any(), f"{name}: never rate-limited"
         assert (tau != cmd).any()
+    setup_m = _setup("limited-model", workdir)
+    for name in ("LADRC-G", "LADRC-S-NAW", "LADRC-ID", "LADRC-ID-NAW"):  # the model-aware laws, limited
+        rec = _log("limited-model", name, workdir)
+        tau, cmd = np.array(rec.log_tau), np.array(rec.log_cmd)
+        assert (np.abs(tau) == setup_m.torque_limit).any(), f"{name}: never saturates"
+        steps = np.abs(np.diff(np.vstack([np.zeros(tau.shape[1]), tau]), axis=0))
+        assert np.isclose(steps, setup_m.torque_rate_limit * h, rtol=1e-9).any(), f"{name}: never rate-limited"
     rec = _log("limited", "PID", workdir)
     pid = setup.make_controller("PID")
     integral = np.array(rec.log_integral)
@@ -339,6 +413,24 @@ def test_generated_code_is_readable_and_self_contained():
     assert "void pid_step(pid_state *s, const float q[PID_NJ]," in pid.header
     assert "double" not in pid.header + pid.source
     assert pid.files.keys() == {"pid.h", "pid.c"}
+
+
+def test_a_model_aware_module_carries_its_nominal_model():
+    """model = "inverse-dynamics" / "gravity" / b0 = "scheduled": the nominal model's generated RNEA/CRBA
+    (ladrc_model_*) is in the module, declared in the header, with no dynamic memory."""
+    setup = build(load_scenario("paper-tracking-bare"))
+    for name, spec in setup.controller_specs.items():
+        if spec.type != "ladrc" or (spec.model == "none" and spec.b0 != "scheduled"):
+            continue
+        module = c_module_for(setup, name)
+        h, c = module.header, module.source
+        assert "void ladrc_model_crba(const double q[LADRC_NJ], double M[LADRC_NJ * LADRC_NJ]);" in h
+        assert "static const double LADRC_MODEL_MASS[6]" in c and "Nominal model" in h
+        assert f'model = "{spec.model}"' in h
+        assert "malloc" not in c and "#include <stdio.h>" not in c
+        assert set(re.findall(r"#include <(\w+)\.h>", c)) == {"stddef", "math"}
+        if spec.model == "inverse-dynamics":
+            assert "ladrc_model_nonlinear_effects(q, s->z2, k);" in c and "LADRC_B0" not in c
 
 
 @needs_cc

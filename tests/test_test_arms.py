@@ -49,7 +49,33 @@ def test_issue10_scenarios_state_the_case(name, viscous):
     t = np.linspace(0.0, 10.0, 11)
     q_ref = np.array([setup.reference.evaluate(tk)[0] for tk in t])
     np.testing.assert_allclose(q_ref, np.repeat(0.3 * np.sin(2 * t)[:, None], setup.n, axis=1), rtol=0, atol=1e-15)
-    assert list(sc.controllers) == ["LADRC-FF", "PID", "PID-w10"]
+    assert list(sc.controllers) == ["LADRC-FF", "LADRC-ID-FF", "PID", "PID-w10"]
     ladrc = sc.controllers["LADRC-FF"]
     assert (ladrc.wc, ladrc.wo, ladrc.feedforward, ladrc.b0) == (10.0, 50.0, True, "model")
+    model = sc.controllers["LADRC-ID-FF"]
+    assert (model.wc, model.wo, model.feedforward, model.model, model.model_mass_scale) == (
+        10.0, 50.0, True, "inverse-dynamics", 1.0)
     assert fallback_reasons(setup) == {}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ur10", "xarm7"])
+def test_the_model_aware_law_tracks_the_published_arms(name):
+    """Issue 10's target: model = "inverse-dynamics", wc 10, wo 50, feedforward: rms_error <= 5 mrad on every
+    joint (measured 2.97-3.06 mrad on the UR10, 2.97-3.08 on the xArm7), within the drives' effort limits.
+
+    With the model exact, the loop is the design's ë + 2 wc ė + wc² e = 0, and the rms over T = 10 s is
+    that of the start (from rest while v_ref(0) = 0.6 rad/s): e = -0.6 t exp(-wc t), rms
+    0.6 / sqrt(4 wc³ T) = 3.0 mrad on every joint; the decentralized law gives 0.36-0.91 rad on its worst
+    joint here."""
+    from ladrc.analysis.metrics import compute_metrics
+    from ladrc.scenario.run import run_setup
+
+    setup = build(load_scenario(DATA / "scenarios" / f"{name}_sine.toml"))
+    notes: list[str] = []
+    res = run_setup(setup, controllers=["LADRC-ID-FF"], notify=notes.append)["LADRC-ID-FF"]
+    assert not notes and res.diverged is None  # the compiled engine ran it
+    rms = compute_metrics(res).rms_error
+    assert np.all(rms <= 0.005), f"rms_error {rms}"
+    np.testing.assert_allclose(rms, 0.6 / np.sqrt(4 * 10.0**3 * 10.0), rtol=0.05)  # the design's transient
+    assert np.all(np.abs(res.tau).max(axis=0) <= setup.robot.effort_limit)  # measured: <= 0.41 of the limit

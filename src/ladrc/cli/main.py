@@ -16,7 +16,7 @@ from ..errors import InputError
 from . import embedded
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED = 0, 2, 3
-PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment")
+PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment", "paper-tracking-bare")
 ENGINES = ("compiled", "pinocchio")
 ENGINE_HELP = ("compiled (default): the closed loop as one compiled kernel; pinocchio: the Python loop on "
                "Pinocchio (the reference)")
@@ -188,10 +188,20 @@ def cmd_paper(args) -> int:
                                progress=lambda label, frac: progress("paper-tracking variants", frac))
     finally:
         progress.close()
+    from ..report.model_need import FIGURE_NAME as MODEL_FIGURE, plot_model_need
+    from ..studies.model_need import DECENTRALIZED, run_model_study
+
+    progress = _Progress(1, "model study")
+    try:  # beyond the paper: how much of the model the bare links need, and a wrong model
+        model_study = run_model_study(engine=args.engine,
+                                      progress=lambda label, frac: progress("paper-tracking-bare variants", frac))
+    finally:
+        progress.close()
     figures = paper_figures(runs)
     figures[FIGURE_NAME] = plot_robustness(study)
+    figures[MODEL_FIGURE] = plot_model_need(model_study)
     save_figures(figures, out)
-    md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step)
+    md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step, model_study=model_study)
     (out / "report.md").write_text(md)
     pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
     if raw_step is not None:
@@ -199,7 +209,13 @@ def cmd_paper(args) -> int:
                                   note="Table 2's raw-step variant: the targets applied as steps at t = 0."))
     (out / "report.html").write_text(report_html(pages, md, title=PAPER_TITLE, robustness=study))
     print(f"paper: {len(figures)} figures, report.md and report.html in {out}/ ({time.perf_counter() - t0:.1f} s)")
-    diverged = [r.diverged for run in runs.values() for r in run.results.values() if r.diverged]
+    expected = {("paper-tracking-bare", c) for c in DECENTRALIZED}  # the bare links' point: reported, not a failure
+    for name, run in runs.items():
+        for c, r in run.results.items():
+            if r.diverged and (name, c) in expected:
+                print(f"{name}: {c} diverges, as the report shows: {r.diverged}")
+    diverged = [r.diverged for name, run in runs.items() for c, r in run.results.items()
+                if r.diverged and (name, c) not in expected]
     for msg in diverged:
         print(f"ladrc: {msg}", file=sys.stderr)
     return EXIT_DIVERGED if diverged else EXIT_OK

@@ -313,10 +313,12 @@ def _describe_controller(run: PaperRun, name: str) -> str:
     law = _law(run, name)
     if r.kind == "pid":
         return f"{name} (PID)"
+    model = getattr(run.setup.controller_specs.get(name), "model", "none")
+    known = "" if model == "none" else f", model = \"{model}\""
     if law == "paper":
-        return f"{name} (LADRC, the paper's law, no reference feed-forward)"
+        return f"{name} (LADRC, the paper's law, no reference feed-forward{known})"
     if law == "feedforward":
-        return f"{name} (LADRC, tracking law with reference feed-forward, not in the paper)"
+        return f"{name} (LADRC, tracking law with reference feed-forward, not in the paper{known})"
     return f"{name} ({r.kind})"
 
 
@@ -642,6 +644,10 @@ def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str],
         lines += _table2_section(run, raw_step)
     lines += ["### Metrics", ""]
     for name, m in run.metrics.items():
+        if m is None:  # a diverged run of `ladrc paper` (paper-tracking-bare's decentralized laws)
+            lines += [f"#### {name}", "", "Diverged (above): no metrics table (when and where: see "
+                      "\"Beyond the paper\").", ""]
+            continue
         lines += [f"#### {name}", ""] + metrics_table(m) + [""]
         b0 = run.results[name].b0
         if b0 is not None:
@@ -662,7 +668,7 @@ PAPER_TITLE = "Reproduction of Qiao et al., LADRC trajectory tracking of a 6-DOF
 
 
 def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], robustness=None,
-                          title: str = PAPER_TITLE, raw_step: PaperRun | None = None) -> str:
+                          title: str = PAPER_TITLE, raw_step: PaperRun | None = None, model_study=None) -> str:
     """The text of ``report.md`` for the scenarios in ``runs``.
 
     Per scenario: its description, the controllers, any divergence with its message, a
@@ -684,6 +690,9 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
         The first heading (default :data:`PAPER_TITLE`).
     raw_step : PaperRun, optional
         The experiment with raw steps (:func:`raw_step_setup`), shown beside Table 2.
+    model_study : ModelStudy, optional
+        Adds the section "Beyond the paper: the bare Table-1 links" (:mod:`ladrc.report.model_need`;
+        its figure is ``model_need.png``).
 
     Returns
     -------
@@ -707,6 +716,11 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
 
         lines += robustness_markdown(robustness)
         claimed.add(FIGURE_NAME)
+    if model_study is not None:
+        from .model_need import FIGURE_NAME as MODEL_FIGURE, model_need_markdown
+
+        lines += model_need_markdown(model_study)
+        claimed.add(MODEL_FIGURE)
     others = [f for f in figure_names if f not in claimed]
     if others:
         lines += ["## Other figures", ""] + [f"- [{f}]({f})" for f in others] + [""]

@@ -461,6 +461,9 @@ def test_cli_export_c_writes_the_module(tmp_path, capsys):
     assert main(["export-c", "paper-tracking", "--controller", "LADRC-FF", "--out", str(out), "--float"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["ladrc.c", "ladrc.h"]
     assert "const float q_ref[LADRC_NJ]" in (out / "ladrc.h").read_text()
+    bare = tmp_path / "bare"
+    assert main(["export-c", "paper-tracking-bare", "--controller", "LADRC-ID-FF", "--out", str(bare)]) == 0
+    assert "void ladrc_model_nonlinear_effects(" in (bare / "ladrc.h").read_text()
     assert main(["export-c", "paper-tracking", "--controller", "nope", "--out", str(out)]) == 2
     assert "no controller named 'nope'" in capsys.readouterr().err
 

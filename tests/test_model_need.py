@@ -59,7 +59,8 @@ def test_the_bare_arm_study_and_its_report_section():
     assert "## Beyond the paper: the bare Table-1 links" in text
     assert f"LADRC diverges at t = {none.diverged_time:.3g} s on joint 6" in text
     assert f"LADRC-ID Σ rms_error {ident.total:.3g} rad" in text
-    assert f"| payload 2 kg at the tool, unknown to the controller | {ident.total * study.ratio('LADRC-ID', 'payload 2 kg'):.3g} |" in text
+    paid = study.case("LADRC-ID", "payload 2 kg").total
+    assert f"| payload 2 kg at the tool, unknown to the controller | {paid:.3g} |" in text
     assert "only postpones the divergence" in text and f"![{FIGURE_NAME}]({FIGURE_NAME})" in text
     fig = plot_model_need(study)
     assert len(fig.axes) == 2

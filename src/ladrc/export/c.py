@@ -250,7 +250,8 @@ def _law_lines(c: LADRC) -> list[str]:
     if c.model == "gravity":
         return [f"  tau = (u0 - z3) / b0 + k,  k = G^(q) + F^_v z2,  {u0},", f"  {b0};",
                 "  the LESO is driven by tau - k, so z3 estimates what the model misses (model = \"gravity\")."]
-    return ["  tau = D^(q) (u0 - z3) + n^(q, z2),  n^ = C^(q, z2) z2 + G^(q) + F^_v z2   (model = \"inverse-dynamics\"),",
+    return ["  tau = D^(q) (u0 - z3) + n^(q, z2),  n^ = C^(q, z2) z2 + G^(q) + F^_v z2",
+            "  (model = \"inverse-dynamics\"),"
             f"  {u0};",
             "  the LESO is driven by the commanded acceleration u0 - z3 with unit gain (b0 = 1), corrected",
             "  by (tau - tau_cmd) / D^_jj where a limit cuts the torque; z3 estimates the residual acceleration."]
@@ -389,7 +390,8 @@ def _ladrc_module(c: LADRC, num: _Num, origin: list[str], version: str) -> CModu
     if c.model == "none":
         fed_what = "the applied torque" if c.anti_windup else "the unlimited command"
     elif c.model == "gravity":
-        fed_what = "the applied torque minus the model torque" if c.anti_windup else "the command minus the model torque"
+        fed_what = ("the applied torque minus the model torque" if c.anti_windup
+                    else "the command minus the model torque")
     else:
         fed_what = ("the commanded acceleration, corrected for the limits' cut" if c.anti_windup
                     else "the commanded acceleration (anti_windup = false)")
@@ -504,7 +506,9 @@ def _ladrc_module(c: LADRC, num: _Num, origin: list[str], version: str) -> CModu
     if modeled:
         includes.append("#include <math.h>")
         num.uses_math = False  # included above
-    body = f"""{_limit_function(P, p, num) if c.limits is not None else ""}{_schedule_function(num) if c.scheduled_b0 else ""}
+    helpers = (_limit_function(P, p, num) if c.limits is not None else "") + (
+        _schedule_function(num) if c.scheduled_b0 else "")
+    body = f"""{helpers}
 void {p}_reset({p}_state *s, const {real} q0[{P}_NJ], const {real} v0[{P}_NJ])
 {{
     int j;

@@ -25,7 +25,8 @@ def _fmt(x: float) -> str:
 def _outcome(c: ModelCase) -> str:
     if c.diverged_time is not None:
         return f"diverges at t = {c.diverged_time:.3g} s, joint {c.diverged_joint}"
-    return f"Σ rms_error {_fmt(c.total)} rad (worst joint {int(np.argmax(c.rms_error)) + 1}: {_fmt(c.rms_error.max())})"
+    worst = int(np.argmax(c.rms_error))
+    return f"Σ rms_error {_fmt(c.total)} rad (worst joint {worst + 1}: {_fmt(c.rms_error[worst])})"
 
 
 def _payload_costs_ff_more(study: ModelStudy) -> bool:

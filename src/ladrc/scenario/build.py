@@ -149,12 +149,11 @@ def scaled_links(robot: Robot, scale: float) -> Robot:
                  robot.velocity_limit.copy(), robot.source, robot.armature.copy(), robot.payload_mass)
 
 
-def _load_plant(spec, base_dir: Path) -> tuple[Plant, np.ndarray | None, np.ndarray | None]:
-    """The plant and the actuator limits (torque, rate) from ``[robot]``."""
-    if spec.urdf is not None:
-        links = load_urdf((base_dir / spec.urdf))
-    else:
-        links = load_builtin(spec.model or "paper-arm")
+def _load_plant(spec, base_dir: Path, links: Robot | None = None) -> tuple[Plant, np.ndarray | None, np.ndarray | None]:
+    """The plant and the actuator limits (torque, rate) from ``[robot]`` (``links``: the arm ``[robot]``'s
+    ``model`` or ``urdf`` loads, when the caller has it already)."""
+    if links is None:
+        links = load_urdf(base_dir / spec.urdf) if spec.urdf is not None else load_builtin(spec.model or "paper-arm")
     n = links.n
     vf = (links.viscous_friction if spec.viscous_friction is None
           else per_joint(spec.viscous_friction, n, "robot.viscous_friction", nonnegative=True))
@@ -220,7 +219,7 @@ def _disturbance(spec, n: int, base_dir: Path):
         raise ScenarioError(str(exc)) from None
 
 
-def build(loaded: LoadedScenario) -> Setup:
+def build(loaded: LoadedScenario, *, links: Robot | None = None) -> Setup:
     """Build robot, initial state, reference, disturbance and controller specs.
 
     ``b0 = "model"`` resolves to ``b0_j = [D(q0)^{-1}]_jj``: the diagonal of the
@@ -228,13 +227,17 @@ def build(loaded: LoadedScenario) -> Setup:
     ``b_jj`` of the paper's eq. 6, on the rigid-equivalent arm (every joint's
     rotor inertia included, flexible or not; the payload included).
 
+    ``links``: the arm that ``[robot]``'s ``model`` or ``urdf`` loads, when the caller holds it already
+    (a study builds every sample on one copy; loading the URDF is most of this function's time).
+    Payload, viscous friction and drives are still applied from the scenario.
+
     Raises
     ------
     ScenarioError, RobotModelError
     """
     sc: Scenario = loaded.scenario
     base = loaded.base_dir
-    plant, limit, rate = _load_plant(sc.robot, base)
+    plant, limit, rate = _load_plant(sc.robot, base, links)
     robot = plant.rigid_equivalent
     n = robot.n
     q0 = per_joint(sc.initial.q, n, "initial.q")

@@ -139,10 +139,15 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
             sample_time: float | None = None, *, name: str = "controller", reference_kind: str = "step",
             sensor: SensorSpec | None = None, substeps: int | Literal["auto"] = "auto",
             max_speed: float = DEFAULT_MAX_SPEED, chain: ChainModel | None = None,
-            decimate: int = 1) -> tuple[tuple, SimulationResult]:
+            decimate: int = 1, tables: tuple[Inputs, np.ndarray] | None = None) -> tuple[tuple, SimulationResult]:
     """Everything one kernel call needs: ``(args, result)``, where ``args`` are the kernel's six
     structures (:mod:`.layout`) and ``result`` the :class:`SimulationResult` whose arrays it fills.
-    Resets ``controller`` to the measured initial state."""
+    Resets ``controller`` to the measured initial state.
+
+    ``tables``: ``(args[3], args[2].noise)`` of an earlier ``prepare`` with the same reference,
+    disturbance, sensor seed, duration, sample time and substeps (the caller vouches for that; a
+    study's samples share them), reused instead of tabulated again (read only: the kernel does not
+    write them). Their row counts are checked."""
     reason = unsupported_reason(plant, controller, reference, disturbance)
     if reason is not None:
         raise UnsupportedByCompiled(f"{name}: the compiled engine cannot run this: {reason}")
@@ -164,14 +169,22 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     controller.reset((x0[THETA] if spec.measure == "motor" else x0[Q]).copy(), v0.copy())
     ctrl = controller_arrays(controller, n)
     times = np.arange(rows) * h
-    ref = np.ascontiguousarray(reference_table(reference, times, n))
-    if type(disturbance) is ConstantDisturbance:
-        dist_const = True
-        dist = np.ascontiguousarray(np.asarray(disturbance.value, dtype=float).reshape(1, n))
+    if tables is not None:
+        (ref, dist_const, dist), noise = tables
+        want_noise = rows if spec.noise_std > 0 else 0
+        if (ref.shape != (rows, 3, n) or noise.shape != (want_noise, n)
+                or dist.shape[0] != (1 if dist_const else rows + 3 * steps * substeps)):
+            raise InputError(f"{name}: the reused tables do not fit this run ({rows} samples, {substeps} substeps)")
     else:
-        dist_const = False
-        dist = np.concatenate([disturbance_table(disturbance, times, n),
-                               disturbance_table(disturbance, stage_times(steps, h, substeps), n).reshape(-1, n)])
+        ref = np.ascontiguousarray(reference_table(reference, times, n))
+        noise = sensor_noise(spec, rows, n)
+        if type(disturbance) is ConstantDisturbance:
+            dist_const = True
+            dist = np.ascontiguousarray(np.asarray(disturbance.value, dtype=float).reshape(1, n))
+        else:
+            dist_const = False
+            dist = np.concatenate([disturbance_table(disturbance, times, n),
+                                   disturbance_table(disturbance, stage_times(steps, h, substeps), n).reshape(-1, n)])
     q_step = 0.0 if spec.encoder_counts is None else 2.0 * np.pi / spec.encoder_counts
     ctype = controller_type(controller)
     limited = controller.limits is not None
@@ -185,8 +198,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
                 res.f if ctype.observer else none2, res.tau_cmd if limited else none2,
                 res.theta if flex else none2, res.tau_sensor if flex else none2)
     args = (plant_arrays(plant, chain), ctrl,
-            SensorArrays(float(q_step), float(spec.noise_std), int(spec.delay_samples), sensor_noise(spec, rows, n),
-                         spec.measure == "motor"),
+            SensorArrays(float(q_step), float(spec.noise_std), int(spec.delay_samples), noise, spec.measure == "motor"),
             Inputs(ref, dist_const, dist),
             RunSpec(x0, float(h), int(steps), substeps, float(max_speed), int(decimate)), logs)
     return args, res

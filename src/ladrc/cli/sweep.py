@@ -206,8 +206,9 @@ def add_parsers(sub) -> None:
     s.add_argument("study", metavar="STUDY", help="a study .toml path or a built-in study name")
     s.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (results, table, figures)")
     s.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default and at most: the cores available; 0: no Dask, in this "
-                   "process); with --scheduler, the workers to wait for (default 1)")
+                   help="default: no Dask, this process on one thread per core; 0: this process, one thread; "
+                   "N >= 1: a local Dask cluster of N worker processes (at most the cores available); with "
+                   "--scheduler, the workers to wait for (default 1)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a running Dask scheduler, [tcp://]host:port (default: $DASK_SCHEDULER_ADDRESS, "
                    "else a local cluster); it has 5 s to answer")
@@ -218,7 +219,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--engine", choices=("auto", "compiled", "pinocchio"), default=None,
                    help="simulator path (default: sweep.engine, else auto, the same as compiled: the compiled "
                    "engine, the Pinocchio path for a controller it does not support)")
-    s.add_argument("--chunk-size", type=int, default=None, metavar="N", help="samples per Dask task (default: auto)")
+    s.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help="samples per recorded chunk (one SQLite transaction; a Dask task) (default: auto)")
     s.add_argument("--no-plots", action="store_true", help="table only, no figures")
     s.add_argument("--format", choices=TABLE_FORMATS, default=None,
                    help="also export the results table as DIR/results.csv or DIR/results.parquet")

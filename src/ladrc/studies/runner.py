@@ -1,6 +1,6 @@
 """Running a study's samples on Dask: a local cluster by default, or a running one.
 
-* Default: ``distributed.LocalCluster(n_workers=<cores>, threads_per_worker=1,
+* ``workers=N``: ``distributed.LocalCluster(n_workers=N, threads_per_worker=1,
   processes=True)`` started inside this process and closed at the end; more
   workers than the cores available are capped (with a note).
 * ``scheduler="tcp://host:8786"`` (or the standard ``DASK_SCHEDULER_ADDRESS``
@@ -9,8 +9,14 @@
   installed and the study's files (a URDF given by path) at the same paths. The
   address is checked first (:func:`check_scheduler_address`); a scheduler that does
   not answer fails after :data:`CONNECT_TIMEOUT_S`.
-* ``workers=0``: no Dask; the samples run one after another in this process
-  (for debugging and profiling).
+* Default (no scheduler, ``workers`` not given): no Dask; the samples run in
+  this process on one thread per core (:mod:`.batch`: the single-run kernel
+  releases the GIL, what the samples share is prepared once), recorded chunk by
+  chunk by this process.
+* ``workers=0``: the same in one thread, one sample after another (for
+  debugging and profiling).
+* ``workers=N >= 1`` without a scheduler: a ``distributed.LocalCluster`` of ``N``
+  worker processes (one thread each), as with a scheduler.
 
 The samples still to run (those not yet in the results database) are sent in
 chunks (:func:`run_samples` is the task); results come back with
@@ -35,6 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
+from .batch import iter_chunks, run_chunk
 from .store import ResultStore, set_aside
 from .sweep import SampleOutcome, Study, StudyError, engine_runner, run_samples, sample_table
 
@@ -72,7 +79,7 @@ class SweepRun:
     compute_s : float
         Wall time from the first chunk sent to the last one received (s).
     workers : int
-        Worker processes (0: in this process).
+        Worker processes, or with ``where = "in-process"`` the threads of this process.
     where : str
         ``"LocalCluster"``, the scheduler's address, or ``"in-process"``.
     engine : str
@@ -220,6 +227,28 @@ def default_chunk_size(todo: int, workers: int) -> int:
     return int(min(10, max(1, todo // max(1, 8 * workers))))
 
 
+#: Seconds it takes to start the thread-safe (JIT) kernel when its cache is warm, resp. cold (a compile);
+#: :func:`default_threads` runs on threads only when that is won back.
+JIT_START_S = (1.5, 60.0)
+
+
+def default_threads(first_sample_s: float, remaining: int) -> int:
+    """Threads for the rest of an in-process study whose first sample took ``first_sample_s``: one per core,
+    unless the study is too small to win back the start of the JIT kernel (:data:`JIT_START_S`; the
+    ahead-of-time kernel holds the GIL, so only the JIT one runs on threads) or only one core is
+    available. One thread keeps whichever kernel is loaded."""
+    from ..compiled.engine import jit_is_cached, kernels
+
+    cores = available_cores()
+    if cores == 1 or remaining < 2:
+        return 1
+    if kernels().source == "jit":
+        return cores
+    serial = first_sample_s * remaining
+    start = JIT_START_S[0] if jit_is_cached() else JIT_START_S[1]
+    return cores if serial - serial / cores > 2.0 * start else 1
+
+
 def pending_samples(study: Study, store: ResultStore) -> list[int]:
     """Samples with at least one selected controller not yet recorded, in order."""
     done = store.done()
@@ -237,8 +266,9 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
     out_dir : Path
         Output folder: ``results.sqlite`` (:mod:`.store`) and a copy of the study file.
     workers : int, optional
-        Local worker processes (default and at most: the cores available); ``0`` runs in this
-        process. With a scheduler: the number of workers to wait for before starting (default 1).
+        Default: this process, one thread per core available (:mod:`.batch`); ``0``: this process, one
+        thread; ``N >= 1``: a local Dask cluster of ``N`` worker processes (at most the cores
+        available). With a scheduler: the number of workers to wait for before starting (default 1).
     scheduler : str, optional
         A running Dask scheduler (default: ``DASK_SCHEDULER_ADDRESS`` if set, else a local cluster).
     chunk_size : int, optional
@@ -304,16 +334,29 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
             return SweepRun(study.total, reused, 0, 0, time.perf_counter() - t0, 0.0, 0, "nothing to run", engine,
                             None, 0, 0)
         values = sample_table(study, todo)
-        if workers == 0:
+        if workers == 0 or (workers is None and address is None):
             if progress is not None:
                 progress(0, len(todo), 0, 0)
-            size = chunk_size or 1
             t1, c1 = time.perf_counter(), _cpu_seconds()
-            for i in range(0, len(todo), size):
-                record(run_samples(study, todo[i:i + size], values[i:i + size]), len(todo[i:i + size]))
+            threads = 1
+            if study.engine == "pinocchio":
+                size = chunk_size or 1
+                for i in range(0, len(todo), size):
+                    record(run_samples(study, todo[i:i + size], values[i:i + size]), len(todo[i:i + size]))
+            else:
+                start = 0
+                if workers is None:  # the first sample on the kernel that loads fastest says whether threads pay
+                    ts = time.perf_counter()
+                    record(run_chunk(study, todo[:1], values[:1]), 1)
+                    start = 1
+                    threads = default_threads(time.perf_counter() - ts, len(todo) - 1)
+                size = chunk_size or (1 if threads == 1 else default_chunk_size(len(todo) - start, threads))
+                for outcomes, count in iter_chunks(study, todo[start:], values[start:], threads=threads,
+                                                   chunk_size=size):
+                    record(outcomes, count)
             compute = time.perf_counter() - t1
             busy = (_cpu_seconds() - c1) / compute if compute > 0 else None
-            return SweepRun(study.total, reused, counts["done"], 0, time.perf_counter() - t0, compute, 0,
+            return SweepRun(study.total, reused, counts["done"], 0, time.perf_counter() - t0, compute, threads,
                             "in-process", engine, busy, counts["diverged"], counts["errors"], None,
                             (first_error or [None])[0])
         run = _run_on_dask(study, todo, values, reused, counts, record, t0, engine, workers, address,
@@ -341,7 +384,7 @@ def _run_on_dask(study, todo, values, reused, counts, record, t0, engine, worker
         chunks, futures = {}, []
         for i in range(0, len(todo), size):
             idx = todo[i:i + size]
-            fut = client.submit(run_samples, study_f, idx, values[i:i + size], pure=False,
+            fut = client.submit(run_chunk, study_f, idx, values[i:i + size], pure=False,
                                 key=f"{tag}-{idx[0]}")
             chunks[fut.key] = len(idx)
             futures.append(fut)
@@ -372,7 +415,8 @@ def summary_line(run: SweepRun) -> str:
     if run.ran == 0 and run.lost == 0:
         return f"all {run.total} samples were already recorded; nothing to run"
     busy = "" if run.busy_cores is None else f", workers busy {run.busy_cores:.2f} cores"
-    where = {"in-process": "in this process", "LocalCluster": f"LocalCluster, {run.workers} worker process(es)"}.get(
+    where = {"in-process": f"this process, {run.workers} thread(s)",
+             "LocalCluster": f"LocalCluster, {run.workers} worker process(es)"}.get(
         run.where, f"scheduler {run.where}, {run.workers} worker(s)")
     text = (f"{run.ran} samples in {run.wall_s:.1f} s ({run.samples_per_s:.2f} samples/s; "
             f"{run.compute_s:.1f} s computing) on {where}, engine {run.engine}{busy}; "

@@ -52,10 +52,12 @@ class Template:
     ----------
     links : Robot
         The arm ``[robot]`` loads (``model`` or ``urdf``), before payload, friction and drives.
+    share_tables : bool
+        False when the study varies :data:`PER_SAMPLE_TABLES` (each sample tabulates its own).
     tables : dict
         ``(controller, substeps) -> (Inputs, noise)``: the kernel's reference, disturbance and noise
-        tables (:func:`ladrc.compiled.simulate.prepare`'s ``tables``); empty when the study varies
-        :data:`PER_SAMPLE_TABLES`.
+        tables (:func:`ladrc.compiled.simulate.prepare`'s ``tables``), filled by the first sample of each
+        key (under ``lock``).
     """
 
     links: Robot

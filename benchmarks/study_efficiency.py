@@ -9,6 +9,12 @@ one after another on every core, nothing more.
 
 Prints one JSON object per measurement and, last, a summary object. Each sweep writes to a fresh
 folder under ``--out`` (default: a temporary folder), so nothing is reused.
+
+On a shared host the wall times move with the other load (``t_run`` by 3× within minutes here), so
+each row also gives ``E_cpu = samples × controllers × t_run_cpu / study_cpu``: the kernel's CPU
+time per run (``t_run_cpu``, this process's thread time over the same runs ``ladrc bench`` times)
+over the CPU time the study used (``busy_cores × compute_s``). ``E_cpu = 1`` is a study whose
+every CPU second went into the kernel; ``E = E_cpu × busy_cores / cores`` up to the start-up.
 """
 
 from __future__ import annotations
@@ -36,6 +42,31 @@ def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def kernel_cpu_per_run(scenario: str = "paper-tracking", repeat: int = 5) -> float:
+    """The median thread CPU time (s) of one kernel run of ``scenario``'s controllers (``ladrc bench``'s
+    loop, on the kernel ``ladrc bench`` uses)."""
+    from ladrc.compiled.batch import setup_cases
+    from ladrc.compiled.engine import ensure_aot
+    from ladrc.compiled.simulate import prepare
+    from ladrc.scenario import build, load_scenario
+
+    setup = build(load_scenario(scenario))
+    loop = ensure_aot().closed_loop
+    cases = setup_cases(setup)
+    args = [prepare(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, name=c.name,
+                    reference_kind=c.reference_kind, sensor=c.sensor, substeps=c.substeps,
+                    max_speed=c.max_speed)[0] for c in cases]
+    for a in args:
+        loop(*a)
+    times = []
+    for _ in range(repeat):
+        t0 = time.thread_time()
+        for a in args:
+            loop(*a)
+        times.append((time.thread_time() - t0) / len(args))
+    return sorted(times)[len(times) // 2]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, nargs="+", default=[200, 1000])
@@ -47,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     load0 = _load()
     bench = json.loads(_ladrc("bench", "paper-tracking").strip().splitlines()[-1])
     t_run = bench["loop_seconds_median"] / bench["controllers"]
-    print(json.dumps({"bench": bench, "t_run": t_run, "load": [load0, _load()]}), flush=True)
+    t_cpu = kernel_cpu_per_run()
+    print(json.dumps({"bench": bench, "t_run": t_run, "t_run_cpu": t_cpu, "load": [load0, _load()]}), flush=True)
     rows = []
     for n in args.samples:
         for w in args.workers:
@@ -63,11 +95,12 @@ def main(argv: list[str] | None = None) -> int:
             busy = None if m.group(5) is None else float(m.group(5))
             controllers = 2
             e = ran * controllers * t_run / cores / wall
+            e_cpu = None if busy is None else ran * controllers * t_cpu / (busy * compute)
             row = {"samples": n, "workers": w, "wall_s": wall, "compute_s": compute, "command_s": command_s,
-                   "samples_per_s": rate, "busy_cores": busy, "E": e, "load": [load_before, _load()]}
+                   "samples_per_s": rate, "busy_cores": busy, "E": e, "E_cpu": e_cpu, "load": [load_before, _load()]}
             rows.append(row)
             print(json.dumps(row), flush=True)
-    print(json.dumps({"t_run": t_run, "cores": cores, "runs": rows}))
+    print(json.dumps({"t_run": t_run, "t_run_cpu": t_cpu, "cores": cores, "runs": rows}))
     return 0
 
 

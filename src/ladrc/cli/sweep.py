@@ -211,7 +211,7 @@ def add_parsers(sub) -> None:
                    "--scheduler, the workers to wait for (default 1)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a running Dask scheduler, [tcp://]host:port (default: $DASK_SCHEDULER_ADDRESS, "
-                   "else a local cluster); it has 5 s to answer")
+                   "else none: this process, or --workers N's local cluster); it has 5 s to answer")
     s.add_argument("--controllers", default=None, metavar="A,B",
                    help="run only these controllers (default: sweep.controllers, else all)")
     s.add_argument("--samples", type=int, default=None, metavar="N",

@@ -136,7 +136,7 @@ def sample_results(study: Study, values: Sequence[float], closed_loop=None) -> d
     setup = sample_setup(study, values, tmpl)
     out = {}
     for c in study.controllers:
-        result = _run_one(setup, c, tmpl, closed_loop)
+        result = None if study.engine == "pinocchio" else _run_one(setup, c, tmpl, closed_loop)
         out[c] = engine_runner(study.engine)[0](setup, c) if result is None else result
     return out
 
@@ -155,7 +155,7 @@ def run_sample(study: Study, sample: int, values: Sequence[float], closed_loop) 
     out = []
     for c in study.controllers:
         try:
-            result = _run_one(setup, c, tmpl, closed_loop)
+            result = None if study.engine == "pinocchio" else _run_one(setup, c, tmpl, closed_loop)
             if result is None:
                 result = engine_runner(study.engine)[0](setup, c)
         except Exception as exc:  # noqa: BLE001

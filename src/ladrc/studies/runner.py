@@ -1,6 +1,13 @@
-"""Running a study's samples on Dask: a local cluster by default, or a running one.
+"""Running a study's samples: in this process on every core by default, or on Dask (a local cluster or a
+running one).
 
-* ``workers=N``: ``distributed.LocalCluster(n_workers=N, threads_per_worker=1,
+* Default (no scheduler, ``workers`` not given): no Dask; the samples run in
+  this process on one thread per core (:mod:`.batch`: the single-run kernel
+  releases the GIL, what the samples share is prepared once), recorded chunk by
+  chunk by this process.
+* ``workers=0``: the same in one thread, one sample after another (for
+  debugging and profiling).
+* ``workers=N >= 1``: ``distributed.LocalCluster(n_workers=N, threads_per_worker=1,
   processes=True)`` started inside this process and closed at the end; more
   workers than the cores available are capped (with a note).
 * ``scheduler="tcp://host:8786"`` (or the standard ``DASK_SCHEDULER_ADDRESS``
@@ -9,17 +16,9 @@
   installed and the study's files (a URDF given by path) at the same paths. The
   address is checked first (:func:`check_scheduler_address`); a scheduler that does
   not answer fails after :data:`CONNECT_TIMEOUT_S`.
-* Default (no scheduler, ``workers`` not given): no Dask; the samples run in
-  this process on one thread per core (:mod:`.batch`: the single-run kernel
-  releases the GIL, what the samples share is prepared once), recorded chunk by
-  chunk by this process.
-* ``workers=0``: the same in one thread, one sample after another (for
-  debugging and profiling).
-* ``workers=N >= 1`` without a scheduler: a ``distributed.LocalCluster`` of ``N``
-  worker processes (one thread each), as with a scheduler.
 
-The samples still to run (those not yet in the results database) are sent in
-chunks (:func:`run_samples` is the task); results come back with
+On Dask, the samples still to run (those not yet in the results database) are sent in
+chunks (:func:`.batch.run_chunk` is the Dask task); results come back with
 ``as_completed`` and the client process is the only writer. A chunk that fails
 as a whole (a worker process died) is not recorded: running the same command
 again runs it. A failed sample (one whose controller raised) is recorded with
@@ -270,7 +269,8 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
         thread; ``N >= 1``: a local Dask cluster of ``N`` worker processes (at most the cores
         available). With a scheduler: the number of workers to wait for before starting (default 1).
     scheduler : str, optional
-        A running Dask scheduler (default: ``DASK_SCHEDULER_ADDRESS`` if set, else a local cluster).
+        A running Dask scheduler (default: ``DASK_SCHEDULER_ADDRESS`` if set, else none: ``workers``
+        decides).
     chunk_size : int, optional
         Samples per task (default :func:`default_chunk_size`).
     progress : callable, optional

@@ -94,9 +94,10 @@ def _nan(study: Study) -> np.ndarray:
     return np.full((len(METRIC_NAMES), study.n), np.nan)
 
 
-def _run_one(setup: Setup, name: str, tmpl: Template, closed_loop):
+def _run_one(setup: Setup, name: str, tmpl: Template, closed_loop, chain: list):
     """One controller of ``setup`` on the single-run kernel (the template's tables reused), or ``None``
-    when the compiled engine cannot run it."""
+    when the compiled engine cannot run it. ``chain``: a list holding the sample's chain model once the
+    first controller has extracted it (every controller of a sample runs on the same plant)."""
     from ..compiled.batch import setup_cases
     from ..compiled.simulate import finish, prepare, restore_controller, unsupported_reason
     from ..simulation.plant import auto_substeps
@@ -109,11 +110,15 @@ def _run_one(setup: Setup, name: str, tmpl: Template, closed_loop):
     if substeps == "auto":  # resolved here as prepare() would, so that it names the tables' key
         q0, v0 = initial_state(setup.n, c.q0, c.v0)
         substeps = auto_substeps(as_plant(c.plant), q0, c.sample_time, v0, c.duration)
+    if not chain:
+        from ..compiled.model import chain_from_pinocchio
+
+        chain.append(chain_from_pinocchio(as_plant(c.plant).robot.model))
     key = (name, substeps)
     shared = tmpl.tables.get(key) if tmpl.share_tables else None
     args, res = prepare(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, c.sample_time,
                         name=name, reference_kind=c.reference_kind, sensor=c.sensor, substeps=substeps,
-                        max_speed=c.max_speed, tables=shared)
+                        max_speed=c.max_speed, chain=chain[0], tables=shared)
     if tmpl.share_tables and shared is None:
         with tmpl.lock:
             tmpl.tables.setdefault(key, (args[3], args[2].noise))
@@ -134,9 +139,9 @@ def sample_results(study: Study, values: Sequence[float], closed_loop=None) -> d
     closed_loop = _kernel(1) if closed_loop is None else closed_loop
     tmpl = template(study)
     setup = sample_setup(study, values, tmpl)
-    out = {}
+    out, chain = {}, []
     for c in study.controllers:
-        result = None if study.engine == "pinocchio" else _run_one(setup, c, tmpl, closed_loop)
+        result = None if study.engine == "pinocchio" else _run_one(setup, c, tmpl, closed_loop, chain)
         out[c] = engine_runner(study.engine)[0](setup, c) if result is None else result
     return out
 
@@ -152,10 +157,10 @@ def run_sample(study: Study, sample: int, values: Sequence[float], closed_loop) 
     except Exception as exc:  # noqa: BLE001 - a failing sample is data
         msg = f"{type(exc).__name__}: {exc}"
         return [SampleOutcome(sample, vals, c, "error", msg, _nan(study)) for c in study.controllers]
-    out = []
+    out, chain = [], []
     for c in study.controllers:
         try:
-            result = None if study.engine == "pinocchio" else _run_one(setup, c, tmpl, closed_loop)
+            result = None if study.engine == "pinocchio" else _run_one(setup, c, tmpl, closed_loop, chain)
             if result is None:
                 result = engine_runner(study.engine)[0](setup, c)
         except Exception as exc:  # noqa: BLE001

@@ -254,3 +254,205 @@ def test_the_nonlinear_simulation_grows_at_the_predicted_rate():
     window = slice(6, 20)  # after the start transient
     rate = np.polyfit(t[window], np.log(env[window]), 1)[0]
     assert rate == pytest.approx(p.max_real_s, rel=0.05)  # measured 0.2785 /s against 0.2789 /s
+
+
+# --- the model-aware LADRC laws (model = "gravity", "inverse-dynamics"; b0 = "scheduled") -------------
+
+from ladrc.analysis.coupled import OperatingPoint, ladrc_ss, operating_point  # noqa: E402
+from ladrc.controllers.ladrc import B0, G1, G2, U_PREV, Z3  # noqa: E402
+from ladrc.robot.dynamics import inverse_inertia_diagonal, mass_matrix  # noqa: E402
+
+MODES = [("none", True), ("gravity", False), ("gravity", True), ("inverse-dynamics", False)]
+
+
+def _at_equilibrium(ctrl, q, a_star):
+    """Put ``ctrl`` in the steady state of a constant measurement ``q`` with commanded acceleration
+    ``a_star`` (rad/s², shape (n,)): ``ẑ = [q, 0, −a*]``, the observer's input ``a*/b0`` (``a*`` with
+    inverse dynamics), the scheduled gain at ``q``; returns the torque it then holds (N·m)."""
+    n = ctrl.n
+    ctrl.reset(q)
+    if ctrl.scheduled_b0:
+        b0 = inverse_inertia_diagonal(ctrl.nominal, q)
+        h = ctrl.sample_time
+        ctrl._par[B0], ctrl._par[G1], ctrl._par[G2] = b0, 0.5 * h * h * b0, h * b0
+    b0 = ctrl._par[B0]
+    ctrl._state[Z3] = -a_star
+    ctrl._state[U_PREV] = a_star if ctrl.model == "inverse-dynamics" else a_star / b0
+    ctrl._started = True
+    zero = np.zeros(n)
+    tau = ctrl.update(0.0, q, q, zero, zero)
+    np.testing.assert_allclose(ctrl.update(0.0, q, q, zero, zero), tau, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ctrl.z[1], 0.0, atol=1e-12)
+    return tau
+
+
+@pytest.mark.parametrize("model,scheduled", MODES)
+def test_model_aware_realizations_reproduce_the_controller_class(bare, model, scheduled):
+    """Around a steady state with a nonzero commanded acceleration (so that D̂'s slope and the
+    scheduled b0's slope count), the controller's torque deviation under a small measured deviation
+    equals the realization's output, on the paper arm (coupled: the response reaches every joint)."""
+    nominal = bare.nominal_model("LADRC")
+    n, h = bare.n, 1e-3
+    ctrl = LADRC(h, [70.0, 15.0, 10.0, 10.0, 10.0, 10.0], inverse_inertia_diagonal(nominal, bare.q0), wo_ratio=5.0,
+                 model=model, nominal=nominal, scheduled_b0=scheduled)
+    q = bare.q0 + 0.1
+    a_star = np.array([0.5, -0.3, 0.8, 0.2, -0.6, 0.4])
+    tau_star = _at_equilibrium(ctrl, q, a_star)
+    css = ladrc_ss(ctrl, OperatingPoint(q, np.zeros(n), tau_star))
+    rng = np.random.default_rng(5)
+    dy = 1e-6 * rng.standard_normal((200, n))
+    zero = np.zeros(n)
+    got = np.array([ctrl.update(k * h, q + d, q, zero, zero) for k, d in enumerate(dy)]) - tau_star
+    w = np.zeros(css.A.shape[0])
+    want = []
+    for d in dy:
+        want.append(css.C @ w + css.D @ d)
+        w = css.A @ w + css.B @ d
+    want = np.array(want)
+    assert np.abs(got - want).max() <= 1e-5 * np.abs(want).max()
+    if model != "none":
+        off = css.D - np.diag(np.diag(css.D))
+        assert np.abs(off).max() > 0.1  # N·m/rad: the model couples the joints
+
+
+def test_inverse_dynamics_output_stage_is_the_finite_difference_of_the_model_torque(bare):
+    """At a moving operating point (v ≠ 0, so Coriolis counts), the inverse-dynamics realization's
+    output equals central differences of ``τ = D̂(q) a + n̂(q, v)`` (the controller's own
+    :meth:`~ladrc.LADRC.model_terms`) in ``q`` (through ``y``) and ``v`` (through ``ẑ2``)."""
+    nominal = bare.nominal_model("LADRC")
+    n, h = bare.n, 1e-3
+    ctrl = LADRC(h, np.full(n, 10.0), 1.0, wo_ratio=5.0, model="inverse-dynamics", nominal=nominal)
+    rng = np.random.default_rng(1)
+    q, v, a = bare.q0 + 0.2 * rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
+
+    def tau(qq, vv, aa):
+        k, D = ctrl.model_terms(qq, vv)
+        return D @ aa + k
+
+    css = ladrc_ss(ctrl, OperatingPoint(q, v, tau(q, v, a)))
+    eps = 1e-6
+    dq = np.column_stack([(tau(q + eps * e, v, a) - tau(q - eps * e, v, a)) / (2 * eps) for e in np.eye(n)])
+    dv = np.column_stack([(tau(q, v + eps * e, a) - tau(q, v - eps * e, a)) / (2 * eps) for e in np.eye(n)])
+    # u = C w + D y with ẑ = A w + B y: the y-part of u is (out) B + Qy, the ẑ-part is out = −D̂ K + Qz E2
+    from ladrc.analysis.linear import joint_loop_model
+
+    Kb = np.zeros((n, 3 * n))
+    E2 = np.zeros((n, 3 * n))
+    for j in range(n):
+        Kb[j, 3 * j:3 * j + 3] = joint_loop_model(10.0, 50.0, 1.0, 1.0, h).K
+        E2[j, 3 * j + 1] = 1.0
+    D = mass_matrix(nominal, q)
+    out = -D @ Kb + dv @ E2
+    np.testing.assert_allclose(css.C, out @ css.A, rtol=1e-6, atol=1e-6 * np.abs(css.C).max())
+    np.testing.assert_allclose(css.D, out @ css.B + dq, rtol=1e-6, atol=1e-6 * np.abs(css.D).max())
+
+
+def _from_reset(ctrl_ss_block, y0):
+    """The controller state ``w(0) = ẑ(−1)`` for which the first sample's estimate is the reset one,
+    ``ẑ(0) = [y0, 0, 0]`` per joint: ``A_c w + L y0 = ẑ(0)``."""
+    n = y0.size
+    target = np.zeros(3 * n)
+    target[0::3] = y0
+    return np.linalg.solve(ctrl_ss_block.A, target - ctrl_ss_block.B @ y0)
+
+
+def _linear_run(setup, name, dx0, steps):
+    """The predicted deviation of the link angles, ``T^k z(0)``, from a nudge ``dx0`` of the start pose
+    (the controller reset at the nudged measurement), shape (steps, n)."""
+    from ladrc.analysis.coupled import loop_at
+
+    n = setup.n
+    ctrl = setup.make_controller(name)
+    op = operating_point(setup.plant, setup.q0)
+    css = ladrc_ss(ctrl, op)
+    cl = loop_at(setup, ctrl, setup.q0)
+    z = np.zeros(cl.matrix.shape[0])
+    z[:n] = dx0
+    z[cl.nx:] = _from_reset(css, dx0)
+    out = np.empty((steps, n))
+    for k in range(steps):
+        out[k] = z[:n]
+        z = cl.matrix @ z
+    return out
+
+
+def _brute_force_linear_plant(setup, name, dx0, steps):
+    """The real controller object, in absolute coordinates, on the linearized ZOH plant about the start pose."""
+    n, h = setup.n, setup.scenario.sample_time
+    lin = linearize_plant(setup.plant, setup.q0)
+    Ad, Bd = zoh(lin.A, lin.B, h)
+    tau_star = operating_point(setup.plant, setup.q0).tau
+    ctrl = setup.make_controller(name)
+    ctrl.reset(setup.q0 + dx0)
+    x = np.zeros(Ad.shape[0])
+    x[:n] = dx0
+    zero = np.zeros(n)
+    out = np.empty((steps, n))
+    for k in range(steps):
+        out[k] = x[:n]
+        u = ctrl.update(k * h, setup.q0 + lin.C @ x, setup.q0, zero, zero) - tau_star
+        x = Ad @ x + Bd @ u
+    return out
+
+
+@pytest.fixture(scope="module")
+def bare_paper():
+    return build(load_scenario("paper-tracking-bare"))
+
+
+@pytest.mark.parametrize("name", ["LADRC-ID", "LADRC-G"])
+def test_model_aware_start_pose_prediction_matches_a_brute_force_simulation(bare_paper, name):
+    """The predicted loop ``T^k z(0)`` against the real controller object on the linearized plant: equal
+    trajectories (to the controller's second-order terms), so equal eigenvalues; LADRC-G's growth rate
+    from the brute-force run equals the predicted ``max_real_s``."""
+    setup = bare_paper
+    steps = 12000 if name == "LADRC-G" else 3000
+    # LADRC-G grows ~1e4-fold in 12 s: start small enough to stay linear
+    dx0 = (1e-9 if name == "LADRC-G" else 1e-6) * np.random.default_rng(2).standard_normal(setup.n)
+    pred = _linear_run(setup, name, dx0, steps)
+    brute = _brute_force_linear_plant(setup, name, dx0, steps)
+    assert np.abs(pred - brute).max() <= 1e-4 * np.abs(brute).max()
+    p = start_pose_stability(setup, name)
+    if name == "LADRC-G":
+        assert p.max_real_s > 0
+        t = np.arange(steps) * 1e-3
+        rate = np.polyfit(t[steps // 2:], np.log(np.linalg.norm(brute[steps // 2:], axis=1)), 1)[0]
+        assert rate == pytest.approx(p.max_real_s, rel=0.05)
+    else:
+        assert p.max_real_s < 0
+
+
+def test_inverse_dynamics_prediction_matches_the_nonlinear_closed_loop(bare_paper):
+    """The real simulator (RK4 on the nonlinear arm, the compiled engine), LADRC-ID holding the bare
+    paper arm's start pose from a 1e-4 rad nudge: its link angles follow the predicted ``T^k z(0)``."""
+    from ladrc.scenario import builtin_text, run_setup
+
+    d = tomllib.loads(builtin_text("paper-tracking-bare"))
+    q0 = np.array(d["initial"]["q"], dtype=float)
+    dx0 = 1e-4 * np.array([1.0, -1.0, 0.5, 1.0, -0.5, 1.0])
+    d["reference"] = {"kind": "step", "value": q0.tolist()}
+    d["initial"] = {"q": (q0 + dx0).tolist()}
+    d["duration"] = 2.0
+    d["controllers"] = {"LADRC-ID": d["controllers"]["LADRC-ID"]}
+    setup = build(LoadedScenario(parse_scenario(d, "nudge"), Path("."), "nudge"))
+    r = run_setup(setup, engine="compiled")["LADRC-ID"]
+    assert r.diverged is None
+    # the linearization about q0 (the reference), not the nudged start
+    base = dataclasses_replace_q0(setup, q0)
+    pred = _linear_run(base, "LADRC-ID", dx0, r.q.shape[0])
+    dev = r.q - q0
+    assert np.abs(dev - pred).max() <= 1e-5 * np.abs(dev).max()  # measured 9e-7
+
+
+def dataclasses_replace_q0(setup, q0):
+    import dataclasses
+
+    return dataclasses.replace(setup, q0=np.asarray(q0, dtype=float))
+
+
+def test_bare_paper_arm_inverse_dynamics_is_stable_along_the_reference_and_the_papers_law_is_not(bare_paper):
+    paper = analyze_coupled(bare_paper, "LADRC", poses=8)
+    inv = analyze_coupled(bare_paper, "LADRC-ID", poses=8)
+    assert not paper.stable_along_reference and paper.poses[0].max_real_s > 0
+    assert inv.stable_along_reference and all(p.max_real_s < 0 for p in inv.poses)
+    assert max(p.max_real_s for p in inv.poses) < -5.0  # measured −8.95 /s at worst, −9.01 /s at q0

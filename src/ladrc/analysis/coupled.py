@@ -25,17 +25,33 @@ an artefact of the regularization, not a damping the real joint has.
 ``measure = "motor"``, the motor angle; ``d = delay_samples`` becomes ``d·n`` shift-register
 states. Quantization and noise are not in the loop (they set the noise gain below).
 
-**Controllers**: each joint's controller as a discrete state-space system from its measured angle
-``y_j`` to its torque ``u_j``: ``w(k+1) = A_c w(k) + B_c y(k)``, ``u(k) = C_c w(k) + D_c y(k)``
-(the reference is an exogenous input: it does not change the loop). One function per controller
-law (:data:`CONTROLLER_REALIZATIONS`) returns those four matrices, built from the controllers'
-own gain functions (:func:`~ladrc.controllers.leso_gains`,
-:func:`~ladrc.controllers.bandwidth_pd_gains`, :func:`~ladrc.controllers.ladrc.leso_matrices`):
+**Controllers**: the controller as a discrete state-space system from the measured angles ``y``
+to the torques ``u``: ``w(k+1) = A_c w(k) + B_c y(k)``, ``u(k) = C_c w(k) + D_c y(k)``
+(:class:`ControllerSS`; the reference is an exogenous input: it does not change the loop),
+linearized about an :class:`OperatingPoint` ``(q*, v*, τ*)`` (``τ*`` the plant's operating torque,
+:func:`operating_point`). One function per controller law (:data:`CONTROLLER_REALIZATIONS`, and per
+LADRC ``model``, :data:`LADRC_MODEL_REALIZATIONS`), built from :func:`.linear.joint_loop_model` (the
+one definition of a joint's observer and PD law):
 
-* LADRC, paper and tracking law (they differ only in the exogenous reference terms): with
-  ``ẑ(k) = (I − L C)(Φ ẑ(k−1) + Γ u(k−1)) + L y(k)`` and ``u(k) = −(K/b0) ẑ(k)``,
-  ``K = [K_p, K_d, 1]``, the state ``w(k) = ẑ(k−1)`` gives
-  ``A_c = (I − L C)(Φ − Γ K/b0)``, ``B_c = L``, ``C_c = −(K/b0) A_c``, ``D_c = −(K/b0) L``.
+* LADRC, every mode: with ``ẑ(k) = (I − L C)(Φ ẑ(k−1) + G a(k−1)) + L y(k)``, ``G = [h²/2, h, 0]``,
+  and the commanded acceleration ``a(k) = u0 − ẑ3 = −K ẑ(k)``, ``K = [K_p, K_d, 1]`` (the observer's
+  prediction input ``b0·u_prev`` is ``a`` in every mode, limits aside), the state ``w(k) = ẑ(k−1)``
+  gives ``A_c = (I − L C)(Φ − G K)``, ``B_c = L`` per joint; the modes differ in the output stage
+  ``δτ = P δa + Q_z δẑ2 + Q_y δy`` (so ``C_c = (−P K + Q_z E_2) A_c``, ``D_c = (−P K + Q_z E_2) L + Q_y``):
+
+  - ``model = "none"``: ``P = diag(1/b0)``, decentralized (the paper's and the tracking law differ
+    only in the reference terms);
+  - ``model = "gravity"``: ``P = diag(1/b0)``, ``Q_z = F̂_v``, ``Q_y = ∂Ĝ/∂q(q*)`` (Pinocchio's
+    ``computeGeneralizedGravityDerivatives``);
+  - ``model = "inverse-dynamics"``: ``τ = RNEÂ(y, ẑ2, a) + F̂_v ẑ2``, so ``P = D̂(q*)``,
+    ``Q_z = ∂RNEÂ/∂v + F̂_v``, ``Q_y = ∂RNEÂ/∂q`` (``computeRNEADerivatives``) at
+    ``(q*, v*, a*)``, ``a* = D̂⁻¹(τ* − n̂(q*, v*) − F̂_v v*)``;
+  - ``b0 = "scheduled"`` (with "none" or "gravity"): ``b0 = [D̂(q*)⁻¹]_jj`` in ``P`` and, from
+    ``τ = a/b0(y) + k``, ``Q_y`` gains ``−(τ* − k*)_j/b0_j · ∂b0_j/∂q`` (central differences,
+    step 1e-6 rad).
+
+  The hats are the controller's own nominal model (``ctrl.nominal``: ``[robot]`` with viscous
+  friction and drive inertia, no payload, ``model_mass_scale``), so model errors are in the loop.
 * PID: with ``e = −y`` and the state ``w(k) = [I(k−1), y(k−1)]``,
   ``u = K_i I(k−1) + (K_d/h) y(k−1) − (K_p + K_i h + K_d/h) y(k)`` (both derivative forms
   coincide for a constant reference).
@@ -46,8 +62,9 @@ positive: unstable) and the *worst joint*, the joint whose angle carries the lar
 the worst mode's eigenvector. Actuator limits are not in the model.
 
 Per joint, :func:`joint_margins` adds the delay to the single-joint loop of :mod:`.linear`:
-the loop broken at joint ``j``'s input, ``L(z) = −C_j(z) z^{−d} P_j(z)``, ``P_j`` the ZOH double
-integrator with the joint's model gain ``b_j = [D(q0)⁻¹]_jj``; its phase margin, its gain margin at
+the loop broken at joint ``j``'s input, ``L(z) = −C_j(z) z^{−d} P_j(z)``, ``C_j`` the joint's own
+controller (:func:`joint_ss`), ``P_j`` the ZOH double integrator with the joint's model gain
+``b_j = [D(q0)⁻¹]_jj`` (``b_j = 1`` with ``model = "inverse-dynamics"``, the joint seen through ``D̂``); its phase margin, its gain margin at
 the phase crossovers, and the torque noise ``|C_j(−1)|·σ_y`` that the encoder step ``Δ`` and
 the noise ``σ`` put on the torque (``σ_y² = σ² + Δ²/12``).
 """
@@ -62,8 +79,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import expm
 
-from ..controllers import LADRC, PID, bandwidth_pd_gains, leso_gains
-from ..controllers.ladrc import leso_matrices
+from ..controllers import LADRC, PID
 from ..errors import InputError
 
 #: Poses along the reference (besides the start pose) analysed by default.
@@ -75,17 +91,68 @@ JointSS = tuple[np.ndarray, np.ndarray, np.ndarray, float]
 
 # --- controllers: one function per law --------------------------------------------------------------
 
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Where the loop is linearized: the plant's pose, velocity and operating torque.
+
+    Attributes
+    ----------
+    q : ndarray, shape (n,), rad
+    v : ndarray, shape (n,), rad/s
+    tau : ndarray, shape (n,), N·m
+        The torque the drives apply there (``τ* = ID(q*, v*, a*)`` of the plant, friction and the
+        flexible drives' rotor inertia included): what the controller's output settles to.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+
+
+@dataclass(frozen=True)
+class ControllerSS:
+    """A controller (every joint) as ``w(k+1) = A w(k) + B y(k)``, ``u(k) = C w(k) + D y(k)``.
+
+    Attributes
+    ----------
+    A : ndarray, shape (m, m)
+    B : ndarray, shape (m, n), from the measured angles (rad)
+    C : ndarray, shape (n, m), to the torques (N·m)
+    D : ndarray, shape (n, n), N·m/rad
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def decentralized(joints: list[JointSS]) -> ControllerSS:
+    """The block-diagonal :class:`ControllerSS` of independent per-joint controllers."""
+    n = len(joints)
+    sizes = [c[0].shape[0] for c in joints]
+    m = sum(sizes)
+    A, B, C, D = np.zeros((m, m)), np.zeros((m, n)), np.zeros((n, m)), np.zeros((n, n))
+    o = 0
+    for j, (a, b, c, d) in enumerate(joints):
+        k = sizes[j]
+        A[o:o + k, o:o + k] = a
+        B[o:o + k, j] = b
+        C[j, o:o + k] = c
+        D[j, j] = d
+        o += k
+    return ControllerSS(A, B, C, D)
+
+
 def ladrc_joint_ss(ctrl: LADRC, j: int) -> JointSS:
-    """Joint ``j`` (0-based) of a LADRC (paper or tracking law) as ``(A_c, B_c, C_c, D_c)`` from
-    the measured angle (rad) to the torque (N·m); state ``ẑ(k−1)`` (see the module docstring)."""
-    h = ctrl.sample_time
-    L = leso_gains(np.array([ctrl.wo[j]]), h)[:, 0]
-    Phi, Gamma = leso_matrices(float(ctrl.b0[j]), h)
-    kp, kd = bandwidth_pd_gains(np.array([ctrl.wc[j]]), np.array([ctrl.xi[j]]), h, ctrl.pd_gains)
-    K = np.array([kp[0], kd[0], 1.0]) / ctrl.b0[j]
-    F = np.eye(3) - np.outer(L, [1.0, 0.0, 0.0])
-    A = F @ (Phi - np.outer(Gamma, K))
-    return A, L, -K @ A, float(-K @ L)
+    """Joint ``j`` (0-based) of a LADRC's decentralized part (the paper's law, or any law's observer
+    with its own ``b0``) as ``(A_c, B_c, C_c, D_c)`` from the measured angle (rad) to ``u0 − ẑ3`` over
+    ``b0``; state ``ẑ(k−1)``. The matrices are :func:`.linear.joint_loop_model`'s (one definition)."""
+    from .linear import joint_loop_model
+
+    m = joint_loop_model(float(ctrl.wc[j]), float(ctrl.wo[j]), float(ctrl.xi[j]), float(ctrl.b0[j]),
+                         ctrl.sample_time, ctrl.pd_gains)
+    return m.A_c, m.B_c[:, 0], m.C_c[0], float(m.D_c[0, 0])
 
 
 def pid_joint_ss(ctrl: PID, j: int) -> JointSS:
@@ -96,16 +163,141 @@ def pid_joint_ss(ctrl: PID, j: int) -> JointSS:
             -(kp + ki * h + kd / h))
 
 
-#: The realization of each controller class; a new law (e.g. a model-based LADRC mode) adds one entry.
-CONTROLLER_REALIZATIONS: dict[type, Callable[[object, int], JointSS]] = {LADRC: ladrc_joint_ss, PID: pid_joint_ss}
+def _ladrc_with_output(ctrl: LADRC, P: np.ndarray, Qz: np.ndarray, Qy: np.ndarray) -> ControllerSS:
+    """Every joint's observer and PD law, then the output stage ``δτ = P δa + Qz δẑ2 + Qy δy``.
+
+    ``δa = −K ẑ(k)`` is the commanded acceleration ``u0 − ẑ3`` (``K = [K_p, K_d, 1]`` per joint); in
+    every mode the observer's prediction input is ``b0 u_prev = a`` (limits aside), so the observer
+    and law block is the same; ``ẑ(k) = A_c w + L y``. P, Qz, Qy: shape (n, n)."""
+    from .linear import joint_loop_model
+
+    n, h = ctrl.n, ctrl.sample_time
+    A, B = np.zeros((3 * n, 3 * n)), np.zeros((3 * n, n))
+    K, E2 = np.zeros((n, 3 * n)), np.zeros((n, 3 * n))
+    for j in range(n):
+        m = joint_loop_model(float(ctrl.wc[j]), float(ctrl.wo[j]), float(ctrl.xi[j]), float(ctrl.b0[j]), h,
+                             ctrl.pd_gains)
+        s = slice(3 * j, 3 * j + 3)
+        A[s, s] = m.A_c
+        B[s, j] = m.B_c[:, 0]
+        K[j, s] = m.K
+        E2[j, 3 * j + 1] = 1.0
+    out = -P @ K + Qz @ E2  # δτ = out ẑ(k) + Qy δy
+    return ControllerSS(A, B, out @ A, out @ B + Qy)
 
 
-def controller_ss(ctrl) -> list[JointSS]:
-    """Every joint's ``(A_c, B_c, C_c, D_c)`` of a controller (see :data:`CONTROLLER_REALIZATIONS`)."""
+def _b0_schedule_terms(ctrl: LADRC, op: OperatingPoint, k_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``b0 = "scheduled"``: ``b0(q*)`` and the output's term ``−(τ* − k*)_j/b0_j ∂b0_j/∂q`` (n, n), from
+    ``τ = a/b0(y) + k`` with ``a* = b0 (τ* − k*)``; ``∂b0/∂q`` by central differences (step 1e-6 rad)
+    of ``[D̂(q)⁻¹]_jj`` on the controller's nominal model. Without scheduling: ``(b0, 0)``."""
+    n = ctrl.n
+    if not ctrl.scheduled_b0:
+        return np.asarray(ctrl.b0, dtype=float), np.zeros((n, n))
+    from ..robot.dynamics import inverse_inertia_diagonal
+
+    q = np.asarray(op.q, dtype=float)
+    b0 = inverse_inertia_diagonal(ctrl.nominal, q)
+    eps = 1e-6
+    db = np.column_stack([(inverse_inertia_diagonal(ctrl.nominal, q + eps * e)
+                           - inverse_inertia_diagonal(ctrl.nominal, q - eps * e)) / (2 * eps) for e in np.eye(n)])
+    return b0, -((np.asarray(op.tau) - k_star) / b0)[:, None] * db
+
+
+def ladrc_none_ss(ctrl: LADRC, op: OperatingPoint | None = None) -> ControllerSS:
+    """``model = "none"`` (the paper's law): ``τ = (u0 − ẑ3)/b0``, decentralized; ``b0 = "scheduled"``
+    frozen at ``b0(q*)`` plus its slope (needs ``op``)."""
+    if not ctrl.scheduled_b0:
+        return decentralized([ladrc_joint_ss(ctrl, j) for j in range(ctrl.n)])
+    if op is None:
+        raise InputError("analyze: b0 = 'scheduled' is linearized at an operating point (none given)")
+    b0, Qy = _b0_schedule_terms(ctrl, op, np.zeros(ctrl.n))
+    n = ctrl.n
+    return _ladrc_with_output(ctrl, np.diag(1.0 / b0), np.zeros((n, n)), Qy)
+
+
+def ladrc_gravity_ss(ctrl: LADRC, op: OperatingPoint) -> ControllerSS:
+    """``model = "gravity"``: ``τ = (u0 − ẑ3)/b0 + Ĝ(y) + F̂_v ẑ2``, so ``Qz = F̂_v`` and ``Qy = ∂Ĝ/∂q(q*)``
+    (Pinocchio's ``computeGeneralizedGravityDerivatives`` on the controller's nominal model)."""
+    from ..robot.dynamics import gravity_torque
+
+    m = ctrl.nominal
+    q = np.asarray(op.q, dtype=float)
+    dG = np.array(pin.computeGeneralizedGravityDerivatives(m.model, m.model.createData(), q), dtype=float)
+    k_star = gravity_torque(m, q) + m.viscous_friction * np.asarray(op.v, dtype=float)
+    b0, Qb = _b0_schedule_terms(ctrl, op, k_star)
+    return _ladrc_with_output(ctrl, np.diag(1.0 / b0), np.diag(m.viscous_friction), dG + Qb)
+
+
+def ladrc_inverse_dynamics_ss(ctrl: LADRC, op: OperatingPoint) -> ControllerSS:
+    """``model = "inverse-dynamics"``: ``τ = RNEÂ(y, ẑ2, a) + F̂_v ẑ2`` with ``a = u0 − ẑ3``, so
+    ``P = D̂(q*)``, ``Qz = ∂RNEÂ/∂v + F̂_v``, ``Qy = ∂RNEÂ/∂q`` (Pinocchio's ``computeRNEADerivatives``
+    on the controller's nominal model) at ``(q*, v*, a*)``, ``a* = D̂⁻¹(τ* − n̂(q*, v*) − F̂_v v*)`` the
+    commanded acceleration at which the controller gives the plant's operating torque."""
+    m = ctrl.nominal
+    model, data = m.model, m.model.createData()
+    q, v = np.asarray(op.q, dtype=float), np.asarray(op.v, dtype=float)
+    n = ctrl.n
+    D = np.array(pin.crba(model, data, q), dtype=float)
+    D = np.triu(D) + np.triu(D, 1).T
+    nle = np.array(pin.rnea(model, data, q, v, np.zeros(n)), dtype=float)
+    a = np.linalg.solve(D, np.asarray(op.tau, dtype=float) - nle - m.viscous_friction * v)
+    dq, dv, _ = (np.array(x, dtype=float) for x in pin.computeRNEADerivatives(model, data, q, v, a))
+    return _ladrc_with_output(ctrl, D, dv + np.diag(m.viscous_friction), dq)
+
+
+#: The realization of each LADRC ``model`` (one function per law).
+LADRC_MODEL_REALIZATIONS: dict[str, Callable[[LADRC, OperatingPoint], ControllerSS]] = {
+    "none": ladrc_none_ss, "gravity": ladrc_gravity_ss, "inverse-dynamics": ladrc_inverse_dynamics_ss}
+
+
+def ladrc_ss(ctrl: LADRC, op: OperatingPoint | None = None) -> ControllerSS:
+    """A LADRC in any mode (:data:`LADRC_MODEL_REALIZATIONS`), linearized at ``op`` (needed unless
+    ``model = "none"`` with a fixed ``b0``)."""
+    if op is None and (ctrl.model != "none" or ctrl.scheduled_b0):
+        raise InputError(f"analyze: LADRC model = {ctrl.model!r} is linearized at an operating point (none given)")
+    return LADRC_MODEL_REALIZATIONS[ctrl.model](ctrl, op)
+
+
+def pid_ss(ctrl: PID, op: OperatingPoint | None = None) -> ControllerSS:
+    """A PID (decentralized, :func:`pid_joint_ss`); ``op`` is not needed."""
+    return decentralized([pid_joint_ss(ctrl, j) for j in range(ctrl.n)])
+
+
+#: The realization of each controller class; a new law adds one entry.
+CONTROLLER_REALIZATIONS: dict[type, Callable[[object, OperatingPoint | None], ControllerSS]] = {
+    LADRC: ladrc_ss, PID: pid_ss}
+
+
+def controller_ss(ctrl, op: OperatingPoint | None = None) -> ControllerSS:
+    """A controller's :class:`ControllerSS` at ``op`` (see :data:`CONTROLLER_REALIZATIONS`)."""
     for cls, fn in CONTROLLER_REALIZATIONS.items():
         if isinstance(ctrl, cls):
-            return [fn(ctrl, j) for j in range(ctrl.n)]
+            return fn(ctrl, op)
     raise InputError(f"analyze: no linear model of a {type(ctrl).__name__} controller")
+
+
+def joint_ss(ctrl) -> list[JointSS]:
+    """Each joint's own loop ``(A_c, B_c, C_c, D_c)`` for the per-joint margins: a PID's joints; a LADRC's
+    decentralized part (with ``model = "inverse-dynamics"``, ``b0 = 1``: the joint seen through ``D̂``)."""
+    if isinstance(ctrl, LADRC):
+        return [ladrc_joint_ss(ctrl, j) for j in range(ctrl.n)]
+    if isinstance(ctrl, PID):
+        return [pid_joint_ss(ctrl, j) for j in range(ctrl.n)]
+    raise InputError(f"analyze: no linear model of a {type(ctrl).__name__} controller")
+
+
+def operating_point(plant, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> OperatingPoint:
+    """The plant's operating torque about ``(q, v, a)``: ``ID(q, v, a)`` of the links (rigid joints' rotor
+    inertia in it) ``+ B_m a`` on flexible joints ``+ F_v v`` (the drives' viscous friction)."""
+    n = plant.n
+    q = np.asarray(q, dtype=float)
+    v = np.zeros(n) if v is None else np.asarray(v, dtype=float)
+    a = np.zeros(n) if a is None else np.asarray(a, dtype=float)
+    model = plant.robot.model
+    tau = np.array(pin.rnea(model, model.createData(), q, v, a), dtype=float)
+    d = plant.drives
+    tau += np.where(np.asarray(plant.flexible, dtype=bool), d.rotor_inertia * a, 0.0) + d.viscous * v
+    return OperatingPoint(q.copy(), v.copy(), tau)
 
 
 # --- plant ------------------------------------------------------------------------------------------
@@ -258,34 +450,23 @@ class ClosedLoop:
         return float(re[i]), int(np.argmax(share)) + 1, complex(w[i])
 
 
-def closed_loop(Ad: np.ndarray, Bd: np.ndarray, Cm: np.ndarray, ctrl: list[JointSS], delay: int, h: float,
-                angle_index: np.ndarray | None = None) -> ClosedLoop:
-    """Assemble plant ``(A_d, B_d, C_m)``, a ``delay``-sample line and per-joint controllers.
+def closed_loop(Ad: np.ndarray, Bd: np.ndarray, Cm: np.ndarray, ctrl: ControllerSS | list[JointSS], delay: int,
+                h: float, angle_index: np.ndarray | None = None) -> ClosedLoop:
+    """Assemble plant ``(A_d, B_d, C_m)``, a ``delay``-sample line and the controller.
 
     Parameters
     ----------
     Ad, Bd, Cm : ndarray, shapes (nx, nx), (nx, n), (n, nx)
-    ctrl : list of JointSS, length n
+    ctrl : ControllerSS, or list of JointSS (length n, independent joints)
     delay : int, samples
     h : float, s
     """
     nx, n = Bd.shape
     nd = delay * n
-    sizes = [c[0].shape[0] for c in ctrl]
-    nc = sum(sizes)
+    c = decentralized(ctrl) if isinstance(ctrl, list) else ctrl
+    Ac, Bc, Cc, Dc = c.A, c.B, c.C, c.D
+    nc = Ac.shape[0]
     N = nx + nd + nc
-    Ac = np.zeros((nc, nc))
-    Bc = np.zeros((nc, n))
-    Cc = np.zeros((n, nc))
-    Dc = np.zeros((n, n))
-    o = 0
-    for j, (a, b, c, dd) in enumerate(ctrl):
-        m = sizes[j]
-        Ac[o:o + m, o:o + m] = a
-        Bc[o:o + m, j] = b
-        Cc[j, o:o + m] = c
-        Dc[j, j] = dd
-        o += m
     # y(k) = Y z(k): the measured angles, from the plant (no delay) or the line's last stage
     Y = np.zeros((n, N))
     if delay == 0:
@@ -313,7 +494,8 @@ def loop_at(setup, ctrl, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarr
     lin = linearize_plant(setup.plant, q, v, a, sens.measure)
     h = setup.scenario.sample_time
     Ad, Bd = zoh(lin.A, lin.B, h)
-    return closed_loop(Ad, Bd, lin.C, controller_ss(ctrl), sens.delay_samples, h)
+    op = operating_point(setup.plant, q, v, a)
+    return closed_loop(Ad, Bd, lin.C, controller_ss(ctrl, op), sens.delay_samples, h)
 
 
 @dataclass(frozen=True)
@@ -472,7 +654,9 @@ def margins_of(setup, name: str) -> list[JointMargins]:
     s = setup.sensor
     sig = measurement_std(s.encoder_counts, s.noise_std)
     h = setup.scenario.sample_time
-    return [joint_margins(c, float(b[j]), h, s.delay_samples, sig, j + 1) for j, c in enumerate(controller_ss(ctrl))]
+    if isinstance(ctrl, LADRC) and ctrl.model == "inverse-dynamics":
+        b = np.ones(setup.n)  # q̈ = D⁻¹ D̂ a ≈ a: unit gain with the exact model
+    return [joint_margins(c, float(b[j]), h, s.delay_samples, sig, j + 1) for j, c in enumerate(joint_ss(ctrl))]
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,9 @@ class JointLoopModel:
         ``(I - L C) Φ``, the estimation error's transition matrix.
     control_matrix : ndarray, shape (2, 2)
         ``A_p - G_p [K_p, K_d]``: the plant under the PD law with exact estimates.
+    K : ndarray, shape (3,)
+        ``[K_p, K_d, 1]``: the commanded acceleration is ``u0 − ẑ3 = −K ẑ`` (constant reference);
+        :mod:`.coupled` builds every LADRC mode's realization from ``A_c``, ``B_c`` and ``K``.
     """
 
     sample_time: float
@@ -96,6 +99,7 @@ class JointLoopModel:
     D_c: np.ndarray
     observer_matrix: np.ndarray
     control_matrix: np.ndarray
+    K: np.ndarray
 
 
 def joint_loop_model(wc: float, wo: float, xi: float, b0: float, sample_time: float,
@@ -134,7 +138,7 @@ def joint_loop_model(wc: float, wo: float, xi: float, b0: float, sample_time: fl
         sample_time=h, wc=float(wc), wo=float(wo), xi=float(xi), b0=float(b0),
         A_p=A_p, B_p=(b0 * G_p)[:, None], C_p=np.array([[1.0, 0.0]]),
         A_c=A_c, B_c=L[:, None], C_c=(-(K / b0) @ A_c)[None, :], D_c=np.array([[-(K / b0) @ L]]),
-        observer_matrix=F @ Phi, control_matrix=A_p - np.outer(G_p, K[:2]))
+        observer_matrix=F @ Phi, control_matrix=A_p - np.outer(G_p, K[:2]), K=K)
 
 
 def closed_loop_matrix(model: JointLoopModel, ratio: float = 1.0) -> np.ndarray:

@@ -38,7 +38,7 @@ def cmd_identify(args) -> int:
     """Identify a log (or write an excitation scenario with ``--excite``)."""
     import tomli_w
 
-    from ..analysis.coupled import controller_ss
+    from ..analysis.coupled import joint_ss
     from ..errors import InputError
     from ..identify import excitation_scenario, excited_joints, identify_joint, read_log, stable_ratio_interval
     from ..scenario import build, load_scenario
@@ -92,7 +92,7 @@ def cmd_identify(args) -> int:
               f"the delay is in the log's samples")
     for name, spec in setup.scenario.controllers.items():
         ctrl = setup.make_controller(name)
-        css = controller_ss(ctrl)
+        css = joint_ss(ctrl)
         for j, e in est.items():
             b0 = float(ctrl.b0[j]) if spec.type == "ladrc" else e.b
             rng = stable_ratio_interval(css[j], b0, e.viscous_friction, e.delay_samples, h)

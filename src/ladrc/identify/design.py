@@ -1,7 +1,7 @@
 """From identified parameters to the controller: the stable ``b/b0`` interval and a scenario fragment.
 
 :func:`stable_ratio_interval` answers "how far may the true ``b`` be from the controller's ``b0``":
-the sampled loop of one joint — its controller (:func:`ladrc.analysis.coupled.controller_ss`),
+the sampled loop of one joint — its controller (:func:`ladrc.analysis.coupled.joint_ss`),
 the plant ``q̈ = b (u − F_v q̇)`` held by a zero-order hold, and the identified delay — is stable
 for ``b = r·b0`` with ``r`` in the returned interval (the connected one containing 1; a log grid of
 100 points per decade brackets each end, then bisection to a relative 1e-9).

@@ -244,9 +244,9 @@ def judge(result, params: dict, limit: np.ndarray, noise_bound: np.ndarray, dura
 
 
 def linear_poses(setup: Setup, poses: int) -> list[tuple]:
-    """The ZOH plant ``(A_d, B_d, C_m)`` linearized at the start pose and at ``poses`` poses along the
+    """The ZOH plant ``(A_d, B_d, C_m)``, delay, sample time and operating point linearized at the start pose and at ``poses`` poses along the
     reference (:func:`ladrc.analysis.coupled.coupled_stability`'s poses), computed once per tuning."""
-    from ..analysis.coupled import linearize_plant, zoh
+    from ..analysis.coupled import linearize_plant, operating_point, zoh
 
     sens = setup.sensor.for_plant(setup.plant.any_flexible)
     h = setup.scenario.sample_time
@@ -257,7 +257,7 @@ def linear_poses(setup: Setup, poses: int) -> list[tuple]:
     for q, v, a in points:
         lin = linearize_plant(setup.plant, q, v, a, sens.measure)
         Ad, Bd = zoh(lin.A, lin.B, h)
-        out.append((Ad, Bd, lin.C, sens.delay_samples, h))
+        out.append((Ad, Bd, lin.C, sens.delay_samples, h, operating_point(setup.plant, q, v, a)))
     return out
 
 
@@ -265,10 +265,10 @@ def linear_growth(setup: Setup, name: str, params: dict, poses: list[tuple]) -> 
     """The largest ``Re(ln z)/h`` (1/s) of the coupled closed loop with these gains over ``poses``."""
     from ..analysis.coupled import closed_loop, controller_ss
 
-    css = controller_ss(with_parameters(setup, name, params).make_controller(name))
+    ctrl = with_parameters(setup, name, params).make_controller(name)
     worst = -math.inf
-    for Ad, Bd, C, delay, h in poses:
-        rho = float(np.max(np.abs(closed_loop(Ad, Bd, C, css, delay, h).eigenvalues())))
+    for Ad, Bd, C, delay, h, op in poses:
+        rho = float(np.max(np.abs(closed_loop(Ad, Bd, C, controller_ss(ctrl, op), delay, h).eigenvalues())))
         worst = max(worst, math.log(rho) / h if rho > 0 else -math.inf)
     return worst
 

@@ -220,3 +220,37 @@ def test_a_wrong_b0_in_the_scenario_is_recovered_through_the_model_seed(tmp_path
     assert r.start_full.diverged is not None
     assert r.best_full.diverged is None and r.best_full.linear_growth < r.start_full.linear_growth
     assert any("model-based seed" in n for n in r.notes)
+
+
+def test_tune_models_runs_the_same_search_per_model_and_keeps_the_best(undamped):
+    from ladrc.controllers.ladrc import MODELS
+    from ladrc.studies.tune import tune_models
+
+    setup = build(load_scenario(undamped))
+    r = tune_models(setup, "LADRC", MODELS, passes=1)
+    assert set(r.by_model) == set(MODELS)
+    assert r.model == min(r.by_model, key=lambda m: r.by_model[m].best_full.key())
+    # no worse than the scenario's own controller (model = "none", its gains) over the whole scenario
+    assert r.best_full.key() <= r.by_model["none"].start_full.key()
+    assert "b0_scale" not in r.by_model["inverse-dynamics"].best.params  # no b0 with inverse dynamics
+    assert "b0_scale" in r.by_model["gravity"].best.params
+    assert any(n.startswith("picked model = ") for n in r.notes)
+    assert sum(n.startswith("model ") for n in r.notes) == 3
+    assert r.tuned["controllers"]["LADRC"].get("model", "none") == r.model
+    d = dict(r.tuned)
+    d["sensors"] = {**d.get("sensors", {}), "encoder_counts": DEFAULT_ENCODER_COUNTS}
+    res = run_setup(load_scenario_from_dict(d, undamped.parent), controllers=["LADRC"], engine="compiled")["LADRC"]
+    assert compute_metrics(res).rms_error.sum() == pytest.approx(r.best_full.cost, rel=1e-9)
+
+
+def test_tune_command_model_option(undamped, tmp_path, capsys):
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", str(undamped), "--controller", "LADRC", "--model", "inverse-dynamics", "--passes", "1",
+                 "--duration", "0.2", "--out", str(out)]) == 0
+    assert out.read_text().startswith("# ladrc tune: LADRC (LADRC, model = 'inverse-dynamics')")
+    assert tomllib.loads(out.read_text())["controllers"]["LADRC"]["model"] == "inverse-dynamics"
+    capsys.readouterr()
+    assert main(["tune", str(undamped), "--controller", "PID", "--model", "gravity", "--out",
+                 str(tmp_path / "x.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--model: 'PID' is a PID controller" in err

@@ -54,7 +54,8 @@ def cmd_tune(args) -> int:
 
     from ..compiled.engine import ensure_aot
     from ..scenario import build, load_scenario, run_setup
-    from ..studies.tune import summary, tune
+    from ..controllers.ladrc import MODELS
+    from ..studies.tune import summary, tune, tune_models
     from .outputs import metrics_of
 
     from ..errors import InputError
@@ -66,8 +67,14 @@ def cmd_tune(args) -> int:
     ensure_aot(lambda msg: print(f"ladrc: {msg}", file=sys.stderr, flush=True))
     progress = _StageProgress()
     try:
-        result = tune(setup, args.controller, duration=args.duration, passes=args.passes,
-                      noise_share=args.noise_share, max_wo_h=args.max_wo_h, workers=args.workers, progress=progress)
+        opts = dict(duration=args.duration, passes=args.passes, noise_share=args.noise_share,
+                    max_wo_h=args.max_wo_h, workers=args.workers, progress=progress)
+        if args.model is None:
+            result = tune(setup, args.controller, **opts)
+        elif args.model == "all":
+            result = tune_models(setup, args.controller, MODELS, **opts)
+        else:
+            result = tune(setup, args.controller, model=args.model, **opts)
     finally:
         progress.close()
     out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "tuned.toml"
@@ -113,6 +120,10 @@ def add_parser(sub) -> None:
                    help=f"bound on rms(Δtau)/√2 as a share of the torque limit (default {DEFAULT_NOISE_SHARE:g})")
     t.add_argument("--max-wo-h", type=float, default=DEFAULT_MAX_WO_H, metavar="X",
                    help=f"sampling bound on wo·h for LADRC (default {DEFAULT_MAX_WO_H:g})")
+    t.add_argument("--model", choices=("none", "gravity", "inverse-dynamics", "all"), default=None,
+                   help="LADRC: tune with this model (what the controller knows of the arm, docs/controllers.md), "
+                   "or 'all': the same search for each, and the best over the whole scenario (default: the "
+                   "scenario's model)")
     t.add_argument("--workers", type=int, default=None, metavar="N",
                    help="threads of the batch engine (default: every CPU)")
     t.set_defaults(func=cmd_tune)

@@ -138,6 +138,10 @@ class TuneResult:
         Optima on the edge of a range (widened or stopped at a bound), and the final comparison.
     tuned : dict
         The tuned scenario (resolved form, loads back to the same run).
+    model : str or None
+        LADRC: the ``model`` tuned (None for PID).
+    by_model : dict of str to TuneResult
+        :func:`tune_models`: every model's result (empty otherwise).
     """
 
     controller: str
@@ -154,19 +158,26 @@ class TuneResult:
     evaluations: int
     notes: list[str] = field(default_factory=list)
     tuned: dict = field(default_factory=dict)
+    model: str | None = None
+    by_model: dict = field(default_factory=dict)
 
 
-def parameter_names(kind: str) -> tuple[str, ...]:
-    """The tuned parameters of a controller type."""
-    return ("wc", "wo_ratio", "b0_scale") if kind == "ladrc" else ("kp", "ki", "kd")
+def parameter_names(kind: str, model: str = "none") -> tuple[str, ...]:
+    """The tuned parameters of a controller type (LADRC ``model = "inverse-dynamics"`` has no ``b0``: its
+    observer's input is the commanded acceleration, with unit gain)."""
+    if kind != "ladrc":
+        return ("kp", "ki", "kd")
+    return ("wc", "wo_ratio") if model == "inverse-dynamics" else ("wc", "wo_ratio", "b0_scale")
 
 
 def start_parameters(setup: Setup, name: str) -> dict[str, np.ndarray]:
     """The scenario's own values of :func:`parameter_names`, each shape (n,)."""
     ctrl = setup.make_controller(name)
     if isinstance(setup.controller_specs[name], LadrcSpec):
-        return {"wc": np.array(ctrl.wc), "wo_ratio": np.array(ctrl.wo) / np.array(ctrl.wc),
-                "b0_scale": np.ones(setup.n)}
+        out = {"wc": np.array(ctrl.wc), "wo_ratio": np.array(ctrl.wo) / np.array(ctrl.wc)}
+        if ctrl.model != "inverse-dynamics":
+            out["b0_scale"] = np.ones(setup.n)
+        return out
     return {"kp": np.array(ctrl.kp), "ki": np.array(ctrl.ki), "kd": np.array(ctrl.kd)}
 
 
@@ -177,13 +188,34 @@ def with_parameters(setup: Setup, name: str, params: dict[str, Sequence[float]])
     if isinstance(spec, LadrcSpec):
         new = spec.model_copy(update={"wc": vec("wc"), "wo_ratio": vec("wo_ratio"), "wo": None})
         b0 = dict(setup.b0)
-        b0[name] = np.asarray(setup.b0[name]) * np.asarray(vec("b0_scale"))
+        if "b0_scale" in params:
+            b0[name] = np.asarray(setup.b0[name]) * np.asarray(vec("b0_scale"))
     else:
         new = spec.model_copy(update={"kp": vec("kp"), "ki": vec("ki"), "kd": vec("kd")})
         b0 = setup.b0
     specs = {**setup.controller_specs, name: new}
     scenario = setup.scenario.model_copy(update={"controllers": {**setup.scenario.controllers, name: new}})
     return dataclasses.replace(setup, scenario=scenario, controller_specs=specs, b0=b0)
+
+
+def with_model(setup: Setup, name: str, model: str) -> Setup:
+    """``setup`` with LADRC controller ``name``'s ``model`` replaced (``"none"``, ``"gravity"`` or
+    ``"inverse-dynamics"``); a scheduled ``b0`` becomes its value at ``q0`` with inverse dynamics (which
+    has no b0)."""
+    from ..controllers.ladrc import MODELS
+
+    spec = setup.controller_specs[name]
+    if not isinstance(spec, LadrcSpec):
+        raise InputError(f"--model: {name!r} is a {spec.type.upper()} controller; the model is a LADRC option")
+    if model not in MODELS:
+        raise InputError(f"--model: expected one of {', '.join(MODELS)} or 'all', got {model!r}")
+    update: dict = {"model": model}
+    if model == "inverse-dynamics" and spec.b0 == "scheduled":
+        update["b0"] = [float(x) for x in setup.b0[name]]
+    new = spec.model_copy(update=update)
+    specs = {**setup.controller_specs, name: new}
+    scenario = setup.scenario.model_copy(update={"controllers": {**setup.scenario.controllers, name: new}})
+    return dataclasses.replace(setup, scenario=scenario, controller_specs=specs)
 
 
 def tuning_sensor(setup: Setup) -> tuple[SensorSpec, str]:
@@ -280,7 +312,10 @@ def model_seed(setup: Setup, name: str) -> dict[str, np.ndarray]:
     from ..controllers import model_b0
 
     w, n = SEED_OMEGA, setup.n
-    if isinstance(setup.controller_specs[name], LadrcSpec):  # b0 back to the model's [D(q0)^-1]_jj
+    spec = setup.controller_specs[name]
+    if isinstance(spec, LadrcSpec):  # b0 back to the model's [D(q0)^-1]_jj
+        if spec.model == "inverse-dynamics":
+            return {"wc": np.full(n, w), "wo_ratio": np.full(n, 5.0)}
         scale = np.asarray(model_b0(setup.robot, setup.q0)) / np.asarray(setup.b0[name])
         return {"wc": np.full(n, w), "wo_ratio": np.full(n, 5.0), "b0_scale": scale}
     d = np.diag(mass_matrix(setup.robot, setup.q0))
@@ -315,7 +350,7 @@ def _seed(pname: str, j: int, params: dict) -> float:
 def tune(setup: Setup, name: str | None = None, *, duration: float | None = None, passes: int = DEFAULT_PASSES,
          noise_share: float = DEFAULT_NOISE_SHARE, max_wo_h: float = DEFAULT_MAX_WO_H,
          torque_limit: np.ndarray | None = None, workers: int | None = None,
-         progress: Progress | None = None) -> TuneResult:
+         progress: Progress | None = None, model: str | None = None) -> TuneResult:
     """Tune controller ``name`` of a built scenario (see the module docstring).
 
     Parameters
@@ -337,6 +372,9 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         Threads of the batch engine (default: every CPU).
     progress : callable, optional
         ``progress(stage, done, total)`` after every batch of runs.
+    model : {"none", "gravity", "inverse-dynamics"}, optional
+        LADRC only: tune with this ``model`` (:func:`with_model`); the start is the scenario's gains
+        with it. Default: the scenario's. :func:`tune_models` compares several.
 
     Raises
     ------
@@ -352,6 +390,8 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                          f"(available: {', '.join(sc.controllers)})")
     if passes < 1:
         raise InputError(f"--passes: must be >= 1, got {passes}")
+    if model is not None:
+        setup = with_model(setup, name, model)
     if not (noise_share > 0 and math.isfinite(noise_share)):
         raise InputError(f"--noise-share: must be > 0, got {noise_share}")
     if not (max_wo_h > 0 and math.isfinite(max_wo_h)):
@@ -365,7 +405,8 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         np.asarray(torque_limit, dtype=float), (n,)).copy()
     noise_bound = noise_share * limit
     sensor, sensor_note = tuning_sensor(setup)
-    names = parameter_names(kind)
+    tuned_model = getattr(setup.controller_specs[name], "model", None)
+    names = parameter_names(kind, tuned_model or "none")
     start_p = start_parameters(setup, name)
     notes: list[str] = []
     if kind == "ladrc":
@@ -466,7 +507,29 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         best, best_full = start, start_full
     tuned = with_parameters(setup, name, {k: list(v) for k, v in best.params.items()}).resolved()
     return TuneResult(name, kind, start, best, start_full, best_full, limit, noise_bound, sensor, sensor_note,
-                      duration, counter[0] + 2, notes, tuned)
+                      duration, counter[0] + 2, notes, tuned, tuned_model)
+
+
+def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs) -> TuneResult:
+    """:func:`tune` once per LADRC ``model`` in ``models`` (the same search each time), and the best of
+    them over the whole scenario (:meth:`Evaluation.key` of ``best_full``); its notes list every model's
+    result, and :attr:`TuneResult.by_model` holds them all. ``kwargs``: :func:`tune`'s options."""
+    if not models:
+        raise InputError("--model: no model to tune")
+    sc = setup.scenario
+    if name is None:
+        ladrcs = [c for c, s in sc.controllers.items() if s.type == "ladrc"]
+        name = ladrcs[0] if ladrcs else next(iter(sc.controllers))
+    results = {m: tune(setup, name, model=m, **kwargs) for m in models}
+    pick = min(results, key=lambda m: results[m].best_full.key())
+    own = getattr(setup.controller_specs.get(name), "model", None)
+    lines = [f"model {m}: tuned Σ rms_error {r.best_full.cost:.4g} rad, violation {r.best_full.violation:.3g}, "
+             f"coupled loop slowest Re(s) {r.best_full.linear_growth:+.3g} 1/s (scenario's gains with it: "
+             f"{r.start_full.cost:.4g} rad, violation {r.start_full.violation:.3g})" for m, r in results.items()]
+    lines.append(f"picked model = {pick!r}" + ("" if own in results else
+                 f"; the scenario's own model {own!r} was not among those tuned"))
+    best = results[pick]
+    return dataclasses.replace(best, notes=[*best.notes, *lines], by_model=results)
 
 
 def _vec(v) -> str:
@@ -480,8 +543,11 @@ def summary(result: TuneResult) -> str:
                         else ("diverged" if e.diverged else
                               f"violation {e.violation:.3g}: torque or noise limits, the wo·h bound or an unstable "
                               f"coupled loop; see below"))
-    lines = [f"# ladrc tune: {r.controller} ({r.kind.upper()}), {r.evaluations} runs of {r.duration:g} s, "
-             f"then both gain sets over the whole scenario",
+    what = f"{r.kind.upper()}" + (f", model = {r.model!r}" if r.model is not None else "")
+    runs = r.evaluations + sum(x.evaluations for m, x in r.by_model.items() if m != r.model)
+    lines = [f"# ladrc tune: {r.controller} ({what}), {runs} runs of {r.duration:g} s"
+             + (f" over {len(r.by_model)} models" if r.by_model else "")
+             + ", then both gain sets over the whole scenario",
              f"# limits: max |tau_cmd| <= {_vec(r.torque_limit)} N·m; rms(Δtau)/√2 <= {_vec(r.max_torque_noise)} N·m; "
              f"{r.sensor_note}",
              f"# scenario gains: Σ rms_error {r.start_full.cost:.4g} rad ({status(r.start_full)})",

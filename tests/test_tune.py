@@ -231,7 +231,8 @@ def test_tune_models_runs_the_same_search_per_model_and_keeps_the_best(undamped)
     assert set(r.by_model) == set(MODELS)
     assert r.model == min(r.by_model, key=lambda m: r.by_model[m].best_full.key())
     # no worse than the scenario's own controller (model = "none", its gains) over the whole scenario
-    assert r.best_full.key() <= r.by_model["none"].start_full.key()
+    assert r.start_full is r.by_model["none"].start_full
+    assert r.best_full.key() <= r.start_full.key()
     assert "b0_scale" not in r.by_model["inverse-dynamics"].best.params  # no b0 with inverse dynamics
     assert "b0_scale" in r.by_model["gravity"].best.params
     assert any(n.startswith("picked model = ") for n in r.notes)

@@ -513,7 +513,9 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
 def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs) -> TuneResult:
     """:func:`tune` once per LADRC ``model`` in ``models`` (the same search each time), and the best of
     them over the whole scenario (:meth:`Evaluation.key` of ``best_full``); its notes list every model's
-    result, and :attr:`TuneResult.by_model` holds them all. ``kwargs``: :func:`tune`'s options."""
+    result, and :attr:`TuneResult.by_model` holds them all. Its ``start`` and ``start_full`` are the
+    scenario's own controller (its gains and model) when that model is among ``models``, so the result
+    is no worse than the scenario. ``kwargs``: :func:`tune`'s options."""
     if not models:
         raise InputError("--model: no model to tune")
     sc = setup.scenario
@@ -528,8 +530,10 @@ def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs)
              f"{r.start_full.cost:.4g} rad, violation {r.start_full.violation:.3g})" for m, r in results.items()]
     lines.append(f"picked model = {pick!r}" + ("" if own in results else
                  f"; the scenario's own model {own!r} was not among those tuned"))
-    best = results[pick]
-    return dataclasses.replace(best, notes=[*best.notes, *lines], by_model=results)
+    best = dataclasses.replace(results[pick], notes=[*results[pick].notes, *lines], by_model=results)
+    if own in results:  # "scenario gains" are the scenario's own controller, its model included
+        best = dataclasses.replace(best, start=results[own].start, start_full=results[own].start_full)
+    return best
 
 
 def _vec(v) -> str:

@@ -456,3 +456,12 @@ def test_bare_paper_arm_inverse_dynamics_is_stable_along_the_reference_and_the_p
     assert not paper.stable_along_reference and paper.poses[0].max_real_s > 0
     assert inv.stable_along_reference and all(p.max_real_s < 0 for p in inv.poses)
     assert max(p.max_real_s for p in inv.poses) < -5.0  # measured −8.95 /s at worst, −9.01 /s at q0
+
+
+def test_noise_gain_of_the_decentralized_law_is_each_joints_own(bare_paper):
+    """The whole controller's ``‖row j of C(−1)‖`` is ``|C_j(−1)|`` when the joints do not talk."""
+    from ladrc.analysis.coupled import joint_ss, margins_of
+
+    ms = margins_of(bare_paper, "LADRC")
+    own = [joint_margins(c, 1.0, 1e-3, 0, 0.0).noise_gain_nyquist for c in joint_ss(bare_paper.make_controller("LADRC"))]
+    np.testing.assert_allclose([m.noise_gain_nyquist for m in ms], own, rtol=1e-9)

@@ -71,6 +71,7 @@ the noise ``σ`` put on the torque (``σ_y² = σ² + Δ²/12``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -646,7 +647,10 @@ def joint_margins(css: JointSS, b: float, h: float, delay: int, sigma_y: float, 
 
 def margins_of(setup, name: str) -> list[JointMargins]:
     """:func:`joint_margins` of every joint of controller ``name``, ``b_j = [D(q0)⁻¹]_jj`` of the
-    rigid-equivalent arm, the scenario's delay, encoder and noise."""
+    rigid-equivalent arm (1 with ``model = "inverse-dynamics"``), the scenario's delay, encoder and noise.
+    The noise gain is the whole controller's at the start pose (:func:`controller_ss`): joint ``j``'s
+    torque noise is ``‖row j of C(−1)‖ σ_y`` (independent noise on every encoder), so the model terms'
+    coupling (and, with inverse dynamics, ``D̂`` turning accelerations into torques) is in it."""
     from ..robot.dynamics import inverse_inertia_diagonal
 
     ctrl = setup.make_controller(name)
@@ -656,7 +660,13 @@ def margins_of(setup, name: str) -> list[JointMargins]:
     h = setup.scenario.sample_time
     if isinstance(ctrl, LADRC) and ctrl.model == "inverse-dynamics":
         b = np.ones(setup.n)  # q̈ = D⁻¹ D̂ a ≈ a: unit gain with the exact model
-    return [joint_margins(c, float(b[j]), h, s.delay_samples, sig, j + 1) for j, c in enumerate(joint_ss(ctrl))]
+    out = [joint_margins(c, float(b[j]), h, s.delay_samples, sig, j + 1) for j, c in enumerate(joint_ss(ctrl))]
+    full = controller_ss(ctrl, operating_point(setup.plant, setup.q0))
+    m = full.A.shape[0]
+    nyq = full.C @ np.linalg.solve(-np.eye(m) - full.A, full.B) + full.D  # C(z = −1), shape (n, n)
+    gains = np.linalg.norm(nyq, axis=1)
+    return [dataclasses.replace(jm, noise_gain_nyquist=float(g), torque_noise=float(g) * sig)
+            for jm, g in zip(out, gains)]
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
 """``ladrc tune``: per-joint gains of one controller for the scenario's own task, within limits.
 
 What is tuned, per joint: LADRC ``wc`` (rad/s), ``wo_ratio`` (``ω_o/ω_c``) and ``b0_scale`` (the
-factor on the scenario's ``b0``); PID ``kp``, ``ki``, ``kd``.
+factor on the scenario's ``b0``; not with ``model = "inverse-dynamics"``, which has no b0); PID ``kp``,
+``ki``, ``kd``. The LADRC ``model`` when asked: :func:`tune` with ``model``, or :func:`tune_models`
+(the same search once per model, the best kept).
 
 The task is the scenario itself (its plant, initial state, reference, disturbance and sensor) over
 ``duration`` (default: the scenario's, at most :data:`MAX_TUNE_DURATION`). A candidate is judged by

@@ -4,6 +4,7 @@ classes, the assembled loop against a brute-force simulation, and the paper arm'
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -56,13 +57,20 @@ def _setup_from(text: str):
     return build(LoadedScenario(parse_scenario(tomllib.loads(text), "test"), Path("."), "test"))
 
 
-def _flexible_no_coulomb():
-    """paper-experiment without Coulomb/Stribeck friction (the linear model leaves those out)."""
+def _flexible_no_coulomb(measure: str | None = None):
+    """paper-experiment without Coulomb/Stribeck friction (the linear model leaves those out), with
+    its own sensor or ``measure`` instead."""
     from ladrc.scenario import builtin_text
 
     d = tomllib.loads(builtin_text("paper-experiment"))
     d["robot"]["joints"].pop("coulomb_friction")
     d["robot"]["joints"].pop("stribeck_friction")
+    if measure is not None:
+        d["sensors"]["measure"] = measure
+        if measure == "motor":
+            d["sensors"].pop("wf", None)
+        else:
+            d["sensors"].setdefault("wf", 5.0)
     return build(LoadedScenario(parse_scenario(d, "flex"), Path("."), "flex"))
 
 
@@ -142,8 +150,12 @@ def _growth_rate(setup, name: str, seconds: float) -> float:
     Ad, Bd = zoh(lin.A, lin.B, h)
     ctrl = setup.make_controller(name)
     ctrl.reset(np.zeros(n), np.zeros(n))
-    sensor = Sensor(SensorSpec(delay_samples=setup.sensor.delay_samples), n)
-    sensor.reset(np.zeros(n))
+    spec = setup.sensor.for_plant(setup.plant.any_flexible)
+    # the real sensor (delay line and, in the blended modes, its low-pass), without noise or quantization
+    spec = dataclasses.replace(spec, encoder_counts=None, noise_std=0.0, torque_resolution=None,
+                               torque_noise_std=0.0)
+    sensor = Sensor(spec, n, setup.plant.drive_array, h)
+    sensor.reset(np.zeros((spec.channels, n)))
     x = 1e-6 * np.random.default_rng(0).standard_normal(Ad.shape[0])
     zero = np.zeros(n)
     steps = int(round(seconds / h))
@@ -157,9 +169,10 @@ def _growth_rate(setup, name: str, seconds: float) -> float:
     return float(np.polyfit(t[half:], logs[half:], 1)[0])
 
 
-@pytest.mark.parametrize("which", ["bare", "flexible"])
+@pytest.mark.parametrize("which", ["bare", "flexible", "flexible-motor", "flexible-motor+torque"])
 def test_predicted_start_pose_eigenvalues_match_a_brute_force_simulation(bare, which):
-    setup = bare if which == "bare" else _flexible_no_coulomb()
+    # "flexible": paper-experiment's own sensor (motor+link, the low-pass in series before LADRC)
+    setup = bare if which == "bare" else _flexible_no_coulomb(which.partition("-")[2] or None)
     predicted = start_pose_stability(setup, "LADRC").max_real_s
     measured = _growth_rate(setup, "LADRC", 12.0)
     assert measured == pytest.approx(predicted, rel=0.05, abs=0.02)

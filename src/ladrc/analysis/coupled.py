@@ -21,9 +21,14 @@ an artefact of the regularization, not a damping the real joint has.
 
 **Zero-order hold**: exact, ``[[A_d, B_d], [0, I]] = expm([[A, B], [0, 0]] h)``.
 
-**Sensor**: ``y(k) = C_m x(k − d)`` with ``C_m`` picking the link angle or, for
-``measure = "motor"``, the motor angle; ``d = delay_samples`` becomes ``d·n`` shift-register
-states. Quantization and noise are not in the loop (they set the noise gain below).
+**Sensor**: ``m(k) = C_m x(k − d)`` with ``C_m`` picking the link angle or, for
+``measure = "motor"``, the motor angle; ``d = delay_samples`` becomes ``d·n_m`` shift-register
+states. The blended modes (``"motor+link"``, ``"motor+torque"``, :mod:`ladrc.simulation.sensors`)
+read two channels, ``m = [m_θ, m_2]`` (``n_m = 2n``; ``m_2`` the link angle, or the joint torque
+``k (δθ − δq) + d (δw − δv)``), and the controller sees ``y(k) = m_θ(k) + p(k)`` with the low-pass
+``p(k) = (1 − a) p(k−1) + a D m(k)``, ``D m = m_q − m_θ`` or ``−m_τ / k``, ``a = 1 − exp(−w_f h)``:
+a first-order system in series before the controller (:func:`sensor_ss`). Quantization and noise
+are not in the loop (they set the noise gain below).
 
 **Controllers**: the controller as a discrete state-space system from the measured angles ``y``
 to the torques ``u``: ``w(k+1) = A_c w(k) + B_c y(k)``, ``u(k) = C_c w(k) + D_c y(k)``
@@ -312,7 +317,8 @@ class PlantLinearization:
     A : ndarray, shape (nx, nx)
         State ``[δq, δv, δθ_f, δw_f]`` (rad, rad/s, rad, rad/s), ``nx = 2n + 2 n_f``.
     B : ndarray, shape (nx, n), input ``δτ`` (N·m)
-    C : ndarray, shape (n, nx), the measured angles (rad)
+    C : ndarray, shape (n_m, nx), the measured channels: the angles (rad), or for the blended
+        modes ``[θ or q (n), q (rad) or tau_J (N·m) (n)]`` (``n_m = 2n``)
     flexible : ndarray, shape (n,), bool
     """
 
@@ -332,8 +338,8 @@ def linearize_plant(plant, q: np.ndarray, v: np.ndarray | None = None, a: np.nda
     q : ndarray, shape (n,), rad
     v : ndarray, shape (n,), rad/s, optional (default 0)
     a : ndarray, shape (n,), rad/s², optional (default 0): the operating torque is ``ID(q, v, a)``
-    measure : {"link", "motor"}
-        What the encoder reads on flexible joints.
+    measure : {"link", "motor", "motor+link", "motor+torque"}
+        What the sensors read on flexible joints (the blended modes: both channels).
     """
     n = plant.n
     q = np.asarray(q, dtype=float)
@@ -386,12 +392,20 @@ def linearize_plant(plant, q: np.ndarray, v: np.ndarray | None = None, a: np.nda
         if motor_side:
             A[iw[f], iw[f]] -= d.viscous[j] / bm
         B[iw[f], j] = 1.0 / bm
-    C = np.zeros((n, nx))
+    blended = measure in ("motor+link", "motor+torque")
+    C = np.zeros((2 * n if blended else n, nx))
     for j in range(n):
-        if flex[j] and measure == "motor":
+        if flex[j] and (measure == "motor" or blended):
             C[j, ith[int(np.searchsorted(fi, j))]] = 1.0
         else:
             C[j, iq[j]] = 1.0
+        if measure == "motor+link":
+            C[n + j, iq[j]] = 1.0
+        elif measure == "motor+torque" and flex[j]:  # tau_J = k (θ − q) + d (w − v)
+            f = int(np.searchsorted(fi, j))
+            k, c = d.stiffness[j], d.damping[j]
+            C[n + j, ith[f]], C[n + j, iq[j]] = k, -k
+            C[n + j, iw[f]], C[n + j, iv[j]] = c, -c
     return PlantLinearization(A, B, C, flex)
 
 
@@ -457,32 +471,34 @@ def closed_loop(Ad: np.ndarray, Bd: np.ndarray, Cm: np.ndarray, ctrl: Controller
 
     Parameters
     ----------
-    Ad, Bd, Cm : ndarray, shapes (nx, nx), (nx, n), (n, nx)
-    ctrl : ControllerSS, or list of JointSS (length n, independent joints)
+    Ad, Bd, Cm : ndarray, shapes (nx, nx), (nx, n), (n_m, nx)
+    ctrl : ControllerSS (from the ``n_m`` measured channels: compose a blended sensor first,
+        :func:`sensed`), or list of JointSS (length n, independent joints)
     delay : int, samples
     h : float, s
     """
     nx, n = Bd.shape
-    nd = delay * n
+    nm = Cm.shape[0]  # measured channels: n, or 2n for a blended sensor (then ctrl takes all of them)
+    nd = delay * nm
     c = decentralized(ctrl) if isinstance(ctrl, list) else ctrl
     Ac, Bc, Cc, Dc = c.A, c.B, c.C, c.D
     nc = Ac.shape[0]
     N = nx + nd + nc
-    # y(k) = Y z(k): the measured angles, from the plant (no delay) or the line's last stage
-    Y = np.zeros((n, N))
+    # m(k) = Y z(k): the measured channels, from the plant (no delay) or the line's last stage
+    Y = np.zeros((nm, N))
     if delay == 0:
         Y[:, :nx] = Cm
     else:
-        Y[:, nx + (delay - 1) * n:nx + delay * n] = np.eye(n)
+        Y[:, nx + (delay - 1) * nm:nx + delay * nm] = np.eye(nm)
     U = Cc @ np.hstack([np.zeros((nc, nx + nd)), np.eye(nc)]) if nc else np.zeros((n, N))
     U = U + Dc @ Y  # u(k) = U z(k)
     T = np.zeros((N, N))
     T[:nx, :nx] = Ad
     T[:nx] += Bd @ U
     if delay:
-        T[nx:nx + n, :nx] = Cm
+        T[nx:nx + nm, :nx] = Cm
         for s in range(1, delay):
-            T[nx + s * n:nx + (s + 1) * n, nx + (s - 1) * n:nx + s * n] = np.eye(n)
+            T[nx + s * nm:nx + (s + 1) * nm, nx + (s - 1) * nm:nx + s * nm] = np.eye(nm)
     T[nx + nd:, nx + nd:] += Ac
     T[nx + nd:] += Bc @ Y
     idx = np.arange(n) if angle_index is None else np.asarray(angle_index)
@@ -496,7 +512,50 @@ def loop_at(setup, ctrl, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarr
     h = setup.scenario.sample_time
     Ad, Bd = zoh(lin.A, lin.B, h)
     op = operating_point(setup.plant, q, v, a)
-    return closed_loop(Ad, Bd, lin.C, controller_ss(ctrl, op), sens.delay_samples, h)
+    return closed_loop(Ad, Bd, lin.C, sensed(controller_ss(ctrl, op), sens, setup.plant, h), sens.delay_samples, h)
+
+
+def sensor_ss(spec, plant, h: float) -> ControllerSS | None:
+    """The blended sensor's low-pass (module docstring) as a system from the two channels
+    ``m = [m_θ, m_2]`` (2n) to the controller's measurement ``y`` (n), state ``p(k−1)``; ``None``
+    for a one-channel ``measure``.
+
+    Parameters
+    ----------
+    spec : SensorSpec, as simulated (``spec.for_plant``)
+    plant : Plant (its stiffness for ``"motor+torque"``)
+    h : float, s
+    """
+    if spec.channels == 1:
+        return None
+    n = plant.n
+    a = spec.filter_coefficient(h)
+    Dm = np.zeros((n, 2 * n))  # the measured deflection d = D m
+    if spec.measure == "motor+link":
+        Dm[:, :n], Dm[:, n:] = -np.eye(n), np.eye(n)
+    else:  # motor+torque: d = −m_τ / k on flexible joints, 0 on rigid ones
+        for j in np.flatnonzero(np.asarray(plant.flexible, dtype=bool)):
+            Dm[j, n + j] = -1.0 / plant.drives.stiffness[j]
+    pick = np.hstack([np.eye(n), np.zeros((n, n))])
+    return ControllerSS((1.0 - a) * np.eye(n), a * Dm, (1.0 - a) * np.eye(n), pick + a * Dm)
+
+
+def series(first: ControllerSS, second: ControllerSS) -> ControllerSS:
+    """``second`` driven by the output of ``first`` (state ``[w_first, w_second]``)."""
+    m1, m2 = first.A.shape[0], second.A.shape[0]
+    A = np.zeros((m1 + m2, m1 + m2))
+    A[:m1, :m1] = first.A
+    A[m1:, :m1] = second.B @ first.C
+    A[m1:, m1:] = second.A
+    B = np.vstack([first.B, second.B @ first.D])
+    C = np.hstack([second.D @ first.C, second.C])
+    return ControllerSS(A, B, C, second.D @ first.D)
+
+
+def sensed(ctrl: ControllerSS, spec, plant, h: float) -> ControllerSS:
+    """``ctrl`` fed through the blended sensor's low-pass where ``spec`` has one (:func:`sensor_ss`)."""
+    s = sensor_ss(spec, plant, h)
+    return ctrl if s is None else series(s, ctrl)
 
 
 @dataclass(frozen=True)

@@ -278,7 +278,7 @@ def judge(result, params: dict, limit: np.ndarray, noise_bound: np.ndarray, dura
 
 
 def linear_poses(setup: Setup, poses: int) -> list[tuple]:
-    """The ZOH plant ``(A_d, B_d, C_m)``, delay, sample time and operating point linearized at the start pose and at ``poses`` poses along the
+    """The ZOH plant ``(A_d, B_d, C_m)``, the sensor spec (as simulated), sample time and operating point linearized at the start pose and at ``poses`` poses along the
     reference (:func:`ladrc.analysis.coupled.coupled_stability`'s poses), computed once per tuning."""
     from ..analysis.coupled import linearize_plant, operating_point, zoh
 
@@ -291,18 +291,19 @@ def linear_poses(setup: Setup, poses: int) -> list[tuple]:
     for q, v, a in points:
         lin = linearize_plant(setup.plant, q, v, a, sens.measure)
         Ad, Bd = zoh(lin.A, lin.B, h)
-        out.append((Ad, Bd, lin.C, sens.delay_samples, h, operating_point(setup.plant, q, v, a)))
+        out.append((Ad, Bd, lin.C, sens, h, operating_point(setup.plant, q, v, a)))
     return out
 
 
 def linear_growth(setup: Setup, name: str, params: dict, poses: list[tuple]) -> float:
     """The largest ``Re(ln z)/h`` (1/s) of the coupled closed loop with these gains over ``poses``."""
-    from ..analysis.coupled import closed_loop, controller_ss
+    from ..analysis.coupled import closed_loop, controller_ss, sensed
 
     ctrl = with_parameters(setup, name, params).make_controller(name)
     worst = -math.inf
-    for Ad, Bd, C, delay, h, op in poses:
-        rho = float(np.max(np.abs(closed_loop(Ad, Bd, C, controller_ss(ctrl, op), delay, h).eigenvalues())))
+    for Ad, Bd, C, sens, h, op in poses:
+        c = sensed(controller_ss(ctrl, op), sens, setup.plant, h)
+        rho = float(np.max(np.abs(closed_loop(Ad, Bd, C, c, sens.delay_samples, h).eigenvalues())))
         worst = max(worst, math.log(rho) / h if rho > 0 else -math.inf)
     return worst
 

@@ -60,6 +60,7 @@ def test_same_scenario_gives_identical_files(short_scenario, tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
 
 
+@pytest.mark.slow
 def test_run_with_plots_and_default_folder(short_scenario, tmp_path):
     r = _ladrc("run", str(short_scenario), cwd=tmp_path)
     assert r.returncode == 0, r.stderr

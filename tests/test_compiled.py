@@ -175,6 +175,7 @@ def tracking():
     return build(load_scenario("paper-tracking"))
 
 
+@pytest.mark.slow
 def test_paper_tracking_full_20_s_agrees_to_1e9_rad(tracking):
     (rp, rc), = _scenario_runs(tracking, controllers=["LADRC"])
     assert rc.t[-1] == 20.0
@@ -194,6 +195,7 @@ def test_other_paper_scenarios_agree(name):
 
 
 @pytest.mark.parametrize("arm_name", ["arm7", "ur5-like", "chain12"])
+@pytest.mark.slow
 def test_other_arms_agree_on_a_sine_with_both_controllers(arm_name):
     robot = ARMS[arm_name]()
     n, h = robot.n, 1e-3
@@ -269,6 +271,7 @@ BLEND_KEYS = {"motor+link": "wf = 5.0", "motor+torque": "wf = 5.0\ntorque_resolu
 
 @pytest.mark.parametrize("side, measure", [("motor", "motor"), ("link", "link"), ("motor", "motor+link"),
                                            ("motor", "motor+torque")])
+@pytest.mark.slow
 def test_flexible_joints_friction_limits_and_sensors_agree(tmp_path, side, measure):
     text = HARDWARE.format(side=side, measure=measure, extra=BLEND_KEYS.get(measure, ""))
     setup = build(load_scenario_text(text, "hardware", tmp_path))
@@ -356,6 +359,7 @@ def test_divergence_has_the_same_message_time_joint_and_rows():
     assert part.diverged == ep.result.diverged and part.t.size == ep.result.t.size
 
 
+@pytest.mark.slow
 def test_same_inputs_give_bit_identical_results(tracking):
     a, b = (simulate_batch(setup_cases(tracking), workers=w) for w in (1, 2))
     for ra, rb in zip(a, b):

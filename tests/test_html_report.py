@@ -179,6 +179,7 @@ def _count_color(img: np.ndarray, hex_color: str, tol: int = 40) -> int:
     return int(np.sum(np.all(np.abs(img - rgb) <= tol, axis=2)))
 
 
+@pytest.mark.slow
 def test_browser_no_console_errors_no_network(browser_page, page_file):
     page, log = browser_page
     errors = [m for m in log["console"] if m[0] in ("error", "pageerror")]
@@ -186,6 +187,7 @@ def test_browser_no_console_errors_no_network(browser_page, page_file):
     assert log["requests"] == [page_file.as_uri()]  # the page itself, nothing else
 
 
+@pytest.mark.slow
 def test_browser_every_plot_and_arm_renders(browser_page, scenarios):
     page, _ = browser_page
     ids = page.evaluate("Array.from(document.querySelectorAll('.js-plotly-plot')).map(d => d.id)")
@@ -207,6 +209,7 @@ def test_browser_every_plot_and_arm_renders(browser_page, scenarios):
             assert _count_color(img, color) > 50, (sc.name, c)  # each controller's arm is drawn (WebGL)
 
 
+@pytest.mark.slow
 def test_browser_play_advances_the_cursor(browser_page):
     page, _ = browser_page
     page.evaluate("window.ladrcReport.setFrame('s1', 0)")
@@ -221,6 +224,7 @@ def test_browser_play_advances_the_cursor(browser_page):
     assert "play" in button.inner_text()
 
 
+@pytest.mark.slow
 def test_browser_time_cursor_moves_the_arm(browser_page, scenarios):
     page, _ = browser_page
     sc = scenarios[0]
@@ -241,6 +245,7 @@ def test_browser_time_cursor_moves_the_arm(browser_page, scenarios):
     assert before.shape == after.shape and np.mean(np.any(before != after, axis=2)) > 0.002  # the picture moved
 
 
+@pytest.mark.slow
 def test_cli_run_writes_report_md_and_html(tmp_path):
     from ladrc.cli.main import main
 

@@ -313,6 +313,7 @@ def test_plot_overview_one_axes_per_joint():
 # --------------------------------------------------------------------------- paper figures
 
 
+@pytest.mark.slow
 def test_paper_figures_key_set(synthetic_runs):
     figs = paper_figures(synthetic_runs)
     assert set(figs) == expected_names({"tracking": 3, "disturbance": 9, "leso_estimate": 15, "experiment": 22},
@@ -490,6 +491,7 @@ def short_real_runs():
     return runs
 
 
+@pytest.mark.slow
 def test_real_short_runs_go_through(short_real_runs):
     figs = paper_figures(short_real_runs)
     assert list(figs) == paper_figure_names(short_real_runs)

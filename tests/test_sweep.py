@@ -306,6 +306,7 @@ def test_the_store_keeps_every_sample_once_and_refuses_another_study(tmp_path):
 
 # ---------------------------------------------------------------------------------------------- Dask
 
+@pytest.mark.slow
 def test_the_local_cluster_gives_the_in_process_results(tmp_path):
     study = _study(tmp_path, samples=3)
     serial = run_sweep(study, tmp_path / "serial", workers=0)
@@ -345,6 +346,7 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(timeout=10)
 
 
+@pytest.mark.slow
 def test_the_same_study_runs_on_a_separately_started_dask_cluster(tmp_path, monkeypatch):
     dask = Path(sys.executable).with_name("dask")
     if not dask.exists():
@@ -420,6 +422,7 @@ _KILLER = textwrap.dedent("""
 
 
 @pytest.mark.parametrize("mode, k, recorded", [("after-commit", 4, 4), ("in-commit", 3, 2)])
+@pytest.mark.slow
 def test_kill_and_rerun_records_every_sample_exactly_once(tmp_path, capsys, mode, k, recorded):
     from ladrc.cli.main import main
 
@@ -528,6 +531,7 @@ def test_pass_share_margin_and_influence_follow_their_definitions():
     assert [r for r in rows if r.joint == 2][0].pass_share == pytest.approx(0.95)
 
 
+@pytest.mark.slow
 def test_sweep_report_redraws_table_and_figures_from_saved_results(tmp_path, capsys):
     from ladrc.cli.sweep import main
 

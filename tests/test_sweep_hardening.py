@@ -196,6 +196,7 @@ def test_a_malformed_dask_scheduler_address_variable_is_named(work, capsys, monk
     _expect_exit_2(work, capsys, ["sweep", "study.toml", "--out", "new"], "DASK_SCHEDULER_ADDRESS", out=work / "new")
 
 
+@pytest.mark.slow
 def test_a_scheduler_that_does_not_answer_is_exit_2(work, capsys):
     address = f"tcp://127.0.0.1:{_free_port()}"      # nothing listens there
     _expect_exit_2(work, capsys, ["sweep", "study.toml", "--out", "new", "--scheduler", address, "--no-plots"],

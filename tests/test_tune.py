@@ -55,6 +55,7 @@ def undamped(tmp_path_factory) -> Path:
 
 
 @pytest.mark.parametrize("controller", ["LADRC", "PID"])
+@pytest.mark.slow
 def test_tune_on_an_undamped_urdf_is_no_worse_than_the_start_and_within_the_bounds(undamped, controller):
     setup = build(load_scenario(undamped))
     assert np.all(setup.plant.drives.viscous == 0)
@@ -98,6 +99,7 @@ def test_an_optimum_on_a_hard_bound_is_reported(undamped):
     assert np.all(wo_h <= 0.05 * (1 + 1e-9))
 
 
+@pytest.mark.slow
 def test_a_start_outside_the_sampling_bound_is_a_violation_the_search_removes(tmp_path):
     p = tmp_path / "fast.toml"
     p.write_text(UNDAMPED.replace("wc = 10", "wc = 150"))   # wo·h = 0.75 at wo_ratio 5
@@ -113,6 +115,7 @@ def test_evaluation_order_is_violation_then_cost():
     assert min([b, a], key=Evaluation.key) is a and a.feasible and not b.feasible
 
 
+@pytest.mark.slow
 def test_tune_command_writes_the_scenario_shows_stages_and_checks(undamped, tmp_path, capsys):
     out = tmp_path / "tuned.toml"
     assert main(["tune", str(undamped), "--controller", "PID", "--passes", "1", "--out", str(out), "--check"]) == 0
@@ -162,6 +165,7 @@ ROTOR_SINE = textwrap.dedent(f"""
 """)
 
 
+@pytest.mark.slow
 def test_pid_explanation_error_gain_predicts_the_simulated_tracking_error(tmp_path):
     from ladrc.report.pid_baseline import pid_explanation
 
@@ -196,6 +200,7 @@ def test_tuned_pid_baseline_beats_the_paper_gains_and_the_section_shows_four_con
     assert "√(K_p/D_jj)" in text and "|G|/K_p" in text
 
 
+@pytest.mark.slow
 def test_tuned_pid_is_stable_in_the_coupled_analysis_of_the_written_scenario(undamped, tmp_path):
     from ladrc.analysis.coupled import analyze_coupled
 
@@ -209,6 +214,7 @@ def test_tuned_pid_is_stable_in_the_coupled_analysis_of_the_written_scenario(und
     assert max(p.max_real_s for p in a.poses) == pytest.approx(r.best_full.linear_growth, rel=1e-6, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_a_wrong_b0_in_the_scenario_is_recovered_through_the_model_seed(tmp_path):
     # b0 a hundred times off on the wrist: the scenario's LADRC diverges; the model-based seed brings b0
     # back to [D(q0)^-1]_jj and the search reaches a finished run. (On this arm no decentralized LADRC of
@@ -222,6 +228,7 @@ def test_a_wrong_b0_in_the_scenario_is_recovered_through_the_model_seed(tmp_path
     assert any("model-based seed" in n for n in r.notes)
 
 
+@pytest.mark.slow
 def test_tune_models_runs_the_same_search_per_model_and_keeps_the_best(undamped):
     from ladrc.controllers.ladrc import MODELS
     from ladrc.studies.tune import tune_models

@@ -220,6 +220,7 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     rows = 4 if plant.any_flex else 2
     observer = ctrl.code == LADRC_CODE
     started = False
+    outcome = (OK, samples, 0, 0.0, True)  # unless a sample diverges: (status, samples, joint, speed, finite)
     for k in range(samples):
         true_channels(sensor.measure, drives, x, chan)
         noise = noise_tab[k, FAST] if noisy else y
@@ -274,18 +275,10 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         _interval(ctx, x, k, run.substeps, hs, rows, ks, xs)
         if plant.any_flex:
             rigid_motor_rows(drives[FLEXIBLE], x)
-        j, sp, fin = first_diverged(x, plant.any_flex, run.max_speed)
-        if j >= 0:
-            _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
-            _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
-            _keep_alive(sens_, sensor.p0, buf_, sens_, buf_)
-            _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
-            _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
-            _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
-            for j in range(n):
-                ctrl.tau_model[j] = kmod[0, j]
-            _keep_alive(kmod_, kmod_, kmod_, kmod_, kmod_)
-            return DIVERGED, k + 1, j + 1, sp, fin
+        jd, sp, fin = first_diverged(x, plant.any_flex, run.max_speed)
+        if jd >= 0:
+            outcome = (DIVERGED, k + 1, jd + 1, sp, fin)
+            break
     _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
     _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
     _keep_alive(sens_, sensor.p0, buf_, sens_, buf_)
@@ -295,4 +288,4 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     for j in range(n):
         ctrl.tau_model[j] = kmod[0, j]
     _keep_alive(kmod_, kmod_, kmod_, kmod_, kmod_)
-    return OK, samples, 0, 0.0, True
+    return outcome

@@ -64,6 +64,17 @@ def measurement(q: object, n: int, name: str = "q") -> np.ndarray:
     return arr
 
 
+def sample_inputs(q: object, q_ref: object, v_ref: object, a_ref: object,
+                  n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One sample's inputs of a controller's ``update``: the measurement ``q`` checked by
+    :func:`measurement`, and the reference ``q_ref, v_ref, a_ref`` (rad, rad/s, rad/s²) as ``n``
+    floats each (``None``: zeros; a scalar applies to every joint)."""
+    y = measurement(q, n, "q")
+    refs = tuple(np.zeros(n) if x is None else np.broadcast_to(np.asarray(x, dtype=float), (n,))
+                 for x in (q_ref, v_ref, a_ref))
+    return (y,) + refs
+
+
 def named_vector(value: object, n: int, name: str, *, positive: bool = False,
                  nonnegative: bool = False) -> np.ndarray:
     """``value`` as ``n`` finite floats (a scalar applies to every joint); errors name ``name`` (e.g.

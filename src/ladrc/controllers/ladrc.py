@@ -38,7 +38,7 @@ import numpy as np
 
 from .._subset import numba_subset
 from ..errors import InputError
-from ._arrays import joint_vector, measurement, named_vector as _named_vector
+from ._arrays import joint_vector, named_vector as _named_vector, sample_inputs
 from .limits import limit_torque, limits_array, make_limits
 
 PdGains = Literal["paper", "exact"]
@@ -445,9 +445,7 @@ class LADRC:
             ``q`` is not a finite vector of exactly ``n`` values (the state is left untouched).
         """
         n = self.n
-        y = measurement(q, n, "q")
-        q_ref, v_ref, a_ref = (np.zeros(n) if x is None else np.broadcast_to(np.asarray(x, dtype=float), (n,))
-                               for x in (q_ref, v_ref, a_ref))
+        y, q_ref, v_ref, a_ref = sample_inputs(q, q_ref, v_ref, a_ref, n)
         if self.model == "none" and not self.scheduled_b0:
             ladrc_sample(self.params, self.limits_array, self.limits is not None, self.sample_time, self._state,
                          self._started, y, q_ref, v_ref, a_ref, self._tau, self._tau_cmd)

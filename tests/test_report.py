@@ -553,3 +553,13 @@ def test_relative_sensitivity_paragraph():
     assert "LADRC is the more sensitive" in text
     assert f"still {fmt(5.0 / 1.3)} times below PID without payload" in text
     assert "`b0`" in text  # the b/b0 mismatch the payload causes, computed on the model
+
+
+def test_tracking_extra_lines_stand_inside_the_tracking_section(synthetic_runs):
+    # the tuned-PID baseline belongs to the tracking comparison, not after the last section
+    extra = ["### A tuned PID beside the paper's PID gains", "", "MARKER-LINE"]
+    md = paper_report_markdown(synthetic_runs, [], tracking_extra=extra)
+    sections = md.split("\n## ")
+    tracking = [s for s in sections if s.startswith("paper-tracking")]
+    assert len(tracking) == 1 and "MARKER-LINE" in tracking[0]
+    assert md.count("MARKER-LINE") == 1

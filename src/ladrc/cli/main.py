@@ -209,9 +209,8 @@ def cmd_paper(args) -> int:
 
     track = runs["paper-tracking"]
     baseline = tuned_pid_baseline(track.setup)  # "PID (tuned)": the same task and limits (ladrc tune)
-    md = (paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step,
-                                model_study=model_study) + "\n"
-          + "\n".join(pid_baseline_markdown(baseline, track.results, track.metrics)) + "\n")
+    md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step, model_study=model_study,
+                               tracking_extra=pid_baseline_markdown(baseline, track.results, track.metrics))
     (out / "report.md").write_text(md)
     pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
     if raw_step is not None:

@@ -675,7 +675,8 @@ PAPER_TITLE = "Reproduction of Qiao et al., LADRC trajectory tracking of a 6-DOF
 
 
 def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], robustness=None,
-                          title: str = PAPER_TITLE, raw_step: PaperRun | None = None, model_study=None) -> str:
+                          title: str = PAPER_TITLE, raw_step: PaperRun | None = None, model_study=None,
+                          tracking_extra: list[str] | None = None) -> str:
     """The text of ``report.md`` for the scenarios in ``runs``.
 
     Per scenario: its description, the controllers, any divergence with its message, a
@@ -700,6 +701,9 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
     model_study : ModelStudy, optional
         Adds the section "Beyond the paper: the bare Table-1 links" (:mod:`ladrc.report.model_need`;
         its figure is ``model_need.png``).
+    tracking_extra : list of str, optional
+        Markdown lines added to the paper-tracking section (e.g. the tuned-PID baseline,
+        :func:`ladrc.report.pid_baseline.pid_baseline_markdown`).
 
     Returns
     -------
@@ -717,6 +721,8 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
     for scenario in _ordered(runs):
         lines += _scenario_section(scenario, runs[scenario], figure_names,
                                    raw_step if scenario == "paper-experiment" else None)
+        if scenario == "paper-tracking" and tracking_extra:
+            lines += list(tracking_extra) + [""]
         claimed |= set(_scenario_figure_names(scenario, runs[scenario]))
     if robustness is not None:
         from .robustness import FIGURE_NAME, robustness_markdown

@@ -181,6 +181,8 @@ def test_identify_command_excite_writes_a_runnable_scenario(excited, tmp_path, c
 @pytest.mark.parametrize("argv,message", [
     (["identify"], "give LOG.csv and --scenario"),
     (["identify", "nope.csv", "--scenario", "paper-tracking"], "LOG: cannot read"),
+    (["identify", "/dev/zero", "--scenario", "paper-tracking"], "LOG: '/dev/zero' is a device"),  # not read to the end
+    (["identify", ".", "--scenario", "paper-tracking"], "LOG: '.' is a folder"),
     (["identify", "--excite", "paper-tracking", "--joints", "9"], "--joints: expected joint numbers 1..6"),
     (["identify", "--excite", "paper-tracking", "--f1", "400"], "--f1: must be below a quarter"),
 ])

@@ -42,12 +42,14 @@ so the textbook ``σ²(AᵀA)⁻¹`` would be too narrow.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..files import MAX_CSV_BYTES, read_input_text
 
 #: Savitzky–Golay window of the regression's common filter, in seconds (rounded to an odd sample count).
 DEFAULT_WINDOW_S = 0.3
@@ -101,14 +103,13 @@ def read_log(path: str | Path) -> Log:
         Unreadable file, missing columns, fewer than 3 rows, non-uniform sampling.
     """
     p = Path(path)
+    # the project's checked reader: a regular file, UTF-8, at most MAX_CSV_BYTES (no FIFO, no /dev/zero)
+    head, _, body = read_input_text(p, "LOG", MAX_CSV_BYTES).partition("\n")
+    header = [h.strip() for h in head.strip().split(",")]
     try:
-        with open(p) as fh:
-            header = [h.strip() for h in fh.readline().strip().split(",")]
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except OSError as exc:
-        raise InputError(f"LOG: cannot read {str(p)!r} ({exc.strerror})") from None
+        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
     except ValueError as exc:
-        raise InputError(f"LOG: {str(p)!r} is not a numeric CSV ({exc})") from None
+        raise InputError(f"LOG: {str(p)!r} is not a numeric CSV ({str(exc)[:200]})") from None
     if "t" not in header:
         raise InputError(f"LOG: {str(p)!r} has no column 't' (columns: {','.join(header)})")
     n = 0

@@ -262,3 +262,22 @@ def test_tune_command_model_option(undamped, tmp_path, capsys):
                  str(tmp_path / "x.toml")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--model: 'PID' is a PID controller" in err
+
+
+def test_tune_checks_its_output_before_the_search(undamped, tmp_path, capsys, monkeypatch):
+    # an unwritable --out, or one that is the scenario itself, is refused before any candidate runs
+    import importlib
+
+    tune_module = importlib.import_module("ladrc.studies.tune")  # (ladrc.studies.tune is also a function)
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("the search ran before the output was checked")
+
+    monkeypatch.setattr(tune_module, "tune", no_search)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    for out, message in ((a_file / "t.toml", "is a file, not a folder"),
+                         (undamped, "would overwrite an input file")):
+        assert main(["tune", str(undamped), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err

@@ -53,17 +53,22 @@ def cmd_tune(args) -> int:
     import tomli_w
 
     from ..compiled.engine import ensure_aot
-    from ..scenario import build, load_scenario, run_setup
     from ..controllers.ladrc import MODELS
-    from ..studies.tune import summary, tune, tune_models
-    from .outputs import metrics_of
-
     from ..errors import InputError
+    from ..files import prepare_output_dir
+    from ..scenario import build, load_scenario, run_setup
+    from ..studies.tune import summary, tune, tune_models
+    from .main import input_files
+    from .outputs import metrics_of
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: must be >= 1, got {args.workers}")
     t0 = time.perf_counter()
-    setup = build(load_scenario(args.scenario))
+    loaded = load_scenario(args.scenario)
+    setup = build(loaded)
+    out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "tuned.toml"
+    # the folder tested writable, and the scenario never overwritten, before the search runs
+    prepare_output_dir(out.parent, protect=input_files(loaded), writes=[out.name])
     ensure_aot(lambda msg: print(f"ladrc: {msg}", file=sys.stderr, flush=True))
     progress = _StageProgress()
     try:
@@ -77,8 +82,6 @@ def cmd_tune(args) -> int:
             result = tune(setup, args.controller, model=args.model, **opts)
     finally:
         progress.close()
-    out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "tuned.toml"
-    out.parent.mkdir(parents=True, exist_ok=True)
     head = summary(result)
     out.write_text(head + tomli_w.dumps(result.tuned))
     sys.stdout.write(head)

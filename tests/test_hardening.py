@@ -8,7 +8,6 @@ stderr naming the culprit, no traceback, and nothing written outside the output 
 
 from __future__ import annotations
 
-import inspect
 import os
 import re
 from dataclasses import dataclass
@@ -312,17 +311,15 @@ def test_the_corpus_is_large_enough():
     assert len(CORPUS) >= 100
 
 
-def test_decimate_needs_the_engine_keyword(short_scenario, tmp_path, capsys):
-    """--decimate N is passed on as run_setup(..., decimate=N) where the engine has it; until then
-    it is refused (exit 2), not silently ignored."""
-    from ladrc.scenario import run_setup
-
-    status = main(["run", str(short_scenario), "--out", str(tmp_path / "o"), "--no-plots", "--decimate", "2"])
-    if "decimate" in inspect.signature(run_setup).parameters:
-        assert status == 0
-        assert np.loadtxt(tmp_path / "o" / "PID.csv", delimiter=",", skiprows=1).shape[0] == 101
-    else:
-        assert status == 2 and "--decimate" in capsys.readouterr().err
+@pytest.mark.parametrize("engine", ["compiled", "pinocchio"])
+def test_decimate_logs_every_nth_sample(short_scenario, tmp_path, engine):
+    """--decimate N reaches the engine: rows at samples 0, N, 2N, ... (200 samples, N = 2: 101 rows)."""
+    out = tmp_path / "o"
+    assert main(["run", str(short_scenario), "--out", str(out), "--no-plots", "--decimate", "2",
+                 "--engine", engine]) == 0
+    table = np.loadtxt(out / "PID.csv", delimiter=",", skiprows=1)
+    assert table.shape[0] == 101
+    np.testing.assert_allclose(table[:, 0], np.arange(101) * 2e-3, atol=1e-15)
 
 
 def test_urdfdom_messages_are_captured(tmp_path, capfd):

@@ -83,20 +83,6 @@ def run_files(controllers, table_format: str = "csv") -> list[str]:
     return names
 
 
-def _decimate_kwargs(decimate: int) -> dict:
-    """``{"decimate": N}`` for :func:`ladrc.scenario.run_setup` where it takes the keyword."""
-    if decimate == 1:
-        return {}
-    import inspect
-
-    from ..scenario import run_setup
-
-    if "decimate" not in inspect.signature(run_setup).parameters:
-        raise InputError(f"--decimate: {decimate} needs an engine that logs every N-th sample "
-                         f"(run_setup(..., decimate=N)); this build logs every sample")
-    return {"decimate": decimate}
-
-
 def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled",
              table_format: str = "csv", decimate: int = 1, protect: list[Path] | None = None):
     """Load, build, check, simulate and write one scenario. Returns (setup, results, metrics, out_dir).
@@ -115,7 +101,6 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     prepare_output_dir(out_dir, protect=input_files(loaded) + list(protect or []),
                        writes=run_files(setup.scenario.controllers, table_format))
     check_budget(setup, decimate)
-    kwargs = _decimate_kwargs(decimate)
     from ..analysis.coupled import start_pose_warnings
 
     for msg in start_pose_warnings(setup):  # the linearized loop at q0: say so before a run goes wrong
@@ -124,11 +109,11 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
         from ..compiled.engine import ensure_aot
 
         ensure_aot(_note)  # says so when it compiles (first run only)
-        results = run_setup(setup, engine="compiled", notify=_note, **kwargs)
+        results = run_setup(setup, engine="compiled", notify=_note, decimate=decimate)
     else:
         progress = _Progress(len(setup.scenario.controllers), label or name)
         try:
-            results = run_setup(setup, engine=engine, progress=progress, **kwargs)
+            results = run_setup(setup, engine=engine, progress=progress, decimate=decimate)
         finally:
             progress.close()
     metrics = metrics_of(results)
@@ -182,7 +167,8 @@ def cmd_paper(args) -> int:
     raw_step = None
     raw_setup = raw_step_setup(runs["paper-experiment"].setup)
     if raw_setup is not None:  # Table 2's raw-step variant: the same experiment, targets as steps at t = 0
-        raw_step = PaperRun.from_setup(raw_setup, run_setup(raw_setup, engine=args.engine, notify=_note))
+        raw_step = PaperRun.from_setup(raw_setup, run_setup(raw_setup, engine=args.engine, notify=_note,
+                                                                 decimate=args.decimate))
     from ..report.robustness import FIGURE_NAME, plot_robustness
     from ..studies import run_robustness
 

@@ -235,6 +235,7 @@ def test_run_warns_on_stderr_when_the_start_pose_is_unstable(tmp_path, capsys):
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if "unstable at the start pose" in ln]
     assert len(lines) == 1 and "joint 3" in lines[0] and "running anyway" in lines[0]
+    assert lines[0].startswith("ladrc: warning: bare: LADRC:")  # which scenario, which controller (ladrc paper runs several)
     assert (tmp_path / "r").exists()
 
 

@@ -785,7 +785,7 @@ def start_pose_warnings(setup) -> list[str]:
         except InputError:  # a controller law without a linear model: nothing to say about it
             continue
         if not p.stable:
-            out.append(f"warning: {name}: the coupled loop is unstable at the start pose (linearized: "
+            out.append(f"{name}: the coupled loop is unstable at the start pose (linearized: "
                        f"Re(s) = {p.max_real_s:+.3g} 1/s, mostly joint {p.worst_joint}); running anyway "
                        f"(ladrc analyze explains)")
     return out

@@ -104,7 +104,7 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     from ..analysis.coupled import start_pose_warnings
 
     for msg in start_pose_warnings(setup):  # the linearized loop at q0: say so before a run goes wrong
-        _note(msg)
+        _note(f"warning: {name}: {msg}")
     if engine == "compiled":  # a run takes a fraction of a second: no progress bar (tqdm costs 70 ms to import)
         from ..compiled.engine import ensure_aot
 

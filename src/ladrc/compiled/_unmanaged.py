@@ -37,3 +37,33 @@ def unmanaged(typingctx, arr):
         return dst._getvalue()
 
     return arr(arr), codegen
+
+
+@intrinsic
+def flat_load(typingctx, arr, idx):
+    """``arr.flat[idx]`` for a contiguous ``arr`` and ``0 <= idx < arr.size``, with no wraparound test (so
+    that the compiler sees an affine address and can vectorize the loop around it). For the generated
+    lane functions (:mod:`.lanes`) only."""
+    if not isinstance(arr, types.Array) or not isinstance(idx, types.Integer):
+        return None
+
+    def codegen(context, builder, sig, args):
+        a = context.make_array(sig.args[0])(context, builder, value=args[0])
+        return builder.load(builder.gep(a.data, [args[1]], inbounds=True))
+
+    return arr.dtype(arr, idx), codegen
+
+
+@intrinsic
+def flat_store(typingctx, arr, idx, value):
+    """``arr.flat[idx] = value`` under :func:`flat_load`'s conditions."""
+    if not isinstance(arr, types.Array) or not isinstance(idx, types.Integer):
+        return None
+
+    def codegen(context, builder, sig, args):
+        a = context.make_array(sig.args[0])(context, builder, value=args[0])
+        val = context.cast(builder, args[2], sig.args[2], sig.args[0].dtype)
+        builder.store(val, builder.gep(a.data, [args[1]], inbounds=True))
+        return context.get_dummy_value()
+
+    return types.none(arr, idx, value), codegen

@@ -37,7 +37,8 @@ from pathlib import Path
 #: own modules and those that define the per-sample functions it compiles (:mod:`ladrc._subset`).
 #: Their text is part of the key of both caches (ahead-of-time module and JIT);
 #: ``tests/test_compiled.py`` checks that the list is complete.
-SOURCES = ("compiled/dynamics.py", "compiled/kernel.py", "compiled/_unmanaged.py", "compiled/_jit.py",
+SOURCES = ("compiled/dynamics.py", "compiled/kernel.py", "compiled/lanes_kernel.py", "compiled/_lanes_generated.py",
+           "compiled/lanes.py", "compiled/_unmanaged.py", "compiled/_jit.py",
            "compiled/layout.py", "compiled/model.py", "compiled/engine.py", "_subset.py",
            "controllers/ladrc.py", "controllers/pid.py", "controllers/limits.py", "controllers/registry.py",
            "simulation/plant.py", "simulation/sensors.py", "simulation/integrate.py")

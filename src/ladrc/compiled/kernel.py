@@ -44,17 +44,17 @@ def _stage_angles(cb, sb, c, vel, qs, ws):
     The series are exact to below 1e-17 for ``|c vel| <= 0.25``; the result differs from
     ``cos(qs)``, ``sin(qs)`` by a few units in the last place (``qs`` itself is rounded).
     """
-    for j in range(qs.shape[0]):
+    for j in range(qs.shape[0]):  # the series for every joint (a loop with no call: it vectorizes on lanes)
         d = c * vel[j]
-        if abs(d) <= 0.25:
-            d2 = d * d
-            sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0 - d2 * (1.0 / 362880.0
-                                                                                       - d2 / 39916800.0)))))
-            cm = d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0 - d2 * (1.0 / 3628800.0
-                                                                                        - d2 / 479001600.0)))))
-            ws[j, WS_COS] = cb[j] - (sb[j] * sd + cb[j] * cm)
-            ws[j, WS_SIN] = sb[j] + (cb[j] * sd - sb[j] * cm)
-        else:
+        d2 = d * d
+        sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0 - d2 * (1.0 / 362880.0
+                                                                                   - d2 / 39916800.0)))))
+        cm = d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0 - d2 * (1.0 / 3628800.0
+                                                                                    - d2 / 479001600.0)))))
+        ws[j, WS_COS] = cb[j] - (sb[j] * sd + cb[j] * cm)
+        ws[j, WS_SIN] = sb[j] + (cb[j] * sd - sb[j] * cm)
+    for j in range(qs.shape[0]):  # then direct evaluation where the increment is large
+        if abs(c * vel[j]) > 0.25:
             ws[j, WS_COS] = np.cos(qs[j])
             ws[j, WS_SIN] = np.sin(qs[j])
 

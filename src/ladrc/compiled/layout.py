@@ -110,3 +110,9 @@ class Outcome(NamedTuple):
     joint: int
     speed: float
     finite: bool
+
+
+#: Samples the batch kernel advances together (the lane axis, innermost and contiguous; a chunk of a study
+#: is padded to a multiple of it). A compile-time constant, so that the compiler can prove the lanes of
+#: different rows independent and vectorize every lane loop.
+LANES = 16

@@ -51,8 +51,11 @@ def friction_torque(drives, j, w, eps, viscous_only):
     """``F(w)`` of joint ``j`` (N·m, positive along ``w``, rad/s); ``eps``: the smoothing velocity."""
     if viscous_only:
         return drives[VISCOUS, j] * w
-    x = w / drives[STRIBECK_VELOCITY, j]
-    return drives[VISCOUS, j] * w + (drives[COULOMB, j] + drives[STRIBECK, j] * np.exp(-(x * x))) * np.tanh(w / eps)
+    level = drives[COULOMB, j]
+    if drives[STRIBECK, j] != 0.0:  # (without a Stribeck term its exponential is not evaluated)
+        x = w / drives[STRIBECK_VELOCITY, j]
+        level = level + drives[STRIBECK, j] * np.exp(-(x * x))
+    return drives[VISCOUS, j] * w + level * np.tanh(w / eps)
 
 
 @numba_subset

@@ -25,6 +25,7 @@ Data flows one way: study → :func:`iter_chunks` (samples in order, in chunks) 
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -94,12 +95,13 @@ def _nan(study: Study) -> np.ndarray:
     return np.full((len(METRIC_NAMES), study.n), np.nan)
 
 
-def _run_one(setup: Setup, name: str, tmpl: Template, closed_loop, chain: list):
-    """One controller of ``setup`` on the single-run kernel (the template's tables reused), or ``None``
-    when the compiled engine cannot run it. ``chain``: a list holding the sample's chain model once the
-    first controller has extracted it (every controller of a sample runs on the same plant)."""
+def _prepare_one(setup: Setup, name: str, tmpl: Template, chain: list):
+    """The kernel arguments of one controller of ``setup`` (the template's tables reused):
+    ``(args, result, case)``, or ``None`` when the compiled engine cannot run it. ``chain``: a list holding
+    the sample's chain model once the first controller has extracted it (every controller of a sample
+    runs on the same plant)."""
     from ..compiled.batch import setup_cases
-    from ..compiled.simulate import finish, prepare, restore_controller, unsupported_reason
+    from ..compiled.simulate import prepare, unsupported_reason
     from ..simulation.plant import auto_substeps
     from ..simulation.simulate import as_plant, initial_state
 
@@ -122,9 +124,100 @@ def _run_one(setup: Setup, name: str, tmpl: Template, closed_loop, chain: list):
     if tmpl.share_tables and shared is None:
         with tmpl.lock:
             tmpl.tables.setdefault(key, (args[3], args[2].noise))
-    outcome = closed_loop(*args)
+    return args, res, c
+
+
+def _finish(prepared, outcome):
+    from ..compiled.simulate import finish, restore_controller
+
+    args, res, c = prepared
     restore_controller(c.controller, args)
-    return finish(res, outcome, name, float(c.sample_time), float(c.max_speed), "return")
+    return finish(res, outcome, c.name, float(c.sample_time), float(c.max_speed), "return")
+
+
+def _run_one(setup: Setup, name: str, tmpl: Template, closed_loop, chain: list):
+    """One controller of ``setup`` on the single-run kernel, or ``None`` when the compiled engine cannot
+    run it (:func:`_prepare_one`)."""
+    prepared = _prepare_one(setup, name, tmpl, chain)
+    return None if prepared is None else _finish(prepared, closed_loop(*prepared[0]))
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a study keeps of one run: the divergence message, or the metrics (shape
+    (len(METRIC_NAMES), n), :data:`~ladrc.analysis.METRIC_NAMES` order)."""
+
+    diverged: str | None
+    metrics: np.ndarray | None
+
+
+def outcome_of(result) -> RunOutcome:
+    """The :class:`RunOutcome` of a :class:`~ladrc.simulation.SimulationResult`."""
+    if result.diverged:
+        return RunOutcome(str(result.diverged), None)
+    m = compute_metrics(result)
+    return RunOutcome(None, np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float))
+
+
+def _lane_metrics(res, lanes: tuple) -> np.ndarray:
+    """:func:`~ladrc.analysis.compute_metrics` of every lane at once (the lanes' logs as the columns of one
+    result): shape (len(METRIC_NAMES), n, LANES)."""
+    from ..compiled.layout import LANES
+
+    logs = lanes[5]
+    m = compute_metrics(dataclasses.replace(res, q=logs.q, q_ref=logs.q_ref, tau=logs.tau))
+    return np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float).reshape(len(METRIC_NAMES), -1, LANES)
+
+
+def run_lanes(prepared: Sequence[tuple], closed_loop, closed_loop_lanes, *, results: bool = False) -> list:
+    """Several prepared runs (:func:`_prepare_one`'s triples), in order: those that can share a call of
+    the batch kernel (:func:`ladrc.compiled.lanes_pack.lane_key`) ``LANES`` at a time, a group too small
+    to fill half the lanes, and any run the lanes cannot take, on the single-run kernel.
+
+    Returns one :class:`RunOutcome` per run (the metrics of a batch-kernel call computed on all its lanes
+    at once), or with ``results`` its :class:`~ladrc.simulation.SimulationResult` (the lanes' logs copied
+    out)."""
+    from ..compiled.lanes_kernel import STATUS_COLS
+    from ..compiled.lanes_pack import METRIC_LOGS, lane_key, pack, unpack, unsupported_lane_reason
+    from ..compiled.layout import LANES, OK
+
+    out: list = [None] * len(prepared)
+
+    def single(i: int) -> None:
+        r = _finish(prepared[i], closed_loop(*prepared[i][0]))
+        out[i] = r if results else outcome_of(r)
+
+    groups: dict[tuple, list[int]] = {}
+    for i, p in enumerate(prepared):
+        if closed_loop_lanes is None or unsupported_lane_reason(p[0]) is not None:
+            single(i)
+        else:
+            groups.setdefault(lane_key(p[0]), []).append(i)
+    for idx in groups.values():
+        for a in range(0, len(idx), LANES):
+            block = idx[a:a + LANES]
+            if 2 * len(block) < LANES:
+                for i in block:
+                    single(i)
+                continue
+            runs = [prepared[i][0] for i in block]
+            lanes = pack(runs, None if results else METRIC_LOGS)
+            status = np.zeros((LANES, STATUS_COLS))
+            closed_loop_lanes(*lanes, status)
+            if results:
+                unpack(lanes, runs)
+            metrics = None if results or not (status[:len(block), 0] == OK).any() else \
+                _lane_metrics(prepared[block[0]][1], lanes)
+            for lane, i in enumerate(block):
+                st = status[lane]
+                outcome = (int(st[0]), int(st[1]), int(st[2]), float(st[3]), bool(st[4]))
+                if results:
+                    out[i] = _finish(prepared[i], outcome)
+                elif outcome[0] == OK:
+                    out[i] = RunOutcome(None, metrics[:, :, lane].copy())
+                else:  # the message of the divergence (the rows are not needed)
+                    out[i] = RunOutcome(_finish(prepared[i], outcome).diverged, None)
+    return out
 
 
 def sample_results(study: Study, values: Sequence[float], closed_loop=None) -> dict:
@@ -146,33 +239,68 @@ def sample_results(study: Study, values: Sequence[float], closed_loop=None) -> d
     return out
 
 
-def run_sample(study: Study, sample: int, values: Sequence[float], closed_loop) -> list[SampleOutcome]:
-    """Every selected controller on one sample (:func:`.sweep._run_sample`'s outcomes, the same numbers):
-    built on the template, run on ``closed_loop``; a controller the compiled engine cannot run goes to
-    :func:`.sweep.engine_runner`'s path. Exceptions and divergences are recorded, never raised."""
-    vals = tuple(float(v) for v in values)
+def run_block(study: Study, samples: Sequence[int], values: np.ndarray, closed_loop,
+              closed_loop_lanes=None) -> list[SampleOutcome]:
+    """Every selected controller on a few samples (:func:`.sweep._run_sample`'s outcomes, the same numbers,
+    per sample in order): built on the template, run together on the batch kernel ``closed_loop_lanes``
+    where they can (:func:`run_lanes`), else on ``closed_loop``; a controller the compiled engine cannot
+    run goes to :func:`.sweep.engine_runner`'s path. Exceptions and divergences are recorded, never
+    raised."""
     tmpl = template(study)
-    try:
-        setup = sample_setup(study, vals, tmpl)
-    except Exception as exc:  # noqa: BLE001 - a failing sample is data
-        msg = f"{type(exc).__name__}: {exc}"
-        return [SampleOutcome(sample, vals, c, "error", msg, _nan(study)) for c in study.controllers]
-    out, chain = [], []
-    for c in study.controllers:
+    vals = [tuple(float(v) for v in row) for row in np.asarray(values, dtype=float)]
+    outcome: dict[tuple[int, str], SampleOutcome] = {}
+    setups: dict[int, Setup] = {}
+    for s, v in zip(samples, vals):
         try:
-            result = None if study.engine == "pinocchio" else _run_one(setup, c, tmpl, closed_loop, chain)
-            if result is None:
-                result = engine_runner(study.engine)[0](setup, c)
-        except Exception as exc:  # noqa: BLE001
-            out.append(SampleOutcome(sample, vals, c, "error", f"{type(exc).__name__}: {exc}", _nan(study)))
+            setups[s] = sample_setup(study, v, tmpl)
+        except Exception as exc:  # noqa: BLE001 - a failing sample is data
+            msg = f"{type(exc).__name__}: {exc}"
+            outcome.update({(s, c): SampleOutcome(s, v, c, "error", msg, _nan(study)) for c in study.controllers})
+    chains: dict[int, list] = {s: [] for s in setups}
+
+    def record(s: int, v: tuple, c: str, run: RunOutcome) -> None:
+        if run.diverged:
+            outcome[s, c] = SampleOutcome(s, v, c, "diverged", run.diverged, _nan(study))
+        else:
+            outcome[s, c] = SampleOutcome(s, v, c, "ok", None, run.metrics)
+
+    def error(s: int, v: tuple, c: str, exc: Exception) -> None:
+        outcome[s, c] = SampleOutcome(s, v, c, "error", f"{type(exc).__name__}: {exc}", _nan(study))
+
+    for c in study.controllers:
+        ready: list[tuple[int, tuple, tuple]] = []
+        for s, v in zip(samples, vals):
+            if s not in setups:
+                continue
+            try:
+                prepared = None if study.engine == "pinocchio" else _prepare_one(setups[s], c, tmpl, chains[s])
+                if prepared is None:
+                    record(s, v, c, outcome_of(engine_runner(study.engine)[0](setups[s], c)))
+                else:
+                    ready.append((s, v, prepared))
+            except Exception as exc:  # noqa: BLE001
+                error(s, v, c, exc)
+        try:
+            results = run_lanes([r[2] for r in ready], closed_loop, closed_loop_lanes)
+        except Exception as exc:  # noqa: BLE001 - recorded for every sample of the call
+            for s, v, _ in ready:
+                error(s, v, c, exc)
             continue
-        if result.diverged:
-            out.append(SampleOutcome(sample, vals, c, "diverged", str(result.diverged), _nan(study)))
-            continue
-        m = compute_metrics(result)
-        out.append(SampleOutcome(sample, vals, c, "ok", None,
-                                 np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float)))
-    return out
+        for (s, v, _), result in zip(ready, results):
+            record(s, v, c, result)
+    return [outcome[s, c] for s in samples for c in study.controllers]
+
+
+def run_sample(study: Study, sample: int, values: Sequence[float], closed_loop) -> list[SampleOutcome]:
+    """:func:`run_block` of one sample, on the single-run kernel ``closed_loop``."""
+    return run_block(study, [sample], np.asarray(values, dtype=float).reshape(1, -1), closed_loop)
+
+
+def lanes_kernel():
+    """The batch kernel (:func:`ladrc.compiled.lanes_kernel.closed_loop_lanes`; JIT, GIL released)."""
+    from ..compiled.lanes_kernel import closed_loop_lanes
+
+    return closed_loop_lanes
 
 
 def _kernel(threads: int):
@@ -183,8 +311,17 @@ def _kernel(threads: int):
     return (jit_kernels() if threads > 1 else kernels()).closed_loop
 
 
+def use_lanes(study: Study, samples: int) -> bool:
+    """Whether ``samples`` samples of ``study`` go to the batch kernel: on the compiled engine, when they
+    fill at least half of its lanes (below that, the single runs cost less than the padded lanes)."""
+    from ..compiled.layout import LANES
+
+    return study.engine != "pinocchio" and 2 * samples >= LANES
+
+
 def run_chunk(study: Study, samples: Sequence[int], values: np.ndarray, threads: int = 1) -> list[SampleOutcome]:
-    """A chunk of samples on ``threads`` threads (the task a Dask worker runs: ``threads = 1``).
+    """A chunk of samples on ``threads`` threads (the task a Dask worker runs: ``threads = 1``), on the
+    batch kernel when :func:`use_lanes`.
 
     Returns
     -------
@@ -195,45 +332,57 @@ def run_chunk(study: Study, samples: Sequence[int], values: np.ndarray, threads:
         from .sweep import run_samples
 
         return run_samples(study, samples, values)
-    closed_loop = _kernel(threads)
+    lanes = use_lanes(study, len(samples))
+    closed_loop = _kernel(2 if lanes else threads)
     out: list[SampleOutcome] = []
     for part in iter_chunks(study, samples, values, threads=threads, chunk_size=len(samples) or 1,
-                            closed_loop=closed_loop):
+                            closed_loop=closed_loop, lanes=lanes):
         out.extend(part[0])
     return out
 
 
 def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, threads: int, chunk_size: int,
-                closed_loop=None) -> Iterator[tuple[list[SampleOutcome], int]]:
+                closed_loop=None, lanes: bool = False) -> Iterator[tuple[list[SampleOutcome], int]]:
     """Run ``samples`` on ``threads`` threads, yielding ``(outcomes, count)`` for each chunk of
     ``chunk_size`` consecutive samples, in order, as soon as its last sample is done.
 
-    The threads take the samples one by one from the start to the end (no thread waits for a chunk to
-    be recorded), so every core stays busy until the last sample; at most ``4 × threads`` chunks
-    ahead of the one being yielded are in flight.
+    A task is one sample, or with ``lanes`` a block of up to :data:`~ladrc.compiled.layout.LANES`
+    consecutive samples of a chunk (one call of the batch kernel per controller, :func:`run_block`).
+    The threads take the tasks one by one from the start to the end (no thread waits for a chunk to be
+    recorded), so every core stays busy until the last task; at most ``4 × threads`` chunks ahead of
+    the one being yielded are in flight.
     """
+    from ..compiled.layout import LANES
+
     samples = [int(s) for s in samples]
-    values = np.asarray(values, dtype=float)
+    values = np.asarray(values, dtype=float).reshape(len(samples), -1)
     if closed_loop is None:
-        closed_loop = _kernel(threads)
+        closed_loop = _kernel(2 if lanes else threads)
+    batch = lanes_kernel() if lanes else None
+    block = LANES if lanes else 1
+    chunks = [(i, min(i + chunk_size, len(samples))) for i in range(0, len(samples), chunk_size)]
+
+    def tasks(a: int, b: int) -> list[tuple[int, int]]:
+        return [(k, min(k + block, b)) for k in range(a, b, block)]
+
     if threads <= 1:
-        for i in range(0, len(samples), chunk_size):
+        for a, b in chunks:
             part = []
-            for s, v in zip(samples[i:i + chunk_size], values[i:i + chunk_size]):
-                part.extend(run_sample(study, s, v, closed_loop))
-            yield part, len(samples[i:i + chunk_size])
+            for u, w in tasks(a, b):
+                part.extend(run_block(study, samples[u:w], values[u:w], closed_loop, batch))
+            yield part, b - a
         return
     template(study)  # made once, before the threads start
     with ThreadPoolExecutor(max_workers=threads) as pool:
         ahead = max(1, 4 * threads)
-        chunks = [(i, min(i + chunk_size, len(samples))) for i in range(0, len(samples), chunk_size)]
         futures: list[list] = []
         submitted = 0
 
         def submit_next() -> None:
             nonlocal submitted
             a, b = chunks[submitted]
-            futures.append([pool.submit(run_sample, study, samples[k], values[k], closed_loop) for k in range(a, b)])
+            futures.append([pool.submit(run_block, study, samples[u:w], values[u:w], closed_loop, batch)
+                            for u, w in tasks(a, b)])
             submitted += 1
 
         try:

@@ -40,7 +40,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
-from .batch import iter_chunks, run_chunk
+from ..compiled.layout import LANES
+from .batch import iter_chunks, run_chunk, use_lanes
 from .store import ResultStore, set_aside
 from .sweep import SampleOutcome, Study, StudyError, engine_runner, run_samples, sample_table
 
@@ -345,14 +346,18 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
                     record(run_samples(study, todo[i:i + size], values[i:i + size]), len(todo[i:i + size]))
             else:
                 start = 0
-                if workers is None:  # the first sample on the kernel that loads fastest says whether threads pay
+                lanes = use_lanes(study, len(todo))
+                if lanes:  # the batch kernel is a JIT one: threads cost nothing more to start
+                    threads = 1 if workers == 0 else available_cores()
+                elif workers is None:  # the first sample on the kernel that loads fastest says whether threads pay
                     ts = time.perf_counter()
                     record(run_chunk(study, todo[:1], values[:1]), 1)
                     start = 1
                     threads = default_threads(time.perf_counter() - ts, len(todo) - 1)
-                size = chunk_size or (1 if threads == 1 else default_chunk_size(len(todo) - start, threads))
+                size = chunk_size or (LANES if lanes else 1 if threads == 1
+                                      else default_chunk_size(len(todo) - start, threads))
                 for outcomes, count in iter_chunks(study, todo[start:], values[start:], threads=threads,
-                                                   chunk_size=size):
+                                                   chunk_size=size, lanes=lanes):
                     record(outcomes, count)
             compute = time.perf_counter() - t1
             busy = (_cpu_seconds() - c1) / compute if compute > 0 else None

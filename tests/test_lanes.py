@@ -1,0 +1,165 @@
+"""The batch kernel (:mod:`ladrc.compiled.lanes_kernel`) gives, lane for lane, what the single-run kernel gives.
+
+* The lane functions are generated from the single-run source (:mod:`ladrc.compiled.lanes`): the stored
+  module is what the generator writes today, and each lane of a lane function equals the scalar
+  function on that sample, bit for bit.
+* Whole runs: every study variable (payload, viscous and Coulomb friction, a flexible joint's
+  stiffness, link masses, b0 scale, LADRC and PID gains, with a gain grid whose high value diverges)
+  under an encoder, noise, a delay and torque limits; every logged field of every lane equals the
+  single run's bit for bit up to the divergence, and a diverged lane reports the single run's
+  time, joint and speed.
+* A study's outcomes (status, metrics) through the lanes equal those of one sample after another.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ladrc.compiled import lanes
+from ladrc.compiled.layout import LANES
+from ladrc.studies import batch
+from ladrc.studies.sweep import sample_table, study_from_text
+
+STUDY = """
+duration = 0.3
+[robot.joints]
+motor_inertia = 2e-4
+gear_ratio = 160
+torque_limit = 5000.0
+[sensors]
+encoder_counts = 65536
+noise_std = 1e-5
+delay_samples = 1
+[simulation]
+max_speed = 4.0
+[sweep]
+scenario = "paper-tracking"
+samples = 16
+seed = 5
+controllers = ["LADRC", "LADRC-FF", "PID"]
+tolerance = { rms_error = 0.2 }
+[sweep.vary]
+"robot.payload_mass" = { dist = "uniform", low = 0.0, high = 3.0 }
+"robot.viscous_friction" = { dist = "uniform", low = 0.5, high = 1.5, scale = true }
+"robot.joints.coulomb_friction" = { dist = "uniform", low = 0.0, high = 2.0 }
+"robot.joints.stiffness[2]" = { dist = "uniform", low = 3e4, high = 5e4 }
+"robot.link_mass" = { dist = "normal", mean = 1.0, std = 0.05, low = 0.85, high = 1.15, scale = true }
+"controllers.*.b0_scale" = { dist = "lognormal", median = 1.0, sigma = 0.35, low = 0.4, high = 2.5 }
+"controllers.PID.kp" = { dist = "uniform", low = 0.8, high = 1.2, scale = true }
+"controllers.LADRC.wo_ratio" = { dist = "uniform", low = 3.0, high = 6.0 }
+"controllers.LADRC.wc[1]" = { grid = [70.0, 4000.0] }
+"""
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("lanes")
+    return study_from_text(STUDY, str(folder / "study.toml"), folder)
+
+
+def test_the_stored_lane_module_is_what_the_generator_writes():
+    assert lanes.GENERATED.read_text() == lanes.generate(), "run: python -m ladrc.compiled.lanes"
+
+
+def _lane_call(fn, *arrays):
+    """``fn`` on arrays whose last axis is the lanes (flattened as the lane functions take them)."""
+    flat = [np.ascontiguousarray(a).reshape(-1) if isinstance(a, np.ndarray) else a for a in arrays]
+    fn(*flat)
+    return flat
+
+
+def test_lane_dynamics_equal_the_scalar_functions_bit_for_bit():
+    from ladrc.compiled import _lanes_generated as G
+    from ladrc.compiled import dynamics as D
+    from ladrc.compiled.kernel import _stage_angles
+    from ladrc.compiled.model import WS_COLS, chain_array, chain_from_pinocchio
+    from ladrc.robot import load_builtin
+
+    rng = np.random.default_rng(7)
+    c0 = chain_array(chain_from_pinocchio(load_builtin("paper-arm").model))
+    n = c0.shape[0] - 1
+    inertial = np.arange(c0.shape[1]) >= 12  # mass, centre of mass, inertia, armature: varied per lane
+    chains = np.stack([c0 * (1 + 0.1 * rng.standard_normal(c0.shape) * inertial) for _ in range(LANES)], axis=-1)
+    q, v, tau = (rng.standard_normal((n, LANES)) for _ in range(3))
+    v[0, 3] = 400.0  # an increment too large for the stage-angle series in one lane
+    ws = np.zeros((n, WS_COLS, LANES))
+    regs = np.zeros(G.ABA_AT_ANGLES_REGS * LANES)
+    out = np.zeros((n, LANES))
+    flat = _lane_call(G.set_angles_lanes, q, ws, regs)
+    ws_l = flat[1]
+    flat = _lane_call(G.aba_at_angles_lanes, chains, v, tau, ws_l.reshape(n, WS_COLS, LANES), out, regs)
+    qdd = flat[4].reshape(n, LANES)
+    cb, sb = np.cos(q), np.sin(q)
+    flat = _lane_call(G._stage_angles_lanes, cb, sb, 1e-3, v, q + 1e-3 * v, np.zeros((n, WS_COLS, LANES)), regs)
+    stage = flat[5].reshape(n, WS_COLS, LANES)
+    for lane in range(LANES):
+        ws1 = np.zeros((n, WS_COLS))
+        D.set_angles(q[:, lane].copy(), ws1)
+        o = np.zeros(n)
+        D.aba_at_angles(np.ascontiguousarray(chains[:, :, lane]), v[:, lane].copy(), tau[:, lane].copy(), ws1, o)
+        assert np.array_equal(o, qdd[:, lane])
+        ws2 = np.zeros((n, WS_COLS))
+        _stage_angles(cb[:, lane].copy(), sb[:, lane].copy(), 1e-3, v[:, lane].copy(), q[:, lane] + 1e-3 * v[:, lane],
+                      ws2)
+        assert np.array_equal(ws2, stage[:, :, lane])
+
+
+def _prepared(study, samples):
+    tmpl = batch.template(study)
+    values = sample_table(study, samples)
+    setups = [batch.sample_setup(study, v, tmpl) for v in values]
+    out = {}
+    for c in study.controllers:
+        chains = [[] for _ in setups]
+        out[c] = [batch._prepare_one(s, c, tmpl, ch) for s, ch in zip(setups, chains)]
+    return out
+
+
+FIELDS = ("q", "v", "tau", "q_ref", "theta", "z", "f", "tau_sensor", "tau_cmd")
+
+
+def test_every_lane_equals_its_single_run_bit_for_bit_up_to_its_divergence(study):
+    from ladrc.compiled.engine import jit_kernels
+
+    closed_loop = jit_kernels().closed_loop
+    calls = []
+
+    def counted(*args):
+        calls.append(1)
+        return batch.lanes_kernel()(*args)
+
+    samples = list(range(study.total))
+    lanes_runs = _prepared(study, samples)
+    single_runs = _prepared(study, samples)
+    diverged = flexible = 0
+    for c in study.controllers:
+        got = batch.run_lanes(lanes_runs[c], closed_loop, counted, results=True)
+        want = batch.run_lanes(single_runs[c], closed_loop, None, results=True)
+        for a, b in zip(want, got, strict=True):
+            assert (a.diverged, a.diverged_time, a.diverged_joint) == (b.diverged, b.diverged_time, b.diverged_joint)
+            diverged += a.diverged is not None
+            flexible += a.theta is not None
+            assert a.t.shape == b.t.shape
+            for f in FIELDS:
+                x, y = getattr(a, f), getattr(b, f)
+                assert (x is None) == (y is None), f
+                if x is not None:
+                    np.testing.assert_array_equal(y, x, err_msg=f"{c}.{f}")
+    assert len(calls) >= len(study.controllers)  # the lanes did run
+    assert diverged >= 1 and flexible >= 1
+
+
+def test_study_outcomes_through_the_lanes_equal_one_sample_after_another(study):
+    from ladrc.compiled.engine import jit_kernels
+
+    closed_loop = jit_kernels().closed_loop
+    samples = list(range(study.total))
+    values = sample_table(study, samples)
+    serial = [o for s, v in zip(samples, values) for o in batch.run_sample(study, s, v, closed_loop)]
+    together = batch.run_block(study, samples, values, closed_loop, batch.lanes_kernel())
+    assert any(o.status == "diverged" for o in serial) and any(o.status == "ok" for o in serial)
+    for a, b in zip(serial, together, strict=True):
+        assert (a.sample, a.controller, a.status, a.message, a.values) == \
+            (b.sample, b.controller, b.status, b.message, b.values)
+        assert np.array_equal(a.metrics, b.metrics, equal_nan=True)

@@ -163,3 +163,23 @@ def test_study_outcomes_through_the_lanes_equal_one_sample_after_another(study):
         assert (a.sample, a.controller, a.status, a.message, a.values) == \
             (b.sample, b.controller, b.status, b.message, b.values)
         assert np.array_equal(a.metrics, b.metrics, equal_nan=True)
+
+
+def _rows(folder):
+    import sqlite3
+
+    with sqlite3.connect(folder / "results.sqlite") as conn:
+        return conn.execute("SELECT * FROM results ORDER BY sample, controller, joint").fetchall()
+
+
+@pytest.mark.parametrize("workers", [None, 0])
+def test_a_sweep_on_the_lanes_records_what_the_single_runs_record(study, tmp_path, monkeypatch, workers):
+    from ladrc.studies import runner
+
+    monkeypatch.setattr(runner, "use_lanes", lambda study, samples: False)
+    single = runner.run_sweep(study, tmp_path / "single", workers=workers)
+    calls = []
+    monkeypatch.setattr(runner, "use_lanes", lambda study, samples: calls.append(samples) or True)
+    together = runner.run_sweep(study, tmp_path / "lanes", workers=workers)
+    assert calls and single.complete and together.complete and together.ran == study.total
+    assert _rows(tmp_path / "lanes") == _rows(tmp_path / "single")

@@ -162,11 +162,13 @@ def kernels() -> Kernels:
     return _KERNELS
 
 
-def jit_is_cached() -> bool:
-    """True when Numba's on-disk cache holds the kernel (the next JIT use will not compile)."""
-    here = jit_cache_dir() / "kernel"
+def jit_is_cached(module: str = "kernel", function: str = "closed_loop") -> bool:
+    """True when Numba's on-disk cache holds ``function`` of ``ladrc.compiled.<module>`` (by default the
+    single-run kernel; ``("lanes_kernel", "closed_loop_lanes")``: the batch kernel), so that its next JIT
+    use will not compile."""
+    here = jit_cache_dir() / module
     try:
-        return any(p.name.startswith("kernel.closed_loop-") and p.suffix == ".nbi" for p in here.iterdir())
+        return any(p.name.startswith(f"{module}.{function}-") and p.suffix == ".nbi" for p in here.iterdir())
     except OSError:
         return False
 

@@ -16,6 +16,8 @@ re-expression is exact.
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,8 +66,14 @@ class ChainModel:
 
 
 def _axis_frame(a: np.ndarray) -> np.ndarray:
-    """A rotation ``Q`` with ``Q e_z = a`` (columns ``u, v, a``, right-handed); exact for ±x, ±y, ±z."""
-    a = np.asarray(a, dtype=float)
+    """A rotation ``Q`` with ``Q e_z = a`` (columns ``u, v, a``, right-handed); exact for ±x, ±y, ±z.
+    (Read only: one array per axis, made once; a study extracts the same chain for every sample.)"""
+    return _axis_frame_of(tuple(float(x) for x in np.asarray(a, dtype=float).reshape(3)))
+
+
+@functools.lru_cache(maxsize=256)
+def _axis_frame_of(axis: tuple[float, float, float]) -> np.ndarray:
+    a = np.array(axis)
     a = a / np.linalg.norm(a)
     k = int(np.argmin(np.abs(a)))
     e = np.zeros(3)
@@ -78,7 +86,9 @@ def _axis_frame(a: np.ndarray) -> np.ndarray:
         u = np.round(u)
         v = np.round(v)
         a = np.round(a)
-    return np.column_stack([u, v, a])
+    out = np.column_stack([u, v, a])
+    out.setflags(write=False)
+    return out
 
 
 def joint_axis(joint) -> np.ndarray | None:

@@ -1,26 +1,25 @@
-"""A study's samples at the speed of the kernel: one process, every core, no per-sample set-up of what
-the samples share.
+"""A study's samples at the speed of the kernel: one process, every core, many samples per instruction.
 
 What the samples of a study share is prepared once per process (:class:`Template`): the arm loaded
 from its URDF, and per controller and substep count the tabulated reference, disturbance and sensor
 noise. What a sample varies is applied to that: its scenario dict (:func:`.sweep.variant`) is built on
 the loaded arm (:func:`ladrc.scenario.build` with ``links=``: payload, friction, drives, link masses,
 controller gains and ``b0``), its kernel arguments reuse the shared tables
-(:func:`ladrc.compiled.simulate.prepare` with ``tables=``). Then the single-run kernel
-(:func:`ladrc.compiled.kernel.closed_loop`, JIT, GIL released) runs it on one of ``threads`` threads, so
-one process keeps every core busy; the metrics are :func:`~ladrc.analysis.compute_metrics` of each run,
-as before.
+(:func:`ladrc.compiled.simulate.prepare` with ``tables=``).
 
-Why threads over the single-run kernel, not a kernel with the samples as its innermost axis: the
-per-sample functions (sensor, controller, plant, RK4) each loop over the joints of *one* sample, on
-arrays of shape (rows, n); a sample-innermost layout (rows, n, samples) would need each of them
-written again for that layout, i.e. a second definition of the closed loop. Calling the same
-functions keeps one definition, and gives results bit-identical to single runs (the same kernel on
-the same arrays; ``tests/test_study_batch.py`` checks every study variable, a diverging sample
-included). The price is one SIMD lane per sample.
+Then the runs of a block of :data:`~ladrc.compiled.layout.LANES` consecutive samples that can share a
+call (same controller type and law, timing, sensor constants, friction options:
+:func:`ladrc.compiled.lanes_pack.lane_key`) go to the batch kernel
+(:func:`ladrc.compiled.lanes_kernel.closed_loop_lanes`) together, the samples as the innermost axis of
+every array, so that each instruction advances several samples. It calls the single-run kernel's own
+per-sample functions and the lane versions of the dynamics generated from the single-run source
+(:mod:`ladrc.compiled.lanes`): each lane gives its single run's rows bit for bit
+(``tests/test_lanes.py``). The metrics of a call are :func:`~ladrc.analysis.compute_metrics` of all its
+lanes at once. A run the lanes cannot take (a LADRC with a model, a block less than half full) runs on
+the single-run kernel. The blocks go to one thread per core (the kernels release the GIL).
 
-Data flows one way: study → :func:`iter_chunks` (samples in order, in chunks) → outcomes per chunk
-(:class:`~.sweep.SampleOutcome`, the rows of :mod:`.store`).
+Data flows one way: study → :func:`iter_chunks` (samples in order, in chunks of blocks) → outcomes per
+chunk (:class:`~.sweep.SampleOutcome`, the rows of :mod:`.store`).
 """
 
 from __future__ import annotations
@@ -182,9 +181,12 @@ def run_lanes(prepared: Sequence[tuple], closed_loop, closed_loop_lanes, *, resu
     from ..compiled.layout import LANES, OK
 
     out: list = [None] * len(prepared)
+    loop = [closed_loop]
 
     def single(i: int) -> None:
-        r = _finish(prepared[i], closed_loop(*prepared[i][0]))
+        if loop[0] is None:  # (the batch path loads the single-run kernel only when it needs it)
+            loop[0] = _kernel(2)
+        r = _finish(prepared[i], loop[0](*prepared[i][0]))
         out[i] = r if results else outcome_of(r)
 
     groups: dict[tuple, list[int]] = {}
@@ -243,9 +245,9 @@ def run_block(study: Study, samples: Sequence[int], values: np.ndarray, closed_l
               closed_loop_lanes=None) -> list[SampleOutcome]:
     """Every selected controller on a few samples (:func:`.sweep._run_sample`'s outcomes, the same numbers,
     per sample in order): built on the template, run together on the batch kernel ``closed_loop_lanes``
-    where they can (:func:`run_lanes`), else on ``closed_loop``; a controller the compiled engine cannot
-    run goes to :func:`.sweep.engine_runner`'s path. Exceptions and divergences are recorded, never
-    raised."""
+    where they can (:func:`run_lanes`), else on the single-run kernel ``closed_loop`` (``None``: loaded
+    when needed); a controller the compiled engine cannot run goes to :func:`.sweep.engine_runner`'s
+    path. Exceptions and divergences are recorded, never raised."""
     tmpl = template(study)
     vals = [tuple(float(v) for v in row) for row in np.asarray(values, dtype=float)]
     outcome: dict[tuple[int, str], SampleOutcome] = {}
@@ -311,12 +313,24 @@ def _kernel(threads: int):
     return (jit_kernels() if threads > 1 else kernels()).closed_loop
 
 
+#: Runs (samples × controllers) from which a study compiles the batch kernel when it is not in the
+#: cache: its first compilation (~15–30 s on 2 cores) is won back only by a large study (a run costs
+#: ~0.03 s less on it than on the single-run kernel, ``docs/performance.md``).
+LANES_COMPILE_RUNS = 2000
+
+
 def use_lanes(study: Study, samples: int) -> bool:
     """Whether ``samples`` samples of ``study`` go to the batch kernel: on the compiled engine, when they
-    fill at least half of its lanes (below that, the single runs cost less than the padded lanes)."""
+    fill at least half of its lanes (below that, the single runs cost less than the padded lanes), and
+    the kernel is compiled already or the study is large enough to pay for it
+    (:data:`LANES_COMPILE_RUNS`)."""
+    from ..compiled.engine import jit_is_cached
     from ..compiled.layout import LANES
 
-    return study.engine != "pinocchio" and 2 * samples >= LANES
+    if study.engine == "pinocchio" or 2 * samples < LANES:
+        return False
+    cached = jit_is_cached("lanes_kernel", "closed_loop_lanes")
+    return cached or samples * len(study.controllers) >= LANES_COMPILE_RUNS
 
 
 def run_chunk(study: Study, samples: Sequence[int], values: np.ndarray, threads: int = 1) -> list[SampleOutcome]:
@@ -333,7 +347,7 @@ def run_chunk(study: Study, samples: Sequence[int], values: np.ndarray, threads:
 
         return run_samples(study, samples, values)
     lanes = use_lanes(study, len(samples))
-    closed_loop = _kernel(2 if lanes else threads)
+    closed_loop = None if lanes else _kernel(threads)
     out: list[SampleOutcome] = []
     for part in iter_chunks(study, samples, values, threads=threads, chunk_size=len(samples) or 1,
                             closed_loop=closed_loop, lanes=lanes):
@@ -356,8 +370,8 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
 
     samples = [int(s) for s in samples]
     values = np.asarray(values, dtype=float).reshape(len(samples), -1)
-    if closed_loop is None:
-        closed_loop = _kernel(2 if lanes else threads)
+    if closed_loop is None and not lanes:
+        closed_loop = _kernel(threads)
     batch = lanes_kernel() if lanes else None
     block = LANES if lanes else 1
     chunks = [(i, min(i + chunk_size, len(samples))) for i in range(0, len(samples), chunk_size)]

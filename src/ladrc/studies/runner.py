@@ -379,7 +379,7 @@ def _run_on_dask(study, todo, values, reused, counts, record, t0, engine, worker
     lost, reason = 0, None
     try:
         n_workers = len(client.nthreads())
-        size = chunk_size or default_chunk_size(len(todo), n_workers)
+        size = chunk_size or (LANES if use_lanes(study, len(todo)) else default_chunk_size(len(todo), n_workers))
         study_f = client.scatter(study, broadcast=True, hash=False)
         cpu0 = client.run(_cpu_seconds)
         if progress is not None:  # the bar starts once the cluster is up

@@ -281,3 +281,37 @@ def test_tune_checks_its_output_before_the_search(undamped, tmp_path, capsys, mo
         assert main(["tune", str(undamped), "--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and message in err
+
+
+def _same_evaluation(a: Evaluation, b: Evaluation) -> bool:
+    """Equal to the bit: parameters, cost, violation, the arrays, the divergence and the growth."""
+    arrays = ("max_torque", "torque_noise", "rms_error")
+    return (a.params == b.params and a.cost == b.cost and a.violation == b.violation and a.diverged == b.diverged
+            and (a.linear_growth == b.linear_growth or (math.isnan(a.linear_growth) and math.isnan(b.linear_growth)))
+            and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in arrays))
+
+
+@pytest.mark.parametrize("controller,options,skips", [("LADRC", {}, True), ("PID", {}, True),
+                                                      ("LADRC", {"model": "gravity"}, True),
+                                                      ("LADRC", {"max_wo_h": 0.05}, False)])
+def test_the_lazy_evaluation_finds_what_the_exhaustive_one_finds(undamped, controller, options, skips, monkeypatch):
+    # The default search analyses a candidate's coupled loop only when it can decide a comparison; it
+    # must make every decision of the straightforward evaluation (every candidate analysed as it is
+    # run): the same gains, notes, costs and runs, to the bit.
+    import importlib
+
+    tune_module = importlib.import_module("ladrc.studies.tune")
+    analysed = []
+    growth = tune_module.linear_growth
+    monkeypatch.setattr(tune_module, "linear_growth", lambda *a: analysed.append(1) or growth(*a))
+    setup = build(load_scenario(undamped))
+    fast = tune(setup, controller, passes=1, duration=0.2, **options)
+    lazy_analyses = len(analysed)
+    slow = tune(setup, controller, passes=1, duration=0.2, exhaustive=True, **options)
+    assert fast.notes == slow.notes and fast.tuned == slow.tuned and fast.evaluations == slow.evaluations
+    for part in ("start", "best", "start_full", "best_full"):
+        assert _same_evaluation(getattr(fast, part), getattr(slow, part)), part
+    exhaustive_analyses = len(analysed) - lazy_analyses
+    # it skips analyses where some candidate is linearly stable (with max_wo_h = 0.05 on this undamped
+    # arm none is: every candidate's key then needs its growth)
+    assert lazy_analyses < exhaustive_analyses if skips else lazy_analyses <= exhaustive_analyses

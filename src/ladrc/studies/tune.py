@@ -33,9 +33,11 @@ bound ``ω_o h = wo_ratio·wc·h <= max_wo_h`` on LADRC, ``wo_ratio`` in [:data:
 within ``10^±4`` of their start.
 
 Each stage's candidates run together on the compiled engine's batch path
-(:func:`ladrc.compiled.simulate_batch`, threads). Finally the scenario's gains and the tuned ones
-run once more over the whole scenario duration; the tuned ones are kept only if they are no worse
-there (else the result is the start and a note says so).
+(:func:`ladrc.compiled.simulate_batch`, threads). A candidate's coupled-loop analysis is made only when it can change a comparison (:class:`Candidates`:
+the growth only adds to the violation, so the run alone bounds the key from below), which gives the
+decisions of analysing every candidate (``tune(..., exhaustive=True)``, the check). Finally the
+scenario's gains and the tuned ones run once more over the whole scenario duration; the tuned ones
+are kept only if they are no worse there (else the result is the start and a note says so).
 """
 
 from __future__ import annotations
@@ -237,24 +239,52 @@ def torque_bound(setup: Setup) -> np.ndarray:
     return np.array(setup.plant.rigid_equivalent.effort_limit, dtype=float)
 
 
-def run_candidates(setup: Setup, name: str, params_list: list[dict], duration: float, sensor: SensorSpec,
-                   workers: int | None = None) -> list:
-    """Simulate controller ``name`` with each parameter set (compiled batch path, threads), in order."""
-    from ..compiled import setup_cases, simulate_batch
-    from ..compiled.simulate import unsupported_reason
+def search_setup(setup: Setup, sensor: SensorSpec, duration: float) -> Setup:
+    """``setup`` with the tuning's ``sensor`` and runs of ``duration`` (s): what every candidate's run is."""
+    return dataclasses.replace(setup, sensor=sensor,
+                               scenario=setup.scenario.model_copy(update={"duration": float(duration)}))
+
+
+def _reference_run(c):
+    """One :class:`~ladrc.compiled.BatchCase` on the Pinocchio path (what the compiled engine cannot run),
+    a divergence returned."""
     from ..simulation import simulate
 
-    cases = []
-    for p in params_list:
-        s = with_parameters(setup, name, p)
-        cases.append(dataclasses.replace(setup_cases(s, [name])[0], duration=float(duration), sensor=sensor))
+    return simulate(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, c.sample_time,
+                    name=c.name, reference_kind=c.reference_kind, sensor=c.sensor, substeps=c.substeps,
+                    max_speed=c.max_speed, on_divergence="return")
+
+
+def run_candidates(setup: Setup, name: str, params_list: list[dict], duration: float, sensor: SensorSpec,
+                   workers: int | None = None) -> list:
+    """Simulate controller ``name`` with each parameter set, in order: every run prepared on its own
+    (:func:`ladrc.compiled.simulate_batch`, threads)."""
+    from ..compiled import setup_cases, simulate_batch
+    from ..compiled.simulate import unsupported_reason
+
+    base = search_setup(setup, sensor, duration)
+    cases = [setup_cases(with_parameters(base, name, p), [name])[0] for p in params_list]
     if not cases:
         return []
     if all(unsupported_reason(c.plant, c.controller, c.reference, c.disturbance) is None for c in cases):
         return simulate_batch(cases, workers=workers)
-    return [simulate(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, c.sample_time,
-                     name=c.name, reference_kind=c.reference_kind, sensor=c.sensor, substeps=c.substeps,
-                     max_speed=c.max_speed, on_divergence="return") for c in cases]
+    return [_reference_run(c) for c in cases]
+
+
+class _StraightRuns:
+    """The runs of a tuning: ``run(params_list, duration)``, :func:`run_candidates` (each run prepared on its own)."""
+
+    def __init__(self, setup: Setup, name: str, sensor: SensorSpec, workers: int | None = None) -> None:
+        self.setup, self.name, self.sensor, self.workers = setup, name, sensor, workers
+
+    def __enter__(self) -> "_StraightRuns":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def run(self, params_list: list[dict], duration: float) -> list:
+        return run_candidates(self.setup, self.name, params_list, duration, self.sensor, self.workers)
 
 
 def judge(result, params: dict, limit: np.ndarray, noise_bound: np.ndarray, duration: float) -> Evaluation:
@@ -295,17 +325,149 @@ def linear_poses(setup: Setup, poses: int) -> list[tuple]:
     return out
 
 
+def pose_free_controller(ctrl):
+    """``ctrl``'s :class:`~ladrc.analysis.coupled.ControllerSS` when its realization takes no operating
+    point (PID; LADRC ``model = "none"`` with a fixed ``b0``: :func:`~ladrc.analysis.coupled.ladrc_ss`
+    refuses ``op = None`` for every other law), else ``None``: then it is linearized at each pose."""
+    from ..analysis.coupled import controller_ss
+
+    try:
+        return controller_ss(ctrl, None)
+    except InputError:
+        return None
+
+
 def linear_growth(setup: Setup, name: str, params: dict, poses: list[tuple]) -> float:
-    """The largest ``Re(ln z)/h`` (1/s) of the coupled closed loop with these gains over ``poses``."""
+    """The largest ``Re(ln z)/h`` (1/s) of the coupled closed loop with these gains over ``poses``
+    (:func:`linear_poses`); a controller that does not depend on the pose is realized once."""
     from ..analysis.coupled import closed_loop, controller_ss, sensed
 
     ctrl = with_parameters(setup, name, params).make_controller(name)
+    fixed = pose_free_controller(ctrl)
     worst = -math.inf
     for Ad, Bd, C, sens, h, op in poses:
-        c = sensed(controller_ss(ctrl, op), sens, setup.plant, h)
+        c = sensed(controller_ss(ctrl, op) if fixed is None else fixed, sens, setup.plant, h)
         rho = float(np.max(np.abs(closed_loop(Ad, Bd, C, c, sens.delay_samples, h).eigenvalues())))
         worst = max(worst, math.log(rho) / h if rho > 0 else -math.inf)
     return worst
+
+
+def sampling_excess(kind: str, params: dict, h: float, max_wo_h: float) -> float:
+    """LADRC: ``Σ_j max(0, ω_o h / max_wo_h − 1)`` with ``ω_o = wo_ratio·wc`` (``h`` in s); 0 for PID."""
+    if kind != "ladrc":
+        return 0.0
+    wo_h = np.asarray(params["wc"]) * np.asarray(params["wo_ratio"]) * h
+    return float(np.sum(np.maximum(0.0, wo_h / max_wo_h - 1.0)))
+
+
+def with_stability(run: Evaluation, sampling: float, growth: float) -> Evaluation:
+    """A run's :func:`judge` with the sampling excess and the coupled loop's growth (1/s, counted when
+    positive) added to its violation."""
+    return dataclasses.replace(run, violation=run.violation + (sampling + max(0.0, growth)), linear_growth=growth)
+
+
+@dataclass(frozen=True)
+class Task:
+    """What every candidate of one tuning is judged on (see the module docstring).
+
+    Attributes
+    ----------
+    setup : Setup
+    name, kind : str
+        The tuned controller and its type.
+    names : tuple of str
+        The tuned parameters (:func:`parameter_names`).
+    duration : float, s
+        The search runs.
+    limit, noise_bound : ndarray, shape (n,), N·m
+    max_wo_h : float
+    poses : list
+        :func:`linear_poses`.
+    """
+
+    setup: Setup
+    name: str
+    kind: str
+    names: tuple[str, ...]
+    duration: float
+    limit: np.ndarray
+    noise_bound: np.ndarray
+    max_wo_h: float
+    poses: list
+
+    def params_key(self, params: dict) -> tuple[float, ...]:
+        """The candidate's values, parameter by parameter, joint by joint."""
+        return tuple(float(x) for k in self.names for x in params[k])
+
+    def sampling(self, params: dict) -> float:
+        """:func:`sampling_excess` of ``params``."""
+        return sampling_excess(self.kind, params, self.setup.scenario.sample_time, self.max_wo_h)
+
+
+class Candidates:
+    """Every candidate's :class:`Evaluation` in one tuning, each part computed at most once.
+
+    A candidate's run (:func:`judge` of it) is made when it is first asked for (:meth:`evaluate`); its
+    coupled analysis (:func:`linear_growth`, about 9 pose linearizations) only when its key can decide
+    a comparison (:meth:`better`): the growth only adds to the violation, so ``(run violation +
+    sampling excess, cost)`` bounds the key from below, and a candidate whose bound is not below the
+    incumbent's key cannot replace it. The comparisons, and so every decision of the search, are those
+    of comparing complete evaluations. With ``exhaustive`` every candidate is analysed as it is run:
+    the straightforward evaluation, kept to check the lazy one against.
+    """
+
+    def __init__(self, task: Task, runs, *, exhaustive: bool = False) -> None:
+        self.task, self.runs, self.exhaustive = task, runs, exhaustive
+        self.made = 0                       # runs of ``task.duration`` made
+        self._run: dict[tuple, Evaluation] = {}
+        self._full: dict[tuple, Evaluation] = {}
+        self._growth: dict[tuple, float] = {}
+
+    def evaluate(self, plist: list[dict]) -> list[tuple]:
+        """Run the candidates not run yet (together, in order); their keys (:meth:`Task.params_key`)."""
+        t = self.task
+        keys = [t.params_key(p) for p in plist]
+        new = list({k: p for k, p in zip(keys, plist) if k not in self._run}.items())
+        for (k, p), r in zip(new, self.runs.run([p for _, p in new], t.duration)):
+            self._run[k] = judge(r, p, t.limit, t.noise_bound, t.duration)
+            if self.exhaustive:
+                self.full(k)
+        self.made += len(new)
+        return keys
+
+    def bound(self, key: tuple) -> tuple[float, float]:
+        """A lower bound of :meth:`full`'s :meth:`Evaluation.key` (without the coupled loop's growth)."""
+        e = self._run[key]
+        return (e.violation + self.task.sampling(e.params), e.cost)
+
+    def growth(self, params: dict) -> float:
+        """:func:`linear_growth` of ``params`` (computed once per parameter set)."""
+        key = self.task.params_key(params)
+        if key not in self._growth:
+            t = self.task
+            self._growth[key] = linear_growth(t.setup, t.name, params, t.poses)
+        return self._growth[key]
+
+    def complete(self, run: Evaluation) -> Evaluation:
+        """``run`` (:func:`judge`) with the sampling excess and the coupled loop's growth."""
+        return with_stability(run, self.task.sampling(run.params), self.growth(run.params))
+
+    def full(self, key: tuple) -> Evaluation:
+        """The complete evaluation of an evaluated candidate."""
+        if key not in self._full:
+            self._full[key] = self.complete(self._run[key])
+        return self._full[key]
+
+    def better(self, incumbent: Evaluation, keys: Sequence[tuple]) -> Evaluation:
+        """``min([incumbent, *candidates], key=Evaluation.key)`` (the first of the least key), analysing
+        only the candidates whose :meth:`bound` is below the least key so far."""
+        best = incumbent
+        for k in keys:
+            if self.exhaustive or self.bound(k) < best.key():
+                e = self.full(k)
+                if e.key() < best.key():
+                    best = e
+        return best
 
 
 def model_seed(setup: Setup, name: str) -> dict[str, np.ndarray]:
@@ -353,7 +515,7 @@ def _seed(pname: str, j: int, params: dict) -> float:
 def tune(setup: Setup, name: str | None = None, *, duration: float | None = None, passes: int = DEFAULT_PASSES,
          noise_share: float = DEFAULT_NOISE_SHARE, max_wo_h: float = DEFAULT_MAX_WO_H,
          torque_limit: np.ndarray | None = None, workers: int | None = None,
-         progress: Progress | None = None, model: str | None = None) -> TuneResult:
+         progress: Progress | None = None, model: str | None = None, exhaustive: bool = False) -> TuneResult:
     """Tune controller ``name`` of a built scenario (see the module docstring).
 
     Parameters
@@ -378,6 +540,9 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
     model : {"none", "gravity", "inverse-dynamics"}, optional
         LADRC only: tune with this ``model`` (:func:`with_model`); the start is the scenario's gains
         with it. Default: the scenario's. :func:`tune_models` compares several.
+    exhaustive : bool
+        Analyse every candidate's coupled loop (:class:`Candidates`): the same result, slower; for
+        checking the default evaluation.
 
     Raises
     ------
@@ -417,40 +582,46 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         for j in np.flatnonzero(wo_h > max_wo_h):
             notes.append(f"joint {j + 1}: the scenario's wo·h = {wo_h[j]:.3g} is above the sampling bound "
                          f"{max_wo_h:g}; the search starts there and moves inside it")
-    cache: dict[tuple, Evaluation] = {}
-    counter = [0]
+    task = Task(setup, name, kind, names, duration, limit, noise_bound, max_wo_h,
+                linear_poses(setup, LINEAR_POSES))
+    with _StraightRuns(setup, name, sensor, workers) as runs:
+        cands = Candidates(task, runs, exhaustive=exhaustive)
+        start, best = _coordinate_search(cands, start_p, passes, notes, progress)
+        params = [start.params, best.params]
+        start_full, best_full = (cands.complete(judge(r, p, limit, noise_bound, sc.duration))
+                                 for r, p in zip(runs.run(params, sc.duration), params))
+    if best_full.key() > start_full.key():
+        notes.append(f"over the whole {sc.duration:g} s the tuned gains did worse than the scenario's "
+                     f"(violation {best_full.violation:.3g}, cost {best_full.cost:.4g} rad against "
+                     f"{start_full.violation:.3g}, {start_full.cost:.4g} rad): kept the scenario's")
+        best, best_full = start, start_full
+    tuned = with_parameters(setup, name, {k: list(v) for k, v in best.params.items()}).resolved()
+    return TuneResult(name, kind, start, best, start_full, best_full, limit, noise_bound, sensor, sensor_note,
+                      duration, cands.made + 2, notes, tuned, tuned_model)
+
+
+def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: list[str],
+                       progress: Progress | None) -> tuple[Evaluation, Evaluation]:
+    """The search of the module docstring from the scenario's gains ``start_p``: ``(start, best)``, both
+    complete; the edges it meets are appended to ``notes``."""
+    t = cands.task
+    setup, name, kind, names = t.setup, t.name, t.kind, t.names
+    n, h = setup.n, setup.scenario.sample_time
     steps = passes * n * len(names)
-    stage_no = [0]
+    stage_no = 0
 
-    def keyof(p: dict) -> tuple:
-        return tuple(float(x) for k in names for x in p[k])
-
-    def evaluate(plist: list[dict], stage: str) -> list[Evaluation]:
-        new = [p for p in {keyof(p): p for p in plist}.values() if keyof(p) not in cache]
-        for p, r in zip(new, run_candidates(setup, name, new, duration, sensor, workers)):
-            cache[keyof(p)] = sampling_excess(judge(r, p, limit, noise_bound, duration))
-        counter[0] += len(new)
+    def evaluate(plist: list[dict], stage: str) -> list[tuple]:
+        keys = cands.evaluate(plist)
         if progress is not None:
-            progress(stage, stage_no[0], steps)
-        return [cache[keyof(p)] for p in plist]
-
-    poses = linear_poses(setup, LINEAR_POSES)
-
-    def sampling_excess(e: Evaluation) -> Evaluation:
-        extra = 0.0
-        if kind == "ladrc":
-            wo_h = np.asarray(e.params["wc"]) * np.asarray(e.params["wo_ratio"]) * h
-            extra = float(np.sum(np.maximum(0.0, wo_h / max_wo_h - 1.0)))
-        growth = linear_growth(setup, name, e.params, poses)
-        extra += max(0.0, growth)
-        return dataclasses.replace(e, violation=e.violation + extra, linear_growth=growth)
+            progress(stage, stage_no, steps)
+        return keys
 
     def copy_params(p: dict) -> dict:
         return {k: np.array(v, dtype=float) for k, v in p.items()}
 
-    start = evaluate([start_p], "scenario gains")[0]
+    start = cands.full(evaluate([start_p], "scenario gains")[0])
     seed = model_seed(setup, name)
-    best = min([start, evaluate([seed], "model-based seed")[0]], key=Evaluation.key)
+    best = cands.better(start, evaluate([seed], "model-based seed"))
     if best is not start:
         notes.append(f"the search starts from the model-based seed (natural frequency {SEED_OMEGA:g} rad/s), "
                      f"which does better than the scenario's gains")
@@ -458,10 +629,10 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         f = 2.0 ** (0.5 ** pas)
         for j in range(n):
             for pname in names:
-                stage_no[0] += 1
+                stage_no += 1
                 stage = f"pass {pas + 1}/{passes}, joint {j + 1}/{n}, {pname}"
                 cur = copy_params(best.params)
-                lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, max_wo_h, seed)
+                lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, t.max_wo_h, seed)
                 x0 = cur[pname][j]
                 base = x0 if x0 > 0 else _seed(pname, j, cur)
                 values = sorted({float(np.clip(base * f**k, lo, hi)) for k in (-2, -1, 0, 1, 2)} | {float(x0)})
@@ -470,8 +641,7 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                     p = copy_params(cur)
                     p[pname][j] = v
                     trials.append(p)
-                evals = evaluate(trials, stage)
-                best = min([best, *evals], key=Evaluation.key)
+                best = cands.better(best, evaluate(trials, stage))
                 widened = 0
                 while True:
                     bv = best.params[pname][j]
@@ -486,11 +656,10 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                     p[pname][j] = nv
                     values.append(nv)
                     widened += 1
-                    e = evaluate([p], stage)[0]
-                    if e.key() < best.key():
-                        best = e
-                    else:
+                    e = cands.better(best, evaluate([p], stage))
+                    if e is best:
                         break
+                    best = e
                 bv = best.params[pname][j]
                 if widened and bv not in (lo, hi):
                     notes.append(f"pass {pas + 1}, joint {j + 1} {pname}: optimum on the edge of its first range; "
@@ -500,17 +669,7 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                         notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_hi}); stopped there")
                     elif math.isclose(bv, lo, rel_tol=1e-9):
                         notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_lo}); stopped there")
-    full = run_candidates(setup, name, [start.params, best.params], sc.duration, sensor, workers)
-    start_full, best_full = (sampling_excess(judge(r, p, limit, noise_bound, sc.duration))
-                             for r, p in zip(full, [start.params, best.params]))
-    if best_full.key() > start_full.key():
-        notes.append(f"over the whole {sc.duration:g} s the tuned gains did worse than the scenario's "
-                     f"(violation {best_full.violation:.3g}, cost {best_full.cost:.4g} rad against "
-                     f"{start_full.violation:.3g}, {start_full.cost:.4g} rad): kept the scenario's")
-        best, best_full = start, start_full
-    tuned = with_parameters(setup, name, {k: list(v) for k, v in best.params.items()}).resolved()
-    return TuneResult(name, kind, start, best, start_full, best_full, limit, noise_bound, sensor, sensor_note,
-                      duration, counter[0] + 2, notes, tuned, tuned_model)
+    return start, best
 
 
 def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs) -> TuneResult:

@@ -291,27 +291,30 @@ def _same_evaluation(a: Evaluation, b: Evaluation) -> bool:
             and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in arrays))
 
 
-@pytest.mark.parametrize("controller,options,skips", [("LADRC", {}, True), ("PID", {}, True),
-                                                      ("LADRC", {"model": "gravity"}, True),
-                                                      ("LADRC", {"max_wo_h": 0.05}, False)])
-def test_the_lazy_evaluation_finds_what_the_exhaustive_one_finds(undamped, controller, options, skips, monkeypatch):
-    # The default search analyses a candidate's coupled loop only when it can decide a comparison; it
-    # must make every decision of the straightforward evaluation (every candidate analysed as it is
-    # run): the same gains, notes, costs and runs, to the bit.
+@pytest.mark.parametrize("scenario,controller,options,skips", [
+    ("undamped", "LADRC", {}, True), ("undamped", "PID", {}, True), ("undamped", "PID", {"workers": 1}, True),
+    ("undamped", "LADRC", {"model": "gravity"}, True),
+    ("undamped", "LADRC", {"max_wo_h": 0.05}, False),  # on this arm no candidate is then linearly stable
+    ("paper-disturbance", "LADRC", {}, True),          # a tabulated (sine) disturbance
+    pytest.param("paper-experiment", "LADRC", {}, True, marks=pytest.mark.slow)])  # flexible, noise, delay
+def test_the_lazy_evaluation_finds_what_the_exhaustive_one_finds(undamped, scenario, controller, options, skips,
+                                                                 monkeypatch):
+    # The default search analyses a candidate's coupled loop only when it can decide a comparison, and
+    # its runs share their tables; it must make every decision of the straightforward evaluation (every
+    # candidate analysed as it is run, every run prepared on its own): the same gains, notes, costs and
+    # runs, to the bit.
     import importlib
 
     tune_module = importlib.import_module("ladrc.studies.tune")
     analysed = []
     growth = tune_module.linear_growth
     monkeypatch.setattr(tune_module, "linear_growth", lambda *a: analysed.append(1) or growth(*a))
-    setup = build(load_scenario(undamped))
+    setup = build(load_scenario(undamped if scenario == "undamped" else scenario))
     fast = tune(setup, controller, passes=1, duration=0.2, **options)
     lazy_analyses = len(analysed)
     slow = tune(setup, controller, passes=1, duration=0.2, exhaustive=True, **options)
     assert fast.notes == slow.notes and fast.tuned == slow.tuned and fast.evaluations == slow.evaluations
     for part in ("start", "best", "start_full", "best_full"):
         assert _same_evaluation(getattr(fast, part), getattr(slow, part)), part
-    exhaustive_analyses = len(analysed) - lazy_analyses
-    # it skips analyses where some candidate is linearly stable (with max_wo_h = 0.05 on this undamped
-    # arm none is: every candidate's key then needs its growth)
+    exhaustive_analyses = len(analysed) - lazy_analyses   # fewer where some candidate is linearly stable
     assert lazy_analyses < exhaustive_analyses if skips else lazy_analyses <= exhaustive_analyses

@@ -32,8 +32,9 @@ bound ``ω_o h = wo_ratio·wc·h <= max_wo_h`` on LADRC, ``wo_ratio`` in [:data:
 ``b0_scale`` within :data:`B0_SCALE_BOUNDS` of both the scenario's ``b0`` and the model's, PID gains
 within ``10^±4`` of their start.
 
-Each stage's candidates run together on the compiled engine's batch path
-(:func:`ladrc.compiled.simulate_batch`, threads). A candidate's coupled-loop analysis is made only when it can change a comparison (:class:`Candidates`:
+Each stage's candidates run together on the studies' batch path (:class:`CandidateRuns`: the
+single-run kernel on threads, the chain model, tables and substep count shared by every run). A
+candidate's coupled-loop analysis is made only when it can change a comparison (:class:`Candidates`:
 the growth only adds to the violation, so the run alone bounds the key from below), which gives the
 decisions of analysing every candidate (``tune(..., exhaustive=True)``, the check). Finally the
 scenario's gains and the tuned ones run once more over the whole scenario duration; the tuned ones
@@ -245,6 +246,21 @@ def search_setup(setup: Setup, sensor: SensorSpec, duration: float) -> Setup:
                                scenario=setup.scenario.model_copy(update={"duration": float(duration)}))
 
 
+def with_substeps(setup: Setup) -> Setup:
+    """``setup`` with ``simulation.substeps = "auto"`` resolved as a run of it resolves it (the same count,
+    worked out once instead of per run)."""
+    from ..simulation.plant import auto_substeps
+    from ..simulation.simulate import as_plant, initial_state
+
+    sim = setup.scenario.simulation
+    if sim.substeps != "auto":
+        return setup
+    q0, v0 = initial_state(setup.n, setup.q0, setup.v0)
+    k = auto_substeps(as_plant(setup.plant), q0, setup.scenario.sample_time, v0, setup.scenario.duration)
+    scenario = setup.scenario.model_copy(update={"simulation": sim.model_copy(update={"substeps": int(k)})})
+    return dataclasses.replace(setup, scenario=scenario)
+
+
 def _reference_run(c):
     """One :class:`~ladrc.compiled.BatchCase` on the Pinocchio path (what the compiled engine cannot run),
     a divergence returned."""
@@ -258,7 +274,8 @@ def _reference_run(c):
 def run_candidates(setup: Setup, name: str, params_list: list[dict], duration: float, sensor: SensorSpec,
                    workers: int | None = None) -> list:
     """Simulate controller ``name`` with each parameter set, in order: every run prepared on its own
-    (:func:`ladrc.compiled.simulate_batch`, threads)."""
+    (:func:`ladrc.compiled.simulate_batch`, threads). The straightforward path; :class:`CandidateRuns`
+    gives the same results with what the runs share computed once."""
     from ..compiled import setup_cases, simulate_batch
     from ..compiled.simulate import unsupported_reason
 
@@ -271,8 +288,71 @@ def run_candidates(setup: Setup, name: str, params_list: list[dict], duration: f
     return [_reference_run(c) for c in cases]
 
 
+def default_workers() -> int:
+    """The CPUs this process may use (what :func:`ladrc.compiled.simulate_batch` takes by default)."""
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+class CandidateRuns:
+    """Runs of one controller's candidate gains on the studies' batch path (:mod:`.batch`).
+
+    What every run of a tuning shares is computed once: the plant's chain model, the reference,
+    disturbance and sensor-noise tables of each run length (:func:`ladrc.compiled.simulate.prepare`
+    with ``tables=``) and the substep count; a candidate's gains only make its controller. The runs of
+    a call go to ``workers`` threads on the single-run kernel (the JIT one releases the GIL): the same
+    kernel on the same inputs as :func:`run_candidates`, so the same results. A controller the compiled engine cannot
+    run goes to the Pinocchio path. Use as a context manager (it holds a thread pool).
+    """
+
+    def __init__(self, setup: Setup, name: str, sensor: SensorSpec, workers: int | None = None) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        from .batch import _kernel
+
+        self.setup, self.name, self.sensor = setup, name, sensor
+        self.threads = max(1, int(default_workers() if workers is None else workers))
+        self._closed_loop = _kernel(self.threads)
+        self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
+        self._chain: list = []           # the chain model, once the first run has extracted it
+        self._templates: dict = {}       # run length (s) -> (its setup, the batch path's shared tables)
+
+    def __enter__(self) -> "CandidateRuns":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def run(self, params_list: list[dict], duration: float) -> list:
+        """The :class:`~ladrc.simulation.SimulationResult` of each parameter set over ``duration`` (s), in order
+        (a divergence in ``result.diverged``)."""
+        from .batch import Template
+
+        if float(duration) not in self._templates:
+            base = with_substeps(search_setup(self.setup, self.sensor, duration))
+            # (the template's arm is not used on this path: the candidates share the setup's plant)
+            self._templates[float(duration)] = (base, Template(self.setup.robot, share_tables=True))
+        base, tmpl = self._templates[float(duration)]
+        setups = [with_parameters(base, self.name, p) for p in params_list]
+        # the first run of all fills the chain model (and loads the kernel) in this thread
+        head = [self._run_one(setups[0], tmpl)] if setups and not self._chain else []
+        rest = setups[len(head):]
+        if self._pool is None or len(rest) < 2:
+            return head + [self._run_one(s, tmpl) for s in rest]
+        return head + list(self._pool.map(lambda s: self._run_one(s, tmpl), rest))
+
+    def _run_one(self, setup: Setup, tmpl):
+        from ..compiled import setup_cases
+        from .batch import _run_one
+
+        result = _run_one(setup, self.name, tmpl, self._closed_loop, self._chain)
+        return _reference_run(setup_cases(setup, [self.name])[0]) if result is None else result
+
+
 class _StraightRuns:
-    """The runs of a tuning: ``run(params_list, duration)``, :func:`run_candidates` (each run prepared on its own)."""
+    """:class:`CandidateRuns`' interface over :func:`run_candidates` (each run prepared on its own)."""
 
     def __init__(self, setup: Setup, name: str, sensor: SensorSpec, workers: int | None = None) -> None:
         self.setup, self.name, self.sensor, self.workers = setup, name, sensor, workers
@@ -412,8 +492,9 @@ class Candidates:
     a comparison (:meth:`better`): the growth only adds to the violation, so ``(run violation +
     sampling excess, cost)`` bounds the key from below, and a candidate whose bound is not below the
     incumbent's key cannot replace it. The comparisons, and so every decision of the search, are those
-    of comparing complete evaluations. With ``exhaustive`` every candidate is analysed as it is run:
-    the straightforward evaluation, kept to check the lazy one against.
+    of comparing complete evaluations. With ``exhaustive`` every candidate is analysed as it is run,
+    and the runs are prepared one by one (:func:`run_candidates`): the straightforward evaluation,
+    kept to check the lazy one against.
     """
 
     def __init__(self, task: Task, runs, *, exhaustive: bool = False) -> None:
@@ -541,8 +622,8 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         LADRC only: tune with this ``model`` (:func:`with_model`); the start is the scenario's gains
         with it. Default: the scenario's. :func:`tune_models` compares several.
     exhaustive : bool
-        Analyse every candidate's coupled loop (:class:`Candidates`): the same result, slower; for
-        checking the default evaluation.
+        Analyse every candidate's coupled loop and prepare every run on its own (:class:`Candidates`):
+        the same result, slower; for checking the default evaluation.
 
     Raises
     ------
@@ -584,7 +665,7 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                          f"{max_wo_h:g}; the search starts there and moves inside it")
     task = Task(setup, name, kind, names, duration, limit, noise_bound, max_wo_h,
                 linear_poses(setup, LINEAR_POSES))
-    with _StraightRuns(setup, name, sensor, workers) as runs:
+    with (_StraightRuns if exhaustive else CandidateRuns)(setup, name, sensor, workers) as runs:
         cands = Candidates(task, runs, exhaustive=exhaustive)
         start, best = _coordinate_search(cands, start_p, passes, notes, progress)
         params = [start.params, best.params]

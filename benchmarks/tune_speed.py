@@ -17,8 +17,9 @@ makes (its run count × one search run's kernel time, + the two whole-scenario r
 this process on the ahead-of-time kernel: what no evaluation order that makes the same runs can
 save.
 
-Prints one JSON object per scenario, then a summary object. On a shared host the wall times move
-with the other load (the load average is recorded at each run); the CPU time moves less.
+Prints one JSON object per scenario (every run; median and minimum of each; the speed-ups of both),
+then a summary object. On a shared host the wall times move with the other load (the load average is
+recorded at each run), and so, less, does the CPU time: the minimum is the steadier figure.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def timed_tune(src: Path, scenario: str, out: Path, extra: list[str]) -> dict:
 
 def kernel_cpu(scenario: str, runs: int, search_s: float) -> float:
     """The kernel's thread CPU time (s) for ``runs`` search runs of ``search_s`` and two whole-scenario
-    runs of ``scenario``'s tuned controller (median of 5 timings of each length, AOT kernel)."""
+    runs of ``scenario``'s tuned controller (the least of 5 timings of each length, AOT kernel)."""
     from dataclasses import replace
 
     from ladrc.compiled.batch import setup_cases
@@ -92,7 +93,7 @@ def kernel_cpu(scenario: str, runs: int, search_s: float) -> float:
             t0 = time.thread_time()
             loop(*args)
             times.append(time.thread_time() - t0)
-        return statistics.median(times)
+        return min(times)
 
     return runs * one(search_s) + 2 * one(setup.scenario.duration)
 
@@ -109,12 +110,13 @@ def measure(scenario: str, repeat: int, old_src: Path, new_src: Path, out: Path,
         for k in ("before", "after"):
             rows[k].append(timed_tune(srcs[k], scenario, files[k], extra))
         identical = identical and files["before"].read_bytes() == files["after"].read_bytes()
-    med = {k: {m: statistics.median(r[m] for r in rows[k]) for m in ("wall_s", "cpu_s")} for k in rows}
+    stats = {f: {k: {m: f_(r[m] for r in rows[k]) for m in ("wall_s", "cpu_s")} for k in rows}
+             for f, f_ in (("median", statistics.median), ("min", min))}
     found = RUNS.search(files["after"].read_text())
     runs, search_s = (int(found.group(1)), float(found.group(2))) if found else (0, 0.0)
-    return {"scenario": scenario, "runs": rows, "median": med, "identical": identical,
-            "speedup_wall": round(med["before"]["wall_s"] / med["after"]["wall_s"], 2),
-            "speedup_cpu": round(med["before"]["cpu_s"] / med["after"]["cpu_s"], 2),
+    speedup = {f"{f}_{m[:-2]}": round(stats[f]["before"][m] / stats[f]["after"][m], 2)
+               for f in stats for m in ("wall_s", "cpu_s")}
+    return {"scenario": scenario, "runs": rows, **stats, "identical": identical, "speedup": speedup,
             "tune_runs": runs, "kernel_cpu_s": round(kernel_cpu(scenario, runs, search_s), 3) if runs else None}
 
 
@@ -138,9 +140,8 @@ def main(argv: list[str] | None = None) -> int:
             r = measure(scenario, args.repeat, old_src, ROOT / "src", out, extra)
             print(json.dumps(r), flush=True)
             results.append(r)
-    print(json.dumps({"summary": [{k: r[k] for k in ("scenario", "speedup_wall", "speedup_cpu", "identical",
-                                                      "kernel_cpu_s")} | {"median": r["median"]}
-                                  for r in results], "cpus": os.cpu_count()}))
+    keys = ("scenario", "speedup", "identical", "median", "min", "kernel_cpu_s")
+    print(json.dumps({"summary": [{k: r[k] for k in keys} for r in results], "cpus": os.cpu_count()}))
     return 0 if all(r["identical"] for r in results) else 1
 
 

@@ -45,7 +45,8 @@ def export_baseline(commit: str, folder: Path) -> Path:
     src = folder / "src"
     if not (src / "ladrc" / "__init__.py").is_file():
         folder.mkdir(parents=True, exist_ok=True)
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "src"], capture_output=True, check=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "src"], capture_output=True,
+                                 check=True)
         subprocess.run(["tar", "-x", "-C", str(folder)], input=archive.stdout, check=True)
     return src
 
@@ -122,7 +123,8 @@ def measure(scenario: str, repeat: int, old_src: Path, new_src: Path, out: Path,
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--scenario", nargs="+", default=["paper-tracking", str(ROOT / "tests/data/scenarios/ur10_sine.toml")])
+    p.add_argument("--scenario", nargs="+",
+                   default=["paper-tracking", str(ROOT / "tests/data/scenarios/ur10_sine.toml")])
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--baseline", default="c95f885", help="the commit before (default: before issue 14's tune work)")
     p.add_argument("--baseline-dir", type=Path, default=None)
@@ -130,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("tune_args", nargs=argparse.REMAINDER, help="after --: more `ladrc tune` options")
     args = p.parse_args(argv)
     extra = [a for a in args.tune_args if a != "--"]
-    old_src = export_baseline(args.baseline, args.baseline_dir or Path(tempfile.gettempdir()) / f"ladrc-{args.baseline}")
+    folder = args.baseline_dir or Path(tempfile.gettempdir()) / f"ladrc-{args.baseline}"
+    old_src = export_baseline(args.baseline, folder)
     sys.path.insert(0, str(ROOT / "src"))  # kernel_cpu: this tree's engine
     results = []
     with tempfile.TemporaryDirectory() as tmp:

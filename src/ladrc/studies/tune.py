@@ -302,8 +302,9 @@ class CandidateRuns:
     disturbance and sensor-noise tables of each run length (:func:`ladrc.compiled.simulate.prepare`
     with ``tables=``) and the substep count; a candidate's gains only make its controller. The runs of
     a call go to ``workers`` threads on the single-run kernel (the JIT one releases the GIL): the same
-    kernel on the same inputs as :func:`run_candidates`, so the same results. A controller the compiled engine cannot
-    run goes to the Pinocchio path. Use as a context manager (it holds a thread pool).
+    kernel on the same inputs as :func:`run_candidates`, so the same results. A controller the
+    compiled engine cannot run goes to the Pinocchio path. Use as a context manager (it holds a
+    thread pool).
     """
 
     def __init__(self, setup: Setup, name: str, sensor: SensorSpec, workers: int | None = None) -> None:

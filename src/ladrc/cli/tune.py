@@ -57,7 +57,7 @@ def cmd_tune(args) -> int:
     from ..errors import InputError
     from ..files import prepare_output_dir
     from ..scenario import build, load_scenario, run_setup
-    from ..studies.tune import summary, tune, tune_models
+    from ..studies.tune import check_options, summary, tune, tune_models
     from .main import input_files
     from .outputs import metrics_of
 
@@ -69,6 +69,8 @@ def cmd_tune(args) -> int:
     out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "tuned.toml"
     # the folder tested writable, and the scenario never overwritten, before the search runs
     prepare_output_dir(out.parent, protect=input_files(loaded), writes=[out.name])
+    check_options(setup, args.controller, duration=args.duration, passes=args.passes, noise_share=args.noise_share,
+                  max_wo_h=args.max_wo_h)  # before the kernel compiles
     ensure_aot(lambda msg: print(f"ladrc: {msg}", file=sys.stderr, flush=True))
     progress = _StageProgress()
     try:

@@ -594,6 +594,35 @@ def _seed(pname: str, j: int, params: dict) -> float:
     return {"kp": 1.0, "ki": 0.2 * kp, "kd": 0.1 * kp}[pname]
 
 
+def check_options(setup: Setup, name: str | None, *, duration: float | None = None, passes: int = DEFAULT_PASSES,
+                  noise_share: float = DEFAULT_NOISE_SHARE, max_wo_h: float = DEFAULT_MAX_WO_H) -> tuple[str, float]:
+    """:func:`tune`'s options checked (before anything runs): the controller to tune (default: the first
+    LADRC, else the first controller) and the search runs' duration (s).
+
+    Raises
+    ------
+    InputError
+        An unknown controller, or a bad option value (the message names the option).
+    """
+    sc = setup.scenario
+    if name is None:
+        ladrcs = [c for c, s in sc.controllers.items() if s.type == "ladrc"]
+        name = ladrcs[0] if ladrcs else next(iter(sc.controllers))
+    if name not in sc.controllers:
+        raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
+                         f"(available: {', '.join(sc.controllers)})")
+    if passes < 1:
+        raise InputError(f"--passes: must be >= 1, got {passes}")
+    if not (noise_share > 0 and math.isfinite(noise_share)):
+        raise InputError(f"--noise-share: must be > 0, got {noise_share}")
+    if not (max_wo_h > 0 and math.isfinite(max_wo_h)):
+        raise InputError(f"--max-wo-h: must be > 0, got {max_wo_h}")
+    duration = float(min(sc.duration, MAX_TUNE_DURATION) if duration is None else duration)
+    if not (duration >= sc.sample_time and math.isfinite(duration)):
+        raise InputError(f"--duration: must be at least the sample time {sc.sample_time:g} s, got {duration}")
+    return name, duration
+
+
 def tune(setup: Setup, name: str | None = None, *, duration: float | None = None, passes: int = DEFAULT_PASSES,
          noise_share: float = DEFAULT_NOISE_SHARE, max_wo_h: float = DEFAULT_MAX_WO_H,
          torque_limit: np.ndarray | None = None, workers: int | None = None,
@@ -632,23 +661,10 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         An unknown controller, or a bad option value.
     """
     sc = setup.scenario
-    if name is None:
-        ladrcs = [c for c, s in sc.controllers.items() if s.type == "ladrc"]
-        name = ladrcs[0] if ladrcs else next(iter(sc.controllers))
-    if name not in sc.controllers:
-        raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
-                         f"(available: {', '.join(sc.controllers)})")
-    if passes < 1:
-        raise InputError(f"--passes: must be >= 1, got {passes}")
+    name, duration = check_options(setup, name, duration=duration, passes=passes, noise_share=noise_share,
+                                   max_wo_h=max_wo_h)
     if model is not None:
         setup = with_model(setup, name, model)
-    if not (noise_share > 0 and math.isfinite(noise_share)):
-        raise InputError(f"--noise-share: must be > 0, got {noise_share}")
-    if not (max_wo_h > 0 and math.isfinite(max_wo_h)):
-        raise InputError(f"--max-wo-h: must be > 0, got {max_wo_h}")
-    duration = float(min(sc.duration, MAX_TUNE_DURATION) if duration is None else duration)
-    if not (duration >= sc.sample_time and math.isfinite(duration)):
-        raise InputError(f"--duration: must be at least the sample time {sc.sample_time:g} s, got {duration}")
     kind = sc.controllers[name].type
     n, h = setup.n, sc.sample_time
     limit = torque_bound(setup) if torque_limit is None else np.broadcast_to(

@@ -183,3 +183,26 @@ def test_a_sweep_on_the_lanes_records_what_the_single_runs_record(study, tmp_pat
     together = runner.run_sweep(study, tmp_path / "lanes", workers=workers)
     assert calls and single.complete and together.complete and together.ran == study.total
     assert _rows(tmp_path / "lanes") == _rows(tmp_path / "single")
+
+
+def test_a_diverged_lane_neither_warns_nor_touches_the_metrics_of_the_others(study):
+    import warnings
+
+    from ladrc.analysis import METRIC_NAMES
+    from ladrc.compiled.lanes_pack import METRIC_LOGS, pack
+
+    prepared = _prepared(study, list(range(LANES)))["LADRC"]
+    lanes = pack([p[0] for p in prepared], METRIC_LOGS)
+    rng = np.random.default_rng(2)
+    for a in (lanes[5].q, lanes[5].q_ref, lanes[5].tau):
+        a[:] = rng.standard_normal(a.shape)
+    want = batch._lane_metrics(prepared[0][1], lanes, np.zeros(LANES, dtype=bool))
+    lanes[5].tau.reshape(lanes[5].tau.shape[0], -1, LANES)[:, :, 3] = 1e200  # what a diverging run may log
+    diverged = np.zeros(LANES, dtype=bool)
+    diverged[3] = True
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = batch._lane_metrics(prepared[0][1], lanes, diverged)
+    assert got.shape == (len(METRIC_NAMES), study.n, LANES)
+    keep = ~diverged
+    assert np.array_equal(got[:, :, keep], want[:, :, keep], equal_nan=True)

@@ -158,12 +158,15 @@ def outcome_of(result) -> RunOutcome:
     return RunOutcome(None, np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float))
 
 
-def _lane_metrics(res, lanes: tuple) -> np.ndarray:
+def _lane_metrics(res, lanes: tuple, diverged: np.ndarray) -> np.ndarray:
     """:func:`~ladrc.analysis.compute_metrics` of every lane at once (the lanes' logs as the columns of one
-    result): shape (len(METRIC_NAMES), n, LANES)."""
+    result): shape (len(METRIC_NAMES), n, LANES). The logs of the ``diverged`` lanes (bool, shape
+    (LANES,)) are zeroed first: they have no metrics, and their values may overflow."""
     from ..compiled.layout import LANES
 
     logs = lanes[5]
+    for a in (logs.q, logs.q_ref, logs.tau):
+        a.reshape(a.shape[0], -1, LANES)[:, :, diverged] = 0.0
     m = compute_metrics(dataclasses.replace(res, q=logs.q, q_ref=logs.q_ref, tau=logs.tau))
     return np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float).reshape(len(METRIC_NAMES), -1, LANES)
 
@@ -209,7 +212,7 @@ def run_lanes(prepared: Sequence[tuple], closed_loop, closed_loop_lanes, *, resu
             if results:
                 unpack(lanes, runs)
             metrics = None if results or not (status[:len(block), 0] == OK).any() else \
-                _lane_metrics(prepared[block[0]][1], lanes)
+                _lane_metrics(prepared[block[0]][1], lanes, status[:, 0] != OK)
             for lane, i in enumerate(block):
                 st = status[lane]
                 outcome = (int(st[0]), int(st[1]), int(st[2]), float(st[3]), bool(st[4]))

@@ -1,7 +1,8 @@
 """Study efficiency, measured in one run: ``E = (samples × controllers × t_run / cores) / wall``.
 
 ``t_run`` is ``ladrc bench paper-tracking``'s loop time per controller (one thread, the kernel
-alone); ``wall`` is the wall time of ``ladrc sweep paper-tracking-robustness --samples N`` (its
+alone), the mean of one bench just before and one just after the sweep (it moves by ±20 % within
+minutes on a shared host); ``wall`` is the wall time of ``ladrc sweep paper-tracking-robustness --samples N`` (its
 closing note), cluster or thread start included. E = 1 is a study that costs what its runs cost
 one after another on every core, nothing more.
 
@@ -90,14 +91,18 @@ def main(argv: list[str] | None = None) -> int:
             text = _ladrc("sweep", "paper-tracking-robustness", "--samples", str(n), "--out", str(folder),
                           "--no-plots", "--restart", *extra)
             command_s = time.perf_counter() - t0
+            after = json.loads(_ladrc("bench", "paper-tracking").strip().splitlines()[-1])
+            t_run_around = 0.5 * (t_run + after["loop_seconds_median"] / after["controllers"])
+            t_run = after["loop_seconds_median"] / after["controllers"]  # the next row's "before"
             m = NOTE.search(text)
             ran, wall, rate, compute = int(m.group(1)), float(m.group(2)), float(m.group(3)), float(m.group(4))
             busy = None if m.group(5) is None else float(m.group(5))
             controllers = 2
-            e = ran * controllers * t_run / cores / wall
+            e = ran * controllers * t_run_around / cores / wall
             e_cpu = None if busy is None else ran * controllers * t_cpu / (busy * compute)
             row = {"samples": n, "workers": w, "wall_s": wall, "compute_s": compute, "command_s": command_s,
-                   "samples_per_s": rate, "busy_cores": busy, "E": e, "E_cpu": e_cpu, "load": [load_before, _load()]}
+                   "samples_per_s": rate, "busy_cores": busy, "t_run": t_run_around, "E": e, "E_cpu": e_cpu,
+                   "load": [load_before, _load()]}
             rows.append(row)
             print(json.dumps(row), flush=True)
     print(json.dumps({"t_run": t_run, "t_run_cpu": t_cpu, "cores": cores, "runs": rows}))

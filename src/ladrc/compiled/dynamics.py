@@ -9,7 +9,8 @@ transform is needed from link to link: velocities, accelerations and
 (articulated) inertias just add along the chain, and each pass is a few hundred
 flops per joint on 3-vectors, in registers.
 
-* :func:`link_frames` — forward kinematics: ``S_i`` and the link inertias at ``q``;
+* :func:`link_frames` — forward kinematics: ``S_i`` and the link inertias at ``q`` (:func:`frames`: with
+  the angles' cosines and sines);
 * :func:`aba` — forward dynamics by the articulated-body algorithm (what the simulator uses);
 * :func:`rnea` — inverse dynamics ``tau = D(q) a + C(q, v) v + G(q)``;
 * :func:`crba` — the mass matrix ``D(q)``.
@@ -32,8 +33,8 @@ from ._jit import JIT
 from .model import (ARMATURE, COM, GRAVITY, INERTIA, MASS, ROT, TRANS, WS_C, WS_COLS, WS_COS, WS_L, WS_P, WS_S, WS_SIN, WS_U,
                     WS_W, chain_array, workspace)
 
-__all__ = ["JIT", "WS_COLS", "chain_array", "workspace", "set_angles", "link_frames", "aba", "aba_at_angles",
-           "rnea", "crba"]
+__all__ = ["JIT", "WS_COLS", "chain_array", "workspace", "set_angles", "link_frames", "frames", "aba",
+           "aba_at_angles", "rnea", "crba"]
 
 
 
@@ -153,6 +154,14 @@ def link_frames(chain, n, ws):
         pox = ox
         poy = oy
         poz = oz
+
+
+@njit(**JIT)
+def frames(chain, q, ws):
+    """:func:`set_angles` and :func:`link_frames` at ``q`` (one compiled copy of the kinematics, shared by
+    :func:`rnea` and :func:`crba`)."""
+    set_angles(q, ws)
+    link_frames(chain, q.shape[0], ws)
 
 
 @njit(**JIT)
@@ -361,8 +370,7 @@ def aba_at_angles(chain, v, tau, ws, out):
 def rnea(chain, q, v, a, ws, out):
     """Inverse dynamics: ``out = D(q) a + C(q, v) v + G(q)``, shape (n,), N·m (armature included)."""
     n = q.shape[0]
-    set_angles(q, ws)
-    link_frames(chain, n, ws)
+    frames(chain, q, ws)
     vx = 0.0
     vy = 0.0
     vz = 0.0
@@ -440,8 +448,7 @@ def rnea(chain, q, v, a, ws, out):
 def crba(chain, q, ws, M):
     """Mass matrix ``M = D(q)``, shape (n, n), kg·m², symmetric, armature on the diagonal."""
     n = q.shape[0]
-    set_angles(q, ws)
-    link_frames(chain, n, ws)
+    frames(chain, q, ws)
     cm = 0.0
     h0 = 0.0
     h1 = 0.0

@@ -3,14 +3,19 @@
 :func:`closed_loop` is the sample loop of :func:`ladrc.simulation.simulate_reference`
 around the same per-sample functions (registered from :mod:`ladrc._subset`): the
 sensor (:func:`~ladrc.simulation.sensors.read_sensor` per channel and
-:func:`~ladrc.simulation.sensors.blend`), the controller (its
-registered ``sample`` function), the plant's right-hand side
-(:mod:`ladrc.simulation.plant`), the RK4 interval and the divergence test
-(:mod:`ladrc.simulation.integrate`). What is its own: the loop, the logging
-into preallocated arrays, the tables that replace Python objects (reference,
-disturbance, noise) and the rigid-body dynamics, its serial-chain ABA
-(:mod:`.dynamics`) with the stage angles of RK4 taken from the interval's start
-by the addition theorem. Its interface is the named structures of :mod:`.layout`.
+:func:`~ladrc.simulation.sensors.blend`), the controller (LADRC's observer and law,
+or PID's sample), the plant's right-hand side (:mod:`ladrc.simulation.plant`), the
+RK4 stages and the divergence test (:mod:`ladrc.simulation.integrate`). What is its
+own: the loop, the logging into preallocated arrays, the tables that replace Python
+objects (reference, disturbance, noise) and the rigid-body dynamics, its
+serial-chain ABA (:mod:`.dynamics`) with the stage angles of RK4 taken from the
+interval's start by the addition theorem. Its interface is the named structures of
+:mod:`.layout`.
+
+Speed: every array the loop touches is a borrowed view (:mod:`._unmanaged`), of an
+argument or of the one scratch allocation, and every row it passes on is such a view
+made once before the loop; the right-hand side is inlined (Numba passes an array as
+its separate fields, so a call with many arrays costs more than the work it does).
 """
 
 from __future__ import annotations
@@ -19,11 +24,11 @@ import numpy as np
 from numba import njit
 
 from ..controllers.ladrc import (MODEL, MODEL_GRAVITY, MODEL_NONE, SCHEDULED, Z1, Z2, Z3, ladrc_law, ladrc_observe,
-                                 ladrc_sample, ladrc_schedule_b0, ladrc_total_disturbance)
+                                 ladrc_schedule_b0, ladrc_total_disturbance)
 from ..controllers.pid import pid_sample
 from ..controllers.registry import LADRC_CODE
-from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
-                                    first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
+from ..simulation.integrate import (Q, RK4_STAGES, STAGE_END, STAGE_MID, STATE_ROWS, THETA, V, W, first_diverged,
+                                    rigid_motor_rows, rk4_combine, rk4_stage)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
 from ..simulation.sensors import (CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor,
                                   true_channels)
@@ -36,7 +41,7 @@ from .model import WS_COS, WS_SIN
 register_marked()
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def _stage_angles(cb, sb, c, vel, qs, ws):
     """cos and sin of ``qs = q + c vel`` into ``ws``, from those of ``q`` (``cb``, ``sb``) by the
     addition theorem with short series for the small increment (direct evaluation when it is large).
@@ -60,77 +65,23 @@ def _stage_angles(cb, sb, c, vel, qs, ws):
 
 
 @njit(inline="always", **JIT)
-def _rhs(ctx, xs, c, kprev, k, s, stage, out):
-    """The plant's right-hand side: the derivative at ``xs = x + c kprev`` into ``out`` (the stage angles
-    from the step's start by :func:`_stage_angles`), at stage ``stage`` of RK4 step ``s`` of interval
-    ``k``; ``tau_d`` from the disturbance table's row for that time."""
-    chain, drives, eps, viscous_only, motor_side, any_flex, tau, dist, dist_const, samples, substeps, ws, lin, \
-        cb, sb = ctx
-    if stage == STAGE_START:
-        set_angles(xs[Q], ws)
-        for j in range(xs.shape[1]):
-            cb[j] = ws[j, WS_COS]
-            sb[j] = ws[j, WS_SIN]
-    else:
-        _stage_angles(cb, sb, c, kprev[Q], xs[Q], ws)
-    if dist_const:
-        row = 0
-    elif s == 0 and stage == STAGE_START:
-        row = k
-    else:
-        row = samples + 3 * (k * substeps + s) + stage
-    link_torque(drives, eps, viscous_only, motor_side, xs[Q], xs[V], xs[THETA], xs[W], tau, dist[row], lin)
-    aba_at_angles(chain, xs[V], lin, ws, out[V])
-    for j in range(xs.shape[1]):
-        out[Q, j] = xs[V, j]
-    if any_flex:  # (without flexible joints the motor rows are not integrated: rows = 2)
-        motor_acceleration(drives, eps, viscous_only, motor_side, xs[Q], xs[V], xs[THETA], xs[W], tau, out[V],
-                           out[W])
-        for j in range(xs.shape[1]):
-            out[THETA, j] = xs[W, j]
+def _rhs(plant, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, kq, kv, kth, kw):
+    """The plant's right-hand side at the state ``(xq, xv, xth, xw)`` whose cosines and sines are in
+    ``ws``, with the disturbance ``tau_d``, into the derivative's rows ``(kq, kv, kth, kw)``."""
+    link_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw, tau, tau_d, lin)
+    aba_at_angles(chain, xv, lin, ws, kv)
+    for j in range(xq.shape[0]):
+        kq[j] = xv[j]
+    if plant.any_flex:  # (without flexible joints the motor rows are not integrated: rows = 2)
+        motor_acceleration(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw, tau, kv, kw)
+        for j in range(xq.shape[0]):
+            kth[j] = xw[j]
 
 
 @njit(**JIT)
-def _interval(ctx, x, k, substeps, hs, rows, ks, xs):
-    """One control interval (the loop of :mod:`ladrc.simulation.integrate`), ``ks[0]`` holding the
-    sample's derivative."""
-    for s in range(substeps):
-        for i in range(RK4_STAGES):
-            if i == 0:
-                if s > 0:
-                    _rhs(ctx, x, 0.0, ks[0], k, s, STAGE_START, ks[0])
-            else:
-                c = rk4_stage(x, ks, i, hs, rows, xs)
-                _rhs(ctx, xs, c, ks[i - 1], k, s, RK4_STAGE_TIME[i], ks[i])
-        rk4_combine(x, ks, hs, rows)
-
-
-@njit(**JIT)
-def _controller_sample(code, par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd):
-    """The registered controller type ``code``'s sample function (:mod:`ladrc.controllers.registry`)."""
-    if code == LADRC_CODE:
-        ladrc_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd)
-    else:
-        pid_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd)
-
-
-@njit(**JIT)
-def _model_terms(mode, chain, q, v, viscous, zero, ws, k, D):
-    """The nominal model's terms of a LADRC with a model (:meth:`ladrc.controllers.LADRC.model_terms`) at
-    ``q`` (rad) and ``v`` (rad/s): ``k`` (N·m) and, with inverse dynamics, ``D`` (kg·m²)."""
-    if mode == MODEL_GRAVITY:
-        rnea(chain, q, zero, zero, ws, k)
-    else:
-        rnea(chain, q, v, zero, ws, k)
-        crba(chain, q, ws, D)
-    for j in range(q.shape[0]):
-        k[j] = k[j] + viscous[j] * v[j]
-
-
-@njit(**JIT)
-def _keep_alive(a, b, c, d, e):
-    """A use of the arrays whose borrowed views the loop works on (so they are freed only after it)."""
-    return a.shape[0] + b.shape[0] + c.shape[0] + d.shape[0] + e.shape[0]
+def _keep_alive(a):
+    """A use of ``a``, so that it is freed only after the borrowed views of it are no longer used."""
+    return a.shape[0]
 
 
 @njit(**JIT)
@@ -144,148 +95,149 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     n = run.x0.shape[1]
     samples = run.steps + 1
     h = run.h
-    dec = run.decimate
-    # Borrowed views (see ._unmanaged): the originals stay referenced until the end (keep_alive).
-    chain = unmanaged(plant.chain)
-    drives = unmanaged(plant.drives)
-    dist = unmanaged(inputs.dist)
-    scratch_ = np.zeros((2, STATE_ROWS, n))
-    sc = unmanaged(scratch_)
-    x = sc[0]
-    xs = sc[1]
-    ks_ = np.zeros((RK4_STAGES, STATE_ROWS, n))
-    ks = unmanaged(ks_)
-    k1 = ks[0]
-    vec_ = np.zeros((4, n))
-    vec = unmanaged(vec_)
-    lin = vec[0]
-    cb = vec[1]
-    sb = vec[2]
-    y = vec[3]
-    ws_ = np.zeros((n, WS_COLS))
-    ws = unmanaged(ws_)
-    for r in range(STATE_ROWS):
-        for j in range(n):
-            x[r, j] = run.x0[r, j]
-    tau = unmanaged(ctrl.tau)
-    tau_cmd = unmanaged(ctrl.tau_cmd)
-    par = unmanaged(ctrl.params)
-    limits = unmanaged(ctrl.limits)
-    state = unmanaged(ctrl.state)
+    hs = h / run.substeps
+    rows = 4 if plant.any_flex else 2
+    # Borrowed views of the arguments (they outlive the call) ...
+    chain, drives, nominal = unmanaged(plant.chain), unmanaged(plant.drives), unmanaged(ctrl.nominal)
+    par, limits, state = unmanaged(ctrl.params), unmanaged(ctrl.limits), unmanaged(ctrl.state)
+    tau, tau_cmd, viscous = unmanaged(ctrl.tau), unmanaged(ctrl.tau_cmd), unmanaged(ctrl.nominal_viscous)
+    ref_tab, dist, noise_tab = unmanaged(inputs.ref), unmanaged(inputs.dist), unmanaged(sensor.noise)
+    log_qref, log_q, log_v, log_tau = unmanaged(logs.q_ref), unmanaged(logs.q), unmanaged(logs.v), unmanaged(logs.tau)
+    log_z, log_f, log_cmd = unmanaged(logs.z), unmanaged(logs.f), unmanaged(logs.tau_cmd)
+    log_th, log_ts, log_model = unmanaged(logs.theta), unmanaged(logs.tau_sensor), unmanaged(logs.tau_model)
+    # ... and of one scratch allocation (kept alive to the end): the state x, a stage's state xs, the
+    # stages' derivatives ks, the workspaces of the ABA and of the nominal model, the vectors, the sensor's
+    # true channels, readings and delay lines.
+    slots = sensor.delay + 1
+    mem = np.zeros(((RK4_STAGES + 2) * STATE_ROWS + 2 * WS_COLS + 2 * n + 8 + CHANNELS * (slots + 2), n))
+    w = unmanaged(mem)
+    x, xs = w[0:STATE_ROWS], w[STATE_ROWS:2 * STATE_ROWS]
+    o = 2 * STATE_ROWS
+    ks = w[o:o + RK4_STAGES * STATE_ROWS].reshape((RK4_STAGES, STATE_ROWS, n))
+    o += RK4_STAGES * STATE_ROWS
+    ws, ws_nom = w[o:o + WS_COLS].reshape((n, WS_COLS)), w[o + WS_COLS:o + 2 * WS_COLS].reshape((n, WS_COLS))
+    o += 2 * WS_COLS
+    sched, Dm = w[o:o + n + 1], w[o + n + 1:o + 2 * n + 1]
+    o += 2 * n + 1
+    lin, cb, sb, y, kmod, zero, p = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5], w[o + 6]
+    o += 7
+    chan, m = w[o:o + CHANNELS], w[o + CHANNELS:o + 2 * CHANNELS]
+    buf = w[o + 2 * CHANNELS:o + CHANNELS * (slots + 2)].reshape((CHANNELS, slots, n))
+    xq, xv, xth, xw = x[Q], x[V], x[THETA], x[W]
+    sq, sv, sth, sw = xs[Q], xs[V], xs[THETA], xs[W]
+    k1q, k1v, k1th, k1w = ks[0, Q], ks[0, V], ks[0, THETA], ks[0, W]
+    k2q, k2v, k2th, k2w = ks[1, Q], ks[1, V], ks[1, THETA], ks[1, W]
+    k3q, k3v, k3th, k3w = ks[2, Q], ks[2, V], ks[2, THETA], ks[2, W]
+    k4q, k4v, k4th, k4w = ks[3, Q], ks[3, V], ks[3, THETA], ks[3, W]
+    acc_meas = k1v if sensor.measure == LINK else k1w  # the measured coordinate's acceleration
+    buf_fast, buf_second, chan_fast, chan_second, m_fast, m_second = buf[FAST], buf[SECOND], chan[FAST], \
+        chan[SECOND], m[FAST], m[SECOND]
     for j in range(n):
-        tau[j] = 0.0  # the drive starts unpowered (as after reset)
+        for r in range(STATE_ROWS):
+            x[r, j] = run.x0[r, j]
         for r in range(state.shape[0]):
             state[r, j] = ctrl.state0[r, j]
-    has_model = ctrl.code == LADRC_CODE and par[MODEL, 0] != MODEL_NONE
-    scheduled = ctrl.code == LADRC_CODE and par[SCHEDULED, 0] != 0.0
-    modeled = has_model or scheduled
-    sched_ = np.zeros((n + 1, n))
-    kmod_ = np.zeros((2, n))
-    kmod = unmanaged(kmod_)
-    zero = kmod[1]
-    Dm_ = np.zeros((n, n))
-    ws_nom_ = np.zeros((n, WS_COLS))
-    ref_tab = unmanaged(inputs.ref)
-    noise_tab = unmanaged(sensor.noise)
-    log_qref = unmanaged(logs.q_ref)
-    log_q = unmanaged(logs.q)
-    log_v = unmanaged(logs.v)
-    log_tau = unmanaged(logs.tau)
-    log_z = unmanaged(logs.z)
-    log_f = unmanaged(logs.f)
-    log_cmd = unmanaged(logs.tau_cmd)
-    log_th = unmanaged(logs.theta)
-    log_ts = unmanaged(logs.tau_sensor)
-    meas = Q if sensor.measure == LINK else THETA
+        tau[j] = 0.0  # the drive starts unpowered (as after reset)
+        p[j] = sensor.p0[j]  # the low-pass state
+    observer = ctrl.code == LADRC_CODE
+    has_model = observer and par[MODEL, 0] != MODEL_NONE
+    scheduled = observer and par[SCHEDULED, 0] != 0.0
     chans = 2 if sensor.measure == MOTOR_LINK or sensor.measure == MOTOR_TORQUE else 1
-    sens_ = np.zeros((3 * CHANNELS + 1, n))  # true channels, readings, low-pass state
-    sens = unmanaged(sens_)
-    chan = sens[0:CHANNELS]
-    m = sens[CHANNELS:2 * CHANNELS]
-    p = sens[2 * CHANNELS]
-    for j in range(n):
-        p[j] = sensor.p0[j]
     true_channels(sensor.measure, drives, x, chan)
-    buf_ = np.empty((CHANNELS, sensor.delay + 1, n))
-    buf = unmanaged(buf_)
-    for c in range(CHANNELS):
-        for i in range(sensor.delay + 1):
+    for c in range(CHANNELS):  # the delay lines hold the initial state
+        for i in range(slots):
             for j in range(n):
                 buf[c, i, j] = chan[c, j]
     kbuf = 0
     noisy = noise_tab.shape[0] > 0
-    ctx = (chain, drives, plant.eps, plant.viscous_only, plant.motor_side, plant.any_flex, tau, dist,
-           inputs.dist_const, samples, run.substeps, ws, lin, cb, sb)
-    hs = h / run.substeps
-    rows = 4 if plant.any_flex else 2
-    observer = ctrl.code == LADRC_CODE
     started = False
     outcome = (OK, samples, 0, 0.0, True)  # unless a sample diverges: (status, samples, joint, speed, finite)
     for k in range(samples):
+        # --- sensor
         true_channels(sensor.measure, drives, x, chan)
-        noise = noise_tab[k, FAST] if noisy else y
-        kb = read_sensor(buf[FAST], kbuf, chan[FAST], sensor.q_step, sensor.noise_std, noise, m[FAST])
+        kb = read_sensor(buf_fast, kbuf, chan_fast, sensor.q_step, sensor.noise_std,
+                         noise_tab[k, FAST] if noisy else y, m_fast)
         if chans == 2:
-            noise = noise_tab[k, SECOND] if noisy else y
-            read_sensor(buf[SECOND], kbuf, chan[SECOND], sensor.second_step, sensor.second_noise_std, noise,
-                        m[SECOND])
+            read_sensor(buf_second, kbuf, chan_second, sensor.second_step, sensor.second_noise_std,
+                        noise_tab[k, SECOND] if noisy else y, m_second)
         kbuf = kb
         blend(sensor.measure, m, drives, sensor.a, p, y)
+        # --- controller
         ref = ref_tab[k]
-        if modeled:
+        if observer:
             ladrc_observe(par, h, state, started, y)
             if scheduled:
-                crba(ctrl.nominal, y, ws_nom_, Dm_)
-                ladrc_schedule_b0(par, h, Dm_, sched_)
-            if has_model:
-                _model_terms(par[MODEL, 0], ctrl.nominal, y, state[Z2], ctrl.nominal_viscous, zero, ws_nom_,
-                             kmod[0], Dm_)
-            ladrc_law(par, limits, ctrl.limited, h, state, ref[0], ref[1], ref[2], kmod[0], Dm_, tau, tau_cmd)
+                crba(nominal, y, ws_nom, Dm)
+                ladrc_schedule_b0(par, h, Dm, sched)
+            if has_model:  # the model's terms (LADRC.model_terms): k, and D with inverse dynamics
+                rnea(nominal, y, zero if par[MODEL, 0] == MODEL_GRAVITY else state[Z2], zero, ws_nom, kmod)
+                if par[MODEL, 0] != MODEL_GRAVITY:
+                    crba(nominal, y, ws_nom, Dm)
+                for j in range(n):
+                    kmod[j] = kmod[j] + viscous[j] * state[Z2, j]
+            ladrc_law(par, limits, ctrl.limited, h, state, ref[0], ref[1], ref[2], kmod, Dm, tau, tau_cmd)
         else:
-            _controller_sample(ctrl.code, par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2],
-                               tau, tau_cmd)
+            pid_sample(par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2], tau, tau_cmd)
         started = True
-        _rhs(ctx, x, 0.0, k1, k, 0, STAGE_START, k1)
-        if k % dec == 0:
-            i = k // dec
+        # --- the plant: the derivative at the sample, the log, then RK4 over the interval with the torque
+        # held (ladrc.simulation.integrate's loop, its stages unrolled)
+        set_angles(xq, ws)
+        for j in range(n):
+            cb[j] = ws[j, WS_COS]
+            sb[j] = ws[j, WS_SIN]
+        _rhs(plant, chain, drives, tau, dist[0 if inputs.dist_const else k], xq, xv, xth, xw, ws, lin, k1q, k1v,
+             k1th, k1w)
+        if k % run.decimate == 0:
+            i = k // run.decimate
             for j in range(n):
                 log_qref[i, j] = ref[0, j]
-                log_q[i, j] = x[Q, j]
-                log_v[i, j] = x[V, j]
+                log_q[i, j] = xq[j]
+                log_v[i, j] = xv[j]
                 log_tau[i, j] = tau[j]
-            if ctrl.limited:
-                for j in range(n):
+                if ctrl.limited:
                     log_cmd[i, j] = tau_cmd[j]
-            if plant.any_flex:
-                for j in range(n):
-                    log_th[i, j] = x[THETA, j]
-                joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, x[Q], x[V], x[THETA],
-                                    x[W], tau, k1[V], log_ts[i])
-            if observer:
-                for j in range(n):
+                if plant.any_flex:
+                    log_th[i, j] = xth[j]
+                if observer:
                     log_z[i, 0, j] = state[Z1, j]
                     log_z[i, 1, j] = state[Z2, j]
                     log_z[i, 2, j] = state[Z3, j]
-                ladrc_total_disturbance(par, k1[W] if meas == THETA else k1[V], tau, state, log_f[i])
-            if has_model:
-                for j in range(n):
-                    logs.tau_model[i, j] = kmod[0, j]
+                if has_model:
+                    log_model[i, j] = kmod[j]
+            if plant.any_flex:
+                joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw,
+                                    tau, k1v, log_ts[i])
+            if observer:
+                ladrc_total_disturbance(par, acc_meas, tau, state, log_f[i])
         if k == run.steps:
             break
-        _interval(ctx, x, k, run.substeps, hs, rows, ks, xs)
+        for s in range(run.substeps):
+            row = samples + 3 * (k * run.substeps + s)  # of the disturbance table: t_k + s h_s
+            if s > 0:
+                set_angles(xq, ws)
+                for j in range(n):
+                    cb[j] = ws[j, WS_COS]
+                    sb[j] = ws[j, WS_SIN]
+                _rhs(plant, chain, drives, tau, dist[0 if inputs.dist_const else row], xq, xv, xth, xw, ws, lin,
+                     k1q, k1v, k1th, k1w)
+            mid, end = (0, 0) if inputs.dist_const else (row + STAGE_MID, row + STAGE_END)
+            c = rk4_stage(x, ks, 1, hs, rows, xs)
+            _stage_angles(cb, sb, c, k1q, sq, ws)
+            _rhs(plant, chain, drives, tau, dist[mid], sq, sv, sth, sw, ws, lin, k2q, k2v, k2th, k2w)
+            c = rk4_stage(x, ks, 2, hs, rows, xs)
+            _stage_angles(cb, sb, c, k2q, sq, ws)
+            _rhs(plant, chain, drives, tau, dist[mid], sq, sv, sth, sw, ws, lin, k3q, k3v, k3th, k3w)
+            c = rk4_stage(x, ks, 3, hs, rows, xs)
+            _stage_angles(cb, sb, c, k3q, sq, ws)
+            _rhs(plant, chain, drives, tau, dist[end], sq, sv, sth, sw, ws, lin, k4q, k4v, k4th, k4w)
+            rk4_combine(x, ks, hs, rows)
         if plant.any_flex:
             rigid_motor_rows(drives[FLEXIBLE], x)
         jd, sp, fin = first_diverged(x, plant.any_flex, run.max_speed)
         if jd >= 0:
             outcome = (DIVERGED, k + 1, jd + 1, sp, fin)
             break
-    _keep_alive(plant.chain, plant.drives, inputs.dist, ws_, scratch_)
-    _keep_alive(vec_, buf_, ks_, ctrl.state, ctrl.params)
-    _keep_alive(sens_, sensor.p0, buf_, sens_, buf_)
-    _keep_alive(ctrl.tau, ctrl.tau_cmd, ctrl.limits, inputs.ref, sensor.noise)
-    _keep_alive(logs.q_ref, logs.q, logs.v, logs.tau, logs.f)
-    _keep_alive(logs.z, logs.tau_cmd, logs.theta, logs.tau_sensor, logs.q)
     for j in range(n):
-        ctrl.tau_model[j] = kmod[0, j]
-    _keep_alive(kmod_, kmod_, kmod_, kmod_, kmod_)
+        ctrl.tau_model[j] = kmod[j]
+    _keep_alive(mem)
     return outcome

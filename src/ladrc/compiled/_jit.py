@@ -1,6 +1,7 @@
 """Numba set-up shared by every compiled module: options, the marked functions, a keyed JIT cache.
 
 * :data:`JIT`: the options of every compiled function (cached on disk, GIL released, IEEE arithmetic).
+* :func:`kernel_options`: the LLVM settings the kernel is compiled with.
 * :func:`register_marked`: registers the per-sample functions of the controllers and the simulator
   (:mod:`ladrc._subset`) with Numba, so the kernel calls the very definitions the reference engine runs.
 * The JIT cache is keyed on every source the kernel depends on. Numba's own cache checks only the
@@ -15,9 +16,13 @@ Importing this module imports Numba.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
+from numba.core import config
 from numba.core.caching import CacheImpl, UserProvidedCacheLocator
+from numba.core.compiler_lock import global_compiler_lock
 from numba.extending import register_jitable
 
 from .._subset import marked
@@ -27,6 +32,22 @@ from .engine import jit_cache_dir
 JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 _REGISTERED: set = set()
+
+
+@contextmanager
+def kernel_options() -> Iterator[None]:
+    """Numba's settings while the kernel compiles (:func:`.engine.build_aot`, :func:`.engine.jit_kernels`):
+    LLVM's loop vectorizer off. The kernel's loops run over the joints, a handful: vectorized, each
+    gains only the run-time alias and length checks and a remainder loop (measured: 2-3 % slower and
+    a longer compile). Vectorizing element-wise loops never changes a result (no reassociation
+    without fastmath), so the cache need not know. Held under Numba's compiler lock, restored after."""
+    with global_compiler_lock:
+        saved = config.LOOP_VECTORIZE
+        config.LOOP_VECTORIZE = False
+        try:
+            yield
+        finally:
+            config.LOOP_VECTORIZE = saved
 
 
 def register_marked() -> None:

@@ -148,7 +148,10 @@ def jit_kernels() -> Kernels:
     global _JIT_KERNELS
     if _JIT_KERNELS is None:
         from . import kernel
+        from ._jit import kernel_options
 
+        with kernel_options():  # compiled (or loaded from the cache) here, with the kernel's options
+            kernel.closed_loop.compile(_signatures())
         _JIT_KERNELS = Kernels(kernel.closed_loop, "jit")
     return _JIT_KERNELS
 
@@ -193,6 +196,31 @@ def _signatures():
     return loop
 
 
+def _compile(cc) -> None:
+    """``cc.compile()`` (numba.pycc), with Numba's C helpers compiled by the C compiler in its own process
+    while Numba compiles the kernel, at -O1 without debug information (exceptions, the runtime's
+    allocator, typed containers: none of it in the loop; 1.5 s instead of 3.9 s here), and the kernel
+    compiled under :func:`._jit.kernel_options`."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ._jit import kernel_options
+
+    cc._extra_cflags = {os.name: ["-O1", "-g0"]}
+    cc._toolchain.verbose = cc.verbose
+    build = Path(tempfile.mkdtemp(prefix="pycc-build-"))
+    try:
+        with ThreadPoolExecutor(1) as pool:
+            mixins = pool.submit(cc._compile_mixins, str(build / "mixins"))
+            with kernel_options():
+                objects, exports = cc._compile_object_files(str(build))
+            objects += mixins.result()
+        tc = cc._toolchain
+        tc.link_shared(os.path.join(cc.output_dir, cc._output_file), objects, tc.get_python_libraries(),
+                       tc.get_python_library_dirs(), export_symbols=exports, extra_ldflags=cc._get_extra_ldflags())
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+
+
 def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
     """Compile the kernels ahead of time into ``target`` (default :func:`aot_dir`); return the module's path.
 
@@ -216,7 +244,7 @@ def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
             cc.target_cpu = "host"
             cc.verbose = verbose
             cc.export("closed_loop", _signatures())(kernel.closed_loop.py_func)
-            cc.compile()
+            _compile(cc)
         built = _aot_file(tmp)
         if built is None:
             raise RuntimeError("numba.pycc produced no module")

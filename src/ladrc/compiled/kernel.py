@@ -13,9 +13,12 @@ interval's start by the addition theorem. Its interface is the named structures 
 :mod:`.layout`.
 
 Speed: every array the loop touches is a borrowed view (:mod:`._unmanaged`), of an
-argument or of the one scratch allocation, and every row it passes on is such a view
-made once before the loop; the right-hand side is inlined (Numba passes an array as
-its separate fields, so a call with many arrays costs more than the work it does).
+argument or of the one scratch allocation; every row it passes on is such a view made
+once before the loop, and the rows it needs from the tables (reference, disturbance,
+noise) are copied into some, element by element: a row sliced inside the loop, or an
+array handed to an inlined function, costs two reference-count calls each time. The
+right-hand side is inlined (Numba passes an array as its separate fields, so a call
+with many arrays costs more than the work it does).
 """
 
 from __future__ import annotations
@@ -65,15 +68,18 @@ def _stage_angles(cb, sb, c, vel, qs, ws):
 
 
 @njit(inline="always", **JIT)
-def _rhs(plant, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, kq, kv, kth, kw):
+def _rhs(options, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, kq, kv, kth, kw):
     """The plant's right-hand side at the state ``(xq, xv, xth, xw)`` whose cosines and sines are in
-    ``ws``, with the disturbance ``tau_d``, into the derivative's rows ``(kq, kv, kth, kw)``."""
-    link_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw, tau, tau_d, lin)
+    ``ws``, with the disturbance ``tau_d``, into the derivative's rows ``(kq, kv, kth, kw)``;
+    ``options``: the plant's ``(eps, viscous_only, motor_side, any_flex)`` (no arrays: the plant tuple's
+    would be reference-counted at each of the five inlined copies)."""
+    eps, viscous_only, motor_side, any_flex = options
+    link_torque(drives, eps, viscous_only, motor_side, xq, xv, xth, xw, tau, tau_d, lin)
     aba_at_angles(chain, xv, lin, ws, kv)
     for j in range(xq.shape[0]):
         kq[j] = xv[j]
-    if plant.any_flex:  # (without flexible joints the motor rows are not integrated: rows = 2)
-        motor_acceleration(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw, tau, kv, kw)
+    if any_flex:  # (without flexible joints the motor rows are not integrated: rows = 2)
+        motor_acceleration(drives, eps, viscous_only, motor_side, xq, xv, xth, xw, tau, kv, kw)
         for j in range(xq.shape[0]):
             kth[j] = xw[j]
 
@@ -97,6 +103,7 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     h = run.h
     hs = h / run.substeps
     rows = 4 if plant.any_flex else 2
+    opts = (plant.eps, plant.viscous_only, plant.motor_side, plant.any_flex)
     # Borrowed views of the arguments (they outlive the call) ...
     chain, drives, nominal = unmanaged(plant.chain), unmanaged(plant.drives), unmanaged(ctrl.nominal)
     par, limits, state = unmanaged(ctrl.params), unmanaged(ctrl.limits), unmanaged(ctrl.state)
@@ -106,10 +113,11 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     log_z, log_f, log_cmd = unmanaged(logs.z), unmanaged(logs.f), unmanaged(logs.tau_cmd)
     log_th, log_ts, log_model = unmanaged(logs.theta), unmanaged(logs.tau_sensor), unmanaged(logs.tau_model)
     # ... and of one scratch allocation (kept alive to the end): the state x, a stage's state xs, the
-    # stages' derivatives ks, the workspaces of the ABA and of the nominal model, the vectors, the sensor's
-    # true channels, readings and delay lines.
+    # stages' derivatives ks, the workspaces of the ABA and of the nominal model, the vectors (among them
+    # the sample's rows of the tables and of two logs), the sensor's true channels, readings, noise and
+    # delay lines.
     slots = sensor.delay + 1
-    mem = np.zeros(((RK4_STAGES + 2) * STATE_ROWS + 2 * WS_COLS + 2 * n + 8 + CHANNELS * (slots + 2), n))
+    mem = np.zeros(((RK4_STAGES + 2) * STATE_ROWS + 2 * WS_COLS + 2 * n + 14 + CHANNELS * (slots + 3), n))
     w = unmanaged(mem)
     x, xs = w[0:STATE_ROWS], w[STATE_ROWS:2 * STATE_ROWS]
     o = 2 * STATE_ROWS
@@ -120,9 +128,10 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     sched, Dm = w[o:o + n + 1], w[o + n + 1:o + 2 * n + 1]
     o += 2 * n + 1
     lin, cb, sb, y, kmod, zero, p = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5], w[o + 6]
-    o += 7
-    chan, m = w[o:o + CHANNELS], w[o + CHANNELS:o + 2 * CHANNELS]
-    buf = w[o + 2 * CHANNELS:o + CHANNELS * (slots + 2)].reshape((CHANNELS, slots, n))
+    q_ref, v_ref, a_ref, tau_d, f, tau_j = w[o + 7], w[o + 8], w[o + 9], w[o + 10], w[o + 11], w[o + 12]
+    o += 13
+    chan, m, noise = w[o:o + CHANNELS], w[o + CHANNELS:o + 2 * CHANNELS], w[o + 2 * CHANNELS:o + 3 * CHANNELS]
+    buf = w[o + 3 * CHANNELS:o + CHANNELS * (slots + 3)].reshape((CHANNELS, slots, n))
     xq, xv, xth, xw = x[Q], x[V], x[THETA], x[W]
     sq, sv, sth, sw = xs[Q], xs[V], xs[THETA], xs[W]
     k1q, k1v, k1th, k1w = ks[0, Q], ks[0, V], ks[0, THETA], ks[0, W]
@@ -132,6 +141,7 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     acc_meas = k1v if sensor.measure == LINK else k1w  # the measured coordinate's acceleration
     buf_fast, buf_second, chan_fast, chan_second, m_fast, m_second = buf[FAST], buf[SECOND], chan[FAST], \
         chan[SECOND], m[FAST], m[SECOND]
+    noise_fast, noise_second = noise[FAST], noise[SECOND]
     for j in range(n):
         for r in range(STATE_ROWS):
             x[r, j] = run.x0[r, j]
@@ -139,6 +149,7 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
             state[r, j] = ctrl.state0[r, j]
         tau[j] = 0.0  # the drive starts unpowered (as after reset)
         p[j] = sensor.p0[j]  # the low-pass state
+        tau_d[j] = dist[0, j]  # (the disturbance, if constant)
     observer = ctrl.code == LADRC_CODE
     has_model = observer and par[MODEL, 0] != MODEL_NONE
     scheduled = observer and par[SCHEDULED, 0] != 0.0
@@ -153,17 +164,19 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     started = False
     outcome = (OK, samples, 0, 0.0, True)  # unless a sample diverges: (status, samples, joint, speed, finite)
     for k in range(samples):
-        # --- sensor
+        # --- the sample's rows of the tables; the sensor
+        for j in range(n):
+            q_ref[j], v_ref[j], a_ref[j] = ref_tab[k, 0, j], ref_tab[k, 1, j], ref_tab[k, 2, j]
+            for c in range(chans if noisy else 0):
+                noise[c, j] = noise_tab[k, c, j]
         true_channels(sensor.measure, drives, x, chan)
-        kb = read_sensor(buf_fast, kbuf, chan_fast, sensor.q_step, sensor.noise_std,
-                         noise_tab[k, FAST] if noisy else y, m_fast)
+        kb = read_sensor(buf_fast, kbuf, chan_fast, sensor.q_step, sensor.noise_std, noise_fast, m_fast)
         if chans == 2:
-            read_sensor(buf_second, kbuf, chan_second, sensor.second_step, sensor.second_noise_std,
-                        noise_tab[k, SECOND] if noisy else y, m_second)
+            read_sensor(buf_second, kbuf, chan_second, sensor.second_step, sensor.second_noise_std, noise_second,
+                        m_second)
         kbuf = kb
         blend(sensor.measure, m, drives, sensor.a, p, y)
         # --- controller
-        ref = ref_tab[k]
         if observer:
             ladrc_observe(par, h, state, started, y)
             if scheduled:
@@ -175,9 +188,9 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
                     crba(nominal, y, ws_nom, Dm)
                 for j in range(n):
                     kmod[j] = kmod[j] + viscous[j] * state[Z2, j]
-            ladrc_law(par, limits, ctrl.limited, h, state, ref[0], ref[1], ref[2], kmod, Dm, tau, tau_cmd)
+            ladrc_law(par, limits, ctrl.limited, h, state, q_ref, v_ref, a_ref, kmod, Dm, tau, tau_cmd)
         else:
-            pid_sample(par, limits, ctrl.limited, h, state, started, y, ref[0], ref[1], ref[2], tau, tau_cmd)
+            pid_sample(par, limits, ctrl.limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd)
         started = True
         # --- the plant: the derivative at the sample, the log, then RK4 over the interval with the torque
         # held (ladrc.simulation.integrate's loop, its stages unrolled)
@@ -185,12 +198,18 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         for j in range(n):
             cb[j] = ws[j, WS_COS]
             sb[j] = ws[j, WS_SIN]
-        _rhs(plant, chain, drives, tau, dist[0 if inputs.dist_const else k], xq, xv, xth, xw, ws, lin, k1q, k1v,
-             k1th, k1w)
+        for j in range(n if not inputs.dist_const else 0):
+            tau_d[j] = dist[k, j]
+        _rhs(opts, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, k1q, k1v, k1th, k1w)
         if k % run.decimate == 0:
             i = k // run.decimate
+            if plant.any_flex:
+                joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw,
+                                    tau, k1v, tau_j)
+            if observer:
+                ladrc_total_disturbance(par, acc_meas, tau, state, f)
             for j in range(n):
-                log_qref[i, j] = ref[0, j]
+                log_qref[i, j] = q_ref[j]
                 log_q[i, j] = xq[j]
                 log_v[i, j] = xv[j]
                 log_tau[i, j] = tau[j]
@@ -198,17 +217,14 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
                     log_cmd[i, j] = tau_cmd[j]
                 if plant.any_flex:
                     log_th[i, j] = xth[j]
+                    log_ts[i, j] = tau_j[j]
                 if observer:
                     log_z[i, 0, j] = state[Z1, j]
                     log_z[i, 1, j] = state[Z2, j]
                     log_z[i, 2, j] = state[Z3, j]
+                    log_f[i, j] = f[j]
                 if has_model:
                     log_model[i, j] = kmod[j]
-            if plant.any_flex:
-                joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw,
-                                    tau, k1v, log_ts[i])
-            if observer:
-                ladrc_total_disturbance(par, acc_meas, tau, state, log_f[i])
         if k == run.steps:
             break
         for s in range(run.substeps):
@@ -218,18 +234,22 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
                 for j in range(n):
                     cb[j] = ws[j, WS_COS]
                     sb[j] = ws[j, WS_SIN]
-                _rhs(plant, chain, drives, tau, dist[0 if inputs.dist_const else row], xq, xv, xth, xw, ws, lin,
-                     k1q, k1v, k1th, k1w)
-            mid, end = (0, 0) if inputs.dist_const else (row + STAGE_MID, row + STAGE_END)
+                for j in range(n if not inputs.dist_const else 0):
+                    tau_d[j] = dist[row, j]
+                _rhs(opts, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, k1q, k1v, k1th, k1w)
+            for j in range(n if not inputs.dist_const else 0):
+                tau_d[j] = dist[row + STAGE_MID, j]
             c = rk4_stage(x, ks, 1, hs, rows, xs)
             _stage_angles(cb, sb, c, k1q, sq, ws)
-            _rhs(plant, chain, drives, tau, dist[mid], sq, sv, sth, sw, ws, lin, k2q, k2v, k2th, k2w)
+            _rhs(opts, chain, drives, tau, tau_d, sq, sv, sth, sw, ws, lin, k2q, k2v, k2th, k2w)
             c = rk4_stage(x, ks, 2, hs, rows, xs)
             _stage_angles(cb, sb, c, k2q, sq, ws)
-            _rhs(plant, chain, drives, tau, dist[mid], sq, sv, sth, sw, ws, lin, k3q, k3v, k3th, k3w)
+            _rhs(opts, chain, drives, tau, tau_d, sq, sv, sth, sw, ws, lin, k3q, k3v, k3th, k3w)
+            for j in range(n if not inputs.dist_const else 0):
+                tau_d[j] = dist[row + STAGE_END, j]
             c = rk4_stage(x, ks, 3, hs, rows, xs)
             _stage_angles(cb, sb, c, k3q, sq, ws)
-            _rhs(plant, chain, drives, tau, dist[end], sq, sv, sth, sw, ws, lin, k4q, k4v, k4th, k4w)
+            _rhs(opts, chain, drives, tau, tau_d, sq, sv, sth, sw, ws, lin, k4q, k4v, k4th, k4w)
             rk4_combine(x, ks, hs, rows)
         if plant.any_flex:
             rigid_motor_rows(drives[FLEXIBLE], x)

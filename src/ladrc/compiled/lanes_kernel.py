@@ -24,7 +24,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..controllers.ladrc import Z1, Z2, Z3, ladrc_total_disturbance
+from ..controllers.ladrc import Z1, Z2, Z3, ladrc_sample, ladrc_total_disturbance
+from ..controllers.pid import pid_sample
+from ..controllers.registry import LADRC_CODE
 from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
                                     first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
@@ -32,7 +34,6 @@ from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE,
 from ._jit import JIT
 from ._lanes_generated import (ABA_AT_ANGLES_REGS, aba_at_angles_lanes, set_angles_lanes,
                                _stage_angles_lanes)
-from .kernel import _controller_sample
 from .layout import DIVERGED, LANES, OK
 from .model import WS_COLS, WS_COS, WS_SIN
 
@@ -179,8 +180,10 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status):
         blend(sensor.measure, m, plant.drives, sensor.a, p, y)
         for r in range(3):
             _lane_row(inputs.ref[:, r], k, refb[r])
-        _controller_sample(ctrl.code, par, ctrl.limits, ctrl.limited, h, state, started, y, refb[0], refb[1],
-                           refb[2], tau, tau_cmd)
+        if ctrl.code == LADRC_CODE:  # the registered sample functions (model = "none": checked by pack)
+            ladrc_sample(par, ctrl.limits, ctrl.limited, h, state, started, y, refb[0], refb[1], refb[2], tau, tau_cmd)
+        else:
+            pid_sample(par, ctrl.limits, ctrl.limited, h, state, started, y, refb[0], refb[1], refb[2], tau, tau_cmd)
         started = True
         _rhs_lanes(plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws, regs, lin, dist_row, cb,
                    sb, x, 0.0, k1, k, 0, STAGE_START, k1)

@@ -18,8 +18,8 @@ import numpy as np
 
 #: Status codes returned by the kernel.
 OK, DIVERGED = 0, 1
-#: The registered controller types whose sample function :func:`.kernel._controller_sample` calls
-#: (any other registered type runs on the reference engine).
+#: The registered controller types whose sample function the kernels call (:func:`.kernel.closed_loop`,
+#: :func:`.lanes_kernel.closed_loop_lanes`; any other registered type runs on the reference engine).
 KERNEL_CONTROLLERS = ("ladrc", "pid")
 
 

@@ -15,10 +15,11 @@ interval's start by the addition theorem. Its interface is the named structures 
 Speed: every array the loop touches is a borrowed view (:mod:`._unmanaged`), of an
 argument or of the one scratch allocation; every row it passes on is such a view made
 once before the loop, and the rows it needs from the tables (reference, disturbance,
-noise) are copied into some, element by element: a row sliced inside the loop, or an
-array handed to an inlined function, costs two reference-count calls each time. The
-right-hand side is inlined (Numba passes an array as its separate fields, so a call
-with many arrays costs more than the work it does).
+noise) are copied into some, element by element (a row sliced inside the loop costs
+two reference-count calls each time). The right-hand side is inlined at its four
+sites (Numba passes an array as its separate fields, so a call with many arrays costs
+more than the work it does); the stage angles are a call (inlined at three sites they
+took 2 s more to compile and ran no faster).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from .model import WS_COS, WS_SIN
 register_marked()
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def _stage_angles(cb, sb, c, vel, qs, ws):
     """cos and sin of ``qs = q + c vel`` into ``ws``, from those of ``q`` (``cb``, ``sb``) by the
     addition theorem with short series for the small increment (direct evaluation when it is large).
@@ -72,7 +73,7 @@ def _rhs(options, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, kq, kv, k
     """The plant's right-hand side at the state ``(xq, xv, xth, xw)`` whose cosines and sines are in
     ``ws``, with the disturbance ``tau_d``, into the derivative's rows ``(kq, kv, kth, kw)``;
     ``options``: the plant's ``(eps, viscous_only, motor_side, any_flex)`` (no arrays: the plant tuple's
-    would be reference-counted at each of the five inlined copies)."""
+    would be reference-counted at each of the four inlined copies)."""
     eps, viscous_only, motor_side, any_flex = options
     link_torque(drives, eps, viscous_only, motor_side, xq, xv, xth, xw, tau, tau_d, lin)
     aba_at_angles(chain, xv, lin, ws, kv)
@@ -192,51 +193,43 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         else:
             pid_sample(par, limits, ctrl.limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd)
         started = True
-        # --- the plant: the derivative at the sample, the log, then RK4 over the interval with the torque
-        # held (ladrc.simulation.integrate's loop, its stages unrolled)
-        set_angles(xq, ws)
-        for j in range(n):
-            cb[j] = ws[j, WS_COS]
-            sb[j] = ws[j, WS_SIN]
-        for j in range(n if not inputs.dist_const else 0):
-            tau_d[j] = dist[k, j]
-        _rhs(opts, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, k1q, k1v, k1th, k1w)
-        if k % run.decimate == 0:
-            i = k // run.decimate
-            if plant.any_flex:
-                joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw,
-                                    tau, k1v, tau_j)
-            if observer:
-                ladrc_total_disturbance(par, acc_meas, tau, state, f)
-            for j in range(n):
-                log_qref[i, j] = q_ref[j]
-                log_q[i, j] = xq[j]
-                log_v[i, j] = xv[j]
-                log_tau[i, j] = tau[j]
-                if ctrl.limited:
-                    log_cmd[i, j] = tau_cmd[j]
-                if plant.any_flex:
-                    log_th[i, j] = xth[j]
-                    log_ts[i, j] = tau_j[j]
-                if observer:
-                    log_z[i, 0, j] = state[Z1, j]
-                    log_z[i, 1, j] = state[Z2, j]
-                    log_z[i, 2, j] = state[Z3, j]
-                    log_f[i, j] = f[j]
-                if has_model:
-                    log_model[i, j] = kmod[j]
-        if k == run.steps:
-            break
+        # --- the plant: the derivative at the sample (s = 0), the log, then RK4 over the interval with the
+        # torque held (ladrc.simulation.integrate's loop, its stages unrolled)
         for s in range(run.substeps):
             row = samples + 3 * (k * run.substeps + s)  # of the disturbance table: t_k + s h_s
-            if s > 0:
-                set_angles(xq, ws)
+            set_angles(xq, ws)
+            for j in range(n):
+                cb[j] = ws[j, WS_COS]
+                sb[j] = ws[j, WS_SIN]
+            for j in range(n if not inputs.dist_const else 0):
+                tau_d[j] = dist[k if s == 0 else row, j]
+            _rhs(opts, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, k1q, k1v, k1th, k1w)
+            if s == 0 and k % run.decimate == 0:
+                i = k // run.decimate
+                if plant.any_flex:
+                    joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw,
+                                        tau, k1v, tau_j)
+                if observer:
+                    ladrc_total_disturbance(par, acc_meas, tau, state, f)
                 for j in range(n):
-                    cb[j] = ws[j, WS_COS]
-                    sb[j] = ws[j, WS_SIN]
-                for j in range(n if not inputs.dist_const else 0):
-                    tau_d[j] = dist[row, j]
-                _rhs(opts, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, k1q, k1v, k1th, k1w)
+                    log_qref[i, j] = q_ref[j]
+                    log_q[i, j] = xq[j]
+                    log_v[i, j] = xv[j]
+                    log_tau[i, j] = tau[j]
+                    if ctrl.limited:
+                        log_cmd[i, j] = tau_cmd[j]
+                    if plant.any_flex:
+                        log_th[i, j] = xth[j]
+                        log_ts[i, j] = tau_j[j]
+                    if observer:
+                        log_z[i, 0, j] = state[Z1, j]
+                        log_z[i, 1, j] = state[Z2, j]
+                        log_z[i, 2, j] = state[Z3, j]
+                        log_f[i, j] = f[j]
+                    if has_model:
+                        log_model[i, j] = kmod[j]
+            if k == run.steps:
+                break
             for j in range(n if not inputs.dist_const else 0):
                 tau_d[j] = dist[row + STAGE_MID, j]
             c = rk4_stage(x, ks, 1, hs, rows, xs)
@@ -251,6 +244,8 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
             _stage_angles(cb, sb, c, k3q, sq, ws)
             _rhs(opts, chain, drives, tau, tau_d, sq, sv, sth, sw, ws, lin, k4q, k4v, k4th, k4w)
             rk4_combine(x, ks, hs, rows)
+        if k == run.steps:
+            break
         if plant.any_flex:
             rigid_motor_rows(drives[FLEXIBLE], x)
         jd, sp, fin = first_diverged(x, plant.any_flex, run.max_speed)

@@ -177,7 +177,7 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
                         m_second)
         kbuf = kb
         blend(sensor.measure, m, drives, sensor.a, p, y)
-        # --- controller
+        # --- controller (one branch per type of layout.KERNEL_CONTROLLERS)
         if observer:
             ladrc_observe(par, h, state, started, y)
             if scheduled:

@@ -18,7 +18,7 @@ import numpy as np
 
 #: Status codes returned by the kernel.
 OK, DIVERGED = 0, 1
-#: The registered controller types whose sample function :func:`.kernel._controller_sample` calls
+#: The registered controller types the kernel runs (a branch each in :func:`.kernel.closed_loop`'s controller step)
 #: (any other registered type runs on the reference engine).
 KERNEL_CONTROLLERS = ("ladrc", "pid")
 

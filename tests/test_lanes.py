@@ -206,3 +206,45 @@ def test_a_diverged_lane_neither_warns_nor_touches_the_metrics_of_the_others(stu
     assert got.shape == (len(METRIC_NAMES), study.n, LANES)
     keep = ~diverged
     assert np.array_equal(got[:, :, keep], want[:, :, keep], equal_nan=True)
+
+
+def test_a_published_arm_on_the_lanes_gives_its_single_runs(tmp_path):
+    """The UR10 (tests/data, Gepetto example-robot-data): LADRC-FF and PID on the lanes, the model-aware
+    LADRC on the single-run kernel, every outcome as one sample after another."""
+    from pathlib import Path
+
+    from ladrc.compiled.engine import jit_kernels
+
+    scenario = Path(__file__).parent / "data" / "scenarios" / "ur10_sine.toml"
+    text = f"""
+duration = 0.3
+[simulation]
+substeps = 8
+[sweep]
+scenario = "{scenario.as_posix()}"
+samples = {LANES}
+seed = 1
+controllers = ["LADRC-FF", "LADRC-ID-FF", "PID"]
+tolerance = {{ rms_error = 0.2 }}
+[sweep.vary]
+"robot.viscous_friction" = {{ dist = "uniform", low = 0.5, high = 1.5, scale = true }}
+"robot.payload_mass" = {{ dist = "uniform", low = 0.0, high = 5.0 }}
+"controllers.*.b0_scale" = {{ dist = "lognormal", median = 1.0, sigma = 0.3, low = 0.4, high = 2.5 }}
+"""
+    study = study_from_text(text, str(tmp_path / "ur10.toml"), tmp_path)
+    samples = list(range(study.total))
+    values = sample_table(study, samples)
+    closed_loop = jit_kernels().closed_loop
+    calls = []
+
+    def counted(*args):
+        calls.append(1)
+        return batch.lanes_kernel()(*args)
+
+    together = batch.run_block(study, samples, values, closed_loop, counted)
+    serial = [o for s, v in zip(samples, values) for o in batch.run_sample(study, s, v, closed_loop)]
+    assert len(calls) == 2  # LADRC-FF and PID; the inverse-dynamics LADRC has no lane version
+    assert all(o.status == "ok" for o in serial)
+    for a, b in zip(serial, together, strict=True):
+        assert (a.sample, a.controller, a.status) == (b.sample, b.controller, b.status)
+        assert np.array_equal(a.metrics, b.metrics, equal_nan=True)

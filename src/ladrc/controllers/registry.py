@@ -8,8 +8,9 @@ registry instead of testing classes or attributes. An entry says:
 * ``cls``: the class (its ``update``/``reset`` contract, its ``params`` and
   ``_state`` arrays);
 * ``sample``: the per-sample function (in Numba's subset, see :mod:`ladrc._subset`)
-  that ``cls.update`` calls and the compiled kernel compiles, with the signature
-  of :func:`~.ladrc.ladrc_sample`;
+  that ``cls.update`` calls and the studies' batch kernel compiles, with the signature
+  of :func:`~.ladrc.ladrc_sample` (the single-run kernel calls LADRC's parts,
+  :func:`~.ladrc.ladrc_observe` and :func:`~.ladrc.ladrc_law`, itself, for its model modes);
 * ``code``: its number in the compiled kernel (the position in :data:`CONTROLLER_TYPES`);
 * ``observer``: whether it has a LESO whose ``z``, ``f`` and ``b0`` are logged.
 

@@ -606,6 +606,25 @@ def test_cache_key_covers_every_source_the_compiled_code_depends_on(tmp_path):
     assert engine.cache_key(copy) == base
 
 
+@pytest.mark.parametrize("module", ["ladrc.compiled.kernel", "ladrc.compiled.lanes_kernel"])
+def test_each_kernel_registers_the_per_sample_functions_it_calls(module, tmp_path):
+    """Imported alone in a fresh interpreter (as ``ladrc sweep`` imports the batch kernel), each kernel
+    module makes every marked per-sample function compilable: else its first compilation fails on an
+    untyped global (found: the batch kernel compiled only after the single-run kernel was imported)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (f"import {module}\n"
+            "from ladrc._subset import marked\n"
+            "from ladrc.compiled import _jit\n"
+            "missing = [f.__qualname__ for f in marked() if f not in _jit._REGISTERED]\n"
+            "assert not missing, missing\n")
+    env = {**os.environ, "LADRC_CACHE_DIR": str(tmp_path)}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_jit_cache_lives_in_the_keyed_folder():
     from ladrc.compiled import engine, kernel
 

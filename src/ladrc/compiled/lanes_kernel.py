@@ -31,11 +31,13 @@ from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, 
                                     first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
 from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor, true_channels
-from ._jit import JIT
+from ._jit import JIT, register_marked
 from ._lanes_generated import (ABA_AT_ANGLES_REGS, aba_at_angles_lanes, set_angles_lanes,
                                _stage_angles_lanes)
 from .layout import DIVERGED, LANES, OK
 from .model import WS_COLS, WS_COS, WS_SIN
+
+register_marked()  # (the per-sample functions above, compiled where this kernel calls them)
 
 #: Columns of the kernel's ``status`` array (one row per lane): :class:`.layout.Outcome`'s fields.
 STATUS, SAMPLES, JOINT, SPEED, FINITE, STATUS_COLS = range(6)

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from ladrc.analysis import METRIC_NAMES, Metrics, compute_metrics, overshoot_pct, settling_time
+from ladrc.analysis import METRIC_NAMES, Metrics, compute_metrics, overshoot_pct, rms_error, settling_time
 from ladrc.simulation import SimulationResult
 
 
@@ -112,6 +112,16 @@ def test_iae_rms_and_max_on_known_errors():
     m = compute_metrics(make_result(t, -t, np.zeros_like(t)))
     assert m.iae[0] == pytest.approx(2.0, rel=1e-14)
     assert m.rms_error[0] == pytest.approx(2.0 / np.sqrt(3), rel=1e-2)
+
+
+def test_rms_error_alone_is_the_metric_bit_for_bit():
+    # what tune, robustness and model-need studies judge by (they skip the other metrics)
+    t = np.linspace(0.0, 2.0, 2001)
+    q_ref = np.column_stack([np.sin(3 * t), np.cos(t), 1 - np.exp(-t)])
+    q = q_ref + np.column_stack([0.01 * np.sin(40 * t), 1e-3 * t, -0.2 * np.exp(-5 * t)])
+    r = make_result(t, q, q_ref)
+    assert rms_error(r).tobytes() == compute_metrics(r).rms_error.tobytes()
+    np.testing.assert_allclose(rms_error(r), np.sqrt(np.mean((q_ref - q) ** 2, axis=0)), rtol=1e-15)
 
 
 def test_settling_and_overshoot_are_undefined_for_non_step_references():

@@ -93,6 +93,16 @@ def overshoot_pct(q: np.ndarray, q_ref: np.ndarray) -> float:
     return float(100.0 * max(0.0, float(np.max((q - target) * np.sign(delta)))) / abs(delta))
 
 
+def _rms(x: np.ndarray) -> np.ndarray:
+    """``sqrt(mean(x²))`` over the samples (axis 0)."""
+    return np.sqrt(np.mean(x**2, axis=0))
+
+
+def rms_error(result: SimulationResult) -> np.ndarray:
+    """``rms_error`` of :func:`compute_metrics` alone (rad, shape (n,)), without the other metrics."""
+    return _rms(result.q_ref - result.q)
+
+
 def compute_metrics(result: SimulationResult) -> Metrics:
     """Metrics of a (complete or partial) simulation result.
 
@@ -111,6 +121,6 @@ def compute_metrics(result: SimulationResult) -> Metrics:
     else:
         st = np.full(n, np.nan)
         ov = np.full(n, np.nan)
-    return Metrics(rms_error=np.sqrt(np.mean(e**2, axis=0)), max_error=ae.max(axis=0), iae=iae,
+    return Metrics(rms_error=_rms(e), max_error=ae.max(axis=0), iae=iae,
                    steady_state_error=ae[-tail:].mean(axis=0), settling_time=st, overshoot_pct=ov,
-                   max_torque=np.abs(tau).max(axis=0), rms_torque=np.sqrt(np.mean(tau**2, axis=0)))
+                   max_torque=np.abs(tau).max(axis=0), rms_torque=_rms(tau))

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import compute_metrics
+from ..analysis import rms_error
 from ..scenario import build, load_scenario, parse_scenario, run_setup
 from ..scenario.load import LoadedScenario
 from ..simulation import SimulationResult
@@ -160,5 +160,5 @@ def run_model_study(scenario: str = SCENARIO, *, duration: float | None = None, 
         setup = build(LoadedScenario(parse_scenario(d, f"model-study:{label}"), Path(loaded.base_dir),
                                      loaded.source))
         for name, r in run_setup(setup, engine=engine).items():
-            cases.append(ModelCase(name, label, compute_metrics(r).rms_error, r.diverged_time, r.diverged_joint, r))
+            cases.append(ModelCase(name, label, rms_error(r), r.diverged_time, r.diverged_joint, r))
     return ModelStudy(loaded.scenario.name, float(nominal["duration"]), tuple(cases))

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import compute_metrics
+from ..analysis import rms_error
 from ..scenario import build, load_scenario, parse_scenario, run_setup
 from ..scenario.load import LoadedScenario
 
@@ -159,7 +159,7 @@ def run_robustness(scenario: str = "paper-tracking", *, duration: float = 10.0,
                                          Path(loaded.base_dir), loaded.source))
             results = run_setup(setup, engine=engine)
             cache[key] = RobustnessPoint(param, float(value), {
-                name: (math.nan if r.diverged else float(np.sum(compute_metrics(r).rms_error)))
+                name: (math.nan if r.diverged else float(np.sum(rms_error(r))))
                 for name, r in results.items()}, {name: r.diverged for name, r in results.items()})
         hit = cache[key]
         study.points.append(RobustnessPoint(param, float(value), hit.rms_error_sum, hit.diverged))

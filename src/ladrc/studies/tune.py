@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..analysis import compute_metrics
+from ..analysis import rms_error
 from ..errors import InputError
 from ..scenario.build import Setup
 from ..scenario.schema import LadrcSpec
@@ -380,7 +380,7 @@ def judge(result, params: dict, limit: np.ndarray, noise_bound: np.ndarray, dura
     peak = np.abs(cmd).max(axis=0)
     jitter = (np.sqrt(np.mean(np.diff(result.tau, axis=0) ** 2, axis=0)) / math.sqrt(2.0)
               if result.tau.shape[0] > 1 else np.zeros(n))
-    rms = compute_metrics(result).rms_error
+    rms = rms_error(result)
     with np.errstate(invalid="ignore", divide="ignore"):
         over = np.concatenate([np.where(np.isfinite(limit), peak / limit - 1.0, 0.0),
                                np.where(np.isfinite(noise_bound), jitter / noise_bound - 1.0, 0.0)])

@@ -69,15 +69,21 @@ def _lane_call(fn, *arrays):
     return flat
 
 
-def test_lane_dynamics_equal_the_scalar_functions_bit_for_bit():
+@pytest.mark.parametrize("arm", ["paper-arm", "ur10.urdf", "xarm7.urdf", "chain12.urdf", "z1.urdf"])
+def test_lane_dynamics_equal_the_scalar_functions_bit_for_bit(arm):
+    """On the paper arm and on test arms of 6, 7 and 12 joints with other axes (published UR10, xArm7
+    and Z1; a 12-joint chain)."""
+    from pathlib import Path
+
     from ladrc.compiled import _lanes_generated as G
     from ladrc.compiled import dynamics as D
     from ladrc.compiled.kernel import _stage_angles
     from ladrc.compiled.model import WS_COLS, chain_array, chain_from_pinocchio
-    from ladrc.robot import load_builtin
+    from ladrc.robot import load_builtin, load_urdf
 
     rng = np.random.default_rng(7)
-    c0 = chain_array(chain_from_pinocchio(load_builtin("paper-arm").model))
+    robot = load_builtin(arm) if arm == "paper-arm" else load_urdf(Path(__file__).parent / "data" / arm)
+    c0 = chain_array(chain_from_pinocchio(robot.model))
     n = c0.shape[0] - 1
     inertial = np.arange(c0.shape[1]) >= 12  # mass, centre of mass, inertia, armature: varied per lane
     chains = np.stack([c0 * (1 + 0.1 * rng.standard_normal(c0.shape) * inertial) for _ in range(LANES)], axis=-1)
@@ -208,14 +214,16 @@ def test_a_diverged_lane_neither_warns_nor_touches_the_metrics_of_the_others(stu
     assert np.array_equal(got[:, :, keep], want[:, :, keep], equal_nan=True)
 
 
-def test_a_published_arm_on_the_lanes_gives_its_single_runs(tmp_path):
-    """The UR10 (tests/data, Gepetto example-robot-data): LADRC-FF and PID on the lanes, the model-aware
-    LADRC on the single-run kernel, every outcome as one sample after another."""
+@pytest.mark.parametrize("arm", ["ur10", "xarm7"])
+def test_a_published_arm_on_the_lanes_gives_its_single_runs(tmp_path, arm):
+    """The UR10 (tests/data, Gepetto example-robot-data) and the 7-joint xArm7 (xarm_ros): LADRC-FF and
+    PID on the lanes, the model-aware LADRC on the single-run kernel, every outcome as one sample after
+    another."""
     from pathlib import Path
 
     from ladrc.compiled.engine import jit_kernels
 
-    scenario = Path(__file__).parent / "data" / "scenarios" / "ur10_sine.toml"
+    scenario = Path(__file__).parent / "data" / "scenarios" / f"{arm}_sine.toml"
     text = f"""
 duration = 0.3
 [simulation]
@@ -244,7 +252,8 @@ tolerance = {{ rms_error = 0.2 }}
     together = batch.run_block(study, samples, values, closed_loop, counted)
     serial = [o for s, v in zip(samples, values) for o in batch.run_sample(study, s, v, closed_loop)]
     assert len(calls) == 2  # LADRC-FF and PID; the inverse-dynamics LADRC has no lane version
-    assert all(o.status == "ok" for o in serial)
+    # (on the xArm7 the searched PID diverges on 5 of these 16 varied arms: those outcomes compared too)
+    assert sum(o.status == "ok" for o in serial) >= 0.8 * len(serial)
     for a, b in zip(serial, together, strict=True):
-        assert (a.sample, a.controller, a.status) == (b.sample, b.controller, b.status)
+        assert (a.sample, a.controller, a.status, a.message) == (b.sample, b.controller, b.status, b.message)
         assert np.array_equal(a.metrics, b.metrics, equal_nan=True)

@@ -257,3 +257,77 @@ tolerance = {{ rms_error = 0.2 }}
     for a, b in zip(serial, together, strict=True):
         assert (a.sample, a.controller, a.status, a.message) == (b.sample, b.controller, b.status, b.message)
         assert np.array_equal(a.metrics, b.metrics, equal_nan=True)
+
+
+ROTOR_SCENARIO = """
+name = "rotor-{kind}"
+duration = 0.4
+sample_time = 0.001
+[robot]
+urdf = "{urdf}"
+[robot.joints]
+coulomb_friction = 0.05
+[reference]
+kind = "{kind}"
+{reference}
+[controllers.LADRC]
+type = "ladrc"
+wc = 20
+wo_ratio = 5
+b0 = 20.0
+[controllers.PID]
+type = "pid"
+kp = 20.0
+ki = 2.0
+kd = 2.0
+"""
+
+
+@pytest.mark.parametrize("arm,kind", [("rotor", "sine"), ("rotor", "step"), ("paper", "step")])
+def test_metrics_through_the_lanes_on_one_joint_and_on_steps(tmp_path, arm, kind):
+    """The metrics of a call are summed in the kernel only where that is NumPy's order (two joints or
+    more, no step: ``lanes_pack.sums_supported``); a one-joint arm (NumPy sums one column pairwise) and a
+    step reference (settling time, overshoot) take the logged rows: every outcome equal to the single
+    runs', bit for bit, either way."""
+    from pathlib import Path
+
+    from ladrc.compiled.engine import jit_kernels
+    from ladrc.compiled.lanes_pack import sums_supported
+
+    reference = "amplitude = 0.3\nomega = 3.0" if kind == "sine" else "value = 0.4"
+    if arm == "rotor":
+        urdf = (Path(__file__).parent / "data" / "rotor.urdf").resolve().as_posix()
+        base = tmp_path / "rotor.toml"
+        base.write_text(ROTOR_SCENARIO.format(kind=kind, urdf=urdf, reference=reference))
+        scenario, vary = base.as_posix(), '"robot.joints.coulomb_friction" = { dist = "uniform", low = 0.0, high = 0.2 }'
+    else:
+        scenario, vary = "paper-disturbance", '"robot.payload_mass" = { dist = "uniform", low = 0.0, high = 3.0 }'
+    text = f"""
+duration = 0.4
+[sweep]
+scenario = "{scenario}"
+samples = {LANES}
+seed = 4
+tolerance = {{ rms_error = 0.2 }}
+[sweep.vary]
+{vary}
+"controllers.*.b0_scale" = {{ dist = "lognormal", median = 1.0, sigma = 0.3, low = 0.4, high = 2.5 }}
+"""
+    study = study_from_text(text, str(tmp_path / "study.toml"), tmp_path)
+    assert not sums_supported(study.n, kind)
+    samples = list(range(study.total))
+    values = sample_table(study, samples)
+    closed_loop = jit_kernels().closed_loop
+    calls = []
+
+    def counted(*args):
+        calls.append(args[7].shape[0])  # the sums' rows: none on this path
+        return batch.lanes_kernel()(*args)
+
+    together = batch.run_block(study, samples, values, closed_loop, counted)
+    serial = [o for s, v in zip(samples, values) for o in batch.run_sample(study, s, v, closed_loop)]
+    assert calls and not any(calls)
+    assert sum(o.status == "ok" for o in serial) >= 0.8 * len(serial)
+    for a, b in zip(serial, together, strict=True):
+        assert (a.sample, a.controller, a.status, a.message) == (b.sample, b.controller, b.status, b.message)
+        assert np.array_equal(a.metrics, b.metrics, equal_nan=True)

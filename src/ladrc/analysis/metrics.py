@@ -93,6 +93,11 @@ def overshoot_pct(q: np.ndarray, q_ref: np.ndarray) -> float:
     return float(100.0 * max(0.0, float(np.max((q - target) * np.sign(delta)))) / abs(delta))
 
 
+def steady_state_rows(rows: int) -> int:
+    """How many of a run's last ``rows`` samples ``steady_state_error`` averages over: 10 %, at least 1."""
+    return max(1, int(np.ceil(0.1 * rows)))
+
+
 def _rms(x: np.ndarray) -> np.ndarray:
     """``sqrt(mean(x²))`` over the samples (axis 0)."""
     return np.sqrt(np.mean(x**2, axis=0))
@@ -113,7 +118,7 @@ def compute_metrics(result: SimulationResult) -> Metrics:
     e = q_ref - q
     ae = np.abs(e)
     N, n = e.shape
-    tail = max(1, int(np.ceil(0.1 * N)))
+    tail = steady_state_rows(N)
     iae = np.trapezoid(ae, t, axis=0) if N > 1 else np.zeros(n)
     if result.reference_kind == "step":
         st = np.array([settling_time(t, q[:, j], q_ref[:, j]) for j in range(n)])

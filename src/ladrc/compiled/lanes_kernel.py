@@ -17,6 +17,13 @@ divergence are not part of its result). The loop ends when every lane has diverg
 sample. What a lane cannot have on its own: the controller type and law (``model = "none"``, no
 scheduled ``b0``), the sample time, duration and substeps, the sensor's constants, the friction
 options and the flags (checked by :func:`.lanes_pack.pack`).
+
+A study needs each run's metrics, not its rows: with a ``sums`` array of :data:`SUMS_ROWS` rows the
+kernel accumulates, at every logged row, what :func:`~ladrc.analysis.compute_metrics` sums over the
+rows (the squared error and torque, the trapezoids of ``|e|``, the tail's ``|e|``, the largest
+``|e|`` and ``|tau|``), each in NumPy's order for a reduction over the rows of a table of two or more
+columns (row after row, from the first), so that :func:`.lanes_pack.sums_metrics` gives the metrics
+bit for bit; the ``q_ref``, ``q`` and ``tau`` logs may then have no rows.
 """
 
 from __future__ import annotations
@@ -41,6 +48,40 @@ register_marked()  # (the per-sample functions above, compiled where this kernel
 
 #: Columns of the kernel's ``status`` array (one row per lane): :class:`.layout.Outcome`'s fields.
 STATUS, SAMPLES, JOINT, SPEED, FINITE, STATUS_COLS = range(6)
+#: Rows of the kernel's ``sums`` array (one column per lane entry, ``n · LANES``): Σ e², Σ tau²,
+#: max |e|, max |tau|, Σ of the trapezoids ``Δt (|e_i| + |e_(i-1)|) / 2``, Σ |e| over the rows from
+#: ``tail_from`` on, and the previous row's |e|.
+SUM_E2, SUM_TAU2, MAX_E, MAX_TAU, SUM_IAE, SUM_TAIL, PREV_AE, SUMS_ROWS = range(8)
+
+
+@njit(**JIT)
+def _accumulate(sums, i, t, t_prev, tail_from, ref, q, tau):
+    """Add logged row ``i`` (time ``t``, s; the previous row's ``t_prev``) to ``sums`` (see
+    :data:`SUMS_ROWS`): ``e = ref − q`` and ``tau`` (shape (n · LANES,))."""
+    for e in range(q.shape[0]):
+        err = ref[e] - q[e]
+        ae = abs(err)
+        tq = tau[e]
+        at = abs(tq)
+        if i == 0:
+            sums[SUM_E2, e] = err * err
+            sums[SUM_TAU2, e] = tq * tq
+            sums[MAX_E, e] = ae
+            sums[MAX_TAU, e] = at
+            sums[SUM_IAE, e] = 0.0
+            sums[SUM_TAIL, e] = 0.0
+        else:
+            sums[SUM_E2, e] += err * err
+            sums[SUM_TAU2, e] += tq * tq
+            if ae > sums[MAX_E, e] or ae != ae:  # (NaN wins, as in np.max)
+                sums[MAX_E, e] = ae
+            if at > sums[MAX_TAU, e] or at != at:
+                sums[MAX_TAU, e] = at
+            trap = (t - t_prev) * (ae + sums[PREV_AE, e]) / 2.0
+            sums[SUM_IAE, e] = trap if i == 1 else sums[SUM_IAE, e] + trap
+        if i >= tail_from:
+            sums[SUM_TAIL, e] = ae if i == tail_from else sums[SUM_TAIL, e] + ae
+        sums[PREV_AE, e] = ae
 
 
 @njit(**JIT)
@@ -102,9 +143,11 @@ def _reset_lane(lane, x, x0, state, state0, tau):
 
 
 @njit(**JIT)
-def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status):
+def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail_from):
     """Run :data:`~.layout.LANES` sampled-data simulations at once (the arguments are the structures of
-    :mod:`.layout` in lane layout, :func:`.lanes_pack.pack`; ``status``: shape (LANES, STATUS_COLS), out).
+    :mod:`.layout` in lane layout, :func:`.lanes_pack.pack`; ``status``: shape (LANES, STATUS_COLS), out;
+    ``sums``: shape (SUMS_ROWS, n · LANES) to accumulate the metrics' sums from logged row ``tail_from``'s
+    tail on, or (0, n · LANES) for none).
 
     Returns
     -------
@@ -168,6 +211,7 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status):
         status[lane, FINITE] = 1.0
     started = False
     last = samples
+    t_prev = 0.0
     for k in range(samples):
         true_channels(sensor.measure, plant.drives, x, chan)
         if noisy:
@@ -191,10 +235,15 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status):
                    sb, x, 0.0, k1, k, 0, STAGE_START, k1)
         if k % dec == 0:  # every field with rows (one with none is not logged)
             i = k // dec
-            for e in range(nl):
-                logs.q_ref[i, e] = refb[0, e]
-                logs.q[i, e] = x[Q, e]
-                logs.tau[i, e] = tau[e]
+            if sums.shape[0] > 0:
+                t_row = float(k) * h  # the result's t: np.arange(0, rows, decimate) * h
+                _accumulate(sums, i, t_row, t_prev, tail_from, refb[0], x[Q], tau)
+                t_prev = t_row
+            if logs.q.shape[0] > 0:
+                for e in range(nl):
+                    logs.q_ref[i, e] = refb[0, e]
+                    logs.q[i, e] = x[Q, e]
+                    logs.tau[i, e] = tau[e]
             if logs.v.shape[0] > 0:
                 for e in range(nl):
                     logs.v[i, e] = x[V, e]

@@ -6,7 +6,8 @@ likewise, lane innermost); a chunk of fewer samples is padded with copies of its
 runs share (the very same array: reference, disturbance, noise) stay shared; the kernel spreads each
 row over the lanes. :func:`unpack` copies the lanes' logs and final controller state back into the
 runs' own arrays, so that :func:`.simulate.finish` and :func:`.simulate.restore_controller` treat a
-lane like a single run. :func:`lane_key` says which runs can share a call.
+lane like a single run. :func:`lane_key` says which runs can share a call. :func:`sums_metrics` turns the
+sums a study's call accumulates in the kernel into the metrics.
 """
 
 from __future__ import annotations
@@ -56,14 +57,37 @@ def lane_key(args: tuple) -> tuple:
 
 
 #: The logs a study's metrics need (:func:`ladrc.analysis.compute_metrics`); :func:`pack` with
-#: ``logs=METRIC_LOGS`` leaves the others out.
+#: ``logs=METRIC_LOGS`` leaves the others out (with ``logs=()``: no log has rows, the kernel sums).
 METRIC_LOGS = ("q_ref", "q", "tau")
 
 
+def sums_supported(n: int, reference_kind: str) -> bool:
+    """Whether the kernel's sums (:data:`.lanes_kernel.SUMS_ROWS`) give a run's metrics bit for bit: two
+    joints or more (NumPy sums a table of one column pairwise, of several row after row, as the kernel
+    does), and no step reference (its settling time and overshoot need the whole response)."""
+    return n >= 2 and reference_kind != "step"
+
+
+def sums_metrics(sums: np.ndarray, rows: int) -> np.ndarray:
+    """The metrics (:data:`ladrc.analysis.METRIC_NAMES` order, shape (len(METRIC_NAMES), n · LANES)) of
+    lanes whose kernel call accumulated ``sums`` (shape (SUMS_ROWS, n · LANES)) over ``rows`` logged
+    rows: what :func:`~ladrc.analysis.compute_metrics` gives on their logs, bit for bit
+    (:func:`sums_supported`; ``tests/test_lanes.py``)."""
+    from ..analysis.metrics import METRIC_NAMES, steady_state_rows
+    from .lanes_kernel import MAX_E, MAX_TAU, SUM_E2, SUM_IAE, SUM_TAIL, SUM_TAU2
+
+    out = {"rms_error": np.sqrt(sums[SUM_E2] / rows), "max_error": sums[MAX_E],
+           "iae": sums[SUM_IAE] if rows > 1 else np.zeros(sums.shape[1]),
+           "steady_state_error": sums[SUM_TAIL] / steady_state_rows(rows),
+           "settling_time": np.full(sums.shape[1], np.nan), "overshoot_pct": np.full(sums.shape[1], np.nan),
+           "max_torque": sums[MAX_TAU], "rms_torque": np.sqrt(sums[SUM_TAU2] / rows)}
+    return np.array([out[k] for k in METRIC_NAMES], dtype=float)
+
+
 def pack(runs: Sequence[tuple], logs: Sequence[str] | None = None) -> tuple:
-    """The batch kernel's arguments (:func:`.lanes_kernel.closed_loop_lanes`, without ``status``) for
-    1 to LANES runs with one :func:`lane_key`; the kernel logs the fields named in ``logs`` (default:
-    those the runs log; ``q_ref``, ``q`` and ``tau`` always)."""
+    """The batch kernel's arguments (:func:`.lanes_kernel.closed_loop_lanes`, without ``status``,
+    ``sums`` and ``tail_from``) for 1 to LANES runs with one :func:`lane_key`; the kernel logs the fields
+    named in ``logs`` (default: every field the runs log; ``q_ref``, ``q`` and ``tau`` all or none)."""
     if not 1 <= len(runs) <= LANES:
         raise ValueError(f"pack: 1 to {LANES} runs, got {len(runs)}")
     key = lane_key(runs[0])
@@ -89,7 +113,9 @@ def pack(runs: Sequence[tuple], logs: Sequence[str] | None = None) -> tuple:
     inp = Inputs(_shared_or_interleaved([i.ref for i in inputs]), i0.dist_const,
                  _shared_or_interleaved([i.dist for i in inputs]))
     run = r0._replace(x0=_interleave([r.x0 for r in specs]))
-    keep = set(Logs._fields if logs is None else logs) | set(METRIC_LOGS)
+    keep = set(Logs._fields if logs is None else logs)
+    if keep and not keep >= set(METRIC_LOGS):
+        raise ValueError(f"pack: the logs {sorted(METRIC_LOGS)} go together (or none), got {sorted(keep)}")
     lane_logs = Logs(*(np.empty(((a.shape[0] if f in keep else 0),) + a.shape[1:-1] + (a.shape[-1] * LANES,))
                        for f, a in zip(Logs._fields, run_logs[0])))
     return plant, ctrl, sensor, inp, run, lane_logs

@@ -331,3 +331,20 @@ tolerance = {{ rms_error = 0.2 }}
     for a, b in zip(serial, together, strict=True):
         assert (a.sample, a.controller, a.status, a.message) == (b.sample, b.controller, b.status, b.message)
         assert np.array_equal(a.metrics, b.metrics, equal_nan=True)
+
+
+def test_threads_give_each_chunk_in_sample_then_controller_order(study):
+    """With the lanes, a block's controllers are separate tasks on the threads (its samples built once):
+    each chunk still comes back whole, samples in order and the study's controllers within each."""
+    from ladrc.compiled.engine import jit_kernels
+
+    samples = list(range(study.total))
+    values = sample_table(study, samples)
+    want = batch.run_block(study, samples, values, jit_kernels().closed_loop, batch.lanes_kernel())
+    parts = list(batch.iter_chunks(study, samples, values, threads=2, chunk_size=LANES // 2, lanes=True))
+    assert [count for _, count in parts] == [LANES // 2] * (study.total // (LANES // 2))
+    got = [o for part, _ in parts for o in part]
+    assert [(o.sample, o.controller) for o in got] == [(s, c) for s in samples for c in study.controllers]
+    for a, b in zip(want, got, strict=True):
+        assert (a.sample, a.controller, a.status, a.message) == (b.sample, b.controller, b.status, b.message)
+        assert np.array_equal(a.metrics, b.metrics, equal_nan=True)

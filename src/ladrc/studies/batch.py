@@ -255,24 +255,53 @@ def sample_results(study: Study, values: Sequence[float], closed_loop=None) -> d
     return out
 
 
+class BlockBuild:
+    """The samples of one block, built on the template once for every task that runs one of its
+    controllers (:func:`run_block` with ``built``): the first task to ask builds them, the others wait.
+
+    :meth:`get` returns ``(values, setups, failed, chains)``: each sample's values (tuples), its
+    :class:`~ladrc.scenario.build.Setup` (sample → setup), the message of each sample that could not be
+    built (sample → message), and per sample a list that holds its chain model once extracted."""
+
+    def __init__(self, study: Study, samples: Sequence[int], values: np.ndarray) -> None:
+        self._args = (study, list(samples), values)
+        self._lock = threading.Lock()
+        self._built: tuple | None = None
+
+    def get(self) -> tuple:
+        with self._lock:
+            if self._built is None:
+                study, samples, values = self._args
+                tmpl = template(study)
+                vals = [tuple(float(v) for v in row) for row in np.asarray(values, dtype=float)]
+                setups: dict[int, Setup] = {}
+                failed: dict[int, str] = {}
+                for s, v in zip(samples, vals):
+                    try:
+                        setups[s] = sample_setup(study, v, tmpl)
+                    except Exception as exc:  # noqa: BLE001 - a failing sample is data
+                        failed[s] = f"{type(exc).__name__}: {exc}"
+                self._built = (vals, setups, failed, {s: [] for s in setups})
+            return self._built
+
+
 def run_block(study: Study, samples: Sequence[int], values: np.ndarray, closed_loop,
-              closed_loop_lanes=None) -> list[SampleOutcome]:
-    """Every selected controller on a few samples (:func:`.sweep._run_sample`'s outcomes, the same numbers,
-    per sample in order): built on the template, run together on the batch kernel ``closed_loop_lanes``
-    where they can (:func:`run_lanes`), else on the single-run kernel ``closed_loop`` (``None``: loaded
-    when needed); a controller the compiled engine cannot run goes to :func:`.sweep.engine_runner`'s
-    path. Exceptions and divergences are recorded, never raised."""
+              closed_loop_lanes=None, *, controllers: Sequence[str] | None = None,
+              built: BlockBuild | None = None) -> list[SampleOutcome]:
+    """Every selected controller (or those of ``controllers``) on a few samples
+    (:func:`.sweep._run_sample`'s outcomes, the same numbers, per sample in order, controllers in the
+    study's order): built on the template (or taken from ``built``, shared by the tasks of one block),
+    run together on the batch kernel ``closed_loop_lanes`` where they can (:func:`run_lanes`), else on
+    the single-run kernel ``closed_loop`` (``None``: loaded when needed); a controller the compiled
+    engine cannot run goes to :func:`.sweep.engine_runner`'s path. Exceptions and divergences are
+    recorded, never raised."""
     tmpl = template(study)
-    vals = [tuple(float(v) for v in row) for row in np.asarray(values, dtype=float)]
+    names = list(study.controllers) if controllers is None else [c for c in study.controllers if c in controllers]
+    vals, setups, failed, chains = (built or BlockBuild(study, samples, values)).get()
     outcome: dict[tuple[int, str], SampleOutcome] = {}
-    setups: dict[int, Setup] = {}
     for s, v in zip(samples, vals):
-        try:
-            setups[s] = sample_setup(study, v, tmpl)
-        except Exception as exc:  # noqa: BLE001 - a failing sample is data
-            msg = f"{type(exc).__name__}: {exc}"
-            outcome.update({(s, c): SampleOutcome(s, v, c, "error", msg, _nan(study)) for c in study.controllers})
-    chains: dict[int, list] = {s: [] for s in setups}
+        if s in failed:
+            outcome.update({(s, c): SampleOutcome(s, v, c, "error", failed[s], _nan(study)) for c in names})
 
     def record(s: int, v: tuple, c: str, run: RunOutcome) -> None:
         if run.diverged:
@@ -283,7 +312,7 @@ def run_block(study: Study, samples: Sequence[int], values: np.ndarray, closed_l
     def error(s: int, v: tuple, c: str, exc: Exception) -> None:
         outcome[s, c] = SampleOutcome(s, v, c, "error", f"{type(exc).__name__}: {exc}", _nan(study))
 
-    for c in study.controllers:
+    for c in names:
         ready: list[tuple[int, tuple, tuple]] = []
         for s, v in zip(samples, vals):
             if s not in setups:
@@ -304,7 +333,7 @@ def run_block(study: Study, samples: Sequence[int], values: np.ndarray, closed_l
             continue
         for (s, v, _), result in zip(ready, results):
             record(s, v, c, result)
-    return [outcome[s, c] for s in samples for c in study.controllers]
+    return [outcome[s, c] for s in samples for c in names]
 
 
 def run_sample(study: Study, sample: int, values: Sequence[float], closed_loop) -> list[SampleOutcome]:
@@ -374,11 +403,12 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
     """Run ``samples`` on ``threads`` threads, yielding ``(outcomes, count)`` for each chunk of
     ``chunk_size`` consecutive samples, in order, as soon as its last sample is done.
 
-    A task is one sample, or with ``lanes`` a block of up to :data:`~ladrc.compiled.layout.LANES`
-    consecutive samples of a chunk (one call of the batch kernel per controller, :func:`run_block`).
-    The threads take the tasks one by one from the start to the end (no thread waits for a chunk to be
-    recorded), so every core stays busy until the last task; at most ``4 × threads`` chunks ahead of
-    the one being yielded are in flight.
+    A task is one sample, or with ``lanes`` one controller on a block of up to
+    :data:`~ladrc.compiled.layout.LANES` consecutive samples of a chunk (one call of the batch kernel,
+    :func:`run_block`; the block's samples built once for all its controllers, :class:`BlockBuild`), so
+    that the last round of tasks is short. The threads take the tasks one by one from the start to the
+    end (no thread waits for a chunk to be recorded), so every core stays busy until the last task; at
+    most ``4 × threads`` chunks ahead of the one being yielded are in flight.
     """
     from ..compiled.layout import LANES
 
@@ -406,11 +436,17 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
         futures: list[list] = []
         submitted = 0
 
+        split = [[c] for c in study.controllers] if lanes and len(study.controllers) > 1 else [None]
+
         def submit_next() -> None:
             nonlocal submitted
             a, b = chunks[submitted]
-            futures.append([pool.submit(run_block, study, samples[u:w], values[u:w], closed_loop, batch)
-                            for u, w in tasks(a, b)])
+            blocks = []
+            for u, w in tasks(a, b):
+                built = BlockBuild(study, samples[u:w], values[u:w]) if split[0] is not None else None
+                blocks.append([pool.submit(run_block, study, samples[u:w], values[u:w], closed_loop, batch,
+                                           controllers=names, built=built) for names in split])
+            futures.append(blocks)
             submitted += 1
 
         try:
@@ -418,13 +454,15 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
                 submit_next()
             for c in range(len(chunks)):
                 part = []
-                for f in futures[c]:
-                    part.extend(f.result())
+                for fs in futures[c]:  # a block's outcomes per controller, back in (sample, controller) order
+                    per_controller = [f.result() for f in fs]
+                    part.extend(o for row in zip(*per_controller) for o in row)
                 futures[c] = None
                 if submitted < len(chunks):
                     submit_next()
                 yield part, chunks[c][1] - chunks[c][0]
         finally:
-            for fs in futures:
-                for f in fs or ():
-                    f.cancel()
+            for blocks in futures:
+                for fs in blocks or ():
+                    for f in fs:
+                        f.cancel()

@@ -14,9 +14,12 @@ call (same controller type and law, timing, sensor constants, friction options:
 every array, so that each instruction advances several samples. It calls the single-run kernel's own
 per-sample functions and the lane versions of the dynamics generated from the single-run source
 (:mod:`ladrc.compiled.lanes`): each lane gives its single run's rows bit for bit
-(``tests/test_lanes.py``). The metrics of a call are :func:`~ladrc.analysis.compute_metrics` of all its
-lanes at once. A run the lanes cannot take (a LADRC with a model, a block less than half full) runs on
-the single-run kernel. The blocks go to one thread per core (the kernels release the GIL).
+(``tests/test_lanes.py``). The metrics of a call are summed in the kernel as it runs, no rows logged
+(:func:`ladrc.compiled.lanes_pack.sums_metrics`: :func:`~ladrc.analysis.compute_metrics`' values bit for
+bit), or, for a step reference or a one-joint arm, computed from the logged rows of all its lanes at
+once. A run the lanes cannot take (a LADRC with a model, a block less than half full) runs on the
+single-run kernel. The blocks go to one thread per core, one task per block and controller (the kernels
+release the GIL).
 
 Data flows one way: study → :func:`iter_chunks` (samples in order, in chunks of blocks) → outcomes per
 chunk (:class:`~.sweep.SampleOutcome`, the rows of :mod:`.store`).
@@ -180,8 +183,9 @@ def run_lanes(prepared: Sequence[tuple], closed_loop, closed_loop_lanes, *, resu
     the batch kernel (:func:`ladrc.compiled.lanes_pack.lane_key`) ``LANES`` at a time, a group too small
     to fill half the lanes, and any run the lanes cannot take, on the single-run kernel.
 
-    Returns one :class:`RunOutcome` per run (the metrics of a batch-kernel call computed on all its lanes
-    at once), or with ``results`` its :class:`~ladrc.simulation.SimulationResult` (the lanes' logs copied
+    Returns one :class:`RunOutcome` per run (the metrics of a batch-kernel call summed in the kernel,
+    :func:`~ladrc.compiled.lanes_pack.sums_supported`, else computed on all its lanes' rows at once), or
+    with ``results`` its :class:`~ladrc.simulation.SimulationResult` (the lanes' logs copied
     out)."""
     from ..analysis.metrics import steady_state_rows
     from ..compiled.lanes_kernel import STATUS_COLS, SUMS_ROWS

@@ -20,11 +20,11 @@ from ..errors import DivergenceError, InputError
 from ..robot import Robot
 from ..signals import ConstantDisturbance
 from ..simulation.integrate import Q, STATE_ROWS, THETA, V, W
-from ..simulation.plant import Plant, auto_substeps
+from ..simulation.plant import Plant
 from ..simulation.result import SimulationResult
 from ..simulation.sensors import SensorSpec, initial_deflection, initial_measurement
 from ..simulation.simulate import (DEFAULT_MAX_SPEED, as_plant, check_decimate, initial_state, logged_rows,
-                                   resolve_sample_time)
+                                   resolve_sample_time, resolve_substeps)
 from .layout import DIVERGED, KERNEL_CONTROLLERS, ControllerArrays, Inputs, Logs, Outcome, PlantArrays, RunSpec, SensorArrays
 from .model import CHAIN_COLS, ChainModel, chain_array, chain_from_pinocchio, unsupported_model_reason
 
@@ -167,11 +167,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     decimate = check_decimate(decimate)
     steps = int(round(duration / h))
     rows = steps + 1
-    if substeps == "auto":
-        substeps = auto_substeps(plant, q0, h, v0, duration)
-    if not (isinstance(substeps, int) and substeps >= 1):  # the same test as simulate()
-        raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
-    substeps = int(substeps)
+    substeps = resolve_substeps(plant, q0, v0, h, duration, substeps)
     spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
     x0 = np.zeros((STATE_ROWS, n))
     x0[Q], x0[V], x0[THETA], x0[W] = q0, v0, q0, v0

@@ -106,6 +106,23 @@ def initial_state(n: int, q0, v0) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
+def resolve_substeps(plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, duration: float,
+                     substeps: int | Literal["auto"]) -> int:
+    """The RK4 substeps per sample a run uses: ``"auto"`` resolved by :func:`~.plant.auto_substeps` at
+    ``q0`` (rad), ``v0`` (rad/s) for a run of ``duration`` s at ``h`` s, else ``substeps`` checked.
+
+    Raises
+    ------
+    InputError
+        Neither a positive integer nor ``"auto"``.
+    """
+    if substeps == "auto":
+        substeps = auto_substeps(plant, q0, h, v0, duration)
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
+    return int(substeps)
+
+
 def check_decimate(decimate: int) -> int:
     """``decimate`` as a positive int (log every ``decimate``-th sample)."""
     if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
@@ -278,10 +295,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
     decimate = check_decimate(decimate)
     steps = int(round(duration / h))
     rows = steps + 1
-    if substeps == "auto":
-        substeps = auto_substeps(plant, q0, h, v0, duration)
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
+    substeps = resolve_substeps(plant, q0, v0, h, duration, substeps)
     spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
     reader = Sensor(spec, n, plant.drive_array, h)
     flex = plant.any_flexible

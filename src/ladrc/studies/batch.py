@@ -104,16 +104,13 @@ def _prepare_one(setup: Setup, name: str, tmpl: Template, chain: list):
     runs on the same plant)."""
     from ..compiled.batch import setup_cases
     from ..compiled.simulate import prepare, unsupported_reason
-    from ..simulation.plant import auto_substeps
-    from ..simulation.simulate import as_plant, initial_state
+    from ..simulation.simulate import as_plant, initial_state, resolve_substeps
 
     c = setup_cases(setup, [name])[0]
     if unsupported_reason(c.plant, c.controller, c.reference, c.disturbance) is not None:
         return None
-    substeps = c.substeps
-    if substeps == "auto":  # resolved here as prepare() would, so that it names the tables' key
-        q0, v0 = initial_state(setup.n, c.q0, c.v0)
-        substeps = auto_substeps(as_plant(c.plant), q0, c.sample_time, v0, c.duration)
+    q0, v0 = initial_state(setup.n, c.q0, c.v0)  # substeps resolved as prepare() does: they key the tables
+    substeps = resolve_substeps(as_plant(c.plant), q0, v0, c.sample_time, c.duration, c.substeps)
     if not chain:
         from ..compiled.model import chain_from_pinocchio
 

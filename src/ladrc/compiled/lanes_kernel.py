@@ -146,8 +146,8 @@ def _reset_lane(lane, x, x0, state, state0, tau):
 def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail_from):
     """Run :data:`~.layout.LANES` sampled-data simulations at once (the arguments are the structures of
     :mod:`.layout` in lane layout, :func:`.lanes_pack.pack`; ``status``: shape (LANES, STATUS_COLS), out;
-    ``sums``: shape (SUMS_ROWS, n · LANES) to accumulate the metrics' sums from logged row ``tail_from``'s
-    tail on, or (0, n · LANES) for none).
+    ``sums``: shape (SUMS_ROWS, n · LANES) to accumulate the metrics' sums in, or (0, n · LANES) for
+    none; ``tail_from``: the first logged row of the steady-state tail).
 
     Returns
     -------

@@ -61,6 +61,13 @@ class BatchCase:
     decimate: int = 1
 
 
+def available_cores() -> int:
+    """The CPU cores this process may run on (the default thread count of batches and studies)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1  # pragma: no cover
+
+
 def setup_cases(setup, controllers: Sequence[str] | None = None, *, decimate: int = 1) -> list[BatchCase]:
     """The runs :func:`ladrc.scenario.run_setup` makes for ``setup``, as cases (scenario order)."""
     sc = setup.scenario
@@ -129,7 +136,7 @@ def simulate_batch(cases: Sequence[BatchCase], *, workers: int | None = None) ->
     if not cases:
         return []
     if workers is None:
-        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        workers = available_cores()
     workers = max(1, min(int(workers), len(cases)))
     # Threads need the JIT kernel (it releases the GIL); one worker takes whichever loads fastest.
     closed_loop = (kernels() if workers == 1 else jit_kernels()).closed_loop

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
+from ..compiled.batch import available_cores
 from ..compiled.layout import LANES
 from .batch import iter_chunks, run_chunk, use_lanes
 from .store import ResultStore, set_aside
@@ -118,13 +119,6 @@ class SweepRun:
     def complete(self) -> bool:
         """True when every sample of the study is recorded and none failed."""
         return self.lost == 0 and self.errors == 0
-
-
-def available_cores() -> int:
-    """The CPU cores this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return os.cpu_count() or 1  # pragma: no cover
 
 
 def local_workers(workers: int | None, notify: Callable[[str], None] | None = None) -> int:

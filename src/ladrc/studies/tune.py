@@ -287,13 +287,6 @@ def run_candidates(setup: Setup, name: str, params_list: list[dict], duration: f
     return [_reference_run(c) for c in cases]
 
 
-def default_workers() -> int:
-    """The CPUs this process may use (what :func:`ladrc.compiled.simulate_batch` takes by default)."""
-    import os
-
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
 class CandidateRuns:
     """Runs of one controller's candidate gains on the studies' batch path (:mod:`.batch`).
 
@@ -309,10 +302,11 @@ class CandidateRuns:
     def __init__(self, setup: Setup, name: str, sensor: SensorSpec, workers: int | None = None) -> None:
         from concurrent.futures import ThreadPoolExecutor
 
+        from ..compiled.batch import available_cores
         from .batch import _kernel
 
         self.setup, self.name, self.sensor = setup, name, sensor
-        self.threads = max(1, int(default_workers() if workers is None else workers))
+        self.threads = max(1, int(available_cores() if workers is None else workers))
         self._closed_loop = _kernel(self.threads)
         self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
         self._chain: list = []           # the chain model, once the first run has extracted it

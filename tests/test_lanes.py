@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ladrc.compiled import lanes
+from ladrc.compiled import lanes, lanes_pack
 from ladrc.compiled.layout import LANES
 from ladrc.studies import batch
 from ladrc.studies.sweep import sample_table, study_from_text
@@ -283,16 +283,15 @@ kd = 2.0
 """
 
 
-@pytest.mark.parametrize("arm,kind", [("rotor", "sine"), ("rotor", "step"), ("paper", "step")])
-def test_metrics_through_the_lanes_on_one_joint_and_on_steps(tmp_path, arm, kind):
-    """The metrics of a call are summed in the kernel only where that is NumPy's order (two joints or
-    more, no step: ``lanes_pack.sums_supported``); a one-joint arm (NumPy sums one column pairwise) and a
-    step reference (settling time, overshoot) take the logged rows: every outcome equal to the single
-    runs', bit for bit, either way."""
+@pytest.mark.parametrize("arm,kind", [("paper", "step"), ("rotor", "sine"), ("rotor", "step")])
+def test_steps_take_the_logged_rows_and_one_joint_the_single_runs(tmp_path, arm, kind):
+    """The metrics of a lane call are summed in the kernel except for a step reference (settling time
+    and overshoot need the whole response: the logged rows); a one-joint arm does not go to the lanes
+    at all (NumPy sums a one-column table pairwise, so its lanes' metrics would differ in the last
+    bits). Every outcome equal to the single runs', bit for bit."""
     from pathlib import Path
 
     from ladrc.compiled.engine import jit_kernels
-    from ladrc.compiled.lanes_pack import sums_supported
 
     reference = "amplitude = 0.3\nomega = 3.0" if kind == "sine" else "value = 0.4"
     if arm == "rotor":
@@ -314,19 +313,23 @@ tolerance = {{ rms_error = 0.2 }}
 "controllers.*.b0_scale" = {{ dist = "lognormal", median = 1.0, sigma = 0.3, low = 0.4, high = 2.5 }}
 """
     study = study_from_text(text, str(tmp_path / "study.toml"), tmp_path)
-    assert not sums_supported(study.n, kind)
     samples = list(range(study.total))
     values = sample_table(study, samples)
     closed_loop = jit_kernels().closed_loop
     calls = []
 
     def counted(*args):
-        calls.append(args[7].shape[0])  # the sums' rows: none on this path
+        calls.append(args[7].shape[0])  # the sums' rows
         return batch.lanes_kernel()(*args)
 
     together = batch.run_block(study, samples, values, closed_loop, counted)
     serial = [o for s, v in zip(samples, values) for o in batch.run_sample(study, s, v, closed_loop)]
-    assert calls and not any(calls)
+    if arm == "rotor":
+        assert not calls
+        prepared = _prepared(study, [0])["LADRC"][0]
+        assert "one joint" in lanes_pack.unsupported_lane_reason(prepared[0])
+    else:
+        assert calls and not any(calls)  # lanes, no sums
     assert sum(o.status == "ok" for o in serial) >= 0.8 * len(serial)
     for a, b in zip(serial, together, strict=True):
         assert (a.sample, a.controller, a.status, a.message) == (b.sample, b.controller, b.status, b.message)

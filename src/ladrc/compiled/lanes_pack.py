@@ -39,6 +39,9 @@ def _shared_or_interleaved(arrays: Sequence[np.ndarray]) -> np.ndarray:
 def unsupported_lane_reason(args: tuple) -> str | None:
     """Why these single-run arguments cannot run in a lane (``None``: they can)."""
     ctrl = args[1]
+    if args[4].x0.shape[1] == 1:
+        return ("one joint (NumPy sums a one-column table pairwise and a wider one row by row, so the lanes' "
+                "metrics would differ from the single run's in the last bits)")
     if ctrl.code == LADRC_CODE and (ctrl.params[MODEL, 0] != MODEL_NONE or ctrl.params[SCHEDULED, 0] != 0.0):
         return "a LADRC with a model or a scheduled b0 (its model's dynamics have no lane version)"
     return None
@@ -61,18 +64,18 @@ def lane_key(args: tuple) -> tuple:
 METRIC_LOGS = ("q_ref", "q", "tau")
 
 
-def sums_supported(n: int, reference_kind: str) -> bool:
-    """Whether the kernel's sums (:data:`.lanes_kernel.SUMS_ROWS`) give a run's metrics bit for bit: two
-    joints or more (NumPy sums a table of one column pairwise, of several row after row, as the kernel
-    does), and no step reference (its settling time and overshoot need the whole response)."""
-    return n >= 2 and reference_kind != "step"
+def sums_supported(reference_kind: str) -> bool:
+    """Whether the kernel's sums (:data:`.lanes_kernel.SUMS_ROWS`) give a lane's metrics: not for a step
+    reference (its settling time and overshoot need the whole response)."""
+    return reference_kind != "step"
 
 
 def sums_metrics(sums: np.ndarray, rows: int) -> np.ndarray:
     """The metrics (:data:`ladrc.analysis.METRIC_NAMES` order, shape (len(METRIC_NAMES), n · LANES)) of
     lanes whose kernel call accumulated ``sums`` (shape (SUMS_ROWS, n · LANES)) over ``rows`` logged
-    rows: what :func:`~ladrc.analysis.compute_metrics` gives on their logs, bit for bit
-    (:func:`sums_supported`; ``tests/test_lanes.py``)."""
+    rows: what :func:`~ladrc.analysis.compute_metrics` gives on their logs, bit for bit (it reduces
+    over the rows of a table of two or more columns row after row, as the kernel sums: a lane has
+    two joints or more, :func:`unsupported_lane_reason`; ``tests/test_lanes.py``)."""
     from ..analysis.metrics import METRIC_NAMES, steady_state_rows
     from .lanes_kernel import MAX_E, MAX_TAU, SUM_E2, SUM_IAE, SUM_TAIL, SUM_TAU2
 
@@ -119,6 +122,15 @@ def pack(runs: Sequence[tuple], logs: Sequence[str] | None = None) -> tuple:
     lane_logs = Logs(*(np.empty(((a.shape[0] if f in keep else 0),) + a.shape[1:-1] + (a.shape[-1] * LANES,))
                        for f, a in zip(Logs._fields, run_logs[0])))
     return plant, ctrl, sensor, inp, run, lane_logs
+
+
+def lane_outcome(status: np.ndarray, lane: int) -> tuple:
+    """Lane ``lane``'s row of the kernel's ``status`` as the single-run kernel's outcome tuple
+    (:class:`.layout.Outcome`: status, samples, joint, speed, finite)."""
+    from .lanes_kernel import FINITE, JOINT, SAMPLES, SPEED, STATUS
+
+    st = status[lane]
+    return int(st[STATUS]), int(st[SAMPLES]), int(st[JOINT]), float(st[SPEED]), bool(st[FINITE])
 
 
 def _lane(a: np.ndarray, lane: int) -> np.ndarray:

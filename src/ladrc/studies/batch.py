@@ -167,10 +167,6 @@ def _lane_metrics(res, lanes: tuple, diverged: np.ndarray) -> np.ndarray:
     logs = lanes[5]
     for a in (logs.q, logs.q_ref, logs.tau):
         a.reshape(a.shape[0], -1, LANES)[:, :, diverged] = 0.0
-    if res.n == 1:  # NumPy sums a one-column table pairwise (its single run's), a wider one row by row
-        cols = [dataclasses.replace(res, q=logs.q[:, [c]], q_ref=logs.q_ref[:, [c]], tau=logs.tau[:, [c]])
-                for c in range(LANES)]
-        return np.stack([outcome_of(r).metrics for r in cols], axis=-1)
     m = compute_metrics(dataclasses.replace(res, q=logs.q, q_ref=logs.q_ref, tau=logs.tau))
     return np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float).reshape(len(METRIC_NAMES), -1, LANES)
 
@@ -185,9 +181,9 @@ def run_lanes(prepared: Sequence[tuple], closed_loop, closed_loop_lanes, *, resu
     with ``results`` its :class:`~ladrc.simulation.SimulationResult` (the lanes' logs copied
     out)."""
     from ..analysis.metrics import steady_state_rows
-    from ..compiled.lanes_kernel import STATUS_COLS, SUMS_ROWS
-    from ..compiled.lanes_pack import (METRIC_LOGS, lane_key, pack, sums_metrics, sums_supported, unpack,
-                                       unsupported_lane_reason)
+    from ..compiled.lanes_kernel import STATUS, STATUS_COLS, SUMS_ROWS
+    from ..compiled.lanes_pack import (METRIC_LOGS, lane_key, lane_outcome, pack, sums_metrics, sums_supported,
+                                       unpack, unsupported_lane_reason)
     from ..compiled.layout import LANES, OK
 
     out: list = [None] * len(prepared)
@@ -215,22 +211,23 @@ def run_lanes(prepared: Sequence[tuple], closed_loop, closed_loop_lanes, *, resu
             runs = [prepared[i][0] for i in block]
             res0 = prepared[block[0]][1]
             rows = res0.t.size
-            summed = not results and sums_supported(res0.n, res0.reference_kind)
+            summed = not results and sums_supported(res0.reference_kind)
             lanes = pack(runs, None if results else () if summed else METRIC_LOGS)
             status = np.zeros((LANES, STATUS_COLS))
             sums = np.zeros((SUMS_ROWS if summed else 0, lanes[4].x0.shape[1]))
             closed_loop_lanes(*lanes, status, sums, rows - steady_state_rows(rows))
+            outcomes = [lane_outcome(status, lane) for lane in range(len(block))]
             if results:
                 unpack(lanes, runs)
-            metrics = None if results or not (status[:len(block), 0] == OK).any() else \
-                sums_metrics(sums, rows).reshape(-1, res0.n, LANES) if summed else \
-                _lane_metrics(res0, lanes, status[:, 0] != OK)
-            for lane, i in enumerate(block):
-                st = status[lane]
-                outcome = (int(st[0]), int(st[1]), int(st[2]), float(st[3]), bool(st[4]))
-                if results:
+                for i, outcome in zip(block, outcomes):
                     out[i] = _finish(prepared[i], outcome)
-                elif outcome[0] == OK:
+                continue
+            if summed:
+                metrics = sums_metrics(sums, rows).reshape(-1, res0.n, LANES)
+            else:
+                metrics = _lane_metrics(res0, lanes, status[:, STATUS] != OK)
+            for lane, (i, outcome) in enumerate(zip(block, outcomes)):
+                if outcome[0] == OK:
                     out[i] = RunOutcome(None, metrics[:, :, lane].copy())
                 else:  # the message of the divergence (the rows are not needed)
                     out[i] = RunOutcome(_finish(prepared[i], outcome).diverged, None)

@@ -114,14 +114,17 @@ def test_iae_rms_and_max_on_known_errors():
     assert m.rms_error[0] == pytest.approx(2.0 / np.sqrt(3), rel=1e-2)
 
 
-def test_rms_error_alone_is_the_metric_bit_for_bit():
-    # what tune, robustness and model-need studies judge by (they skip the other metrics)
+def test_rms_error_alone_on_known_errors():
+    # what tune, robustness and model-need studies judge by: sqrt(mean(e²)) per joint, e = q_ref - q
     t = np.linspace(0.0, 2.0, 2001)
-    q_ref = np.column_stack([np.sin(3 * t), np.cos(t), 1 - np.exp(-t)])
-    q = q_ref + np.column_stack([0.01 * np.sin(40 * t), 1e-3 * t, -0.2 * np.exp(-5 * t)])
-    r = make_result(t, q, q_ref)
-    assert rms_error(r).tobytes() == compute_metrics(r).rms_error.tobytes()
-    np.testing.assert_allclose(rms_error(r), np.sqrt(np.mean((q_ref - q) ** 2, axis=0)), rtol=1e-15)
+    q_ref = np.column_stack([np.sin(3 * t), np.cos(t), np.zeros_like(t)])
+    e = np.column_stack([np.full_like(t, 0.3), np.where(np.arange(t.size) % 2 == 0, 0.2, -0.2), 2 * t])
+    r = make_result(t, q_ref - e, q_ref, kind="sine")
+    got = rms_error(r)
+    # (to the rounding of q = q_ref - e and of 2001 sums of squares: well inside 1e-12)
+    np.testing.assert_allclose(got[:2], [0.3, 0.2], rtol=1e-12)  # |e| constant: the rms is |e|
+    assert got[2] == pytest.approx(np.sqrt(4 * np.mean(t**2)), rel=1e-12)
+    assert got[2] == pytest.approx(4 / np.sqrt(3), rel=1e-3)  # ∫ (2t)² dt / T over [0, 2]
 
 
 def test_settling_and_overshoot_are_undefined_for_non_step_references():

@@ -24,6 +24,7 @@ from ladrc.report.plots import plot_torque, plot_tracking_panels
 from ladrc.report.paper import STEADY_STATE_TOLERANCE, fmt
 from ladrc.scenario import build, builtin_text, load_scenario, load_scenario_text, run_setup
 from ladrc.simulation import SimulationResult
+from ladrc.simulation.result import time_text
 
 N_JOINTS = 6
 
@@ -294,11 +295,13 @@ def test_plot_disturbance_estimate_draws_f_and_z3_and_rejects_pid():
 
 def test_diverged_result_is_marked_in_red():
     r = sine_result("PID", "pid", 0.1, diverged="joint 2 left |v| <= 100 rad/s at t = 2.0 s").truncated(150)
-    for fig in (plot_tracking(r, joints=[1]), plot_step_response(r, 1), plot_joint_comparison({"PID": r}, 1),
-                plot_overview({"PID": r})):
+    for fig in (plot_tracking(r, joints=[1]), plot_step_response(r, 1), plot_joint_comparison({"PID": r}, 1)):
         notes = [t for ax in fig.axes for t in ax.texts if "diverged at t = " in t.get_text()]
         assert notes and notes[0].get_color() == plots_module.DIVERGED_COLOR
-        assert f"{r.t[-1]:.3f}" in notes[0].get_text()
+        assert f"t = {time_text(r.t[-1])} s" in notes[0].get_text()  # no diverged_time: the last logged sample
+    overview = plot_overview({"PID": r})  # the overview says it in its legend, and ends the curve in a ×
+    assert not any(ax.texts for ax in overview.axes)
+    assert any(f"PID diverged at t = {time_text(r.t[-1])} s" in t.get_text() for t in overview.legends[0].get_texts())
     complete = sine_result("PID", "pid", 0.1)
     assert not any("diverged" in t.get_text() for ax in plot_tracking(complete).axes for t in ax.texts)
 

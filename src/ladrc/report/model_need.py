@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..simulation.result import time_text
 from ..studies.model_need import DECENTRALIZED, MODEL_AWARE, ModelCase, ModelStudy
 
 FIGURE_NAME = "model_need.png"
@@ -24,7 +25,7 @@ def _fmt(x: float) -> str:
 
 def _outcome(c: ModelCase) -> str:
     if c.diverged_time is not None:
-        return f"diverges at t = {c.diverged_time:.3g} s, joint {c.diverged_joint}"
+        return f"diverges at t = {time_text(c.diverged_time)} s, joint {c.diverged_joint}"
     worst = int(np.argmax(c.rms_error))
     return f"Σ rms_error {_fmt(c.total)} rad (worst joint {worst + 1}: {_fmt(c.rms_error[worst])})"
 
@@ -113,7 +114,7 @@ def model_need_markdown(study: ModelStudy) -> list[str]:
     if failed:
         lines += ["**The decentralized law fails on the bare links:** " + "; ".join(
             f"{c.controller}{' with b0 = scheduled' if c.variant == 'b0 scheduled' else ''} "
-            f"diverges at t = {c.diverged_time:.3g} s on joint {c.diverged_joint}" for c in failed) + "."]
+            f"diverges at t = {time_text(c.diverged_time)} s on joint {c.diverged_joint}" for c in failed) + "."]
     if tracked:
         lines += ["", "**The model-aware law tracks:** " + "; ".join(
             f"{c.controller} Σ rms_error {_fmt(c.total)} rad" for c in tracked) + "."]

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 
 from ..analysis.metrics import SETTLING_BAND, overshoot_pct, settling_time
 from ..simulation import SimulationResult
+from ..simulation.result import time_text
 
 #: Line style of the reference in every figure.
 REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "zorder": 3}
@@ -54,19 +55,32 @@ def _axes_list(axes: Axes | Sequence[Axes] | np.ndarray, count: int, name: str =
     return flat
 
 
+def divergence_time(result: SimulationResult) -> float | None:
+    """When a diverged run diverged (s): the simulator's :attr:`~ladrc.simulation.SimulationResult.diverged_time`
+    (the first state found out of bounds; the log ends one logged sample before it), else its last logged
+    time; ``None`` for a complete run or one that logged nothing."""
+    if result.diverged is None:
+        return None
+    if result.diverged_time is not None:
+        return float(result.diverged_time)
+    return float(result.t[-1]) if result.t.size else None
+
+
 def divergence_note(result: SimulationResult) -> str | None:
     """A short note for a diverged result (``None`` for a complete one).
 
     Returns
     -------
     str or None
-        ``"<controller> diverged at t = <last logged time> s"``.
+        ``"<controller> diverged at t = <time> s"``, the time of :func:`divergence_time` written by
+        :func:`ladrc.simulation.result.time_text`, as in the divergence message itself.
     """
     if result.diverged is None:
         return None
-    if result.t.size == 0:
+    time = divergence_time(result)
+    if time is None:
         return f"{result.controller} diverged before the first sample"
-    return f"{result.controller} diverged at t = {float(result.t[-1]):.3f} s"
+    return f"{result.controller} diverged at t = {time_text(time)} s"
 
 
 def _mark_diverged(ax: Axes, results: Sequence[SimulationResult]) -> None:
@@ -568,7 +582,9 @@ def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | 
     Returns
     -------
     Figure
-        Each joint's axes holds ``1 + len(results)`` lines (the reference last, on top). For
+        Each joint's axes holds ``1 + len(results)`` lines (the reference last, on top); a diverged
+        run ends in a × and its legend entry says when it diverged (:func:`divergence_note`), so no
+        note covers the data. For
         step references the shared time axis ends where the slowest joint's response has
         settled (:func:`step_zoom_time` of each joint, the longest), and the title says so.
     """
@@ -590,17 +606,23 @@ def plot_overview(results: dict[str, SimulationResult], joints: Sequence[int] | 
     longest = max(results.values(), key=lambda r: r.t.size)
     for ax, j in zip(ax_list, js):
         for name, r in results.items():
-            ax.plot(r.t, r.q[:, j - 1], label=name, linewidth=1.4, alpha=0.9)
+            note = divergence_note(r)  # in the legend, not in a box over the data
+            line, = ax.plot(r.t, r.q[:, j - 1], label=name if note is None else f"{note} (×)", linewidth=1.4,
+                            alpha=0.9)
+            if note is not None and r.t.size:
+                ax.plot([r.t[-1]], [r.q[-1, j - 1]], marker="x", color=line.get_color(), markersize=8,
+                        markeredgewidth=2.0, linestyle="none", zorder=6)
         ax.plot(longest.t, longest.q_ref[:, j - 1], label="reference", **{**REFERENCE_STYLE, "zorder": 5})
         ax.set_title(f"joint {j}", fontsize="medium")
         ax.set_ylabel(f"$q_{{{j}}}$ (rad)")
         ax.grid(True, alpha=0.3)
-        _mark_diverged(ax, list(results.values()))
     for ax in ax_list[-2:] if len(ax_list) > 1 else ax_list:
         ax.set_xlabel("time t (s)")
     if axes is None:  # our constrained-layout figure: one legend below all panels
         handles, labels = ax_list[0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize="small")
+        wide = sum(len(label) for label in labels) > 100  # long divergence notes: two rows
+        fig.legend(handles, labels, loc="outside lower center", ncols=-(-len(labels) // 2) if wide else len(labels),
+                   fontsize="small")
     else:
         ax_list[0].legend(loc="upper right", fontsize="small")
     if all(r.reference_kind == "step" for r in results.values()):

@@ -8,6 +8,15 @@ from pathlib import Path
 import numpy as np
 
 
+def time_text(time: float) -> str:
+    """A time of a run for messages, reports and figures (s): 6 significant digits, e.g. ``"0.783"``.
+
+    The one formatting of :attr:`SimulationResult.diverged_time` wherever it is shown (the
+    divergence message, the CLI, report.md, the figures), so that they agree to the digit.
+    """
+    return f"{float(time):.6g}"
+
+
 @dataclass
 class SimulationResult:
     """Logged samples of one controller on one plant, one row per controller sample.
@@ -104,7 +113,7 @@ class SimulationResult:
         """Mark this result diverged at ``time`` (s) on 1-based ``joint`` and return the first ``rows``
         rows as the partial result (its ``diverged`` message names the time and the joint)."""
         what = "non-finite state" if not finite else f"|v| = {speed:.3g} rad/s > max_speed {max_speed:g}"
-        self.diverged = f"{name}: simulation diverged at t = {time:.6g} s, joint {joint}: {what}"
+        self.diverged = f"{name}: simulation diverged at t = {time_text(time)} s, joint {joint}: {what}"
         self.diverged_time = float(time)
         self.diverged_joint = int(joint)
         return self.truncated(rows)

@@ -69,8 +69,8 @@ def test_zero_step_and_never_settling_are_undefined():
     assert np.isnan(settling_time(t, flat, flat))
     assert np.isnan(overshoot_pct(flat, flat))
     ramp = t.copy()  # reaches 1 only at the last sample: outside the band until then
-    late = np.where(t < 1.0, 0.0, 1.0)
-    assert settling_time(t, late, np.ones_like(t)) == pytest.approx(1.0)
+    late = np.where(t < 1.0, 0.0, 1.0)  # in the band at the last sample only: not settled
+    assert np.isnan(settling_time(t, late, np.ones_like(t)))
     assert np.isnan(settling_time(t, 0.5 * ramp, np.ones_like(t)))  # still 50 % away at the end
 
 
@@ -165,3 +165,21 @@ def test_to_dict_is_json_with_none_for_undefined():
     assert json.loads(json.dumps(d)) == d  # null for None: valid JSON
     inf = Metrics(*(np.array([np.inf, 1.0]) for _ in METRIC_NAMES))
     assert inf.to_dict()["max_torque"] == [None, 1.0]
+
+
+def test_entering_the_band_in_the_last_tenth_of_the_run_is_not_settling():
+    # The rule: settled only if the response stays in the ±2 % band through the last 10 % of the run
+    # (steady_state_rows, the window steady_state_error averages over). 1001 samples on [0, 10] s: the last
+    # 101 (t >= 9.0 s) form that window.
+    t = np.linspace(0.0, 10.0, 1001)
+    ref = np.ones_like(t)
+    for enter, settled in ((8.99, True), (9.0, True), (9.01, False), (9.5, False)):
+        q = np.where(t < enter - 1e-9, 0.5, 1.0)
+        ts = settling_time(t, q, ref)
+        assert (ts == pytest.approx(enter, abs=0.006)) if settled else np.isnan(ts), (enter, ts)
+    # a first-order response entering at t = 9.5 s (tau ln 50 = 9.5) of a 10 s run is not settled, one
+    # entering at 8 s is
+    slow = 1 - np.exp(-t / (9.5 / np.log(50.0)))
+    fast = 1 - np.exp(-t / (8.0 / np.log(50.0)))
+    assert np.isnan(settling_time(t, slow, ref))
+    assert settling_time(t, fast, ref) == pytest.approx(8.0, abs=0.011)

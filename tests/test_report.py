@@ -279,7 +279,7 @@ def test_plot_step_response_band_and_settling_time():
     slow = step_result("LADRC", "ladrc", np.ones(N_JOINTS), 50.0)
     ax = plot_step_response(slow, 1).axes[0]
     assert len(ax.lines) == 2
-    assert any("does not settle" in t.get_text() for t in ax.texts)
+    assert any("not settled" in t.get_text() for t in ax.texts)
 
 
 def test_plot_disturbance_estimate_draws_f_and_z3_and_rejects_pid():

@@ -95,3 +95,82 @@ def test_no_divergence_note_covers_the_overviews_data():
     for ax in fig.axes:  # each diverged curve ends in a cross at its last logged sample
         ends = [(line.get_xdata()[0], line.get_ydata()[0]) for line in ax.lines if line.get_marker() == "x"]
         assert len(ends) == 2
+
+
+# --------------------------------------------------------------------------- the stiffness panel
+
+
+def test_rigid_labels_of_the_stiffness_panel_sit_on_their_lines_on_the_log_axis():
+    from ladrc.report.html import robustness_figure
+    from ladrc.studies.robustness import RobustnessPoint, RobustnessStudy
+
+    points = [RobustnessPoint(p, v, {"LADRC": e1, "PID": e2}, {"LADRC": None, "PID": None})
+              for p, v, e1, e2 in (("payload_mass", 0.0, 0.4, 5.0), ("payload_mass", 5.0, 0.5, 5.4),
+                                   ("stiffness", 1e4, 0.45, 5.1), ("stiffness", 1e5, 0.41, 5.05),
+                                   ("stiffness", float("inf"), 0.4, 5.0))]
+    fig = robustness_figure(RobustnessStudy("paper-tracking", 10.0, ("LADRC", "PID"), True, points))
+    lines = {round(s.y0, 9): s for s in fig.layout.shapes}
+    labels = [a for a in fig.layout.annotations if "rigid" in (a.text or "")]
+    assert len(labels) == 2
+    for a in labels:
+        axis = fig.layout["yaxis" + a.yref[1:]]
+        assert axis.type == "log"
+        value = 0.4 if a.text.startswith("LADRC") else 5.0
+        assert value in lines  # the dotted line of the rigid plant, in data units (shapes take data units)
+        # plotly places annotations on a log axis at log10 positions: the label at log10(value), next to its
+        # line, not at 10**value (which stretched the axis to 1e5 and squashed the curves)
+        assert a.y == pytest.approx(math.log10(value))
+
+
+# --------------------------------------------------------------------------- numerical resolution
+
+
+def test_rounding_noise_is_zero_with_its_resolution(tracking_setup):
+    from ladrc.report.paper import RELATIVE_RESOLUTION, fmt_resolved
+    from ladrc.robot.dynamics import gravity_scale, gravity_torque
+
+    t = np.arange(2000) * 1e-3
+    results = {c: sine(c, k, t, 0.01) for c, k in (("LADRC", "ladrc"), ("LADRC-FF", "ladrc"), ("PID", "pid"))}
+    md = paper_report_markdown({"paper-tracking": PaperRun.from_setup(tracking_setup, results)}, [])
+    line = next(s for s in md.splitlines() if s.startswith("PID and gravity"))
+    g_text = re.search(r"\|G\| = \[([^\]]*)\] N·m", line).group(1).split(", ")
+    q_bar = results["PID"].q_ref.mean(axis=0)
+    g = np.abs(gravity_torque(tracking_setup.robot, q_bar))
+    res = RELATIVE_RESOLUTION * gravity_scale(tracking_setup.robot, q_bar)
+    assert 1e-11 < res < 1e-8  # the paper arm's gravity torques are of order 100 N·m
+    noise = g < res
+    assert noise[0]  # joint 1 turns about the vertical: |G_1| is rounding noise
+    assert all(s.startswith("0 (< ") for s, z in zip(g_text, noise) if z)
+    assert all(not s.startswith("0") and float(s) == pytest.approx(x, rel=1e-3) for s, x, z in zip(g_text, g, noise)
+               if not z)
+    assert not re.search(r"\de-1\d", re.sub(r"\(< [^)]*\)", "", line))  # no value of order 1e-10 or below
+    assert fmt_resolved(3.3e-15, 1.7e-10) == "0 (< 1.7e-10)" and fmt_resolved(0.48, 1.7e-10) == "0.48"
+
+
+def test_the_pid_explanation_table_writes_noise_as_zero(tracking_setup):
+    from ladrc.report.pid_baseline import pid_explanation
+
+    e = pid_explanation(tracking_setup, "PID", samples=21)
+    assert e.gravity_max[0] < e.gravity_resolution  # the vertical joint
+    assert e.gravity_max[1] > 1e3 * e.gravity_resolution
+    np.testing.assert_allclose(e.static_resolution, e.gravity_resolution / e.kp)
+
+
+# --------------------------------------------------------------------------- not settled late in the run
+
+
+def test_a_step_that_enters_the_band_in_the_last_tenth_is_reported_not_settled():
+    from ladrc.analysis import compute_metrics
+    from ladrc.report.paper import metrics_table
+
+    t = np.linspace(0.0, 20.0, 2001)
+    tc = np.array([0.5, 19.42, 19.98, 1.0, 19.64, 2.0]) / np.log(50.0)  # enters the ±2 % band at these times
+    q = 1.0 - np.exp(-t[:, None] / tc)
+    r = SimulationResult("LADRC", "ladrc", t, np.ones_like(q), q, np.gradient(q, t, axis=0), np.ones_like(q),
+                         reference_kind="step")
+    m = compute_metrics(r)
+    settled = np.isfinite(m.settling_time)
+    assert list(settled) == [True, False, False, True, False, True]
+    row = next(s for s in metrics_table(m) if s.startswith("| settling_time"))
+    cells = [c.strip() for c in row.strip("|").split("|")][1:]
+    assert [c == "not settled" for c in cells] == list(~settled)

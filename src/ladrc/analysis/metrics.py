@@ -7,8 +7,11 @@ With ``e = q_ref - q`` sampled at the controller samples:
 * ``iae``: ``∫|e| dt`` by the trapezoidal rule (rad·s)
 * ``steady_state_error``: mean ``|e|`` over the last 10 % of the run (rad)
 * ``settling_time`` (step references only): the earliest time after which
-  ``|q - q_ref| <= 2 %`` of ``|q_ref - q(0)|`` holds to the end (s); ``None`` if
-  it never does, or if the step is zero
+  ``|q - q_ref| <= 2 %`` of ``|q_ref - q(0)|`` holds to the end (s); ``None``
+  (not settled) if it never does, if the band is entered only within the last
+  10 % of the run (the window ``steady_state_error`` averages over: a response
+  must stay in the band through all of it to count as settled), or if the step
+  is zero
 * ``overshoot_pct`` (step references only):
   ``100·max(0, max_t (q - q_ref)·sign(q_ref - q(0))) / |q_ref - q(0)|``
 
@@ -66,7 +69,8 @@ def settling_time(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray, band: float =
 
     Returns
     -------
-    float, s (``nan`` if it never settles or the step is zero)
+    float, s (``nan``: not settled; the step is zero, or the response is outside the band at one of the
+    last :func:`steady_state_rows` samples, the last 10 % of the run)
     """
     target = q_ref[-1]
     step = abs(target - q[0])
@@ -76,7 +80,9 @@ def settling_time(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray, band: float =
     if not outside.any():
         return float(t[0])
     last = int(np.flatnonzero(outside)[-1])
-    return float(t[last + 1]) if last + 1 < t.size else float("nan")
+    if last >= t.size - steady_state_rows(t.size):  # the band entered in the last 10 % of the run: not settled
+        return float("nan")
+    return float(t[last + 1])
 
 
 def overshoot_pct(q: np.ndarray, q_ref: np.ndarray) -> float:

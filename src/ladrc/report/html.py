@@ -353,9 +353,11 @@ def robustness_figure(study) -> go.Figure:
                                      hovertemplate=f"{c}<br>%{{x:.4g}}: Σ rms_error %{{y:.4g}} rad<extra></extra>"),
                           row=1, col=k)
             rigid = ~np.isfinite(values) & np.isfinite(errs)
-            for e in errs[rigid]:
-                fig.add_hline(y=float(e), row=1, col=k, line={"color": _color(i), "dash": "dot", "width": 1},
-                              annotation_text=f"{c}, rigid", annotation_font_size=10)
+            for e in errs[rigid]:  # the label's y in log10 units: plotly places annotations so on a log axis
+                fig.add_hline(y=float(e), row=1, col=k, line={"color": _color(i), "dash": "dot", "width": 1})
+                fig.add_annotation(x=1.0, xref=f"x{k if k > 1 else ''} domain", y=float(np.log10(e)),
+                                   yref=f"y{k if k > 1 else ''}", text=f"{c}, rigid", showarrow=False,
+                                   xanchor="right", yanchor="bottom", font={"size": 10, "color": _color(i)})
         fig.update_xaxes(type="log" if scale == "log" else "linear", row=1, col=k)
         fig.update_yaxes(type="log", row=1, col=k)
     fig.update_yaxes(title_text="Σ rms_error over joints (rad)", row=1, col=1)

@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics, settling_time
-from ..robot.dynamics import gravity_torque
+from ..robot.dynamics import gravity_scale, gravity_torque
 from ..scenario import Setup, build, run_setup
 from ..scenario.schema import LadrcSpec
 from ..simulation import SimulationResult
@@ -287,16 +287,52 @@ def fmt(x: float | None) -> str:
     return f"{x:.4g}"
 
 
+#: Relative numerical resolution of a computed quantity: a value below this fraction of the scale of its
+#: own computation (e.g. :func:`ladrc.robot.dynamics.gravity_scale` for ``G(q)``) is rounding noise
+#: (float64 rounds at 1.1e-16, and the sums of a dynamics computation lose a few digits more), and the
+#: report writes it as ``0 (< resolution)``. Derived quantities carry the resolution through their formula
+#: (``|G|/K_p``: the resolution of ``G`` over ``K_p``).
+RELATIVE_RESOLUTION = 1e-12
+
+
+def fmt_resolved(x: float | None, resolution: float, number=None) -> str:
+    """``number(x)`` (default :func:`fmt`), or ``"0 (< r)"`` when ``|x|`` is below the numerical
+    ``resolution`` ``r`` (same unit as ``x``; see :data:`RELATIVE_RESOLUTION`)."""
+    if x is not None and np.isfinite(x) and abs(float(x)) < resolution:
+        return f"0 (< {resolution:.2g})"
+    return (number or fmt)(x)
+
+
 def _table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return lines
 
 
+#: The report's word for a step response that does not settle (:func:`ladrc.analysis.metrics.settling_time`).
+NOT_SETTLED = "not settled"
+
+#: The settling rule, as the report states it.
+SETTLING_RULE = ("settling time is the time after which the error stays within ±2 % of the step to the end of the "
+                 "run; a response outside that band at any sample of the last 10 % of the run (the window of "
+                 f"steady_state_error) is \"{NOT_SETTLED}\"")
+
+
+def settling_cell(metrics: Metrics, j: int) -> str:
+    """Joint ``j``'s (0-based) settling time for a table: the value, :data:`NOT_SETTLED` for a step that
+    does not settle, ``"—"`` where no step is defined (a zero step, a non-step reference)."""
+    ts = float(metrics.settling_time[j])
+    if np.isfinite(ts):
+        return fmt(ts)
+    return NOT_SETTLED if np.isfinite(metrics.overshoot_pct[j]) else "—"
+
+
 def metrics_table(metrics: Metrics) -> list[str]:
     """Markdown lines of a metric table: one row per :data:`METRIC_NAMES` entry, one column per joint."""
     n = len(metrics.rms_error)
-    rows = [[f"{m} ({METRIC_UNITS.get(m, '')})"] + [fmt(x) for x in getattr(metrics, m)] for m in METRIC_NAMES]
+    rows = [[f"{m} ({METRIC_UNITS.get(m, '')})"] + ([settling_cell(metrics, j) for j in range(n)]
+                                                    if m == "settling_time" else [fmt(x) for x in getattr(metrics, m)])
+            for m in METRIC_NAMES]
     return _table(["metric"] + [f"joint {j}" for j in range(1, n + 1)], rows)
 
 
@@ -395,12 +431,15 @@ def _pid_gravity_note(run: PaperRun, pid: str) -> list[str]:
     ctrl = run.setup.make_controller(pid)
     q_bar = res.q_ref.mean(axis=0)
     g = np.abs(gravity_torque(run.setup.robot, q_bar))
+    g_res = RELATIVE_RESOLUTION * gravity_scale(run.setup.robot, q_bar)
+    kp = np.where(ctrl.kp > 0, ctrl.kp, 1.0)
     with np.errstate(divide="ignore"):
-        deflection = np.where(ctrl.kp > 0, g / np.where(ctrl.kp > 0, ctrl.kp, 1.0), np.inf)
+        deflection = np.where(ctrl.kp > 0, g / kp, np.inf)
     vec = lambda a: "[" + ", ".join(fmt(float(x)) for x in a) + "]"  # noqa: E731
+    vec_res = lambda a, r: "[" + ", ".join(fmt_resolved(float(x), float(rj)) for x, rj in zip(a, r)) + "]"  # noqa: E731
     return [f"{pid} and gravity: at the reference's mean configuration gravity alone loads the joints with "
-            f"|G| = {vec(g)} N·m. With K_p = {vec(ctrl.kp)} N·m/rad, a proportional loop holds that load "
-            f"only at a static error |G|/K_p = {vec(deflection)} rad; the integral term "
+            f"|G| = {vec_res(g, np.full(g.size, g_res))} N·m. With K_p = {vec(ctrl.kp)} N·m/rad, a proportional "
+            f"loop holds that load only at a static error |G|/K_p = {vec_res(deflection, g_res / kp)} rad; the integral term "
             f"(K_i = {vec(ctrl.ki)}) removes it only slowly. {pid}'s largest torque was "
             f"{fmt(float(np.max(run.metrics[pid].max_torque)))} N·m.", ""]
 
@@ -538,7 +577,8 @@ def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
     vec = lambda a: "[" + ", ".join(fmt(float(x)) for x in a) + "]"  # noqa: E731
     first = next(iter(run.results.values()))
     measure = ["**What the settling times measure.** Settling time is the time from t = 0 until the error to the "
-               "final target stays within ±2 % of the step; overshoot is measured past the final target; static "
+               "final target stays within ±2 % of the step to the end of the run; a joint outside that band at any "
+               f"sample of the last 10 % of the run is \"{NOT_SETTLED}\"; overshoot is measured past the final target; static "
                "error is our steady_state_error (mean |e| over the last 10 % of the run). The paper's values were "
                "measured on the real arm, and the paper does not say what reference its arm followed."]
     if ramp and first.t.size:
@@ -563,14 +603,15 @@ def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
         if rr is not None and rr.diverged is not None:
             lines += [f"{name} with raw steps diverged: {rr.diverged}", ""]
         paper = lambda vals, j: fmt(vals[j]) if j < len(vals) else "—"  # noqa: E731
-        raw_cell = lambda key, j: fmt(float(getattr(mr, key)[j])) if mr is not None else "—"  # noqa: E731
+        raw_cell = lambda key, j: ("—" if mr is None else settling_cell(mr, j) if key == "settling_time"  # noqa: E731
+                                   else fmt(float(getattr(mr, key)[j])))
         header = ["joint", "settling time (s), ours: move", "settling time (s), ours: raw step", "settling time (s), paper",
                   "overshoot (%), ours: move", "overshoot (%), ours: raw step", "overshoot (%), paper",
                   "static error (rad), ours: move", "static error (rad), ours: raw step", "static error (rad), paper"]
         keep = [0, 1, 3, 4, 6, 7, 9] if mr is None else list(range(len(header)))
         rows = []
         for j in range(n):
-            row = [str(j + 1), fmt(float(m.settling_time[j])), raw_cell("settling_time", j), paper(paper_st, j),
+            row = [str(j + 1), settling_cell(m, j), raw_cell("settling_time", j), paper(paper_st, j),
                    fmt(float(m.overshoot_pct[j])), raw_cell("overshoot_pct", j), paper(paper_ov, j),
                    fmt(float(m.steady_state_error[j])), raw_cell("steady_state_error", j), paper(paper_se, j)]
             rows.append([row[i] for i in keep])
@@ -584,7 +625,7 @@ def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
                          f"(paper {fmt(min(paper_st[:k]))}–{fmt(max(paper_st[:k]))} s)")
         unsettled = [j + 1 for j in range(k) if not np.isfinite(st[j])]
         if unsettled:
-            facts.append(f"no settling within the run on joint(s) {_joints_text(unsettled)}")
+            facts.append(f"{NOT_SETTLED} on joint(s) {_joints_text(unsettled)}")
         if np.isfinite(ov).any():
             facts.append(f"overshoot up to {fmt(float(np.nanmax(ov)))} % (paper up to {fmt(max(paper_ov[:k]))} %)")
         if np.isfinite(se).any():
@@ -598,7 +639,7 @@ def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
             if np.isfinite(st_r).any():
                 raw_facts.append(f"settling times {fmt(float(np.nanmin(st_r)))}–{fmt(float(np.nanmax(st_r)))} s")
             if unsettled_r:
-                raw_facts.append(f"no settling within the run on joint(s) {_joints_text(unsettled_r)}")
+                raw_facts.append(f"{NOT_SETTLED} on joint(s) {_joints_text(unsettled_r)}")
             if np.isfinite(ov_r).any():
                 raw_facts.append(f"overshoot up to {fmt(float(np.nanmax(ov_r)))} %")
             sat = _saturated_share(rr, raw.setup.torque_limit)
@@ -713,8 +754,9 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
     lines = [f"# {title}", "",
              "Every number and statement below is computed from the simulation results; only the "
              "paper's Table 2 values are quoted from the paper. Joints are numbered from 1. Metrics: "
-             "`e = q_ref − q`; steady_state_error is mean |e| over the last 10 % of the run; settling "
-             "time uses a ±2 % band; overshoot and settling time are defined for step references only.", ""]
+             "`e = q_ref − q`; steady_state_error is mean |e| over the last 10 % of the run; "
+             f"{SETTLING_RULE}; overshoot and settling time are defined for step references only. A value below "
+             "the numerical resolution of its computation (10⁻¹² of its scale) is written 0 (< resolution).", ""]
     if runs:
         lines += _assumptions_section(runs)
     claimed: set[str] = set()

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .paper import RELATIVE_RESOLUTION, fmt_resolved
+
 #: Name of the tuned PID in the report.
 TUNED_LABEL = "PID (tuned)"
 
@@ -34,6 +36,9 @@ class PidExplanation:
     omega_ref : rad/s (nan for a joint whose reference does not oscillate)
     error_gain : |S(jω_ref)|;  predicted_error : rad, ``error_gain · amplitude``
     gravity_max : N·m;  static_error : rad, ``gravity_max / K_p``
+    gravity_resolution : N·m, the numerical resolution of ``gravity_max`` (a float, the same for every joint:
+    :data:`ladrc.report.paper.RELATIVE_RESOLUTION` × the largest :func:`ladrc.robot.dynamics.gravity_scale`
+    along the reference)
     """
 
     inertia: np.ndarray
@@ -47,12 +52,19 @@ class PidExplanation:
     predicted_error: np.ndarray
     gravity_max: np.ndarray
     static_error: np.ndarray
+    gravity_resolution: float = 0.0
+
+    @property
+    def static_resolution(self) -> np.ndarray:
+        """The numerical resolution of ``static_error``, rad, shape (n,): ``gravity_resolution / K_p``."""
+        with np.errstate(divide="ignore"):
+            return np.where(self.kp > 0, self.gravity_resolution / np.where(self.kp > 0, self.kp, 1.0), 0.0)
 
 
 def pid_explanation(setup, name: str, samples: int = 201) -> PidExplanation:
     """Why PID ``name`` tracks the way it does (see the module docstring); sine references only give
     ``ω_ref`` (other references: ``nan``)."""
-    from ..robot.dynamics import gravity_torque, mass_matrix
+    from ..robot.dynamics import gravity_scale, gravity_torque, mass_matrix
 
     ctrl = setup.make_controller(name)
     kp, ki, kd = (np.array(x, dtype=float) for x in (ctrl.kp, ctrl.ki, ctrl.kd))
@@ -75,9 +87,10 @@ def pid_explanation(setup, name: str, samples: int = 201) -> PidExplanation:
         zeta = (kd + fv) / (2.0 * np.sqrt(kp * d))
     qs = [setup.reference.evaluate(t)[0] for t in np.linspace(0.0, sc.duration, samples)]
     g = np.max(np.abs([gravity_torque(setup.robot, q) for q in qs]), axis=0)
+    g_res = RELATIVE_RESOLUTION * max(gravity_scale(setup.robot, q) for q in qs)
     with np.errstate(divide="ignore"):
         static = np.where(kp > 0, g / np.where(kp > 0, kp, 1.0), np.inf)
-    return PidExplanation(d, kp, ki, kd, omega_n, zeta, w, gain, gain * amp, g, static)
+    return PidExplanation(d, kp, ki, kd, omega_n, zeta, w, gain, gain * amp, g, static, g_res)
 
 
 @dataclass
@@ -166,7 +179,9 @@ def pid_baseline_markdown(base: PidBaseline, results: dict, metrics: dict) -> li
     for j in range(n):
         lines.append(f"| {j + 1} | {e.inertia[j]:.4g} | {e.kp[j]:.4g} | {e.omega_n[j]:.3g} | {e.zeta[j]:.3g} | "
                      f"{e.omega_ref[j]:.4g} | {e.error_gain[j]:.3g} | {e.predicted_error[j]:.3g} | "
-                     f"{e.gravity_max[j]:.4g} | {e.static_error[j]:.3g} | {cell(err[name], j)} |")
+                     f"{fmt_resolved(e.gravity_max[j], e.gravity_resolution, lambda x: f'{x:.4g}')} | "
+                     f"{fmt_resolved(e.static_error[j], e.static_resolution[j], lambda x: f'{x:.3g}')} | "
+                     f"{cell(err[name], j)} |")
     near = [j + 1 for j in range(n) if math.isfinite(e.omega_ref[j]) and 0.5 < e.omega_n[j] / e.omega_ref[j] < 2.0]
     amplify = [j + 1 for j in range(n) if e.error_gain[j] > 1.0]
     heavy = [j + 1 for j in range(n) if e.static_error[j] > 0.1]
@@ -184,7 +199,9 @@ def pid_baseline_markdown(base: PidBaseline, results: dict, metrics: dict) -> li
                   "approximation (no coupling, gravity as a load): they explain, they do not reproduce, the "
                   "rms_error column.", ""]
     lines += [f"With the tuned gains: ω_n = {_v(et.omega_n)} rad/s, ζ = {_v(et.zeta)}, "
-              f"|S(jω_ref)| = {_v(et.error_gain)}, |G|/K_p = {_v(et.static_error)} rad.", ""]
+              f"|S(jω_ref)| = {_v(et.error_gain)}, |G|/K_p = ["
+              + ", ".join(fmt_resolved(x, r, lambda v: f"{v:.3g}") for x, r in zip(et.static_error, et.static_resolution))
+              + "] rad.", ""]
     widened = [m for m in t.notes if "widened" in m]
     if widened:
         lines.append(f"- tune: the search widened its first range {len(widened)} time(s) (optima on the edge of "

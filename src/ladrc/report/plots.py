@@ -334,7 +334,7 @@ def plot_step_response(result: SimulationResult, joint: int, ax: Axes | None = N
                            label=f"settling time {ts:.3g} s")
                 info.append(f"settling time {ts:.3g} s")
             else:
-                info.append("does not settle within the run")
+                info.append("not settled (outside the band in the last 10 % of the run)")
             info.append(f"overshoot {overshoot_pct(q, q_ref):.3g} %")
         else:
             info.append("zero step: no band")

@@ -35,6 +35,31 @@ def gravity_torque(robot: Robot, q: np.ndarray) -> np.ndarray:
     return np.array(pin.computeGeneralizedGravity(robot.model, robot._data, np.asarray(q, dtype=float)))
 
 
+def gravity_scale(robot: Robot, q: np.ndarray) -> float:
+    """The size of the gravity computation at ``q``: the largest ``|G_j(q)|`` the arm's masses and levers
+    give with gravity of the same magnitude along x, y or z, N·m (the scale that rounding in ``G(q)`` is
+    relative to: a joint whose ``|G_j(q)|`` is many digits below it, a vertical axis, carries no gravity
+    torque, whatever rounding leaves).
+
+    Parameters
+    ----------
+    q : ndarray, shape (n,), rad
+
+    Returns
+    -------
+    float, N·m (>= 0)
+    """
+    model = pin.Model(robot.model)  # a private copy: the robot's gravity stays as it is
+    data = model.createData()
+    g = float(np.linalg.norm(robot.model.gravity.linear))
+    scale = 0.0
+    for axis in np.eye(3):
+        model.gravity = pin.Motion(g * axis, np.zeros(3))
+        scale = max(scale, float(np.max(np.abs(pin.computeGeneralizedGravity(model, data, np.asarray(q, float))),
+                                        initial=0.0)))
+    return scale
+
+
 def nonlinear_effects(robot: Robot, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``B(q, v) v + G(q)``, shape (n,), N·m (friction not included)."""
     return np.array(pin.nonLinearEffects(robot.model, robot._data, np.asarray(q, dtype=float),

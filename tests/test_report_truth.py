@@ -174,3 +174,117 @@ def test_a_step_that_enters_the_band_in_the_last_tenth_is_reported_not_settled()
     row = next(s for s in metrics_table(m) if s.startswith("| settling_time"))
     cells = [c.strip() for c in row.strip("|").split("|")][1:]
     assert [c == "not settled" for c in cells] == list(~settled)
+
+
+# --------------------------------------------------------------------------- the experiment and the coupled analysis
+
+
+def step(name: str, target, duration: float, final_error) -> SimulationResult:
+    """A fast first-order step response from rest that ends ``final_error`` (rad, per joint) short of ``target``."""
+    t = np.linspace(0.0, duration, 2001)
+    target = np.asarray(target, float)
+    q = target * (1 - np.exp(-t[:, None] / 0.3)) - np.asarray(final_error, float)
+    q[0] = 0.0
+    f = np.zeros_like(q)
+    return SimulationResult(name, "ladrc", t, np.ones_like(q) * target, q, np.gradient(q, t, axis=0), np.ones_like(q),
+                            np.stack([q, np.gradient(q, t, axis=0), f], axis=1), f, np.full(N, 0.2), "step")
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    setup = build(load_scenario("paper-experiment"))
+    target = setup.scenario.reference.value
+    sse = np.array([3.3, 2.0, 1.1, 3.3, 2.4, 1.2]) * 1e-6
+    run = PaperRun.from_setup(setup, {"LADRC": step("LADRC", target, setup.scenario.duration, sse)})
+    return setup, run, target, sse
+
+
+def test_the_experiment_section_states_the_coupled_analysis_and_reconciles_the_static_error(experiment):
+    from ladrc.analysis.coupled import coupled_stability, measurement_std
+    from ladrc.report.paper import SETTLE_CHECK_TIME_CONSTANTS, fmt, settle_check_setup
+
+    setup, run, target, sse = experiment
+    poses = coupled_stability(setup, "LADRC")  # what `ladrc analyze paper-experiment` prints
+    start, end = poses[0], poses[-1]
+    assert not start.stable and end.stable  # the premise of the section
+    tau = -1.0 / end.max_real_s
+    duration = setup.scenario.duration
+    assert tau > duration  # the slowest end-pose mode outlasts the run
+    last_unstable = max(p.t for p in poses[1:] if not p.stable)
+
+    check_setup = settle_check_setup(setup)
+    assert check_setup is not None
+    assert check_setup.scenario.duration == pytest.approx(duration + SETTLE_CHECK_TIME_CONSTANTS * tau)
+
+    def section_of(check_sse):
+        check = PaperRun.from_setup(check_setup, {"LADRC": step("LADRC", target, check_setup.scenario.duration,
+                                                                 check_sse)})
+        md = paper_report_markdown({"paper-experiment": run}, [], settle_check=check)
+        assert "### What the coupled analysis finds" in md
+        return md.split("### What the coupled analysis finds", 1)[1].split("\n### ", 1)[0]
+
+    text = section_of(1.05 * sse)
+    assert f"at the start pose the loop is unstable (slowest mode Re(s) = {start.max_real_s:+.3g} 1/s" in text
+    assert f"unstable up to t = {fmt(last_unstable)} s" in text
+    assert f"Re(s) = {end.max_real_s:+.3g} 1/s" in text
+    assert f"a time constant of {fmt(tau)} s, longer than the {fmt(duration)} s run" in text
+    assert "The run does not diverge" in text
+    assert f"run for {fmt(check_setup.scenario.duration)} s" in text
+    assert "does not decay with the slow mode" in text and "not settled" not in text
+    sigma = measurement_std(setup.sensor.encoder_counts, setup.sensor.noise_std)
+    assert sse.max() < sigma and f"σ_y = {fmt(sigma)} rad" in text  # below what the sensors resolve
+
+    text = section_of(0.1 * sse)  # had the static error kept decaying, the report would say so
+    assert "is not settled" in text and "does not decay" not in text
+
+
+def test_no_coupled_section_without_a_slow_end_mode():
+    from ladrc.report.paper import settle_check_setup
+
+    assert settle_check_setup(build(load_scenario("paper-disturbance"))) is None
+
+
+# --------------------------------------------------------------------------- ladrc paper: table size, progress
+
+
+def test_paper_tables_hold_every_tenth_sample_unless_full_rate(tmp_path, tracking_setup):
+    import csv
+    import json
+
+    from ladrc.cli.main import PAPER_TABLE_EVERY, build_parser
+    from ladrc.cli.outputs import metrics_of, write_run
+
+    assert build_parser().parse_args(["paper"]).full_rate is False
+    assert build_parser().parse_args(["paper", "--full-rate"]).full_rate is True
+    assert PAPER_TABLE_EVERY == 10
+    t = np.arange(1001) * 1e-3
+    results = {"PID": sine("PID", "pid", t)}
+    metrics = metrics_of(results)
+    for every, folder in ((1, tmp_path / "full"), (PAPER_TABLE_EVERY, tmp_path / "paper")):
+        write_run(folder, tracking_setup, results, metrics, "csv", every)
+    rows = {name: list(csv.reader((tmp_path / name / "PID.csv").open())) for name in ("full", "paper")}
+    assert len(rows["full"]) == 1 + 1001 and len(rows["paper"]) == 1 + 101
+    assert rows["paper"][0] == rows["full"][0]  # same columns
+    assert rows["paper"][1:] == rows["full"][1::10]  # the rows at t = 0, 10 h, 20 h, ...
+    assert float(rows["paper"][-1][0]) == pytest.approx(1.0)
+    # metrics.json is computed from every sample either way
+    assert json.loads((tmp_path / "paper" / "metrics.json").read_text()) == \
+        json.loads((tmp_path / "full" / "metrics.json").read_text())
+
+
+def test_paper_says_what_it_is_doing_stage_by_stage(capsys):
+    from ladrc.cli.main import _Stages, _Steps
+
+    stage = _Stages("paper", 2)
+    stage("paper-tracking: simulating 3 controller(s), 20 s")
+    steps = _Steps(2, "figures")  # a bar only on a terminal; here stderr is captured: no bar, no error
+    steps("drawing a.png")
+    steps("writing a.png")
+    steps.close()
+    stage("writing report.md and report.html")
+    stage.close()
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "ladrc: paper [1/2] paper-tracking: simulating 3 controller(s), 20 s"
+    assert re.fullmatch(r"ladrc: paper \[1/2\] done in \d+\.\d s", err[1])
+    assert err[2] == "ladrc: paper [2/2] writing report.md and report.html"
+    assert re.fullmatch(r"ladrc: paper \[2/2\] done in \d+\.\d s", err[3]) and len(err) == 4

@@ -53,6 +53,51 @@ class _Progress:
             self._bar.close()
 
 
+class _Steps:
+    """A tqdm bar on stderr over ``total`` named steps (drawn only on a terminal, after a second)."""
+
+    def __init__(self, total: int, label: str) -> None:
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=total, desc=label, unit="step", delay=1.0, disable=None, file=sys.stderr,
+                         leave=False, bar_format="{desc} {n_fmt}/{total_fmt}|{bar}| {elapsed}<{remaining}")
+        self._label, self._started = label, False
+
+    def __call__(self, what: str) -> None:
+        if self._started:
+            self._bar.update(1)
+        self._started = True
+        self._bar.set_description(f"{self._label} [{what}]", refresh=False)
+
+    def close(self) -> None:
+        if self._started:
+            self._bar.update(1)
+        self._bar.close()
+
+
+class _Stages:
+    """What a long command is doing, one line on stderr per stage: ``ladrc: paper [3/11] paper-experiment:
+    simulating 1 controller(s), 20 s``, and at the end of each stage the seconds it took."""
+
+    def __init__(self, label: str, total: int) -> None:
+        self.label, self.total, self.done = label, total, 0
+        self._start: float | None = None
+
+    def __call__(self, what: str) -> None:
+        self._finish()
+        self.done += 1
+        _note(f"{self.label} [{self.done}/{self.total}] {what}")
+        self._start = time.perf_counter()
+
+    def _finish(self) -> None:
+        if self._start is not None:
+            _note(f"{self.label} [{self.done}/{self.total}] done in {time.perf_counter() - self._start:.1f} s")
+            self._start = None
+
+    def close(self) -> None:
+        self._finish()
+
+
 def _error(msg: str) -> int:
     print(f"ladrc: error: {msg}", file=sys.stderr)
     return EXIT_INPUT
@@ -84,11 +129,14 @@ def run_files(controllers, table_format: str = "csv") -> list[str]:
 
 
 def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled",
-             table_format: str = "csv", decimate: int = 1, protect: list[Path] | None = None):
+             table_format: str = "csv", decimate: int = 1, protect: list[Path] | None = None,
+             table_every: int = 1, stage=None):
     """Load, build, check, simulate and write one scenario. Returns (setup, results, metrics, out_dir).
 
     The output folder is created and tested writable, and the run's memory and work checked against
-    :mod:`ladrc.scenario.budget`, before anything is simulated."""
+    :mod:`ladrc.scenario.budget`, before anything is simulated. ``table_every``: the result tables hold
+    every ``table_every``-th logged row (metrics use every row). ``stage``: a :class:`_Stages`, told what
+    is simulated."""
     from ..files import prepare_output_dir
     from ..scenario import build, load_scenario, run_setup
     from ..scenario.budget import check_budget
@@ -103,6 +151,8 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     check_budget(setup, decimate)
     from ..analysis.coupled import start_pose_warnings
 
+    if stage is not None:
+        stage(f"{name}: simulating {len(setup.scenario.controllers)} controller(s), {setup.scenario.duration:g} s")
     for msg in start_pose_warnings(setup):  # the linearized loop at q0: say so before a run goes wrong
         _note(f"warning: {name}: {msg}")
     if engine == "compiled":  # a run takes a fraction of a second: no progress bar (tqdm costs 70 ms to import)
@@ -117,7 +167,7 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
         finally:
             progress.close()
     metrics = metrics_of(results)
-    write_run(out_dir, setup, results, metrics, table_format)
+    write_run(out_dir, setup, results, metrics, table_format, table_every)
     if plots:
         figures = write_run_figures(out_dir, results, torque_limit=setup.torque_limit)
         write_run_report(out_dir, setup, results, [p.name for p in figures])
@@ -148,62 +198,105 @@ def cmd_run(args) -> int:
     return EXIT_DIVERGED if diverged else EXIT_OK
 
 
+#: ``ladrc paper`` writes every PAPER_TABLE_EVERY-th logged sample to its result tables (``--full-rate``: all).
+PAPER_TABLE_EVERY = 10
+
+
 def cmd_paper(args) -> int:
     from ..report.html import HtmlScenario, report_html
     from ..report.paper import (PAPER_TITLE, PaperRun, paper_figures, paper_report_markdown, raw_step_setup,
-                                save_figures)
+                                save_figures, settle_check_setup)
     from ..files import prepare_output_dir
     from ..scenario import run_setup
 
     t0 = time.perf_counter()
     out: Path = args.out
     prepare_output_dir(out)
+    table_every = 1 if args.full_rate else PAPER_TABLE_EVERY
+    stage = _Stages("paper", len(PAPER_SCENARIOS) + 7)
     runs = {}
-    for name in PAPER_SCENARIOS:
-        setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine,
-                                              table_format=args.format, decimate=args.decimate)
-        runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
-        print(f"{name}:\n{_summary(results, metrics)}")
-    raw_step = None
-    raw_setup = raw_step_setup(runs["paper-experiment"].setup)
-    if raw_setup is not None:  # Table 2's raw-step variant: the same experiment, targets as steps at t = 0
-        raw_step = PaperRun.from_setup(raw_setup, run_setup(raw_setup, engine=args.engine, notify=_note,
-                                                                 decimate=args.decimate))
-    from ..report.robustness import FIGURE_NAME, plot_robustness
-    from ..studies import run_robustness
-
-    progress = _Progress(1, "robustness")
     try:
-        study = run_robustness("paper-tracking", engine=args.engine,
-                               progress=lambda label, frac: progress("paper-tracking variants", frac))
-    finally:
-        progress.close()
-    from ..report.model_need import FIGURE_NAME as MODEL_FIGURE, plot_model_need
-    from ..studies.model_need import DECENTRALIZED, run_model_study
+        for name in PAPER_SCENARIOS:
+            setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine,
+                                                  table_format=args.format, decimate=args.decimate,
+                                                  table_every=table_every, stage=stage)
+            runs[name] = PaperRun(setup, results, {k: m for k, m in metrics.items()})
+            print(f"{name}:\n{_summary(results, metrics)}", flush=True)
+        experiment = runs["paper-experiment"].setup
+        raw_step = None
+        raw_setup = raw_step_setup(experiment)
+        stage("paper-experiment with raw steps (Table 2's variant: the targets as steps at t = 0)")
+        if raw_setup is not None:
+            raw_step = PaperRun.from_setup(raw_setup, run_setup(raw_setup, engine=args.engine, notify=_note,
+                                                                decimate=args.decimate))
+        stage("paper-experiment: coupled analysis, and a longer run if its slowest mode outlasts the run")
+        settle_check = None
+        check_setup = settle_check_setup(experiment)
+        if check_setup is not None:
+            _note(f"paper: paper-experiment: running it for {check_setup.scenario.duration:.4g} s to see whether "
+                  "its static error has settled")
+            settle_check = PaperRun.from_setup(check_setup, run_setup(check_setup, engine=args.engine, notify=_note,
+                                                                      decimate=args.decimate))
+        from ..report.robustness import FIGURE_NAME, plot_robustness
+        from ..studies import run_robustness
 
-    progress = _Progress(1, "model study")
-    try:  # beyond the paper: how much of the model the bare links need, and a wrong model
-        model_study = run_model_study(engine=args.engine,
-                                      progress=lambda label, frac: progress("paper-tracking-bare variants", frac))
-    finally:
-        progress.close()
-    figures = paper_figures(runs)
-    figures[FIGURE_NAME] = plot_robustness(study)
-    figures[MODEL_FIGURE] = plot_model_need(model_study)
-    save_figures(figures, out)
-    from ..report.pid_baseline import pid_baseline_markdown, tuned_pid_baseline
+        stage("robustness study: paper-tracking under plant changes")
+        progress = _Progress(1, "robustness")
+        try:
+            study = run_robustness("paper-tracking", engine=args.engine,
+                                   progress=lambda label, frac: progress("paper-tracking variants", frac))
+        finally:
+            progress.close()
+        from ..report.model_need import FIGURE_NAME as MODEL_FIGURE, plot_model_need
+        from ..studies.model_need import DECENTRALIZED, run_model_study
 
-    track = runs["paper-tracking"]
-    baseline = tuned_pid_baseline(track.setup)  # "PID (tuned)": the same task and limits (ladrc tune)
-    md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step, model_study=model_study,
-                               tracking_extra=pid_baseline_markdown(baseline, track.results, track.metrics))
-    (out / "report.md").write_text(md)
-    pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
-    if raw_step is not None:
-        pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results,
-                                  note="Table 2's raw-step variant: the targets applied as steps at t = 0."))
-    (out / "report.html").write_text(report_html(pages, md, title=PAPER_TITLE, robustness=study))
-    print(f"paper: {len(figures)} figures, report.md and report.html in {out}/ ({time.perf_counter() - t0:.1f} s)")
+        stage("model study: paper-tracking-bare with more and less of the model")
+        progress = _Progress(1, "model study")
+        try:  # beyond the paper: how much of the model the bare links need, and a wrong model
+            model_study = run_model_study(engine=args.engine,
+                                          progress=lambda label, frac: progress("paper-tracking-bare variants", frac))
+        finally:
+            progress.close()
+        from ..report.paper import paper_figure_names
+
+        count = len(paper_figure_names(runs)) + 2
+        stage(f"drawing and writing the {count} figures")
+        bar = _Steps(2 * count, "figures")
+        try:
+            figures = paper_figures(runs, progress=lambda name: bar(f"drawing {name}"))
+            bar(f"drawing {FIGURE_NAME}")
+            figures[FIGURE_NAME] = plot_robustness(study)
+            bar(f"drawing {MODEL_FIGURE}")
+            figures[MODEL_FIGURE] = plot_model_need(model_study)
+            save_figures(figures, out, progress=lambda name: bar(f"writing {name}"))
+        finally:
+            bar.close()
+        from ..report.pid_baseline import pid_baseline_markdown, tuned_pid_baseline
+
+        stage("tuning a PID baseline for paper-tracking (ladrc tune)")
+        track = runs["paper-tracking"]
+        from .tune import _StageProgress
+
+        tune_progress = _StageProgress()
+        try:  # "PID (tuned)": the same task and limits (ladrc tune)
+            baseline = tuned_pid_baseline(track.setup, progress=tune_progress)
+        finally:
+            tune_progress.close()
+        stage("writing report.md and report.html")
+        md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step, model_study=model_study,
+                                   tracking_extra=pid_baseline_markdown(baseline, track.results, track.metrics),
+                                   settle_check=settle_check)
+        (out / "report.md").write_text(md)
+        pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
+        if raw_step is not None:
+            pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results,
+                                      note="Table 2's raw-step variant: the targets applied as steps at t = 0."))
+        (out / "report.html").write_text(report_html(pages, md, title=PAPER_TITLE, robustness=study))
+    finally:
+        stage.close()
+    rows = "every logged sample" if table_every == 1 else f"every {table_every}th logged sample (--full-rate: all)"
+    print(f"paper: {len(figures)} figures, report.md and report.html in {out}/; result tables hold {rows} "
+          f"({time.perf_counter() - t0:.1f} s)")
     expected = {("paper-tracking-bare", c) for c in DECENTRALIZED}  # the bare links' point: reported, not a failure
     for name, run in runs.items():
         for c, r in run.results.items():
@@ -272,6 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)
     pp.add_argument("--decimate", type=_positive_int, default=1, metavar="N",
                     help="log every N-th sample (default 1)")
+    pp.add_argument("--full-rate", action="store_true",
+                    help=f"write every logged sample to the result tables (default: every {PAPER_TABLE_EVERY}th, "
+                         "about 10x smaller; metrics, figures and reports use every sample either way)")
     pp.set_defaults(func=cmd_paper)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=cmd_scenarios)

@@ -31,9 +31,13 @@ def metrics_json(results: dict[str, SimulationResult], metrics: dict[str, Metric
 
 
 def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
-              metrics: dict[str, Metrics | None], table_format: TableFormat = "csv") -> list[Path]:
+              metrics: dict[str, Metrics | None], table_format: TableFormat = "csv", table_every: int = 1) -> list[Path]:
     """Write ``scenario.toml`` (resolved), ``metrics.json`` and one ``<controller>.csv`` (or ``.parquet``,
-    ``table_format``) each, with the columns of :meth:`SimulationResult.columns`."""
+    ``table_format``) each, with the columns of :meth:`SimulationResult.columns`.
+
+    ``table_every``: the tables hold every ``table_every``-th row of the results (the rows at
+    ``t = 0, k·Δt, 2k·Δt, …``; default 1, every row); ``metrics`` are whatever was passed in (the CLI
+    computes them from every row)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     p = out_dir / "scenario.toml"
@@ -45,7 +49,8 @@ def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
     written.append(p)
     for name, r in results.items():
         p = out_dir / f"{name}.{table_format}"
-        write_table(p, *r.columns(), table_format)
+        names, table = r.columns()
+        write_table(p, names, table[::table_every], table_format)
         written.append(p)
     return written
 

@@ -13,7 +13,8 @@ This module makes figures and text but writes no files, except
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -191,7 +192,7 @@ def leso_figure(results: dict[str, SimulationResult], joint: int, title: str, di
     return fig
 
 
-def paper_figures(runs: dict[str, PaperRun]) -> dict[str, Figure]:
+def paper_figures(runs: dict[str, PaperRun], progress: Callable[[str], None] | None = None) -> dict[str, Figure]:
     """The paper's figures for the scenarios present in ``runs``, keyed by file name.
 
     Keys (joints ``j = 1..6``; a scenario not in ``runs`` contributes none):
@@ -214,12 +215,16 @@ def paper_figures(runs: dict[str, PaperRun]) -> dict[str, Figure]:
     runs : dict of str to PaperRun
         Scenario name (``"paper-tracking"``, ``"paper-disturbance"``, ``"paper-experiment"``) to run.
 
+    progress : callable, optional
+        Called with each figure's file name before it is drawn.
+
     Returns
     -------
     dict of str to Figure
         In the order of :func:`paper_figure_names`.
     """
     figures: dict[str, Figure] = {}
+    tell = progress or (lambda name: None)
     for scenario in _ordered(runs):
         run = runs[scenario]
         n = run.setup.n
@@ -227,6 +232,8 @@ def paper_figures(runs: dict[str, PaperRun]) -> dict[str, Figure]:
             for j in range(1, n + 1):
                 number = f"Fig. {first + j - 1}" if j <= _PAPER_JOINTS else "Joint"
                 name = _figure_name(first, label, j)
+                if kind != "leso" or _leso_results(run):
+                    tell(name)
                 if kind == "comparison":
                     figures[name] = plot_tracking_panels(run.results, j,
                                                          title=f"{number} ({scenario}): joint {j} tracking")
@@ -238,12 +245,14 @@ def paper_figures(runs: dict[str, PaperRun]) -> dict[str, Figure]:
                         break
                     figures[name] = leso_figure(leso, j, f"{number} ({scenario}): joint {j} LESO $z_3$ vs $f$",
                                                 run.setup.disturbance)
+        tell(overview_name(scenario))
         figures[overview_name(scenario)] = plot_overview(
             run.results, title=f"{scenario}: joint angles q (rad) against the reference")
     return figures
 
 
-def save_figures(figures: dict[str, Figure], out_dir: Path, dpi: int = 110) -> list[Path]:
+def save_figures(figures: dict[str, Figure], out_dir: Path, dpi: int = 110,
+                 progress: Callable[[str], None] | None = None) -> list[Path]:
     """Write each figure to ``out_dir / name`` (for the command-line layer; the library never calls it).
 
     Parameters
@@ -253,6 +262,8 @@ def save_figures(figures: dict[str, Figure], out_dir: Path, dpi: int = 110) -> l
     out_dir : Path
         Created if missing.
     dpi : int
+    progress : callable, optional
+        Called with each file name before it is written.
 
     Returns
     -------
@@ -263,6 +274,8 @@ def save_figures(figures: dict[str, Figure], out_dir: Path, dpi: int = 110) -> l
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, fig in figures.items():
+        if progress is not None:
+            progress(name)
         path = out_dir / name
         fig.savefig(path, dpi=dpi)
         paths.append(path)
@@ -559,6 +572,135 @@ def raw_step_setup(setup: Setup) -> Setup | None:
     return build(LoadedScenario(sc, setup.base_dir, f"{sc.name} (raw step)"))
 
 
+#: The settle check runs the experiment this many of its slowest end-pose time constants past its end ...
+SETTLE_CHECK_TIME_CONSTANTS = 3.0
+#: ... for at most this many times its duration in all.
+SETTLE_CHECK_MAX_FACTOR = 10.0
+
+
+def coupled_poses(setup: Setup) -> dict:
+    """:func:`ladrc.analysis.coupled.coupled_stability` of every controller of ``setup`` that has a linear
+    model (what ``ladrc analyze`` prints: the start pose, then the reference's poses), by controller name."""
+    from ..analysis.coupled import coupled_stability
+    from ..errors import InputError
+
+    out = {}
+    for name in setup.scenario.controllers:
+        try:
+            out[name] = coupled_stability(setup, name)
+        except InputError:  # a law without a linear model: nothing to say
+            continue
+    return out
+
+
+def _end_time_constant(poses) -> float:
+    """The time constant (s) of the slowest mode at the last analysed pose, ``inf`` if it is not stable."""
+    last = poses[-1].max_real_s
+    return -1.0 / last if last < 0.0 else float("inf")
+
+
+def settle_check_setup(setup: Setup) -> Setup | None:
+    """The same scenario run longer, when the coupled loop's slowest mode at its last pose outlasts the run's
+    last tenth (the window of steady_state_error): ``duration + SETTLE_CHECK_TIME_CONSTANTS · τ`` (at most
+    ``SETTLE_CHECK_MAX_FACTOR · duration``), built; ``None`` when no mode is that slow, or the end pose is unstable.
+    """
+    from ..scenario.load import LoadedScenario
+
+    taus = [_end_time_constant(p) for p in coupled_poses(setup).values()]
+    taus = [tau for tau in taus if np.isfinite(tau)]
+    duration = float(setup.scenario.duration)
+    if not taus or max(taus) <= 0.1 * duration:
+        return None
+    longer = min(duration + SETTLE_CHECK_TIME_CONSTANTS * max(taus), SETTLE_CHECK_MAX_FACTOR * duration)
+    sc = setup.scenario.model_copy(update={"duration": longer})
+    return build(LoadedScenario(sc, setup.base_dir, f"{sc.name} ({fmt(longer)} s)"))
+
+
+def _coupled_section(run: PaperRun, check: PaperRun | None = None) -> list[str]:
+    """What the coupled analysis (``ladrc analyze``) finds for each controller, and how it squares with the run:
+    the unstable poses against the run's largest error, the slowest end-pose mode against the run's length and
+    its static error (``check``: the run made longer, :func:`settle_check_setup`)."""
+    from ..analysis.coupled import measurement_std
+
+    poses_of = coupled_poses(run.setup)
+    if not poses_of:
+        return []
+    duration = float(run.setup.scenario.duration)
+    sens = run.setup.sensor
+    sigma_y = measurement_std(sens.encoder_counts, sens.noise_std)
+    lines = ["### What the coupled analysis finds", "",
+             f"`ladrc analyze {run.setup.scenario.name}` linearizes the whole sampled loop on the coupled arm (gravity, "
+             "coupling, drive inertia, flexible joints, sensor and delay; friction and limits are not in it), frozen "
+             "at the start pose and at poses of the reference.", ""]
+    for name, poses in poses_of.items():
+        start, along = poses[0], poses[1:]
+        r, m = run.results[name], run.metrics[name]
+        facts = [f"at the start pose the loop is {'stable' if start.stable else 'unstable'} (slowest mode "
+                 f"Re(s) = {start.max_real_s:+.3g} 1/s, mostly joint {start.worst_joint})"]
+        unstable = [p for p in along if not p.stable]
+        step = along[1].t - along[0].t if len(along) > 1 else duration
+        if unstable:
+            first_stable = next((p for p in along if p.t > unstable[-1].t and p.stable), None)
+            facts.append(f"along the reference ({len(along)} poses {fmt(step)} s apart) it is unstable up to "
+                         f"t = {fmt(unstable[-1].t)} s" + (f" and stable from t = {fmt(first_stable.t)} s on"
+                                                          if first_stable is not None and
+                                                          all(p.stable for p in along if p.t >= first_stable.t)
+                                                          else ""))
+        else:
+            facts.append(f"along the reference ({len(along)} poses {fmt(step)} s apart) it is stable")
+        end, tau = along[-1] if along else start, _end_time_constant(poses)
+        if np.isfinite(tau):
+            facts.append(f"at the last pose (t = {fmt(end.t)} s) its slowest mode is Re(s) = {end.max_real_s:+.3g} "
+                         f"1/s (mostly joint {end.worst_joint}), a time constant of {fmt(tau)} s, "
+                         + ("longer than" if tau > duration else "within") + f" the {fmt(duration)} s run")
+        lines += [f"{name}: " + "; ".join(facts) + ".", ""]
+        if r.diverged is not None:
+            lines += [f"{name}'s run diverged ({r.diverged}), as the unstable poses allow.", ""]
+            continue
+        if unstable or not start.stable:
+            growth = max(p.max_real_s for p in [start] + unstable)
+            left = next((p.t for p in along if p.t > unstable[-1].t and p.stable), None) if unstable else None
+            bound = (f": by the frozen-time estimate a mode growing at {growth:+.3g} 1/s for the {fmt(left)} s "
+                     f"until the first stable pose grows by e^({fmt(growth * left)}) = {fmt(math.exp(growth * left))}×, "
+                     "a transient on the way out, not a divergence") if left is not None else ""
+            lines += [f"The run does not diverge: its largest error is {fmt(float(np.nanmax(m.max_error)))} rad "
+                      f"(joint {int(np.nanargmax(m.max_error)) + 1}). The unstable poses are the start of the move, "
+                      f"near q0 and holding gravity{bound}.", ""]
+        if not np.isfinite(tau) or tau <= 0.1 * duration:
+            continue
+        sse = m.steady_state_error
+        window = 0.1 * duration
+        text = (f"A mode of time constant {fmt(tau)} s decays by only {fmt(100 * (1 - math.exp(-window / tau)))} % "
+                f"over the last {fmt(window)} s of the run, where the static error is measured, so the run alone "
+                "cannot say whether its static error has settled.")
+        mc = check.metrics.get(name) if check is not None else None
+        rc = check.results.get(name) if check is not None else None
+        if mc is not None and rc is not None and rc.diverged is None:
+            long = float(check.setup.scenario.duration)
+            ratio = mc.steady_state_error / np.where(sse > 0, sse, np.nan)
+            held = bool(np.all((ratio >= 0.5) & (ratio <= 2.0)))
+            vec = lambda a: "[" + ", ".join(fmt(float(x)) for x in a) + "]"  # noqa: E731
+            text += (f" The same experiment run for {fmt(long)} s ({fmt((long - duration) / tau)} time constants "
+                     f"longer) gives a static error of {vec(mc.steady_state_error)} rad, against "
+                     f"{vec(sse)} rad at {fmt(duration)} s (ratio {fmt(float(np.nanmin(ratio)))}–"
+                     f"{fmt(float(np.nanmax(ratio)))}). ")
+            if held:
+                text += ("The static error does not decay with the slow mode: it is what the loop holds at rest, "
+                         "not a transient left over at the end of the run")
+                if sigma_y > 0 and float(np.nanmax(np.maximum(sse, mc.steady_state_error))) < sigma_y:
+                    text += (f", and it is below the measurement's own resolution (σ_y = {fmt(sigma_y)} rad from "
+                             f"{'one encoder count of ' + fmt(2 * math.pi / sens.encoder_counts) + ' rad and ' if sens.encoder_counts else ''}"
+                             f"noise {fmt(sens.noise_std)} rad): it is set by the sensors, not by the loop's gains")
+                text += "."
+            else:
+                text += (f"The static error of the {fmt(duration)} s run is not settled: it changes by more than a "
+                         f"factor 2 when the run is longer; the {fmt(long)} s value is the one to compare.")
+        elif rc is not None and rc.diverged is not None:
+            text += f" Run for {fmt(float(check.setup.scenario.duration))} s it diverges: {rc.diverged}"
+        lines += [text, ""]
+    return lines
+
+
 def _saturated_share(r: SimulationResult, limit: np.ndarray | None) -> np.ndarray | None:
     """Per joint, the share of samples whose command exceeds the torque limit (``None`` without limits)."""
     if limit is None or r.tau_cmd is None or r.t.size == 0:
@@ -566,10 +708,11 @@ def _saturated_share(r: SimulationResult, limit: np.ndarray | None) -> np.ndarra
     return np.mean(np.abs(r.tau_cmd) > limit, axis=0)
 
 
-def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
+def _table2_section(run: PaperRun, raw: PaperRun | None = None, check: PaperRun | None = None) -> list[str]:
     """Our settling time, overshoot and static error beside the paper's Table 2, and what each can be compared to.
 
-    ``raw`` is the same experiment with raw steps (:func:`raw_step_setup`), shown beside ours.
+    ``raw`` is the same experiment with raw steps (:func:`raw_step_setup`), shown beside ours; ``check`` the
+    same experiment run longer (:func:`settle_check_setup`), read in :func:`_coupled_section`.
     """
     ramp = float(getattr(run.setup.scenario.reference, "ramp_time", 0.0))
     lines = ["### Table 2 comparison", ""] + _hardware_note(run)
@@ -668,11 +811,11 @@ def _table2_section(run: PaperRun, raw: PaperRun | None = None) -> list[str]:
               f"give: {settle}.",
               "- Overshoot: only in part. It too depends on the reference and on hardware we assumed (friction, "
               "limits, stiffness); ours says how this model behaves, not how the paper's arm did.", ""]
-    return lines
+    return lines + _coupled_section(run, check)
 
 
 def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str],
-                      raw_step: PaperRun | None = None) -> list[str]:
+                      raw_step: PaperRun | None = None, settle_check: PaperRun | None = None) -> list[str]:
     sc = run.setup.scenario
     lines = [f"## {scenario}", ""]
     if sc.description:
@@ -689,7 +832,7 @@ def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str],
     elif scenario == "paper-disturbance":
         lines += _disturbance_section(run)
     elif scenario == "paper-experiment":
-        lines += _table2_section(run, raw_step)
+        lines += _table2_section(run, raw_step, settle_check)
     lines += ["### Metrics", ""]
     for name, m in run.metrics.items():
         if m is None:  # a diverged run of `ladrc paper` (paper-tracking-bare's decentralized laws)
@@ -717,7 +860,7 @@ PAPER_TITLE = "Reproduction of Qiao et al., LADRC trajectory tracking of a 6-DOF
 
 def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], robustness=None,
                           title: str = PAPER_TITLE, raw_step: PaperRun | None = None, model_study=None,
-                          tracking_extra: list[str] | None = None) -> str:
+                          tracking_extra: list[str] | None = None, settle_check: PaperRun | None = None) -> str:
     """The text of ``report.md`` for the scenarios in ``runs``.
 
     Per scenario: its description, the controllers, any divergence with its message, a
@@ -745,6 +888,9 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
     tracking_extra : list of str, optional
         Markdown lines added to the paper-tracking section (e.g. the tuned-PID baseline,
         :func:`ladrc.report.pid_baseline.pid_baseline_markdown`).
+    settle_check : PaperRun, optional
+        The experiment run longer (:func:`settle_check_setup`): whether its static error has settled,
+        given the coupled loop's slowest mode (section "What the coupled analysis finds").
 
     Returns
     -------
@@ -761,8 +907,9 @@ def paper_report_markdown(runs: dict[str, PaperRun], figure_names: list[str], ro
         lines += _assumptions_section(runs)
     claimed: set[str] = set()
     for scenario in _ordered(runs):
-        lines += _scenario_section(scenario, runs[scenario], figure_names,
-                                   raw_step if scenario == "paper-experiment" else None)
+        experiment = scenario == "paper-experiment"
+        lines += _scenario_section(scenario, runs[scenario], figure_names, raw_step if experiment else None,
+                                   settle_check if experiment else None)
         if scenario == "paper-tracking" and tracking_extra:
             lines += list(tracking_extra) + [""]
         claimed |= set(_scenario_figure_names(scenario, runs[scenario]))

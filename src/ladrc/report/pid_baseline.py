@@ -118,15 +118,16 @@ class PidBaseline:
     tuned_explanation: PidExplanation
 
 
-def tuned_pid_baseline(setup, name: str | None = None) -> PidBaseline:
-    """Tune the scenario's PID (default: its first) for its task and re-run it (compiled engine)."""
+def tuned_pid_baseline(setup, name: str | None = None, progress=None) -> PidBaseline:
+    """Tune the scenario's PID (default: its first) for its task and re-run it (compiled engine);
+    ``progress`` is :func:`ladrc.studies.tune.tune`'s."""
     from ..analysis import compute_metrics
     from ..scenario import run_setup
     from ..studies.tune import tune, with_parameters
 
     if name is None:
         name = next(c for c, s in setup.scenario.controllers.items() if s.type == "pid")
-    t = tune(setup, name)
+    t = tune(setup, name, progress=progress)
     tuned_setup = with_parameters(setup, name, {k: list(v) for k, v in t.best.params.items()})
     r = run_setup(tuned_setup, controllers=[name], engine="compiled")[name]
     m = None if r.diverged else compute_metrics(r)

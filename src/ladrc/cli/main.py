@@ -64,10 +64,10 @@ class _Steps:
         self._label, self._started = label, False
 
     def __call__(self, what: str) -> None:
+        self._bar.set_description(f"{self._label} [{what}]", refresh=False)  # n steps done, this one under way
         if self._started:
             self._bar.update(1)
         self._started = True
-        self._bar.set_description(f"{self._label} [{what}]", refresh=False)
 
     def close(self) -> None:
         if self._started:

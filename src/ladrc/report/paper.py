@@ -630,8 +630,9 @@ def _coupled_section(run: PaperRun, check: PaperRun | None = None) -> list[str]:
     sigma_y = measurement_std(sens.encoder_counts, sens.noise_std)
     lines = ["### What the coupled analysis finds", "",
              f"`ladrc analyze {run.setup.scenario.name}` linearizes the whole sampled loop on the coupled arm (gravity, "
-             "coupling, drive inertia, flexible joints, sensor and delay; friction and limits are not in it), frozen "
-             "at the start pose and at poses of the reference.", ""]
+             "coupling, viscous friction, drive inertia, flexible joints, the sensor and its delay; Coulomb and "
+             "Stribeck friction and the drives' limits are not in it), frozen at the start pose and at poses of the "
+             "reference.", ""]
     for name, poses in poses_of.items():
         start, along = poses[0], poses[1:]
         r, m = run.results[name], run.metrics[name]
@@ -697,6 +698,9 @@ def _coupled_section(run: PaperRun, check: PaperRun | None = None) -> list[str]:
                          f"factor 2 when the run is longer; the {fmt(long)} s value is the one to compare.")
         elif rc is not None and rc.diverged is not None:
             text += f" Run for {fmt(float(check.setup.scenario.duration))} s it diverges: {rc.diverged}"
+        else:
+            text += (" (`ladrc paper` runs the experiment longer to check it: "
+                     f"{fmt(SETTLE_CHECK_TIME_CONSTANTS)} time constants past its end.)")
         lines += [text, ""]
     return lines
 

@@ -659,6 +659,10 @@ def _coupled_section(run: PaperRun, check: PaperRun | None = None) -> list[str]:
             lines += [f"{name}'s run diverged ({r.diverged}), as the unstable poses allow.", ""]
             continue
         if unstable or not start.stable:
+            d = run.setup.plant.drives if run.setup.plant is not None else None
+            held_by = (", where the drives' Coulomb and Stribeck friction, which the linearization leaves out, "
+                       "resists the slow growth" if d is not None and (np.any(d.coulomb) or np.any(d.stribeck))
+                       else "")
             growth = max(p.max_real_s for p in [start] + unstable)
             left = next((p.t for p in along if p.t > unstable[-1].t and p.stable), None) if unstable else None
             bound = (f": by the frozen-time estimate a mode growing at {growth:+.3g} 1/s for the {fmt(left)} s "
@@ -666,7 +670,7 @@ def _coupled_section(run: PaperRun, check: PaperRun | None = None) -> list[str]:
                      "a transient on the way out, not a divergence") if left is not None else ""
             lines += [f"The run does not diverge: its largest error is {fmt(float(np.nanmax(m.max_error)))} rad "
                       f"(joint {int(np.nanargmax(m.max_error)) + 1}). The unstable poses are the start of the move, "
-                      f"near q0 and holding gravity{bound}.", ""]
+                      f"near q0{held_by}{bound}.", ""]
         if not np.isfinite(tau) or tau <= 0.1 * duration:
             continue
         sse = m.steady_state_error

@@ -2,8 +2,8 @@
 
 * dynamics: inverse dynamics, mass matrix and forward dynamics of the compiled
   serial-chain code against Pinocchio's RNEA, CRBA and ABA at random states, on
-  the paper arm and five URDF arms, two of them published ones (UR10, xArm7; 1e-10,
-  relative to the quantity's size);
+  the paper arm and eight URDF arms, four of them published ones (UR10, xArm7, Franka Panda,
+  KUKA iiwa), one with two prismatic joints (1e-10, relative to the quantity's size);
 * whole runs: ``simulate_compiled`` against ``simulate`` on the paper scenarios and on
   other arms, every logged field, 1e-9 rad on the angles over the whole run;
 * the tables that replace Python calls in the loop (reference, disturbance, noise,
@@ -48,6 +48,11 @@ ARMS = {
     "chain12": lambda: load_urdf(DATA / "chain12.urdf"),
     "ur10": lambda: load_urdf(DATA / "ur10.urdf"),
     "xarm7": lambda: load_urdf(DATA / "xarm7.urdf"),
+    # two prismatic joints (an unaligned axis, -z) between revolute ones, drive inertia and a payload
+    "slider": lambda: load_urdf(DATA / "slider.urdf").replace(armature=[0.1, 2.0, 0.05, 1.0, 0.01]).with_payload(
+        0.7, "l4", [0.01, 0.02, 0.03], [[1e-3, 0, 0], [0, 2e-3, 0], [0, 0, 1.5e-3]]),
+    "panda": lambda: load_urdf(DATA / "panda.urdf"),  # published; its finger joints locked
+    "iiwa": lambda: load_urdf(DATA / "iiwa.urdf"),  # published; its base link's inertial ignored
 }
 
 # ---------------------------------------------------------------------------------------------
@@ -194,7 +199,7 @@ def test_other_paper_scenarios_agree(name):
         _assert_same_run(rp, rc)
 
 
-@pytest.mark.parametrize("arm_name", ["arm7", "ur5-like", "chain12"])
+@pytest.mark.parametrize("arm_name", ["arm7", "ur5-like", "chain12", "slider"])
 @pytest.mark.slow
 def test_other_arms_agree_on_a_sine_with_both_controllers(arm_name):
     robot = ARMS[arm_name]()

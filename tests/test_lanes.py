@@ -69,23 +69,24 @@ def _lane_call(fn, *arrays):
     return flat
 
 
-@pytest.mark.parametrize("arm", ["paper-arm", "ur10.urdf", "xarm7.urdf", "chain12.urdf", "z1.urdf"])
+@pytest.mark.parametrize("arm", ["paper-arm", "ur10.urdf", "xarm7.urdf", "chain12.urdf", "z1.urdf", "slider.urdf"])
 def test_lane_dynamics_equal_the_scalar_functions_bit_for_bit(arm):
     """On the paper arm and on test arms of 6, 7 and 12 joints with other axes (published UR10, xArm7
-    and Z1; a 12-joint chain)."""
+    and Z1; a 12-joint chain) and one with two prismatic joints."""
     from pathlib import Path
 
     from ladrc.compiled import _lanes_generated as G
     from ladrc.compiled import dynamics as D
     from ladrc.compiled.kernel import _stage_angles
-    from ladrc.compiled.model import WS_COLS, chain_array, chain_from_pinocchio
+    from ladrc.compiled.model import PRISMATIC, WS_COLS, chain_array, chain_from_pinocchio
     from ladrc.robot import load_builtin, load_urdf
 
     rng = np.random.default_rng(7)
     robot = load_builtin(arm) if arm == "paper-arm" else load_urdf(Path(__file__).parent / "data" / arm)
     c0 = chain_array(chain_from_pinocchio(robot.model))
     n = c0.shape[0] - 1
-    inertial = np.arange(c0.shape[1]) >= 12  # mass, centre of mass, inertia, armature: varied per lane
+    cols = np.arange(c0.shape[1])
+    inertial = (cols >= 12) & (cols != PRISMATIC)  # mass, centre of mass, inertia, armature: varied per lane
     chains = np.stack([c0 * (1 + 0.1 * rng.standard_normal(c0.shape) * inertial) for _ in range(LANES)], axis=-1)
     q, v, tau = (rng.standard_normal((n, LANES)) for _ in range(3))
     v[0, 3] = 400.0  # an increment too large for the stage-angle series in one lane

@@ -292,12 +292,17 @@ def test_continuous_joints_have_one_angle_each():
         np.testing.assert_allclose(gravity_torque(robot, wrapped), gravity_torque(robot, q), rtol=0, atol=1e-12)
 
 
-def test_prismatic_joint_is_rejected_with_its_name():
-    with pytest.raises(RobotModelError) as info:
-        load_urdf(DATA / "prismatic.urdf")
-    msg = str(info.value)
-    assert "slide_joint" in msg and "prismatic" in msg
-    assert isinstance(info.value, InputError) and isinstance(info.value, ValueError)
+def test_prismatic_joint_is_a_controlled_joint_in_metres():
+    robot = load_urdf(DATA / "prismatic.urdf")
+    assert robot.joint_names == ("turn", "slide_joint") and robot.joint_types == ("revolute", "prismatic")
+    assert robot.units(1) == ("m", "m/s", "N") and robot.units(0) == ("rad", "rad/s", "N·m")
+    np.testing.assert_array_equal(robot.lower_limit, [-3.0, 0.0])
+    np.testing.assert_array_equal(robot.upper_limit, [3.0, 0.3])
+    np.testing.assert_array_equal(robot.effort_limit, [20.0, 50.0])
+    # the slide moves l2 (0.5 kg) along x: D_22 = 0.5 kg, and gravity does no work along x
+    q = np.array([0.3, 0.1])
+    assert mass_matrix(robot, q)[1, 1] == pytest.approx(0.5, abs=1e-12)
+    assert gravity_torque(robot, q)[1] == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("text", [
@@ -317,7 +322,7 @@ def test_malformed_xml_is_a_robot_model_error(text, tmp_path):
 def test_other_unusable_urdfs_are_robot_model_errors(tmp_path):
     with pytest.raises(RobotModelError, match="root element"):
         load_urdf_string("<sdf/>")
-    with pytest.raises(RobotModelError, match="no revolute or continuous joint"):
+    with pytest.raises(RobotModelError, match="no revolute, continuous or prismatic joint"):
         load_urdf_string("<robot name='x'><link name='a'/></robot>")
     with pytest.raises(RobotModelError, match="cannot read"):
         load_urdf(tmp_path / "missing.urdf")
@@ -348,8 +353,7 @@ def test_physical_checks_name_the_link_and_pass_the_real_arms(capfd):
     """Mass > 0, inertia positive definite and triangle-valid, finite numbers: each error names the
     link; the shipped and test URDFs all pass (their inertias are physical)."""
     for path in sorted(DATA.glob("*.urdf")):
-        if path.name not in ("prismatic.urdf",):
-            load_urdf(path)
+        load_urdf(path)
     text = builtin_urdf_text("paper-arm")
     link = ET.fromstring(text).findall("link")[1]
     name = link.get("name")

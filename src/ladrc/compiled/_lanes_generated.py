@@ -5,7 +5,7 @@ from numba import njit
 from ._jit import JIT
 from ._unmanaged import flat_load, flat_store
 from .layout import LANES
-from .model import ARMATURE, CHAIN_COLS, COM, GRAVITY, INERTIA, MASS, ROT, TRANS, WS_C, WS_COS, WS_L, WS_P, WS_COLS, WS_S, WS_SIN, WS_U, WS_W
+from .model import ARMATURE, CHAIN_COLS, COM, GRAVITY, INERTIA, MASS, PRISMATIC, ROT, TRANS, WS_C, WS_COS, WS_L, WS_P, WS_COLS, WS_Q, WS_S, WS_SIN, WS_U, WS_W
 
 #: Register rows each lane function needs (``regs``: shape (rows, lanes)).
 SET_ANGLES_REGS = 0
@@ -21,6 +21,7 @@ def set_angles_lanes(q, ws, regs):
         for _l in range(LANES):
             flat_store(ws, (i * WS_COLS + WS_COS) * LANES + _l, np.cos(flat_load(q, i * LANES + _l)))
             flat_store(ws, (i * WS_COLS + WS_SIN) * LANES + _l, np.sin(flat_load(q, i * LANES + _l)))
+            flat_store(ws, (i * WS_COLS + WS_Q) * LANES + _l, flat_load(q, i * LANES + _l))
 
 
 @njit(**JIT)
@@ -89,20 +90,26 @@ def link_frames_lanes(chain, n, ws, regs):
             ox = pox + (p00 * px + p01 * py + p02 * pz)
             oy = poy + (p10 * px + p11 * py + p12 * pz)
             oz = poz + (p20 * px + p21 * py + p22 * pz)
-            cq = flat_load(ws, (i * WS_COLS + WS_COS) * LANES + _l)
-            sq = flat_load(ws, (i * WS_COLS + WS_SIN) * LANES + _l)
+            pj = flat_load(chain, (i * CHAIN_COLS + PRISMATIC) * LANES + _l)
+            rj = 1.0 - pj
+            cq = rj * flat_load(ws, (i * WS_COLS + WS_COS) * LANES + _l) + pj
+            sq = rj * flat_load(ws, (i * WS_COLS + WS_SIN) * LANES + _l)
             w00 = cq * t00 + sq * t01
             w01 = cq * t01 - sq * t00
             w10 = cq * t10 + sq * t11
             w11 = cq * t11 - sq * t10
             w20 = cq * t20 + sq * t21
             w21 = cq * t21 - sq * t20
-            flat_store(ws, (i * WS_COLS + WS_S) * LANES + _l, oy * az - oz * ay)
-            flat_store(ws, (i * WS_COLS + (WS_S + 1)) * LANES + _l, oz * ax - ox * az)
-            flat_store(ws, (i * WS_COLS + (WS_S + 2)) * LANES + _l, ox * ay - oy * ax)
-            flat_store(ws, (i * WS_COLS + (WS_S + 3)) * LANES + _l, ax)
-            flat_store(ws, (i * WS_COLS + (WS_S + 4)) * LANES + _l, ay)
-            flat_store(ws, (i * WS_COLS + (WS_S + 5)) * LANES + _l, az)
+            flat_store(ws, (i * WS_COLS + WS_S) * LANES + _l, rj * (oy * az - oz * ay) + pj * ax)
+            flat_store(ws, (i * WS_COLS + (WS_S + 1)) * LANES + _l, rj * (oz * ax - ox * az) + pj * ay)
+            flat_store(ws, (i * WS_COLS + (WS_S + 2)) * LANES + _l, rj * (ox * ay - oy * ax) + pj * az)
+            flat_store(ws, (i * WS_COLS + (WS_S + 3)) * LANES + _l, rj * ax)
+            flat_store(ws, (i * WS_COLS + (WS_S + 4)) * LANES + _l, rj * ay)
+            flat_store(ws, (i * WS_COLS + (WS_S + 5)) * LANES + _l, rj * az)
+            dq = pj * flat_load(ws, (i * WS_COLS + WS_Q) * LANES + _l)
+            ox = ox + dq * ax
+            oy = oy + dq * ay
+            oz = oz + dq * az
             mi = flat_load(chain, (i * CHAIN_COLS + MASS) * LANES + _l)
             lcx = flat_load(chain, (i * CHAIN_COLS + COM) * LANES + _l)
             lcy = flat_load(chain, (i * CHAIN_COLS + (COM + 1)) * LANES + _l)
@@ -555,6 +562,7 @@ def _stage_angles_lanes(cb, sb, c, vel, qs, ws, regs):
             cm = d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0 - d2 * (1.0 / 3628800.0 - d2 / 479001600.0)))))
             flat_store(ws, (j * WS_COLS + WS_COS) * LANES + _l, flat_load(cb, j * LANES + _l) - (flat_load(sb, j * LANES + _l) * sd + flat_load(cb, j * LANES + _l) * cm))
             flat_store(ws, (j * WS_COLS + WS_SIN) * LANES + _l, flat_load(sb, j * LANES + _l) + (flat_load(cb, j * LANES + _l) * sd - flat_load(sb, j * LANES + _l) * cm))
+            flat_store(ws, (j * WS_COLS + WS_Q) * LANES + _l, flat_load(qs, j * LANES + _l))
     for j in range(qs.shape[0] // LANES):
         for _l in range(LANES):
             if abs(c * flat_load(vel, j * LANES + _l)) > 0.25:

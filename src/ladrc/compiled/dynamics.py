@@ -1,16 +1,20 @@
-"""Rigid-body dynamics of a serial revolute chain, compiled with Numba.
+"""Rigid-body dynamics of a serial chain of revolute and prismatic joints, compiled with Numba.
 
 Every quantity is expressed in the base frame and referred to the base origin
 ("world" spatial vectors in Featherstone's notation, linear part first like
-Pinocchio): joint ``i`` moves along ``S_i = (o_i × a_i, a_i)`` (``a_i`` its unit
-axis, ``o_i`` its origin), link ``i`` has the rigid-body inertia
+Pinocchio): joint ``i`` moves along ``S_i = (o_i × a_i, a_i)`` (revolute: ``a_i`` its unit
+axis, ``o_i`` its origin) or ``S_i = (a_i, 0)`` (prismatic: it slides its child's frame by
+``q_i a_i``; ``q_i`` in m, ``tau_i`` in N), link ``i`` has the rigid-body inertia
 ``(m_i, h_i = m_i c_i, I_O,i)`` about the base origin. In this form no spatial
 transform is needed from link to link: velocities, accelerations and
 (articulated) inertias just add along the chain, and each pass is a few hundred
 flops per joint on 3-vectors, in registers.
 
 * :func:`link_frames` — forward kinematics: ``S_i`` and the link inertias at ``q`` (:func:`frames`: with
-  the angles' cosines and sines);
+  the angles' cosines and sines). One formula serves both joint kinds: the chain's 0/1 column
+  ``PRISMATIC`` (``p``) blends them, ``cos``/``sin`` of the turn become ``(1 - p) cos q + p``,
+  ``(1 - p) sin q`` and the slide ``p q``, so a revolute joint's arithmetic is unchanged bit for bit and
+  no joint takes a branch;
 * :func:`aba` — forward dynamics by the articulated-body algorithm (what the simulator uses);
 * :func:`rnea` — inverse dynamics ``tau = D(q) a + C(q, v) v + G(q)``;
 * :func:`crba` — the mass matrix ``D(q)``.
@@ -30,8 +34,8 @@ import numpy as np
 from numba import njit
 
 from ._jit import JIT
-from .model import (ARMATURE, COM, GRAVITY, INERTIA, MASS, ROT, TRANS, WS_C, WS_COLS, WS_COS, WS_L, WS_P, WS_S, WS_SIN, WS_U,
-                    WS_W, chain_array, workspace)
+from .model import (ARMATURE, COM, GRAVITY, INERTIA, MASS, PRISMATIC, ROT, TRANS, WS_C, WS_COLS, WS_COS, WS_L, WS_P,
+                    WS_Q, WS_S, WS_SIN, WS_U, WS_W, chain_array, workspace)
 
 __all__ = ["JIT", "WS_COLS", "chain_array", "workspace", "set_angles", "link_frames", "frames", "aba",
            "aba_at_angles", "rnea", "crba"]
@@ -40,17 +44,19 @@ __all__ = ["JIT", "WS_COLS", "chain_array", "workspace", "set_angles", "link_fra
 
 @njit(**JIT)
 def set_angles(q, ws):
-    """Store ``cos q_i`` and ``sin q_i`` (``q``: shape (n,), rad) where :func:`link_frames` reads them."""
+    """Store ``q_i``, ``cos q_i`` and ``sin q_i`` (``q``: shape (n,), rad or m) where :func:`link_frames`
+    reads them."""
     for i in range(q.shape[0]):
         ws[i, WS_COS] = np.cos(q[i])
         ws[i, WS_SIN] = np.sin(q[i])
+        ws[i, WS_Q] = q[i]
 
 
 @njit(inline="always", **JIT)
 def link_frames(chain, n, ws):
-    """Forward kinematics at the angles whose cosines and sines are in ``ws`` (see :func:`set_angles`).
+    """Forward kinematics at the joint values whose cosines and sines are in ``ws`` (see :func:`set_angles`).
 
-    Writes ``S_i = (o_i × a_i, a_i)`` (columns ``WS_S``) and ``L_i = (m, h_x, h_y, h_z,
+    Writes ``S_i`` (columns ``WS_S``: ``(o_i × a_i, a_i)`` revolute, ``(a_i, 0)`` prismatic) and ``L_i = (m, h_x, h_y, h_z,
     I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)`` (columns ``WS_L``): link ``i``'s mass, first
     moment ``m c`` (kg·m) and rotational inertia about the base origin (kg·m²), base axes.
     """
@@ -92,20 +98,27 @@ def link_frames(chain, n, ws):
         ox = pox + (p00 * px + p01 * py + p02 * pz)
         oy = poy + (p10 * px + p11 * py + p12 * pz)
         oz = poz + (p20 * px + p21 * py + p22 * pz)
-        cq = ws[i, WS_COS]
-        sq = ws[i, WS_SIN]
+        pj = chain[i, PRISMATIC]
+        rj = 1.0 - pj
+        cq = rj * ws[i, WS_COS] + pj
+        sq = rj * ws[i, WS_SIN]
         w00 = cq * t00 + sq * t01
         w01 = cq * t01 - sq * t00
         w10 = cq * t10 + sq * t11
         w11 = cq * t11 - sq * t10
         w20 = cq * t20 + sq * t21
         w21 = cq * t21 - sq * t20
-        ws[i, WS_S] = oy * az - oz * ay
-        ws[i, WS_S + 1] = oz * ax - ox * az
-        ws[i, WS_S + 2] = ox * ay - oy * ax
-        ws[i, WS_S + 3] = ax
-        ws[i, WS_S + 4] = ay
-        ws[i, WS_S + 5] = az
+        ws[i, WS_S] = rj * (oy * az - oz * ay) + pj * ax
+        ws[i, WS_S + 1] = rj * (oz * ax - ox * az) + pj * ay
+        ws[i, WS_S + 2] = rj * (ox * ay - oy * ax) + pj * az
+        ws[i, WS_S + 3] = rj * ax
+        ws[i, WS_S + 4] = rj * ay
+        ws[i, WS_S + 5] = rj * az
+        # the child's origin: a prismatic joint slides it by q a
+        dq = pj * ws[i, WS_Q]
+        ox = ox + dq * ax
+        oy = oy + dq * ay
+        oz = oz + dq * az
         mi = chain[i, MASS]
         lcx = chain[i, COM]
         lcy = chain[i, COM + 1]
@@ -166,9 +179,11 @@ def frames(chain, q, ws):
 
 @njit(**JIT)
 def aba(chain, q, v, tau, ws, out):
-    """Forward dynamics: ``out = D(q)^{-1} (tau - C(q, v) v - G(q))``, shape (n,), rad/s².
+    """Forward dynamics: ``out = D(q)^{-1} (tau - C(q, v) v - G(q))``, shape (n,), rad/s² (m/s² on a
+    prismatic joint).
 
-    ``q`` (rad), ``v`` (rad/s), ``tau`` (N·m): shape (n,). ``ws``: :func:`workspace`.
+    ``q`` (rad), ``v`` (rad/s), ``tau`` (N·m): shape (n,); on a prismatic joint m, m/s, N.
+    ``ws``: :func:`workspace`.
     """
     set_angles(q, ws)
     aba_at_angles(chain, v, tau, ws, out)
@@ -176,7 +191,7 @@ def aba(chain, q, v, tau, ws, out):
 
 @njit(**JIT)
 def aba_at_angles(chain, v, tau, ws, out):
-    """:func:`aba` at the angles already stored in ``ws`` by :func:`set_angles` (or an equivalent)."""
+    """:func:`aba` at the joint values already stored in ``ws`` by :func:`set_angles` (or an equivalent)."""
     n = v.shape[0]
     link_frames(chain, n, ws)
     # pass 1: velocities, velocity-product accelerations c_i = (V_i × S_i) v_i, bias forces V ×* (I V)
@@ -368,7 +383,8 @@ def aba_at_angles(chain, v, tau, ws, out):
 
 @njit(**JIT)
 def rnea(chain, q, v, a, ws, out):
-    """Inverse dynamics: ``out = D(q) a + C(q, v) v + G(q)``, shape (n,), N·m (armature included)."""
+    """Inverse dynamics: ``out = D(q) a + C(q, v) v + G(q)``, shape (n,), N·m (N on a prismatic joint;
+    armature included)."""
     n = q.shape[0]
     frames(chain, q, ws)
     vx = 0.0
@@ -446,7 +462,8 @@ def rnea(chain, q, v, a, ws, out):
 
 @njit(**JIT)
 def crba(chain, q, ws, M):
-    """Mass matrix ``M = D(q)``, shape (n, n), kg·m², symmetric, armature on the diagonal."""
+    """Mass matrix ``M = D(q)``, shape (n, n), kg·m² (kg·m, kg on prismatic rows and columns), symmetric,
+    armature on the diagonal."""
     n = q.shape[0]
     frames(chain, q, ws)
     cm = 0.0

@@ -40,7 +40,7 @@ from ._jit import JIT, register_marked
 from ._unmanaged import unmanaged
 from .dynamics import WS_COLS, aba_at_angles, crba, rnea, set_angles
 from .layout import DIVERGED, OK
-from .model import WS_COS, WS_SIN
+from .model import WS_COS, WS_Q, WS_SIN
 
 register_marked()
 
@@ -48,7 +48,8 @@ register_marked()
 @njit(**JIT)
 def _stage_angles(cb, sb, c, vel, qs, ws):
     """cos and sin of ``qs = q + c vel`` into ``ws``, from those of ``q`` (``cb``, ``sb``) by the
-    addition theorem with short series for the small increment (direct evaluation when it is large).
+    addition theorem with short series for the small increment (direct evaluation when it is large),
+    and ``qs`` itself (a prismatic joint's displacement).
 
     The series are exact to below 1e-17 for ``|c vel| <= 0.25``; the result differs from
     ``cos(qs)``, ``sin(qs)`` by a few units in the last place (``qs`` itself is rounded).
@@ -62,6 +63,7 @@ def _stage_angles(cb, sb, c, vel, qs, ws):
                                                                                     - d2 / 479001600.0)))))
         ws[j, WS_COS] = cb[j] - (sb[j] * sd + cb[j] * cm)
         ws[j, WS_SIN] = sb[j] + (cb[j] * sd - sb[j] * cm)
+        ws[j, WS_Q] = qs[j]
     for j in range(qs.shape[0]):  # then direct evaluation where the increment is large
         if abs(c * vel[j]) > 0.25:
             ws[j, WS_COS] = np.cos(qs[j])

@@ -311,8 +311,8 @@ def generate() -> str:
               ':data:`ladrc.compiled.lanes.SPECS`: do not edit."""\n'
               "import numpy as np\nfrom numba import njit\n\n"
               "from ._jit import JIT\nfrom ._unmanaged import flat_load, flat_store\nfrom .layout import LANES\n"
-              "from .model import ARMATURE, CHAIN_COLS, COM, GRAVITY, INERTIA, MASS, ROT, TRANS, WS_C, WS_COS, WS_L, WS_P, "
-              "WS_COLS, WS_S, WS_SIN, WS_U, WS_W\n\n"
+              "from .model import ARMATURE, CHAIN_COLS, COM, GRAVITY, INERTIA, MASS, PRISMATIC, ROT, TRANS, WS_C, WS_COS, "
+              "WS_L, WS_P, WS_COLS, WS_Q, WS_S, WS_SIN, WS_U, WS_W\n\n"
               "#: Register rows each lane function needs (``regs``: shape (rows, lanes)).\n" + regs + "\n")
     return header + "\n\n" + "\n\n\n".join(fns) + "\n"
 

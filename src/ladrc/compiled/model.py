@@ -1,4 +1,4 @@
-"""A serial revolute chain as flat arrays, extracted from a Pinocchio model.
+"""A serial chain of revolute and prismatic joints as flat arrays, extracted from a Pinocchio model.
 
 The compiled kernels do not call Pinocchio: they read the chain from a
 :class:`ChainModel`, whose arrays are taken once from ``Plant.robot.model``
@@ -7,9 +7,10 @@ The compiled kernels do not call Pinocchio: they read the chain from a
 Frames. Pinocchio places joint ``i`` at ``jointPlacements[i]`` in its parent's
 frame and rotates it by ``exp(q_i [a_i]×)`` about the joint axis ``a_i``
 (``JointModelRX/RY/RZ``: a unit axis; ``JointModelRevoluteUnaligned``: any unit
-vector). Each joint frame is re-expressed here in a constant frame ``i'`` whose
+vector), or translates it by ``q_i a_i`` along the axis (``JointModelPX/PY/PZ``,
+``JointModelPrismaticUnaligned``; ``q_i`` in m). Each joint frame is re-expressed here in a constant frame ``i'`` whose
 z axis is ``a_i`` (``x_i = Q_i x_i'``, ``Q_i e_z = a_i``), so every joint of the
-chain turns about its own z axis; placements and link inertias are rotated
+chain turns about (or slides along) its own z axis; placements and link inertias are rotated
 accordingly. For the axes x, ±y, z, ``Q_i`` is a signed permutation and the
 re-expression is exact.
 """
@@ -22,13 +23,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Pinocchio joint models the compiled path accepts (one revolute degree of freedom, nq = nv = 1).
-SUPPORTED_JOINTS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+#: Pinocchio joint models the compiled path accepts (one degree of freedom, nq = nv = 1), revolute ...
+REVOLUTE_JOINTS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+#: ... and prismatic.
+PRISMATIC_JOINTS = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
+SUPPORTED_JOINTS = REVOLUTE_JOINTS + PRISMATIC_JOINTS
 
 
 @dataclass(frozen=True)
 class ChainModel:
-    """Constant arrays of an ``n``-joint serial revolute chain (frames ``i'``, see the module doc).
+    """Constant arrays of an ``n``-joint serial chain (frames ``i'``, see the module doc).
 
     Attributes
     ----------
@@ -48,6 +52,8 @@ class ChainModel:
         Gravity in the base frame.
     axis : ndarray, shape (n, 3)
         The joint axes in Pinocchio's joint frames (for reference; the kernels use ``e_z``).
+    prismatic : ndarray, shape (n,)
+        1.0 where joint ``i`` is prismatic (``q_i`` in m, ``tau_i`` in N), 0.0 where it is revolute.
     """
 
     rotation: np.ndarray
@@ -58,6 +64,7 @@ class ChainModel:
     armature: np.ndarray
     gravity: np.ndarray
     axis: np.ndarray
+    prismatic: np.ndarray
 
     @property
     def n(self) -> int:
@@ -92,17 +99,14 @@ def _axis_frame_of(axis: tuple[float, float, float]) -> np.ndarray:
 
 
 def joint_axis(joint) -> np.ndarray | None:
-    """The unit axis of a Pinocchio revolute joint model, or ``None`` when the joint type is not supported."""
+    """The unit axis of a Pinocchio revolute or prismatic joint model, or ``None`` when the joint type is
+    not supported."""
     name = joint.shortname()
-    if name == "JointModelRX":
-        return np.array([1.0, 0.0, 0.0])
-    if name == "JointModelRY":
-        return np.array([0.0, 1.0, 0.0])
-    if name == "JointModelRZ":
-        return np.array([0.0, 0.0, 1.0])
-    if name == "JointModelRevoluteUnaligned":
+    if name not in SUPPORTED_JOINTS:
+        return None
+    if name.endswith("Unaligned"):
         return np.array(joint.extract().axis, dtype=float)
-    return None
+    return np.eye(3)["XYZ".index(name[-1])]
 
 
 def unsupported_model_reason(model) -> str | None:
@@ -119,7 +123,7 @@ def unsupported_model_reason(model) -> str | None:
 
 
 def chain_from_pinocchio(model) -> ChainModel:
-    """Extract a :class:`ChainModel` from a Pinocchio model of a serial revolute chain.
+    """Extract a :class:`ChainModel` from a Pinocchio model of a serial chain of revolute and prismatic joints.
 
     Parameters
     ----------
@@ -129,7 +133,7 @@ def chain_from_pinocchio(model) -> ChainModel:
     Raises
     ------
     ValueError
-        The model is not a serial chain of supported revolute joints.
+        The model is not a serial chain of supported joints.
     """
     reason = unsupported_model_reason(model)
     if reason is not None:
@@ -141,6 +145,7 @@ def chain_from_pinocchio(model) -> ChainModel:
     com = np.empty((n, 3))
     inertia = np.empty((n, 3, 3))
     axes = np.empty((n, 3))
+    prismatic = np.array([float(model.joints[i + 1].shortname() in PRISMATIC_JOINTS) for i in range(n)])
     q_prev = np.eye(3)
     for i in range(n):
         jid = i + 1
@@ -161,22 +166,23 @@ def chain_from_pinocchio(model) -> ChainModel:
         arm = np.zeros(n)
     grav = np.array(model.gravity.linear, dtype=float).copy()
     return ChainModel(np.ascontiguousarray(rot), np.ascontiguousarray(trans), mass, np.ascontiguousarray(com),
-                      np.ascontiguousarray(inertia), arm, grav, axes)
+                      np.ascontiguousarray(inertia), arm, grav, axes, prismatic)
 
 
 #: Columns of the packed chain array (one row per joint, then one row holding gravity).
-ROT, TRANS, MASS, COM, INERTIA, ARMATURE, CHAIN_COLS = 0, 9, 12, 13, 16, 22, 23
+ROT, TRANS, MASS, COM, INERTIA, ARMATURE, PRISMATIC, CHAIN_COLS = 0, 9, 12, 13, 16, 22, 23, 24
 #: Columns of the gravity row (row ``n``) of the chain array.
 GRAVITY = 0
-#: Column blocks of the workspace array (one row per joint); WS_COS, WS_SIN hold cos q_i, sin q_i.
-WS_S, WS_L, WS_C, WS_P, WS_U, WS_W, WS_COS, WS_SIN, WS_COLS = 0, 6, 16, 22, 28, 34, 36, 37, 38
+#: Column blocks of the workspace array (one row per joint); WS_COS, WS_SIN hold cos q_i, sin q_i, WS_Q
+#: holds q_i (a prismatic joint's displacement).
+WS_S, WS_L, WS_C, WS_P, WS_U, WS_W, WS_COS, WS_SIN, WS_Q, WS_COLS = 0, 6, 16, 22, 28, 34, 36, 37, 38, 39
 
 
 def chain_array(chain: ChainModel) -> np.ndarray:
-    """The chain packed as the one array the compiled functions take, shape (n + 1, 23).
+    """The chain packed as the one array the compiled functions take, shape (n + 1, 24).
 
     Row ``i < n``: rotation (9, row-major), translation (3), mass, centre of mass (3),
-    inertia ``xx, xy, xz, yy, yz, zz`` (6), armature. Row ``n``: gravity (3), zeros.
+    inertia ``xx, xy, xz, yy, yz, zz`` (6), armature, prismatic (1.0 or 0.0). Row ``n``: gravity (3), zeros.
     """
     n = chain.n
     out = np.zeros((n + 1, CHAIN_COLS))
@@ -188,10 +194,11 @@ def chain_array(chain: ChainModel) -> np.ndarray:
     out[:n, INERTIA:INERTIA + 6] = np.column_stack([I[:, 0, 0], I[:, 0, 1], I[:, 0, 2], I[:, 1, 1], I[:, 1, 2],
                                                     I[:, 2, 2]])
     out[:n, ARMATURE] = chain.armature
+    out[:n, PRISMATIC] = chain.prismatic
     out[n, GRAVITY:GRAVITY + 3] = chain.gravity
     return out
 
 
 def workspace(n: int) -> np.ndarray:
-    """Scratch array for an ``n``-joint chain, shape (n, 38)."""
+    """Scratch array for an ``n``-joint chain, shape (n, 39)."""
     return np.zeros((n, WS_COLS))

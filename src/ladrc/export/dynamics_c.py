@@ -339,8 +339,13 @@ def chain_dynamics_c(chain: ChainModel, prefix: str, real: Precision = "double",
     Raises
     ------
     InputError
-        Bad prefix, precision or ``viscous`` length, or a non-finite constant.
+        Bad prefix, precision or ``viscous`` length, a non-finite constant, or a prismatic joint (this
+        emitter writes revolute joints only; the compiled dynamics have both).
     """
+    if np.any(chain.prismatic):
+        raise InputError("C export: the arm has prismatic joints (joints "
+                         f"{[int(i) + 1 for i in np.flatnonzero(chain.prismatic)]}); the C dynamics are written for "
+                         "revolute joints only")
     if not isinstance(prefix, str) or not _PREFIX.fullmatch(prefix):
         raise InputError(f"prefix: expected a lower-case C identifier, got {prefix!r}")
     num = _Num(real)

@@ -4,15 +4,37 @@ A :class:`Robot` is immutable structure (kinematics, inertias, friction,
 limits). Dynamics are free functions in :mod:`ladrc.robot.dynamics` that take
 the robot and return fresh arrays.
 
-Only serial chains of revolute joints are accepted (URDF ``revolute`` or
-``continuous``; ``fixed`` joints are merged). ``continuous`` joints are read as
-revolute joints without position limits, so that every joint has one angle
-``q_j`` (rad) and one velocity ``v_j`` (rad/s). Geometry (``<visual>``,
-``<collision>``, mesh references such as ``package://``) is never loaded.
+The controlled joints form one serial chain of revolute and prismatic joints (URDF
+``revolute``, ``continuous`` or ``prismatic``; ``fixed`` joints are merged).
+``continuous`` joints are read as revolute joints without position limits. Every
+controlled joint has one coordinate ``q_j`` and one velocity ``v_j``: rad and rad/s
+on a revolute joint, m and m/s on a prismatic one (its torque ``tau_j`` is then a
+force in N). Any other moving joint is *locked*: fixed at a value, merged into its
+parent link (:func:`pinocchio.buildReducedModel`). Which joints are controlled and
+where the others are locked (:func:`load_urdf_string`):
+
+* ``controlled`` (scenario ``[robot] controlled``) names the controlled joints;
+  every other moving joint is locked;
+* ``locked`` (``[robot] locked = {name = value}``) fixes the joints it names at
+  those values (rad or m, inside the joint's limits);
+* by default the gripper's joints are locked at their lower limit: a prismatic
+  joint whose name or child link says ``finger``, ``gripper`` or ``hand``, a
+  revolute joint whose name or child link says ``finger`` or ``gripper``, and
+  every mimic joint; a mimic joint (``<mimic joint= multiplier= offset=>``)
+  follows its leader: locked at ``multiplier · q_leader + offset`` when its leader
+  is locked, refused when its leader is controlled (the serial-chain dynamics have
+  no coupled joints).
+
+The links fixed to the base (the root link and those joined to it by ``fixed``
+joints) move with no joint: their ``<inertial>`` plays no part in the dynamics, and
+one that is not physical (e.g. mass 0 with a non-zero inertia) is ignored with a
+note (:attr:`Robot.notes`). Geometry (``<visual>``, ``<collision>``, mesh references
+such as ``package://``) is never loaded.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -22,6 +44,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Literal, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -32,22 +55,79 @@ from ..files import MAX_URDF_BYTES, read_input_text
 #: Built-in models shipped inside the package, by name.
 BUILTIN_MODELS: dict[str, str] = {"paper-arm": "paper_arm.urdf"}
 
-_MOVING = {"revolute", "continuous"}
+_MOVING = {"revolute", "continuous", "prismatic"}
 _ACCEPTED = _MOVING | {"fixed"}
+#: What a joint kind's coordinate, velocity and effort are measured in.
+JointType = Literal["revolute", "prismatic"]
+UNITS: dict[str, tuple[str, str, str]] = {"revolute": ("rad", "rad/s", "N·m"), "prismatic": ("m", "m/s", "N")}
+#: Words that mark a gripper's joint (in the joint's name or its child link's), lower case.
+_GRIPPER_PRISMATIC = ("finger", "gripper", "hand")
+_GRIPPER_REVOLUTE = ("finger", "gripper")
+#: Words that mark a gripper's link: the flange (the default payload frame) stops before it.
+_GRIPPER_LINK = ("finger", "gripper", "hand")
+
+
+def _says(name: str, words: Sequence[str]) -> bool:
+    low = name.lower()
+    return any(w in low for w in words)
+
+
+def flange_frame(model: pin.Model) -> str:
+    """The flange of a serial chain: the default frame of the payload.
+
+    Start at the child link of the last joint (its ``BODY`` frame) and follow the
+    ``fixed`` joints below it while the link they lead to does not say ``finger``, ``gripper`` or
+    ``hand``; where several ``fixed`` joints leave one link, only to a link named ``tool0`` or one
+    whose name says ``flange``. The paper arm: ``link6`` → ``tool0``; the UR10: ``wrist_3_link`` →
+    ``tool0`` (not ``ee_link``); the Franka Panda: ``panda_link7`` → ``panda_link8`` (not the hand or a
+    finger tip); the KUKA iiwa: ``lbr_iiwa_link_7``.
+    """
+    last = model.njoints - 1
+    frames = model.frames
+    current = next((i for i, f in enumerate(frames) if f.type == pin.FrameType.BODY and f.parentJoint == last
+                    and frames[f.parentFrame].type == pin.FrameType.JOINT), None)
+    if current is None:  # no link after the last joint: its own frame
+        return str(model.names[last])
+    while True:
+        fixed = {i for i, f in enumerate(frames) if f.type == pin.FrameType.FIXED_JOINT and f.parentFrame == current}
+        bodies = [i for i, f in enumerate(frames) if f.type == pin.FrameType.BODY and f.parentFrame in fixed]
+        if len(bodies) > 1:  # a branch: only a link that says it is the flange continues it
+            bodies = [i for i in bodies if _flange_name(frames[i].name)][:1]
+        if len(bodies) != 1 or _says(frames[bodies[0]].name, _GRIPPER_LINK):
+            break
+        current = bodies[0]
+    return str(frames[current].name)
+
+
+def _flange_name(name: str) -> bool:
+    """A link named ``tool0`` (ROS-Industrial's flange) or one whose name says ``flange``."""
+    return name.lower() == "tool0" or "flange" in name.lower()
+
+
+def _frame_id(model: pin.Model, name: str) -> int | None:
+    """The frame named ``name`` (a link's ``BODY`` frame before a joint's of the same name), or ``None``."""
+    found = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not found:
+        return None
+    bodies = [i for i in found if model.frames[i].type == pin.FrameType.BODY]
+    return (bodies or found)[0]
 
 
 @dataclass(frozen=True, eq=False)
 class Robot:
-    """A fixed-base serial arm with ``n`` revolute joints.
+    """A fixed-base serial arm with ``n`` controlled revolute or prismatic joints.
+
+    Units per joint (:data:`UNITS`): rad, rad/s, N·m on a revolute joint; m, m/s, N on a
+    prismatic one. Below, "rad" and "N·m" stand for either.
 
     Attributes
     ----------
     name : str
         Model name (the URDF ``<robot name>`` or the built-in name).
     urdf_model : pinocchio.Model
-        The rigid-body model as loaded from the URDF. Treat as read-only.
+        The rigid-body model as loaded from the URDF, the locked joints merged. Treat as read-only.
     joint_names : tuple of str, length n
-        Moving joints in chain order.
+        Controlled joints in chain order.
     viscous_friction : ndarray, shape (n,), N·m·s/rad
         Viscous friction applied by the plant, ``tau_f = -viscous_friction * v``.
     effort_limit : ndarray, shape (n,), N·m
@@ -60,14 +140,31 @@ class Robot:
         Reflected rotor inertia added to each joint's diagonal of ``D(q)``
         (``gear_ratio² · motor_inertia`` of a rigid geared joint; 0 for bare links).
     payload_mass : float, kg
-        A point mass carried at the tool point (see :attr:`payload_point`).
+        The payload's mass (see :attr:`payload_frame`).
+    joint_types : tuple of {"revolute", "prismatic"}, length n
+        Each controlled joint's kind (default: every joint revolute).
+    lower_limit, upper_limit : ndarray, shape (n,), rad
+        The URDF ``<limit lower upper>`` (``-inf``, ``inf`` on a continuous joint; default unlimited).
+    locked : tuple of (str, float)
+        The locked joints and the value each is fixed at (rad or m), in URDF order.
+    notes : tuple of str
+        One-line notes on how the URDF was read (joints locked by default, a base link's
+        inertial ignored): said on stderr and in the report.
+    payload_frame : str or None
+        The URDF link or frame the payload is attached to; ``None``: the flange
+        (:func:`flange_frame`).
+    payload_com : ndarray, shape (3,), m
+        The payload's centre of mass in :attr:`payload_frame` (default its origin).
+    payload_inertia : ndarray, shape (3, 3), kg·m²
+        The payload's rotational inertia about its centre of mass, axes of :attr:`payload_frame`
+        (default 0: a point mass).
     model : pinocchio.Model
         The effective model used by the dynamics: ``urdf_model`` with the armature
         and the payload. Gravity ``[0, 0, -9.81]`` m/s². Treat as read-only.
+    payload_joint : int
+        Index (0-based) of the joint whose link carries the payload.
     payload_point : ndarray, shape (3,), m
-        Where the payload sits, in the last joint's frame: the origin of the last
-        frame attached to the last joint (a fixed tool/flange link), else the
-        last link's centre of mass.
+        The payload's centre of mass in that joint's frame.
     """
 
     name: str
@@ -79,40 +176,83 @@ class Robot:
     source: str
     armature: np.ndarray = None
     payload_mass: float = 0.0
+    joint_types: tuple[str, ...] | None = None
+    lower_limit: np.ndarray | None = None
+    upper_limit: np.ndarray | None = None
+    locked: tuple[tuple[str, float], ...] = ()
+    notes: tuple[str, ...] = ()
+    payload_frame: str | None = None
+    payload_com: np.ndarray | None = None
+    payload_inertia: np.ndarray | None = None
     model: pin.Model = field(init=False, repr=False)
+    payload_joint: int = field(init=False, repr=False)
     payload_point: np.ndarray = field(init=False, repr=False)
     _data: pin.Data = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         base = self.urdf_model
+        n = int(base.nv)
         model = pin.Model(base)  # private copy: armature and payload live in it
         arm = np.zeros(model.nv) if self.armature is None else np.array(self.armature, dtype=float)
         model.armature = arm
-        last = model.njoints - 1
-        point = np.array(model.inertias[last].lever)
-        for frame in model.frames:
-            if frame.parentJoint == last and frame.type in (pin.FrameType.BODY, pin.FrameType.FIXED_JOINT):
-                point = np.array(frame.placement.translation)
+        set_ = lambda key, value: object.__setattr__(self, key, value)  # noqa: E731
+        set_("joint_types", tuple(self.joint_types) if self.joint_types is not None else ("revolute",) * n)
+        set_("lower_limit", np.full(n, -np.inf) if self.lower_limit is None else self.lower_limit)
+        set_("upper_limit", np.full(n, np.inf) if self.upper_limit is None else self.upper_limit)
+        set_("locked", tuple((str(k), float(v)) for k, v in self.locked))
+        set_("notes", tuple(self.notes))
+        frame = flange_frame(base) if self.payload_frame is None else self.payload_frame
+        fid = _frame_id(base, frame)
+        if fid is None:
+            raise RobotModelError(f"robot.payload.frame: no link or frame {_short(frame)} in {self.source} "
+                                  f"(the flange is {flange_frame(base)!r})")
+        f = base.frames[fid]
+        if f.parentJoint == 0:
+            raise RobotModelError(f"robot.payload.frame: {_short(frame)} is fixed to the base: a payload there moves "
+                                  f"with no joint (the flange is {flange_frame(base)!r})")
+        com = np.zeros(3) if self.payload_com is None else np.array(self.payload_com, dtype=float).reshape(3)
+        inertia = (np.zeros((3, 3)) if self.payload_inertia is None
+                   else np.array(self.payload_inertia, dtype=float).reshape(3, 3))
+        point = np.array(f.placement.act(com))
         if not (np.isfinite(self.payload_mass) and self.payload_mass >= 0):
             raise RobotModelError(f"robot.payload_mass: must be finite and >= 0, got {self.payload_mass!r}")
         if self.payload_mass > 0:
-            model.inertias[last] = model.inertias[last] + pin.Inertia(float(self.payload_mass), point,
-                                                                       np.zeros((3, 3)))
-        object.__setattr__(self, "model", model)
-        object.__setattr__(self, "payload_point", point)
-        object.__setattr__(self, "armature", arm)
-        object.__setattr__(self, "payload_mass", float(self.payload_mass))
-        object.__setattr__(self, "_data", model.createData())
+            R = np.array(f.placement.rotation)
+            model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + pin.Inertia(
+                float(self.payload_mass), point, R @ inertia @ R.T)
+        set_("model", model)
+        set_("payload_joint", int(f.parentJoint) - 1)
+        set_("payload_point", point)
+        set_("payload_com", com)
+        set_("payload_inertia", inertia)
+        set_("armature", arm)
+        set_("payload_mass", float(self.payload_mass))
+        set_("_data", model.createData())
         _check_conditioning(self.name, model, self.payload_mass, arm)
-        for name in ("viscous_friction", "effort_limit", "velocity_limit", "armature", "payload_point"):
+        for name in ("viscous_friction", "effort_limit", "velocity_limit", "armature", "payload_point",
+                     "lower_limit", "upper_limit", "payload_com", "payload_inertia"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            set_(name, arr)
 
     @property
     def n(self) -> int:
         """Number of joints."""
         return int(self.model.nv)
+
+    @property
+    def flange(self) -> str:
+        """The flange frame's name (:func:`flange_frame`), the payload's default frame."""
+        return flange_frame(self.urdf_model)
+
+    @property
+    def payload_frame_name(self) -> str:
+        """The frame the payload is attached to (:attr:`payload_frame`, or the flange)."""
+        return self.flange if self.payload_frame is None else self.payload_frame
+
+    def units(self, j: int) -> tuple[str, str, str]:
+        """Joint ``j``'s (0-based) units of position, velocity and effort, e.g. ``("m", "m/s", "N")``."""
+        return UNITS[self.joint_types[j]]
 
     def replace(self, *, viscous_friction: np.ndarray | None = None, armature: np.ndarray | None = None,
                 payload_mass: float | None = None) -> "Robot":
@@ -123,6 +263,7 @@ class Robot:
         viscous_friction : array_like, shape (n,), N·m·s/rad, optional
         armature : array_like, shape (n,), kg·m², optional
         payload_mass : float, kg, optional
+            (at the same frame and centre of mass)
         """
         new = {}
         for key, value in (("viscous_friction", viscous_friction), ("armature", armature)):
@@ -136,9 +277,21 @@ class Robot:
             if np.any(arr < 0) or not np.all(np.isfinite(arr)):
                 raise RobotModelError(f"robot.{key}: must be finite and >= 0, got {arr.tolist()}")
             new[key] = arr
-        return Robot(self.name, self.urdf_model, self.joint_names, new["viscous_friction"],
-                     self.effort_limit.copy(), self.velocity_limit.copy(), self.source, new["armature"],
-                     self.payload_mass if payload_mass is None else payload_mass)
+        return dataclasses.replace(self, payload_mass=self.payload_mass if payload_mass is None else payload_mass,
+                                   **new)
+
+    def with_payload(self, mass: float, frame: str | None = None, com: Sequence[float] | None = None,
+                     inertia: Sequence[Sequence[float]] | None = None) -> "Robot":
+        """Return a copy carrying a payload of ``mass`` (kg) at ``frame`` (default: the flange), its centre
+        of mass ``com`` (m, shape (3,), in that frame; default its origin) and its rotational inertia about
+        it (kg·m², shape (3, 3), the frame's axes; default 0)."""
+        return dataclasses.replace(self, payload_mass=mass, payload_frame=frame,
+                                   payload_com=None if com is None else np.asarray(com, dtype=float),
+                                   payload_inertia=None if inertia is None else np.asarray(inertia, dtype=float))
+
+    def with_links(self, urdf_model: pin.Model) -> "Robot":
+        """Return a copy with the links' model replaced (same joints, limits, friction, armature, payload)."""
+        return dataclasses.replace(self, urdf_model=urdf_model)
 
 
 #: The largest condition number of ``D(q)`` (at the zero configuration) a robot may have: beyond
@@ -260,68 +413,234 @@ def _captured_stderr(sink: list[str]):
             sink.append(tmp.read(4096).decode("utf-8", "replace"))
 
 
-def _prepare_urdf(text: str, source: str) -> tuple[str, list[str], np.ndarray, np.ndarray, np.ndarray, str]:
-    """Check the joints, turn ``continuous`` into unlimited ``revolute``, read damping/limits."""
+@dataclass(frozen=True)
+class _Joint:
+    """A moving joint as the URDF declares it."""
+
+    name: str
+    type: str  # "revolute", "continuous" or "prismatic"
+    child: str
+    lower: float
+    upper: float
+    effort: float
+    velocity: float
+    damping: float
+    mimic: tuple[str, float, float] | None  # (leader, multiplier, offset)
+
+    @property
+    def kind(self) -> JointType:
+        return "prismatic" if self.type == "prismatic" else "revolute"
+
+    @property
+    def unit(self) -> str:
+        return UNITS[self.kind][0]
+
+    @property
+    def gripper(self) -> bool:
+        words = _GRIPPER_PRISMATIC if self.kind == "prismatic" else _GRIPPER_REVOLUTE
+        return self.mimic is not None or _says(self.name, words) or _says(self.child, words)
+
+
+def _base_links(root: ET.Element) -> set[str]:
+    """The root link(s) and every link joined to them by ``fixed`` joints only."""
+    children = {j.find("child").get("link") for j in root.findall("joint") if j.find("child") is not None}
+    base = {lk.get("name") for lk in root.findall("link")} - children
+    grew = True
+    while grew:
+        grew = False
+        for j in root.findall("joint"):
+            parent, child = j.find("parent"), j.find("child")
+            if (j.get("type") == "fixed" and parent is not None and child is not None
+                    and parent.get("link") in base and child.get("link") not in base):
+                base.add(child.get("link"))
+                grew = True
+    return base
+
+
+def _read_joint(joint: ET.Element, source: str) -> _Joint | None:
+    """Check one ``<joint>``; a moving joint as a :class:`_Joint`, ``None`` for a fixed one. Turns a
+    ``continuous`` joint into an unlimited ``revolute`` one in the tree."""
+    jname = joint.get("name", "?")
+    jtype = joint.get("type", "")
+    where = f"{source}: joint {_short(jname)}"
+    _vector_attr(joint.find("origin"), "xyz", f"{where} origin")
+    _vector_attr(joint.find("origin"), "rpy", f"{where} origin")
+    _vector_attr(joint.find("axis"), "xyz", f"{where} axis")
+    if jtype not in _ACCEPTED:
+        raise RobotModelError(f"{where}: type {_short(jtype)} is not supported (revolute, continuous, prismatic "
+                              f"and fixed joints)")
+    if jtype == "fixed":
+        return None
+    limit = joint.find("limit")
+    if jtype == "continuous":
+        joint.set("type", "revolute")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit")
+        limit.set("lower", "-1e10")
+        limit.set("upper", "1e10")
+        limit.set("effort", limit.get("effort", "0"))
+        limit.set("velocity", limit.get("velocity", "0"))
+    elif limit is None:
+        raise RobotModelError(f"{where}: a {jtype} joint needs a <limit> element")
+    dyn = joint.find("dynamics")
+    d = _float_attr(dyn, "damping", where, 0.0)
+    if d < 0:
+        raise RobotModelError(f"{where}: damping must be >= 0, got {d!r}")
+    _float_attr(dyn, "friction", where, 0.0)
+    e = _float_attr(limit, "effort", where, 0.0)
+    v = _float_attr(limit, "velocity", where, 0.0)
+    if jtype == "continuous":
+        lower, upper = -math.inf, math.inf
+    else:
+        lower = _float_attr(limit, "lower", where, 0.0)
+        upper = _float_attr(limit, "upper", where, 0.0)
+        if lower > upper:
+            raise RobotModelError(f"{where}: limit lower {lower!r} is above upper {upper!r}")
+    mimic = joint.find("mimic")
+    if mimic is not None:
+        leader = mimic.get("joint")
+        if not leader:
+            raise RobotModelError(f"{where}: <mimic> needs joint=\"...\" (the joint it follows)")
+        mimic = (leader, _float_attr(mimic, "multiplier", f"{where} mimic", 1.0),
+                 _float_attr(mimic, "offset", f"{where} mimic", 0.0))
+    child = joint.find("child")
+    return _Joint(jname, jtype, child.get("link", "") if child is not None else "", lower, upper,
+                  e if e > 0 else math.inf, v if v > 0 else math.inf, d, mimic)
+
+
+def _fmt_value(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def _choose_locks(joints: dict[str, _Joint], source: str, controlled: Sequence[str] | None,
+                  locked: Mapping[str, float] | None) -> tuple[dict[str, float], list[str]]:
+    """The locked joints and their values (rad or m), and what was locked by default (for the note).
+
+    Raises
+    ------
+    RobotModelError
+        Naming the joint and the scenario key (``robot.controlled``, ``robot.locked``) that resolves it.
+    """
+    moving = ", ".join(joints)
+    locked = dict(locked or {})
+    for name, value in locked.items():
+        j = joints.get(name)
+        if j is None:
+            raise RobotModelError(f"robot.locked: {source} has no moving joint {_short(name)} (moving joints: {moving})")
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+            raise RobotModelError(f"robot.locked.{name}: expected a finite number ({j.unit}), got {value!r}")
+        if not j.lower <= value <= j.upper:
+            raise RobotModelError(f"robot.locked.{name}: {value:g} {j.unit} is outside the joint's limits "
+                                  f"[{j.lower:g}, {j.upper:g}] {j.unit}")
+    if controlled is not None:
+        seen: set[str] = set()
+        for name in controlled:
+            j = joints.get(name)
+            if j is None:
+                raise RobotModelError(f"robot.controlled: {source} has no moving joint {_short(name)} "
+                                      f"(moving joints: {moving})")
+            if name in seen:
+                raise RobotModelError(f"robot.controlled: joint {name!r} is named twice")
+            seen.add(name)
+            if name in locked:
+                raise RobotModelError(f"robot.locked.{name}: joint {name!r} is also in robot.controlled")
+            if j.mimic is not None:
+                raise RobotModelError(f"robot.controlled: joint {name!r} is a mimic joint (it follows "
+                                      f"{j.mimic[0]!r}): control or lock its leader instead")
+        if not controlled:
+            raise RobotModelError("robot.controlled: names no joint (give at least one)")
+    values: dict[str, float] = {}
+    by_default: list[str] = []
+    for name, j in joints.items():
+        if j.mimic is not None:
+            continue
+        if name in locked:
+            values[name] = float(locked[name])
+        elif controlled is not None and name not in controlled:
+            values[name] = j.lower if j.gripper else float(np.clip(0.0, j.lower, j.upper))
+            by_default.append(f"{name} = {_fmt_value(values[name])} {j.unit} (not in robot.controlled"
+                              f"{', a gripper joint at its lower limit' if j.gripper else ''})")
+        elif controlled is None and j.gripper:
+            values[name] = j.lower
+            by_default.append(f"{name} = {_fmt_value(j.lower)} {j.unit} (a gripper joint, at its lower limit)")
+    for name, j in joints.items():
+        if j.mimic is None:
+            continue
+        leader, mult, off = j.mimic
+        if leader not in joints:
+            raise RobotModelError(f"{source}: joint {_short(name)} mimics {_short(leader)}, which is not a moving "
+                                  f"joint of the URDF")
+        if leader not in values:
+            raise RobotModelError(f"{source}: joint {name!r} mimics {leader!r}, which is controlled: a mimic joint "
+                                  f"is coupled to its leader and the serial-chain dynamics have none; lock "
+                                  f"{leader!r} with robot.locked = {{{leader} = value}}, or leave it out of "
+                                  f"robot.controlled")
+        values[name] = mult * values[leader] + off
+        if name in locked:  # (a resolved scenario names it) it must say what its leader implies
+            if abs(locked[name] - values[name]) > 1e-9 * (1.0 + abs(values[name])):
+                raise RobotModelError(f"robot.locked.{name}: a mimic joint follows its leader {leader!r}: "
+                                      f"{mult:g} · {values[leader]:g} + {off:g} = {values[name]:g} {j.unit}, got "
+                                      f"{locked[name]:g}; lock the leader instead")
+        else:
+            by_default.append(f"{name} = {_fmt_value(values[name])} {j.unit} (mimics {leader})")
+    return values, by_default
+
+
+def _prepare_urdf(text: str, source: str, controlled: Sequence[str] | None = None,
+                  locked: Mapping[str, float] | None = None):
+    """Check the links and joints, choose the locked joints, turn ``continuous`` into unlimited
+    ``revolute``; returns (xml, moving joints by name, locked values, notes, robot name)."""
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
         raise RobotModelError(f"{source}: not valid XML ({exc})") from None
     if root.tag != "robot":
         raise RobotModelError(f"{source}: root element must be <robot>, got <{root.tag}>")
-    names: list[str] = []
-    damping: list[float] = []
-    effort: list[float] = []
-    velocity: list[float] = []
+    notes: list[str] = []
+    base = _base_links(root)
     for link in root.findall("link"):
-        check_inertial(link, source)
+        if link.get("name") in base and link.find("inertial") is not None:
+            try:
+                check_inertial(link, source)
+            except RobotModelError as exc:
+                link.remove(link.find("inertial"))
+                said = str(exc).split(": ", 2)[-1]
+                notes.append(f"robot: link {link.get('name')!r} is fixed to the base, so its <inertial> plays no part "
+                             f"in the dynamics: ignored ({said})")
+        else:
+            check_inertial(link, source)
+    joints: dict[str, _Joint] = {}
     for joint in root.findall("joint"):
-        jname = joint.get("name", "?")
-        jtype = joint.get("type", "")
-        where = f"{source}: joint {_short(jname)}"
-        _vector_attr(joint.find("origin"), "xyz", f"{where} origin")
-        _vector_attr(joint.find("origin"), "rpy", f"{where} origin")
-        _vector_attr(joint.find("axis"), "xyz", f"{where} axis")
-        if jtype not in _ACCEPTED:
-            raise RobotModelError(
-                f"{where}: type {_short(jtype)} is not supported (only revolute, continuous and fixed joints)")
-        if joint.find("mimic") is not None:
-            raise RobotModelError(f"{where}: mimic joints are not supported")
-        if jtype not in _MOVING:
-            continue
-        limit = joint.find("limit")
-        if jtype == "continuous":
-            joint.set("type", "revolute")
-            if limit is None:
-                limit = ET.SubElement(joint, "limit")
-            limit.set("lower", "-1e10")
-            limit.set("upper", "1e10")
-            limit.set("effort", limit.get("effort", "0"))
-            limit.set("velocity", limit.get("velocity", "0"))
-        elif limit is None:
-            raise RobotModelError(f"{where}: a revolute joint needs a <limit> element")
-        dyn = joint.find("dynamics")
-        d = _float_attr(dyn, "damping", where, 0.0)
-        if d < 0:
-            raise RobotModelError(f"{where}: damping must be >= 0, got {d!r}")
-        _float_attr(dyn, "friction", where, 0.0)
-        e = _float_attr(limit, "effort", where, 0.0)
-        v = _float_attr(limit, "velocity", where, 0.0)
-        if jtype == "revolute":
-            lower = _float_attr(limit, "lower", where, 0.0)
-            upper = _float_attr(limit, "upper", where, 0.0)
-            if lower > upper:
-                raise RobotModelError(f"{where}: limit lower {lower!r} is above upper {upper!r}")
-        names.append(jname)
-        damping.append(d)
-        effort.append(e if e > 0 else np.inf)
-        velocity.append(v if v > 0 else np.inf)
-    if not names:
-        raise RobotModelError(f"{source}: no revolute or continuous joint found")
-    return (ET.tostring(root, encoding="unicode"), names, np.array(damping), np.array(effort),
-            np.array(velocity), root.get("name", "robot"))
+        j = _read_joint(joint, source)
+        if j is not None:
+            joints[j.name] = j
+    if not joints:
+        raise RobotModelError(f"{source}: no revolute, continuous or prismatic joint found")
+    values, by_default = _choose_locks(joints, source, controlled, locked)
+    if len(values) == len(joints):
+        raise RobotModelError(f"robot.locked: every moving joint of {source} is locked ({', '.join(joints)}): "
+                              f"name the controlled joints with robot.controlled")
+    if by_default:
+        notes.insert(0, "robot: locked " + ", ".join(by_default) + "; robot.locked sets them, robot.controlled "
+                     "names the controlled joints")
+    return ET.tostring(root, encoding="unicode"), joints, values, notes, root.get("name", "robot")
 
 
-def load_urdf_string(text: str, source: str = "<string>", name: str | None = None) -> Robot:
+def _serial_chain_error(model: pin.Model, source: str) -> str | None:
+    """Why the moving joints of ``model`` are not one serial chain (``None`` when they are)."""
+    for i in range(2, model.njoints):
+        if model.parents[i] != i - 1:
+            j, p = model.names[i], model.names[model.parents[i]]
+            other = model.names[i - 1]
+            after = "the base" if model.parents[i] == 0 else repr(p)
+            return (f"{source}: the controlled joints must form one serial chain, but {j!r} follows {after} and "
+                    f"not {other!r}: name the chain with robot.controlled = [...] (the others are then locked), or "
+                    f"lock the branch with robot.locked = {{{j} = value}}")
+    return None
+
+
+def load_urdf_string(text: str, source: str = "<string>", name: str | None = None, *,
+                     controlled: Sequence[str] | None = None, locked: Mapping[str, float] | None = None) -> Robot:
     """Build a :class:`Robot` from URDF text.
 
     Parameters
@@ -332,39 +651,61 @@ def load_urdf_string(text: str, source: str = "<string>", name: str | None = Non
         Where the text came from, used in error messages.
     name : str, optional
         Overrides the URDF's robot name.
+    controlled : sequence of str, optional
+        The controlled joints (``[robot] controlled``); every other moving joint is locked (at its
+        ``locked`` value, else a gripper joint at its lower limit and any other at the value nearest 0
+        within its limits). Default: every joint but the gripper's.
+    locked : mapping of str to float, optional
+        Joints fixed at a value (rad or m, within the joint's limits; ``[robot] locked``).
 
     Raises
     ------
     RobotModelError
-        Unsupported joint types, branching chains, malformed XML or numbers.
+        Unsupported joint types, branching chains, malformed XML or numbers, a locked or controlled
+        joint that does not exist or a locked value outside its limits (naming the scenario key).
     """
-    xml, names, damping, effort, velocity, urdf_name = _prepare_urdf(text, source)
+    xml, joints, values, notes, urdf_name = _prepare_urdf(text, source, controlled, locked)
     urdfdom: list[str] = []
     try:
         with _captured_stderr(urdfdom):
-            model = pin.buildModelFromXML(xml)
+            full = pin.buildModelFromXML(xml)
     except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
         said = " ".join(" ".join(urdfdom).split())[:200]
         raise RobotModelError(f"{source}: Pinocchio could not build the model ({' '.join(str(exc).split())[:200]}"
                               f"{'; urdfdom: ' + said if said else ''})") from None
-    if model.nq != model.nv or model.nv != len(names):
-        raise RobotModelError(f"{source}: expected {len(names)} one-angle joints, Pinocchio built nq={model.nq}, nv={model.nv}")
-    # Serial chain: joint i's parent is joint i-1.
-    parents = list(model.parents)[1:]
-    if parents != list(range(len(names))):
-        raise RobotModelError(f"{source}: the moving joints must form one serial chain (parents {parents})")
+    if full.nq != full.nv or full.nv != len(joints):
+        raise RobotModelError(f"{source}: expected {len(joints)} one-coordinate joints, Pinocchio built "
+                              f"nq={full.nq}, nv={full.nv}")
+    if values:
+        q_ref = pin.neutral(full)
+        ids = []
+        for jn, value in values.items():
+            jid = full.getJointId(jn)
+            q_ref[full.joints[jid].idx_q] = value
+            ids.append(jid)
+        model = pin.buildReducedModel(full, sorted(ids), q_ref)
+    else:
+        model = full
+    reason = _serial_chain_error(model, source)
+    if reason is not None:
+        raise RobotModelError(reason)
     order = [model.names[i] for i in range(1, model.njoints)]
-    idx = [names.index(jn) for jn in order]
     model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0]))
     diag = np.diag(pin.crba(model, model.createData(), pin.neutral(model)))
     for j, jn in enumerate(order):
         if not diag[j] > 0:
-            raise RobotModelError(f"{source}: joint {_short(jn)} moves no inertia (D_jj = {diag[j]:g} kg·m²: "
-                                  f"every link after it is massless or has no <inertial>)")
-    return Robot(name or urdf_name, model, tuple(order), damping[idx], effort[idx], velocity[idx], source)
+            raise RobotModelError(f"{source}: joint {_short(jn)} moves no inertia (D_jj = {diag[j]:g}: every link "
+                                  f"after it is massless or has no <inertial>)")
+    js = [joints[jn] for jn in order]
+    vec = lambda key: np.array([getattr(j, key) for j in js], dtype=float)  # noqa: E731
+    locked_pairs = tuple((jn, values[jn]) for jn in joints if jn in values)
+    return Robot(name or urdf_name, model, tuple(order), vec("damping"), vec("effort"), vec("velocity"), source,
+                 joint_types=tuple(j.kind for j in js), lower_limit=vec("lower"), upper_limit=vec("upper"),
+                 locked=locked_pairs, notes=tuple(notes))
 
 
-def load_urdf(path: str | Path, name: str | None = None) -> Robot:
+def load_urdf(path: str | Path, name: str | None = None, *, controlled: Sequence[str] | None = None,
+              locked: Mapping[str, float] | None = None) -> Robot:
     """Load a URDF file (see :func:`load_urdf_string`).
 
     Parameters
@@ -377,7 +718,7 @@ def load_urdf(path: str | Path, name: str | None = None) -> Robot:
         text = read_input_text(p, "robot.urdf", MAX_URDF_BYTES)
     except InputError as exc:
         raise RobotModelError(str(exc)) from None
-    return load_urdf_string(text, source=str(p), name=name)
+    return load_urdf_string(text, source=str(p), name=name, controlled=controlled, locked=locked)
 
 
 def builtin_urdf_text(name: str) -> str:
@@ -388,6 +729,9 @@ def builtin_urdf_text(name: str) -> str:
     return resources.files("ladrc.robot").joinpath("data", BUILTIN_MODELS[name]).read_text()
 
 
-def load_builtin(name: str) -> Robot:
-    """Load a built-in model by name, e.g. ``"paper-arm"``."""
-    return load_urdf_string(builtin_urdf_text(name), source=f"builtin:{name}", name=name)
+def load_builtin(name: str, *, controlled: Sequence[str] | None = None,
+                 locked: Mapping[str, float] | None = None) -> Robot:
+    """Load a built-in model by name, e.g. ``"paper-arm"`` (``controlled``, ``locked``: see
+    :func:`load_urdf_string`)."""
+    return load_urdf_string(builtin_urdf_text(name), source=f"builtin:{name}", name=name, controlled=controlled,
+                            locked=locked)

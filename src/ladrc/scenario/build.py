@@ -108,6 +108,14 @@ class Setup:
         else:
             rob["model"] = rob.get("model", "paper-arm")
         rob["viscous_friction"] = self.robot.viscous_friction.tolist()
+        rob["payload_mass"] = self.robot.payload_mass  # the mass here, where it sits in [robot.payload]
+        I = self.robot.payload_inertia
+        rob["payload"] = {"frame": self.robot.payload_frame_name, "com": self.robot.payload_com.tolist(),
+                          "inertia": [float(I[0, 0]), float(I[0, 1]), float(I[0, 2]), float(I[1, 1]), float(I[1, 2]),
+                                      float(I[2, 2])]}
+        if self.robot.locked:
+            rob["locked"] = dict(self.robot.locked)
+            rob["controlled"] = list(self.robot.joint_names)
         joints = rob["joints"]
         for key, value in list(joints.items()):
             if key in ("friction_side", "friction_smoothing"):
@@ -146,19 +154,36 @@ def scaled_links(robot: Robot, scale: float) -> Robot:
     for i in range(1, model.njoints):
         inertia = model.inertias[i]
         model.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever, scale * inertia.inertia)
-    return Robot(robot.name, model, robot.joint_names, robot.viscous_friction.copy(), robot.effort_limit.copy(),
-                 robot.velocity_limit.copy(), robot.source, robot.armature.copy(), robot.payload_mass)
+    return robot.with_links(model)
+
+
+def load_arm(spec, base_dir: Path) -> Robot:
+    """The arm ``[robot]`` names (``model`` or ``urdf``, with its ``controlled`` and ``locked`` joints),
+    before payload, friction and drives."""
+    kw = {"controlled": spec.controlled, "locked": spec.locked}
+    return load_urdf(base_dir / spec.urdf, **kw) if spec.urdf is not None else load_builtin(spec.model or "paper-arm",
+                                                                                           **kw)
+
+
+def _inertia_matrix(six) -> np.ndarray | None:
+    if six is None:
+        return None
+    ixx, ixy, ixz, iyy, iyz, izz = six
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
 
 
 def _load_plant(spec, base_dir: Path, links: Robot | None = None) -> tuple[Plant, np.ndarray | None, np.ndarray | None]:
     """The plant and the actuator limits (torque, rate) from ``[robot]`` (``links``: the arm ``[robot]``'s
     ``model`` or ``urdf`` loads, when the caller has it already)."""
     if links is None:
-        links = load_urdf(base_dir / spec.urdf) if spec.urdf is not None else load_builtin(spec.model or "paper-arm")
+        links = load_arm(spec, base_dir)
     n = links.n
     vf = (links.viscous_friction if spec.viscous_friction is None
           else per_joint(spec.viscous_friction, n, "robot.viscous_friction", nonnegative=True))
-    links = links.replace(viscous_friction=vf, payload_mass=spec.payload_mass)
+    pay = spec.payload
+    links = links.replace(viscous_friction=vf).with_payload(
+        spec.payload_kg, None if pay is None else pay.frame, None if pay is None else pay.com,
+        None if pay is None else _inertia_matrix(pay.inertia))
     j = spec.joints
     vec = lambda key, **kw: per_joint(getattr(j, key), n, f"robot.joints.{key}", **kw)  # noqa: E731
     ratio = vec("gear_ratio", positive=True)

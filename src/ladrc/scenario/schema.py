@@ -159,20 +159,89 @@ class SensorsSpec(_Strict):
         return self
 
 
+def _three(x: object) -> list[float]:
+    if not isinstance(x, (list, tuple)) or len(x) != 3:
+        raise ValueError(f"expected three numbers [x, y, z], got {short_repr(x)}")
+    return [_number(e) for e in x]
+
+
+def _inertia6(x: object) -> list[float]:
+    """``[ixx, ixy, ixz, iyy, iyz, izz]`` (kg·m², URDF order): symmetric positive semi-definite, with
+    principal moments satisfying the triangle inequality."""
+    if not isinstance(x, (list, tuple)) or len(x) != 6:
+        raise ValueError(f"expected six numbers [ixx, ixy, ixz, iyy, iyz, izz] (kg·m²), got {short_repr(x)}")
+    v = [_number(e) for e in x]
+    import numpy as np
+
+    moments = np.linalg.eigvalsh(np.array([[v[0], v[1], v[2]], [v[1], v[3], v[4]], [v[2], v[4], v[5]]]))
+    scale = max(float(np.abs(moments).max()), 1e-300)
+    if moments[0] < -1e-9 * scale or moments[0] + moments[1] < moments[2] * (1 - 1e-9):
+        raise ValueError(f"{v} is not a physical inertia (principal moments "
+                         f"{', '.join(f'{m:.4g}' for m in moments)}: each >= 0 and I1 + I2 >= I3)")
+    return v
+
+
+Point3 = Annotated[object, PlainValidator(_three), PlainSerializer(lambda v: v)]
+Inertia6 = Annotated[object, PlainValidator(_inertia6), PlainSerializer(lambda v: v)]
+
+
+class PayloadSpec(_Strict):
+    """``[robot.payload]``: a rigid body carried by the arm (docs/scenarios.md).
+
+    ``frame``: a URDF link or frame (default: the flange, :func:`ladrc.robot.model.flange_frame`);
+    ``com``: its centre of mass in that frame (m); ``inertia``: about the centre of mass, the frame's
+    axes (kg·m², ``[ixx, ixy, ixz, iyy, iyz, izz]``; default 0, a point mass). ``mass`` (kg) may be
+    given here or as ``robot.payload_mass``, not both.
+    """
+
+    mass: float | None = Field(None, ge=0)
+    frame: str | None = Field(None, min_length=1)
+    com: Point3 = (0.0, 0.0, 0.0)
+    inertia: Inertia6 | None = None
+
+
+def _locked_values(x: object) -> dict[str, float]:
+    if not isinstance(x, dict):
+        raise ValueError(f"expected a table {{joint = value, ...}}, got {short_repr(x)}")
+    out = {}
+    for k, v in x.items():
+        try:
+            out[str(k)] = _number(v)
+        except ValueError as exc:
+            raise ValueError(f"{k}: {exc}") from None
+    return out
+
+
+Locked = Annotated[object, PlainValidator(_locked_values), PlainSerializer(lambda v: v)]
+
+
 class RobotSpec(_Strict):
     """``[robot]``: a built-in ``model`` or a ``urdf`` file (relative to the scenario file)."""
 
     model: str | None = None
     urdf: str | None = None
     viscous_friction: Vec | None = None  # N·m·s/rad; default: URDF damping (Table 1 for the paper arm)
-    payload_mass: float = Field(0.0, ge=0)  # kg, a point mass at the tool point
+    payload_mass: float | None = Field(None, ge=0)  # kg, the payload's mass (where: [robot.payload])
+    payload: PayloadSpec | None = None
+    controlled: list[str] | None = None  # the controlled joints (default: all but the gripper's)
+    locked: Locked | None = None  # {joint = value (rad or m)}: joints fixed at a value
     joints: JointsSpec = JointsSpec()
 
     @model_validator(mode="after")
     def _one_source(self) -> "RobotSpec":
         if self.model is not None and self.urdf is not None:
             raise ValueError("give either model or urdf, not both")
+        if self.payload_mass is not None and self.payload is not None and self.payload.mass is not None:
+            raise ValueError("payload_mass: give the payload's mass once, as payload_mass or as [robot.payload] "
+                             "mass")
         return self
+
+    @property
+    def payload_kg(self) -> float:
+        """The payload's mass (kg): ``payload_mass`` or ``[robot.payload] mass``, else 0."""
+        if self.payload_mass is not None:
+            return self.payload_mass
+        return self.payload.mass if self.payload is not None and self.payload.mass is not None else 0.0
 
 
 class InitialSpec(_Strict):

@@ -77,7 +77,8 @@ def template(study: Study) -> Template:
     t = _TEMPLATES.get(study.fingerprint)
     if t is None:
         rob = study.nominal["robot"]
-        links = load_urdf(rob["urdf"]) if "urdf" in rob else load_builtin(rob.get("model", "paper-arm"))
+        kw = {"controlled": rob.get("controlled"), "locked": rob.get("locked")}
+        links = load_urdf(rob["urdf"], **kw) if "urdf" in rob else load_builtin(rob.get("model", "paper-arm"), **kw)
         share = not any(p.section in PER_SAMPLE_TABLES for p in study.parameters)
         t = _TEMPLATES[study.fingerprint] = Template(links, share)
     return t

@@ -764,7 +764,6 @@ def _with_link_masses(setup: Setup, masses: np.ndarray) -> Setup:
     """
     import pinocchio as pin
 
-    from ..robot import Robot
     from ..simulation import Plant
 
     ref = setup.plant.rigid_equivalent
@@ -773,8 +772,7 @@ def _with_link_masses(setup: Setup, masses: np.ndarray) -> Setup:
         inertia = model.inertias[j + 1]
         factor = float(mass) / inertia.mass
         model.inertias[j + 1] = pin.Inertia(float(mass), np.array(inertia.lever), np.array(inertia.inertia) * factor)
-    links = Robot(ref.name, model, ref.joint_names, ref.viscous_friction.copy(), ref.effort_limit.copy(),
-                  ref.velocity_limit.copy(), ref.source, None, ref.payload_mass)
+    links = dataclasses.replace(ref, urdf_model=model, armature=None)  # joints, limits and payload kept
     plant = Plant(links, setup.plant.drives)
     return dataclasses.replace(setup, plant=plant, robot=plant.rigid_equivalent)
 

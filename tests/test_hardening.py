@@ -52,7 +52,13 @@ def scenario_case(old: str, new: str, fragment: str, argv: tuple[str, ...] = ("r
 
 
 def urdf_case(pattern: str, new: str, fragment: str, count: int = 1) -> Case:
-    text, k = re.subn(pattern, new, Z1, count=count)
+    # an edit to a link's numbers goes to link01, the first that moves (link00, the fixed base, plays no
+    # part in the dynamics: a physical check there is a note, test_published_arms)
+    head, tail = Z1.split('<link name="link01">', 1)
+    tail, k = re.subn(pattern, new, '<link name="link01">' + tail, count=count)
+    text = head + tail
+    if k == 0:
+        text, k = re.subn(pattern, new, Z1, count=count)
     assert k >= 1, pattern
     return Case(("run", "{s}", "--out", "{out}", "--no-plots"), fragment,
                 (("s.toml", Z1_SCENARIO), ("arm.urdf", text)))
@@ -153,22 +159,22 @@ FLOAT_CASES = {
     "float-limit-huge": ("motor_inertia = 2e-4", "motor_inertia = 2e-4\ntorque_limit = 1e300", "outside float's range"),
 }
 URDF_CASES = {
-    "urdf-mass-zero": (r'mass value="[0-9.]+"', 'mass value="0"', "link 'link00': mass must be > 0 kg, got 0.0"),
-    "urdf-mass-negative": (r'mass value="[0-9.]+"', 'mass value="-1"', "link 'link00': mass must be > 0 kg, got -1.0"),
-    "urdf-mass-nan": (r'mass value="[0-9.]+"', 'mass value="nan"', "link 'link00': mass: value must be a finite"),
-    "urdf-mass-abc": (r'mass value="[0-9.]+"', 'mass value="abc"', "link 'link00': mass: value must be a number"),
+    "urdf-mass-zero": (r'mass value="[0-9.]+"', 'mass value="0"', "link 'link01': mass must be > 0 kg, got 0.0"),
+    "urdf-mass-negative": (r'mass value="[0-9.]+"', 'mass value="-1"', "link 'link01': mass must be > 0 kg, got -1.0"),
+    "urdf-mass-nan": (r'mass value="[0-9.]+"', 'mass value="nan"', "link 'link01': mass: value must be a finite"),
+    "urdf-mass-abc": (r'mass value="[0-9.]+"', 'mass value="abc"', "link 'link01': mass: value must be a number"),
     "urdf-mass-inf": (r'mass value="[0-9.]+"', 'mass value="inf"', "mass: value must be a finite number"),
-    "urdf-mass-missing": (r'<mass value="[0-9.]+"/>', "", "link 'link00': <inertial> needs <mass"),
-    "urdf-inertia-nan": (r'ixx="[0-9.]+"', 'ixx="nan"', "link 'link00': inertia: ixx must be a finite number"),
-    "urdf-inertia-abc": (r'iyy="[0-9.]+"', 'iyy="abc"', "link 'link00': inertia: iyy must be a number, got 'abc'"),
-    "urdf-inertia-not-pd": (r'ixx="[0-9.]+"', 'ixx="1e-9"', "link 'link00': inertia must be positive definite"),
+    "urdf-mass-missing": (r'<mass value="[0-9.]+"/>', "", "link 'link01': <inertial> needs <mass"),
+    "urdf-inertia-nan": (r'ixx="[0-9.]+"', 'ixx="nan"', "link 'link01': inertia: ixx must be a finite number"),
+    "urdf-inertia-abc": (r'iyy="[0-9.]+"', 'iyy="abc"', "link 'link01': inertia: iyy must be a number, got 'abc'"),
+    "urdf-inertia-not-pd": (r'ixx="[0-9.]+"', 'ixx="0"', "link 'link01': inertia must be positive definite"),
     "urdf-inertia-negative": (r'izz="[0-9.]+"', 'izz="-0.001"', "inertia must be positive definite"),
     "urdf-inertia-triangle": (r'izz="[0-9.]+"', 'izz="1"', "violates the triangle inequality"),
-    "urdf-inertia-missing": (r'<inertia ixx[^>]*/>', "", "link 'link00': <inertial> needs <inertia"),
+    "urdf-inertia-missing": (r'<inertia ixx[^>]*/>', "", "link 'link01': <inertial> needs <inertia"),
     "urdf-inertial-origin-nan": (r'xyz="-0.00334984 -0.00013615 0.02495843"', 'xyz="nan 0 0"',
                                  "link 'link00' inertial origin: xyz must be three finite numbers"),
     "urdf-joint-type": (r'type="revolute"', 'type="banana"', "joint 'joint1': type 'banana' is not supported"),
-    "urdf-prismatic": (r'type="revolute"', 'type="prismatic"', "type 'prismatic' is not supported"),
+    "urdf-planar": (r'type="revolute"', 'type="planar"', "type 'planar' is not supported"),
     "urdf-floating": (r'type="revolute"', 'type="floating"', "type 'floating' is not supported"),
     "urdf-origin-nan": (r'xyz="0 0 0.0585"', 'xyz="0 nan 0.0585"', "joint 'joint1' origin: xyz must be three finite"),
     "urdf-origin-short": (r'xyz="0 0 0.0585"', 'xyz="0 0"', "joint 'joint1' origin: xyz must be three finite"),

@@ -101,6 +101,8 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     prepare_output_dir(out_dir, protect=input_files(loaded) + list(protect or []),
                        writes=run_files(setup.scenario.controllers, table_format))
     check_budget(setup, decimate)
+    for note in setup.robot.notes:  # how the URDF was read (joints locked by default, an inertial ignored)
+        _note(note)
     from ..analysis.coupled import start_pose_warnings
 
     for msg in start_pose_warnings(setup):  # the linearized loop at q0: say so before a run goes wrong

@@ -125,13 +125,13 @@ def chain_points(robot: Robot, q: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (m, n + 2, 3), m
         Row ``k``: the world origin, joint 1..n origins, the tool point
-        (:attr:`Robot.payload_point` in the last joint's frame).
+        (:attr:`Robot.flange_point`, the flange's origin in the last joint's frame).
     """
     model = robot.urdf_model
     data = model.createData()
     q = np.atleast_2d(np.asarray(q, dtype=float))
     out = np.empty((q.shape[0], robot.n + 2, 3))
-    tool = pin.SE3(np.eye(3), np.asarray(robot.payload_point, dtype=float))
+    tool = pin.SE3(np.eye(3), np.asarray(robot.flange_point, dtype=float))
     for k, row in enumerate(q):
         pin.forwardKinematics(model, data, row)
         out[k, 0] = 0.0

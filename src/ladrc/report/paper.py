@@ -27,6 +27,7 @@ from ..scenario.schema import LadrcSpec
 from ..simulation import SimulationResult
 from .plots import (divergence_note, plot_disturbance_estimate, plot_overview, plot_step_response,
                     plot_tracking_panels, step_zoom_time)
+from .robot import joint_kinds, robot_lines
 
 #: The paper scenarios, in the paper's order.
 PAPER_SCENARIOS = ("paper-tracking", "paper-disturbance", "paper-experiment")
@@ -410,10 +411,12 @@ def _assumptions_section(runs: dict[str, PaperRun]) -> list[str]:
     first = runs[_ordered(runs)[0]]
     robot = first.setup.robot
     arm = ", ".join(fmt(float(a)) for a in robot.armature)
+    plant = (f"- Plant: `{robot.name}` ({joint_kinds(robot)}), the reconstruction of Table 1 described in "
+             "`docs/paper-arm.md`" if robot.source == "builtin:paper-arm" else
+             f"- Plant: `{robot.name}` ({joint_kinds(robot)}) from `{robot.source}`")
     return ["## What these simulations assume", "",
-            f"- Plant: `{robot.name}` ({robot.n} revolute joints), the reconstruction of Table 1 described in "
-            "`docs/paper-arm.md`; viscous friction "
-            f"[{', '.join(fmt(float(x)) for x in robot.viscous_friction)}] N·m·s/rad.",
+            plant + "; viscous friction "
+            f"[{', '.join(fmt(float(x)) for x in robot.viscous_friction)}] N·m·s/rad.", *robot_lines(robot),
             f"- Reflected rotor inertia (armature) per joint: [{arm}] kg·m², an assumption about the paper's "
             "harmonic-drive joints (the paper gives none); `docs/paper-arm.md` shows how the results "
             "depend on it.",

@@ -18,8 +18,7 @@ where the others are locked (:func:`load_urdf_string`):
 * ``locked`` (``[robot] locked = {name = value}``) fixes the joints it names at
   those values (rad or m, inside the joint's limits);
 * by default the gripper's joints are locked at their lower limit: a prismatic
-  joint whose name or child link says ``finger``, ``gripper`` or ``hand``, a
-  revolute joint whose name or child link says ``finger`` or ``gripper``, and
+  joint whose name or child link says ``finger``, ``gripper`` or ``hand``, and
   every mimic joint; a mimic joint (``<mimic joint= multiplier= offset=>``)
   follows its leader: locked at ``multiplier · q_leader + offset`` when its leader
   is locked, refused when its leader is controlled (the serial-chain dynamics have
@@ -62,7 +61,6 @@ JointType = Literal["revolute", "prismatic"]
 UNITS: dict[str, tuple[str, str, str]] = {"revolute": ("rad", "rad/s", "N·m"), "prismatic": ("m", "m/s", "N")}
 #: Words that mark a gripper's joint (in the joint's name or its child link's), lower case.
 _GRIPPER_PRISMATIC = ("finger", "gripper", "hand")
-_GRIPPER_REVOLUTE = ("finger", "gripper")
 #: Words that mark a gripper's link: the flange (the default payload frame) stops before it.
 _GRIPPER_LINK = ("finger", "gripper", "hand")
 
@@ -246,6 +244,12 @@ class Robot:
         return flange_frame(self.urdf_model)
 
     @property
+    def flange_point(self) -> np.ndarray:
+        """The flange's origin in the last joint's frame, shape (3,), m (the tool point a view draws)."""
+        f = self.urdf_model.frames[_frame_id(self.urdf_model, self.flange)]
+        return np.array(f.placement.translation)
+
+    @property
     def payload_frame_name(self) -> str:
         """The frame the payload is attached to (:attr:`payload_frame`, or the flange)."""
         return self.flange if self.payload_frame is None else self.payload_frame
@@ -348,22 +352,12 @@ def _vector_attr(elem: ET.Element | None, key: str, where: str) -> None:
 INERTIA_TOLERANCE = 1e-9
 
 
-def check_inertial(link: ET.Element, source: str) -> None:
-    """Check a link's ``<inertial>``: finite origin, mass > 0, inertia positive definite with
-    principal moments satisfying the triangle inequality (``I1 + I2 >= I3``).
-
-    Two forms that published URDFs use for frames and tool points are accepted as well: a massless
-    frame (mass 0 *and* an all-zero inertia, e.g. ``ee_link`` of the UR descriptions) and a point
-    mass (mass > 0, all-zero inertia). A joint that moves no inertia at all is refused elsewhere.
-
-    Raises
-    ------
-    RobotModelError
-        Naming the link and the value.
-    """
+def _read_inertial(link: ET.Element, source: str) -> tuple[float, dict[str, float]] | None:
+    """A link's ``<inertial>`` as (mass, inertia entries), its numbers checked to be finite numbers;
+    ``None`` without ``<inertial>``."""
     inertial = link.find("inertial")
     if inertial is None:
-        return
+        return None
     where = f"{source}: link {link.get('name', '?')!r}"
     origin = inertial.find("origin")
     _vector_attr(origin, "xyz", f"{where} inertial origin")
@@ -372,13 +366,18 @@ def check_inertial(link: ET.Element, source: str) -> None:
     if mass_elem is None or mass_elem.get("value") is None:
         raise RobotModelError(f"{where}: <inertial> needs <mass value=...>")
     mass = _float_attr(mass_elem, "value", f"{where}: mass", 0.0)
-    if mass < 0:
-        raise RobotModelError(f"{where}: mass must be > 0 kg, got {mass!r} (leave <inertial> out of a massless link)")
     elem = inertial.find("inertia")
     if elem is None:
         raise RobotModelError(f"{where}: <inertial> needs <inertia ixx=... iyy=... izz=...>")
     keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-    v = {k: _float_attr(elem, k, f"{where}: inertia", 0.0) for k in keys}
+    return mass, {k: _float_attr(elem, k, f"{where}: inertia", 0.0) for k in keys}
+
+
+def _check_physical(link: ET.Element, source: str, mass: float, v: dict[str, float]) -> None:
+    where = f"{source}: link {link.get('name', '?')!r}"
+    keys = tuple(v)
+    if mass < 0:
+        raise RobotModelError(f"{where}: mass must be > 0 kg, got {mass!r} (leave <inertial> out of a massless link)")
     if all(x == 0.0 for x in v.values()):
         return  # a massless frame (mass 0) or a point mass
     if mass == 0:
@@ -395,6 +394,24 @@ def check_inertial(link: ET.Element, source: str) -> None:
     if moments[0] + moments[1] < moments[2] * (1 - INERTIA_TOLERANCE):
         raise RobotModelError(f"{where}: inertia violates the triangle inequality I1 + I2 >= I3, got {values} "
                               f"(principal moments {', '.join(f'{m:.4g}' for m in moments)})")
+
+
+def check_inertial(link: ET.Element, source: str) -> None:
+    """Check a link's ``<inertial>``: finite origin, mass > 0, inertia positive definite with
+    principal moments satisfying the triangle inequality (``I1 + I2 >= I3``).
+
+    Two forms that published URDFs use for frames and tool points are accepted as well: a massless
+    frame (mass 0 *and* an all-zero inertia, e.g. ``ee_link`` of the UR descriptions) and a point
+    mass (mass > 0, all-zero inertia). A joint that moves no inertia at all is refused elsewhere.
+
+    Raises
+    ------
+    RobotModelError
+        Naming the link and the value.
+    """
+    read = _read_inertial(link, source)
+    if read is not None:
+        _check_physical(link, source, *read)
 
 
 @contextmanager
@@ -437,8 +454,8 @@ class _Joint:
 
     @property
     def gripper(self) -> bool:
-        words = _GRIPPER_PRISMATIC if self.kind == "prismatic" else _GRIPPER_REVOLUTE
-        return self.mimic is not None or _says(self.name, words) or _says(self.child, words)
+        return self.mimic is not None or (self.kind == "prismatic" and (_says(self.name, _GRIPPER_PRISMATIC)
+                                                                         or _says(self.child, _GRIPPER_PRISMATIC)))
 
 
 def _base_links(root: ET.Element) -> set[str]:
@@ -599,12 +616,13 @@ def _prepare_urdf(text: str, source: str, controlled: Sequence[str] | None = Non
     notes: list[str] = []
     base = _base_links(root)
     for link in root.findall("link"):
-        if link.get("name") in base and link.find("inertial") is not None:
+        read = _read_inertial(link, source)  # (malformed numbers are refused on every link)
+        if link.get("name") in base and read is not None:
             try:
-                check_inertial(link, source)
+                _check_physical(link, source, *read)
             except RobotModelError as exc:
                 link.remove(link.find("inertial"))
-                said = str(exc).split(": ", 2)[-1]
+                said = str(exc).split(": ", 2)[-1].split(" (")[0]
                 notes.append(f"robot: link {link.get('name')!r} is fixed to the base, so its <inertial> plays no part "
                              f"in the dynamics: ignored ({said})")
         else:
@@ -624,6 +642,20 @@ def _prepare_urdf(text: str, source: str, controlled: Sequence[str] | None = Non
         notes.insert(0, "robot: locked " + ", ".join(by_default) + "; robot.locked sets them, robot.controlled "
                      "names the controlled joints")
     return ET.tostring(root, encoding="unicode"), joints, values, notes, root.get("name", "robot")
+
+
+def _repair_parent_frames(model: pin.Model, full: pin.Model) -> None:
+    """Give each locked joint's frame its parent frame: Pinocchio 3/4's ``buildReducedModel`` leaves the
+    ``FIXED_JOINT`` frame of a locked joint as its own parent (the link before it is in ``full``)."""
+    for i in range(1, len(model.frames)):
+        f = model.frames[i]
+        if f.parentFrame != i:
+            continue
+        joint = full.frames[full.getFrameId(f.name, pin.FrameType.JOINT)]
+        parent = _frame_id(model, full.frames[joint.parentFrame].name)
+        if parent is not None:
+            f.parentFrame = parent
+            model.frames[i] = f
 
 
 def _serial_chain_error(model: pin.Model, source: str) -> str | None:
@@ -684,6 +716,7 @@ def load_urdf_string(text: str, source: str = "<string>", name: str | None = Non
             q_ref[full.joints[jid].idx_q] = value
             ids.append(jid)
         model = pin.buildReducedModel(full, sorted(ids), q_ref)
+        _repair_parent_frames(model, full)
     else:
         model = full
     reason = _serial_chain_error(model, source)

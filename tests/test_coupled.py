@@ -479,3 +479,42 @@ def test_noise_gain_of_the_decentralized_law_is_each_joints_own(bare_paper):
     ms = margins_of(bare_paper, "LADRC")
     own = [joint_margins(c, 1.0, 1e-3, 0, 0.0).noise_gain_nyquist for c in joint_ss(bare_paper.make_controller("LADRC"))]
     np.testing.assert_allclose([m.noise_gain_nyquist for m in ms], own, rtol=1e-9)
+
+
+PD_ON_DRIVES = textwrap.dedent("""
+    name = "pd"
+    duration = 0.05
+    sample_time = 0.001
+    [robot]
+    model = "paper-arm"
+    [robot.joints]
+    gear_ratio = 160
+    motor_inertia = 2e-4
+    [initial]
+    q = [0.1, 0.2, 0.3, 0.1, 0.0, 0.0]
+    [reference]
+    kind = "step"
+    value = [0.2, 0.3, 0.4, 0.2, 0.1, 0.1]
+    [controllers.PD]
+    type = "pid"
+    kp = 2000
+    kd = 200
+""")
+
+
+def test_a_pid_with_ki_zero_has_no_integrator_state_and_is_not_a_false_alarm(tmp_path, capsys):
+    """Issue 20: with ``ki = 0`` the unused integrator sat at z = 1 (Re(s) = +0, "UNSTABLE")."""
+    pd = PID(1e-3, [200.0, 50.0], [0.0, 3.0], [20.0, 2.0])
+    assert pid_joint_ss(pd, 0)[0].shape == (1, 1) and pid_joint_ss(pd, 1)[0].shape == (2, 2)
+    rng = np.random.default_rng(4)
+    y = 1e-3 * rng.standard_normal((200, 2))
+    pd.reset(np.zeros(2), np.zeros(2))
+    got = np.array([pd.update(k * 1e-3, yk, np.zeros(2), np.zeros(2), np.zeros(2)) for k, yk in enumerate(y)])
+    np.testing.assert_allclose(_run_ss(pid_joint_ss(pd, 0), y[:, 0], [y[0, 0]]), got[:, 0], rtol=1e-9, atol=1e-12)
+    setup = _setup_from(PD_ON_DRIVES)
+    p = start_pose_stability(setup, "PD")
+    assert p.stable and p.max_real_s < -1.0  # a damped PD loop, not a pole at Re(s) = 0
+    path = tmp_path / "pd.toml"
+    path.write_text(PD_ON_DRIVES)
+    assert main(["run", str(path), "--out", str(tmp_path / "r"), "--no-plots"]) == 0
+    assert "unstable" not in capsys.readouterr().err

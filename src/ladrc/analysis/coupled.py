@@ -59,7 +59,7 @@ one definition of a joint's observer and PD law):
   friction and drive inertia, no payload, ``model_mass_scale``), so model errors are in the loop.
 * PID: with ``e = −y`` and the state ``w(k) = [I(k−1), y(k−1)]``,
   ``u = K_i I(k−1) + (K_d/h) y(k−1) − (K_p + K_i h + K_d/h) y(k)`` (both derivative forms
-  coincide for a constant reference).
+  coincide for a constant reference); with ``K_i = 0`` the state is ``[y(k−1)]`` alone.
 
 The closed-loop transition matrix (plant, delay line, controllers) is assembled by
 :func:`closed_loop`; its eigenvalues ``z_i`` give ``max_real_s = max Re(ln z_i)/h`` (1/s,
@@ -162,9 +162,13 @@ def ladrc_joint_ss(ctrl: LADRC, j: int) -> JointSS:
 
 
 def pid_joint_ss(ctrl: PID, j: int) -> JointSS:
-    """Joint ``j`` (0-based) of a PID as ``(A_c, B_c, C_c, D_c)``; state ``[I(k−1), y(k−1)]``."""
+    """Joint ``j`` (0-based) of a PID as ``(A_c, B_c, C_c, D_c)``; state ``[I(k−1), y(k−1)]``, or
+    ``[y(k−1)]`` when ``K_i = 0``: an integrator the output does not read is no state of the loop (it
+    would be an eigenvalue at ``z = 1``, ``Re(s) = 0``, reported as not stable)."""
     h = ctrl.sample_time
     kp, ki, kd = float(ctrl.kp[j]), float(ctrl.ki[j]), float(ctrl.kd[j])
+    if ki == 0.0:
+        return np.zeros((1, 1)), np.array([1.0]), np.array([kd / h]), -(kp + kd / h)
     return (np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([-h, 1.0]), np.array([ki, kd / h]),
             -(kp + ki * h + kd / h))
 

@@ -118,6 +118,10 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
             results = run_setup(setup, engine=engine, progress=progress, decimate=decimate)
         finally:
             progress.close()
+    from ..analysis.limits import limit_warnings
+
+    for msg in limit_warnings(setup.robot, setup.torque_limit, results):  # saturation, speed over the URDF's
+        _note(f"warning: {name}: {msg}")
     metrics = metrics_of(results)
     write_run(out_dir, setup, results, metrics, table_format)
     if plots:

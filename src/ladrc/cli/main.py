@@ -118,10 +118,6 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
             results = run_setup(setup, engine=engine, progress=progress, decimate=decimate)
         finally:
             progress.close()
-    from ..analysis.limits import limit_warnings
-
-    for msg in limit_warnings(setup.robot, setup.torque_limit, results):  # saturation, speed over the URDF's
-        _note(f"warning: {name}: {msg}")
     metrics = metrics_of(results)
     write_run(out_dir, setup, results, metrics, table_format)
     if plots:
@@ -148,6 +144,10 @@ def cmd_run(args) -> int:
     print(f"{setup.scenario.name}: {len(results)} controller(s), {setup.scenario.duration:g} s simulated "
           f"in {time.perf_counter() - t0:.1f} s -> {out_dir}/")
     print(_summary(results, metrics))
+    from ..analysis.limits import limit_warnings
+
+    for msg in limit_warnings(setup.robot, setup.torque_limit, results):  # saturation, speed over the URDF's
+        _note(f"warning: {setup.scenario.name}: {msg}")
     diverged = [r.diverged for r in results.values() if r.diverged]
     for msg in diverged:
         print(f"ladrc: {msg}", file=sys.stderr)

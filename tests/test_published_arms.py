@@ -65,11 +65,16 @@ def test_controlled_names_the_chain_and_locks_the_others():
     assert robot.flange == "panda_link8"  # joint 7 locked: link 7 is part of link 6, link 8 still its flange
 
 
+# (substeps = "auto" would integrate a second of free motion twice on the Pinocchio path to choose them:
+# ~10 s on a 7-joint arm, which these tests of the loader do not need)
+FIXED_SUBSTEPS = "\n[simulation]\nsubsteps = 4\n"
+
+
 def _panda_scenario(tmp_path: Path, robot_extra: str = "", payload: str = "") -> Path:
     text = (DATA / "scenarios" / "panda_sine.toml").read_text()
     text = text.replace('urdf = "../panda.urdf"', f'urdf = "{PANDA.as_posix()}"\n{robot_extra}')
     text = text.replace("[robot.payload]\nmass = 1.0", "[robot.payload]\nmass = 1.0\n" + payload)
-    text = text.replace("duration = 1.0", "duration = 0.05")
+    text = text.replace("duration = 1.0", "duration = 0.05") + FIXED_SUBSTEPS
     p = tmp_path / "panda.toml"
     p.write_text(text)
     return p
@@ -78,6 +83,7 @@ def _panda_scenario(tmp_path: Path, robot_extra: str = "", payload: str = "") ->
 def test_a_scenario_on_each_published_arm_runs_and_says_how_the_urdf_was_read(tmp_path, capsys):
     for name, said in (("panda", "locked panda_finger_joint1 = 0 m"), ("iiwa", "'lbr_iiwa_link_0'")):
         text = (DATA / "scenarios" / f"{name}_sine.toml").read_text().replace("duration = 1.0", "duration = 0.05")
+        text += FIXED_SUBSTEPS
         p = DATA / "scenarios" / f"{name}_sine.toml"
         loaded = load_scenario_text(text, str(p), p.parent)
         results = run_setup(build(loaded))
@@ -214,3 +220,12 @@ def test_the_scenarios_payload_is_the_robots_and_its_resolved_form_reloads(tmp_p
     twin = build(load_scenario(str(again)))
     np.testing.assert_array_equal(mass_matrix(twin.robot, PANDA_Q), mass_matrix(setup.robot, PANDA_Q))
     assert twin.robot.locked == setup.robot.locked
+
+
+def test_revolute_finger_joints_are_locked_too_but_a_revolute_gripper_joint_is_controlled(tmp_path):
+    text = BRANCHED.replace('name="left"', 'name="finger_left"').replace('name="right"', 'name="finger_right"')
+    (tmp_path / "arm.urdf").write_text(text)
+    robot = load_urdf(tmp_path / "arm.urdf")
+    assert robot.joint_names == ("j1",) and robot.locked == (("finger_left", -1.0), ("finger_right", -1.0))
+    z1 = load_urdf(DATA / "z1.urdf")
+    assert z1.n == 7 and z1.joint_names[-1] == "jointGripper" and z1.locked == ()

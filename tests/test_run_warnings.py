@@ -98,3 +98,10 @@ def test_a_prismatic_joint_over_its_velocity_limit_is_said_in_m_per_s(tmp_path, 
     assert len(lines) == 1, lines
     assert lines[0].startswith("ladrc: warning: slider: LADRC-ID: joint 2 reaches 0.6")
     assert "× its velocity limit 0.5 m/s (joints over their limit: 2)" in lines[0]
+
+
+def test_the_summary_says_which_joints_are_in_metres(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(SLIDER.format(urdf=(DATA / "slider.urdf").as_posix()).replace("duration = 0.5", "duration = 0.05"))
+    assert main(["run", str(p), "--out", str(tmp_path / "out"), "--no-plots"]) == 0
+    assert "(joints 2, 4 are prismatic: their errors are in m, their forces in N)" in capsys.readouterr().out

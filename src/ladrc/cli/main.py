@@ -144,6 +144,9 @@ def cmd_run(args) -> int:
     print(f"{setup.scenario.name}: {len(results)} controller(s), {setup.scenario.duration:g} s simulated "
           f"in {time.perf_counter() - t0:.1f} s -> {out_dir}/")
     print(_summary(results, metrics))
+    prismatic = [j + 1 for j, kind in enumerate(setup.robot.joint_types) if kind == "prismatic"]
+    if prismatic:
+        print(f"  (joints {', '.join(map(str, prismatic))} are prismatic: their errors are in m, their forces in N)")
     from ..analysis.limits import limit_warnings
 
     for msg in limit_warnings(setup.robot, setup.torque_limit, results):  # saturation, speed over the URDF's

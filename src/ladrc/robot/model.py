@@ -18,8 +18,9 @@ where the others are locked (:func:`load_urdf_string`):
 * ``locked`` (``[robot] locked = {name = value}``) fixes the joints it names at
   those values (rad or m, inside the joint's limits);
 * by default the gripper's joints are locked at their lower limit: a prismatic
-  joint whose name or child link says ``finger``, ``gripper`` or ``hand``, and
-  every mimic joint; a mimic joint (``<mimic joint= multiplier= offset=>``)
+  joint whose name or child link says ``finger``, ``gripper`` or ``hand``, a
+  revolute one whose name or child link says ``finger``, and every mimic joint;
+  a mimic joint (``<mimic joint= multiplier= offset=>``)
   follows its leader: locked at ``multiplier · q_leader + offset`` when its leader
   is locked, refused when its leader is controlled (the serial-chain dynamics have
   no coupled joints).
@@ -61,6 +62,7 @@ JointType = Literal["revolute", "prismatic"]
 UNITS: dict[str, tuple[str, str, str]] = {"revolute": ("rad", "rad/s", "N·m"), "prismatic": ("m", "m/s", "N")}
 #: Words that mark a gripper's joint (in the joint's name or its child link's), lower case.
 _GRIPPER_PRISMATIC = ("finger", "gripper", "hand")
+_GRIPPER_REVOLUTE = ("finger",)  # (a revolute "gripper" joint, e.g. the Unitree Z1's, stays controlled)
 #: Words that mark a gripper's link: the flange (the default payload frame) stops before it.
 _GRIPPER_LINK = ("finger", "gripper", "hand")
 
@@ -454,8 +456,8 @@ class _Joint:
 
     @property
     def gripper(self) -> bool:
-        return self.mimic is not None or (self.kind == "prismatic" and (_says(self.name, _GRIPPER_PRISMATIC)
-                                                                         or _says(self.child, _GRIPPER_PRISMATIC)))
+        words = _GRIPPER_PRISMATIC if self.kind == "prismatic" else _GRIPPER_REVOLUTE
+        return self.mimic is not None or _says(self.name, words) or _says(self.child, words)
 
 
 def _base_links(root: ET.Element) -> set[str]:

@@ -229,3 +229,16 @@ def test_revolute_finger_joints_are_locked_too_but_a_revolute_gripper_joint_is_c
     assert robot.joint_names == ("j1",) and robot.locked == (("finger_left", -1.0), ("finger_right", -1.0))
     z1 = load_urdf(DATA / "z1.urdf")
     assert z1.n == 7 and z1.joint_names[-1] == "jointGripper" and z1.locked == ()
+
+
+def test_the_c_dynamics_emitter_refuses_a_prismatic_joint_by_name():
+    """The hand-written C emitter has revolute joints only (the compiled dynamics have both): it says so
+    rather than write wrong C. (To be replaced by a C-versus-compiled test once the C is generated from
+    ``ladrc.compiled.dynamics``.)"""
+    from ladrc.compiled.model import chain_from_pinocchio
+    from ladrc.errors import InputError
+    from ladrc.export import chain_dynamics_c
+
+    chain = chain_from_pinocchio(load_urdf(DATA / "slider.urdf").model)
+    with pytest.raises(InputError, match=r"prismatic joints \(joints \[2, 4\]\)"):
+        chain_dynamics_c(chain, "arm")

@@ -110,6 +110,7 @@ def test_the_report_says_where_the_payload_sits(tmp_path):
     ('controlled = ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5", '
      '"panda_joint6", "panda_joint7", "panda_finger_joint1"]', "", "robot.locked", "panda_finger_joint2"),
     ('controlled = ["panda_joint1", "panda_joint9"]', "", "robot.controlled", "panda_joint9"),
+    ('controlled = ["panda_joint2", "panda_joint1"]', "", "robot.controlled", "chain order"),
     ('controlled = ["panda_joint1", "panda_finger_joint2"]', "", "robot.controlled", "panda_finger_joint2"),
     ("locked = { panda_finger_joint1 = 0.05 }", "", "robot.locked.panda_finger_joint1", "[0, 0.04] m"),
     ("locked = { panda_joint4 = 0.0 }", "", "robot.locked.panda_joint4", "[-3.0718, -0.0698] rad"),

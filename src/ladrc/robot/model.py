@@ -725,6 +725,9 @@ def load_urdf_string(text: str, source: str = "<string>", name: str | None = Non
     if reason is not None:
         raise RobotModelError(reason)
     order = [model.names[i] for i in range(1, model.njoints)]
+    if controlled is not None and list(controlled) != order:  # per-joint vectors follow the chain
+        raise RobotModelError(f"robot.controlled: list the joints in chain order, base to tip "
+                              f"({', '.join(order)}), got {', '.join(controlled)}")
     model.gravity = pin.Motion(np.array([0.0, 0.0, -9.81, 0.0, 0.0, 0.0]))
     diag = np.diag(pin.crba(model, model.createData(), pin.neutral(model)))
     for j, jn in enumerate(order):

@@ -402,7 +402,8 @@ def test_massless_frames_load_but_a_joint_must_move_some_inertia(tmp_path):
         return p
 
     assert load_urdf(urdf("0.5", "0.0")).n == 2  # a point mass
-    with pytest.raises(RobotModelError, match="j2"):
+    with pytest.raises(RobotModelError, match=r"'j2' moves no inertia.*robot.locked = \{j2 = value\}"):
         load_urdf(urdf("0.0", "0.0"))  # a massless frame on a moving joint: j2 moves nothing
+    assert load_urdf(urdf("0.0", "0.0"), locked={"j2": 0.0}).n == 1  # ... and the key it names resolves it
     with pytest.raises(RobotModelError, match="link 'l2': mass must be > 0 kg, got 0.0 with a non-zero inertia"):
         load_urdf(urdf("0.0", "0.01"))

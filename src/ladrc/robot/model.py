@@ -733,7 +733,8 @@ def load_urdf_string(text: str, source: str = "<string>", name: str | None = Non
     for j, jn in enumerate(order):
         if not diag[j] > 0:
             raise RobotModelError(f"{source}: joint {_short(jn)} moves no inertia (D_jj = {diag[j]:g}: every link "
-                                  f"after it is massless or has no <inertial>)")
+                                  f"after it is massless or has no <inertial>): lock it with robot.locked = "
+                                  f"{{{jn} = value}}, or leave it out of robot.controlled")
     js = [joints[jn] for jn in order]
     vec = lambda key: np.array([getattr(j, key) for j in js], dtype=float)  # noqa: E731
     locked_pairs = tuple((jn, values[jn]) for jn in joints if jn in values)

@@ -28,7 +28,9 @@ def joint_kinds(robot: Robot) -> str:
 def payload_line(robot: Robot) -> str:
     """Where the payload sits, exactly: mass, frame, centre of mass in it, and in its joint's frame."""
     if robot.payload_mass == 0.0:
-        return f"- Payload: none (its frame would be `{robot.payload_frame_name}`; the flange is `{robot.flange}`)."
+        frame = robot.payload_frame_name
+        return ("- Payload: none." + (f" (`[robot.payload]` names frame `{frame}`; the flange is `{robot.flange}`.)"
+                                      if frame != robot.flange else f" (The flange, its default frame: `{frame}`.)"))
     j = robot.payload_joint
     inertia = robot.payload_inertia
     rot = ("a point mass" if not inertia.any() else

@@ -149,6 +149,8 @@ def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None,
     prepare_output_dir(out_dir, protect=input_files(loaded) + list(protect or []),
                        writes=run_files(setup.scenario.controllers, table_format))
     check_budget(setup, decimate)
+    for note in setup.robot.notes:  # how the URDF was read (joints locked by default, an inertial ignored)
+        _note(note)
     from ..analysis.coupled import start_pose_warnings
 
     if stage is not None:
@@ -192,6 +194,13 @@ def cmd_run(args) -> int:
     print(f"{setup.scenario.name}: {len(results)} controller(s), {setup.scenario.duration:g} s simulated "
           f"in {time.perf_counter() - t0:.1f} s -> {out_dir}/")
     print(_summary(results, metrics))
+    prismatic = [j + 1 for j, kind in enumerate(setup.robot.joint_types) if kind == "prismatic"]
+    if prismatic:
+        print(f"  (joints {', '.join(map(str, prismatic))} are prismatic: their errors are in m, their forces in N)")
+    from ..analysis.limits import limit_warnings
+
+    for msg in limit_warnings(setup.robot, setup.torque_limit, results):  # saturation, speed over the URDF's
+        _note(f"warning: {setup.scenario.name}: {msg}")
     diverged = [r.diverged for r in results.values() if r.diverged]
     for msg in diverged:
         print(f"ladrc: {msg}", file=sys.stderr)

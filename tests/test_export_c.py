@@ -19,6 +19,7 @@ stays below 1e-4 of full scale (measured up to 9.8e-5 with a model under limits)
 
 from __future__ import annotations
 
+import importlib
 import platform
 import re
 import shutil
@@ -30,13 +31,14 @@ import numpy as np
 import pytest
 
 from ladrc import build, simulate
+from ladrc.controllers import controller_types, type_named
 from ladrc.errors import InputError
 from ladrc.export import c_module, c_module_for
 from ladrc.scenario import load_scenario
 
 CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on PATH")
-CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-O2"]
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-O2", "-ffp-contract=off"]
 RTOL = {"double": 1e-12, "float": 1e-4}
 FLOAT_SAMPLES = 300
 BIT_EXACT = platform.machine().lower() in ("x86_64", "amd64")  # no FMA contraction without -mfma
@@ -361,6 +363,65 @@ def test_exported_c_reproduces_the_python_torques(key, name, precision, workdir)
             np.testing.assert_array_equal(c_val, py_val)
 
 
+#: A minimal table of each built-in type (its required keys). A type whose declaration carries its own
+#: ``example`` table needs nothing here: the tests below cover every registered type.
+_EXAMPLES = {"ladrc": {"wc": [30, 15, 10, 10, 10, 10]},
+             "pid": {"kp": [400, 300, 200, 150, 100, 80], "ki": [400, 400, 300, 200, 100, 0],
+                     "kd": [30, 25, 20, 15, 10, 8]}}
+_LIMITS = """
+    torque_limit = [150, 400, 200, 60, 40, 30]
+    torque_rate_limit = [2e4, 2e4, 2e4, 1e4, 1e4, 1e4]
+"""
+
+
+def _toml(v) -> str:
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return repr(v)
+
+
+def _type_setup(kind: str, limited: bool, workdir: Path):
+    """A scenario with one controller ``C`` of type ``kind`` (its example table), with or without limits."""
+    key = f"type-{kind}-{'limited' if limited else 'free'}"
+    if key not in SCENARIOS:
+        table = dict(getattr(type_named(kind), "example", None) or _EXAMPLES[kind])
+        body = "\n".join(f"{k} = {_toml(v)}" for k, v in table.items())
+        SCENARIOS[key] = textwrap.dedent(f'name = "export-{kind}"' + _COMMON.format(limits=_LIMITS if limited else "")) \
+            + f'\n[controllers.C]\ntype = "{kind}"\n{body}\n'
+    return _setup(key, workdir)
+
+
+@needs_cc
+@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("limited", [False, True], ids=["free", "limited"])
+@pytest.mark.parametrize("kind", [t.name for t in controller_types()])
+def test_every_registered_type_exports_to_the_same_controller(kind, limited, precision, workdir):
+    """Every registered type, from its example table, with and without limits: double bit for bit (x86-64,
+    -ffp-contract=off), float within its bound; the limited run does hit the limits."""
+    setup = _type_setup(kind, limited, workdir)
+    key = f"type-{kind}-{'limited' if limited else 'free'}"
+    rec = _log(key, "C", workdir)
+    if limited:
+        tau = np.array(rec.log_tau)
+        assert (np.abs(tau) == setup.torque_limit).any(), f"{kind}: the limited run never saturates"
+    module = c_module_for(setup, "C", precision=precision)
+    p = module.header_name[:-2]
+    exe = _compile(module, workdir, f"{key}-{precision}", DRIVER.format(p=p, P=p.upper(), real=precision))
+    rows = FLOAT_SAMPLES if precision == "float" else None
+    tau_c, cmd_c = _replay(exe, rec, rows)
+    tau_py, cmd_py = np.array(rec.log_tau)[:rows], np.array(rec.log_cmd)[:rows]
+    for label, c_val, py_val in (("tau", tau_c, tau_py), ("tau_cmd", cmd_c, cmd_py)):
+        rel, worst = _errors(c_val, py_val, precision)
+        print(f"{kind}/{key}/{precision}: {label} max error {rel:.3g} of full scale")
+        assert worst <= 1.0, f"{label}: max error {rel:.3g} of full scale, {worst:.3g} times the allowance"
+        if precision == "double" and BIT_EXACT:
+            np.testing.assert_array_equal(c_val, py_val)
+
+
 def test_the_limited_runs_exercise_every_branch(workdir):
     """Saturation, rate limit, windup of the unprotected observer, integral clamp, frozen integral."""
     setup = _setup("limited", workdir)
@@ -398,15 +459,18 @@ def test_generated_code_is_readable_and_self_contained():
     h, c = module.header, module.source
     assert "#define LADRC_NJ 6" in h and "#define LADRC_SAMPLE_TIME 0.001" in h
     assert "typedef struct" in h and "} ladrc_state;" in h
+    assert "double state[4][LADRC_NJ];" in h and "double tau_cmd[LADRC_NJ];" in h
+    for row, value in (("Z1", 0), ("Z2", 1), ("Z3", 2), ("U_PREV", 3)):  # the state's rows, named as in Python
+        assert f"LADRC_{row} = {value}" in h
     assert re.search(r"void ladrc_reset\(ladrc_state \*s, const double q0\[LADRC_NJ\], "
                      r"const double v0\[LADRC_NJ\]\);", h)
-    assert re.search(r"void ladrc_step\(ladrc_state \*s, const double q\[LADRC_NJ\],\s+const double "
-                     r"q_ref\[LADRC_NJ\], const double v_ref\[LADRC_NJ\],\s+const double a_ref\[LADRC_NJ\], "
+    assert re.search(r"void ladrc_step\(ladrc_state \*s, const double q\[LADRC_NJ\], const double "
+                     r"q_ref\[LADRC_NJ\],\s+const double v_ref\[LADRC_NJ\], const double a_ref\[LADRC_NJ\], "
                      r"double tau\[LADRC_NJ\]\);", h)
-    for name in ("LADRC_KP", "LADRC_KD", "LADRC_B0", "LADRC_L1", "LADRC_L2", "LADRC_L3", "LADRC_TORQUE_LIMIT",
-                 "LADRC_RATE_LIMIT"):
-        assert f"static const double {name}[LADRC_NJ]" in c
-    assert "paper-experiment" in h and 'b0 = "model"' in h and "wc [rad/s]" in h
+    assert "static const double LADRC_PAR[12][LADRC_NJ]" in c and "static const double LADRC_LIMITS[2][LADRC_NJ]" in c
+    for row in ("KP", "KD", "B0", "L1", "L2", "L3", "G1", "G2"):
+        assert f"LADRC_{row} = " in h and f"par[LADRC_{row}][j]" in c
+    assert "paper-experiment" in h and 'b0 = "model"' in h and "LADRC_KP" in h
     assert "malloc" not in c and "#include <stdio.h>" not in c
     assert re.findall(r"#include <(\w+)\.h>", c) == ["stddef"]  # finite limits: no <math.h> needed
     pid = c_module_for(build(load_scenario("paper-tracking")), "PID", precision="float")
@@ -415,9 +479,34 @@ def test_generated_code_is_readable_and_self_contained():
     assert pid.files.keys() == {"pid.h", "pid.c"}
 
 
+@pytest.mark.parametrize("kind", [t.name for t in controller_types()])
+def test_the_module_is_generated_from_the_python_source_and_says_so(kind, workdir):
+    """Regenerated, the module is the same text; its header names the generator and the Python function it
+    was emitted from; every C function says which Python function it is, and no C is written by hand
+    for a type: the step's body is one call of the emitted sample function."""
+    setup = _type_setup(kind, True, workdir)
+    entry = type_named(kind)
+    first = c_module_for(setup, "C", precision="double")
+    again = c_module_for(setup, "C", precision="double")
+    assert first.files == again.files
+    h, c = first.header, first.source
+    qual = f"{entry.sample.__module__}.{entry.sample.__qualname__}"
+    assert "generated by ladrc.export.c" in h and f"from the Python source of {qual}" in h
+    assert "through ladrc.export.emit_c" in h and "Regenerate, do not edit." in h
+    emitted = re.findall(r"/\* ([\w.]+) \*/\nstatic ", c)
+    assert emitted and emitted[-1] == qual
+    for name in emitted:  # each names a function of the package's Python source
+        module, _, fn = name.rpartition(".")
+        assert callable(getattr(importlib.import_module(module), fn))
+    p = re.sub(r"\W", "_", kind)
+    step = re.search(r"void %s_step\(.*?\)\n\{(.*?)\n\}" % p, c, re.S).group(1)
+    assert len(re.findall(r"\b%s_\w+_\(" % p, step)) == 1 and step.count(";") == 7
+
+
 def test_a_model_aware_module_carries_its_nominal_model():
-    """model = "inverse-dynamics" / "gravity" / b0 = "scheduled": the nominal model's generated RNEA/CRBA
-    (ladrc_model_*) is in the module, declared in the header, with no dynamic memory."""
+    """model = "inverse-dynamics" / "gravity" / b0 = "scheduled": the nominal model's RNEA/CRBA, emitted from
+    the compiled engine's source (ladrc_model_*), is in the module, declared in the header, with no dynamic
+    memory; a scheduled b0 makes the parameters part of the state."""
     setup = build(load_scenario("paper-tracking-bare"))
     for name, spec in setup.controller_specs.items():
         if spec.type != "ladrc" or (spec.model == "none" and spec.b0 != "scheduled"):
@@ -425,12 +514,13 @@ def test_a_model_aware_module_carries_its_nominal_model():
         module = c_module_for(setup, name)
         h, c = module.header, module.source
         assert "void ladrc_model_crba(const double q[LADRC_NJ], double M[LADRC_NJ * LADRC_NJ]);" in h
-        assert "static const double LADRC_MODEL_MASS[6]" in c and "Nominal model" in h
+        assert "static const double LADRC_MODEL_CHAIN[LADRC_NJ + 1][LADRC_CHAIN_COLS]" in c and "Nominal model" in h
         assert f'model = "{spec.model}"' in h
+        assert "/* ladrc.compiled.dynamics.rnea */" in c and "/* ladrc.export.steps.ladrc_model_sample */" in c
+        assert "double tau_model[LADRC_NJ];" in h
+        assert "double par[12][LADRC_NJ];" in h  # the model step may schedule b0: its parameters are state
         assert "malloc" not in c and "#include <stdio.h>" not in c
         assert set(re.findall(r"#include <(\w+)\.h>", c)) == {"stddef", "math"}
-        if spec.model == "inverse-dynamics":
-            assert "ladrc_model_nonlinear_effects(q, s->z2, k);" in c and "LADRC_B0" not in c
 
 
 @needs_cc

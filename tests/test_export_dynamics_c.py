@@ -207,11 +207,17 @@ def test_generated_code_is_plain_c99():
     assert "void xarm_crba(const double q[XARM_NJ], double M[XARM_NJ * XARM_NJ]);" in h
     assert "void xarm_gravity(const double q[XARM_NJ], double g[XARM_NJ]);" in h
     assert re.findall(r"#include <(\w+)\.h>", c) == ["math"]
-    assert "malloc" not in c and "static const double XARM_VISCOUS[7] = {10.0, 10.0, 5.0, 5.0, 5.0, 2.0, 2.0};" in c
-    # every constant reads back as the same double
+    assert "malloc" not in c
+    assert "static const double XARM_VISCOUS[XARM_NJ] = {10.0, 10.0, 5.0, 5.0, 5.0, 2.0, 2.0};" in c
+    # every constant reads back as the same double: the packed chain of the compiled engine
     chain = chain_from_pinocchio(model)
-    row = re.search(r"XARM_COM\[7\]\[3\] = \{\s*\{([^}]*)\}", c).group(1)
-    np.testing.assert_array_equal([float(x) for x in row.split(",")], chain.com[0])
+    body = re.search(r"XARM_CHAIN\[XARM_NJ \+ 1\]\[XARM_CHAIN_COLS\] = \{(.*?)\n\};", c, re.S).group(1)
+    rows = [[float(x.strip("() ")) for x in row.split(",")] for row in re.findall(r"\{([^{}]*)\}", body)]
+    np.testing.assert_array_equal(rows, cd.chain_array(chain))
+    # generated from the compiled engine's source, and says so
+    assert "from the Python source of ladrc.compiled.dynamics.rnea and crba" in h
+    for fn in ("ladrc.compiled.dynamics.rnea", "ladrc.compiled.dynamics.crba", "ladrc.compiled.dynamics.link_frames"):
+        assert f"/* {fn} */" in c
     flt = dynamics_c_module(chain, prefix="xarm", precision="float", viscous=viscous)
     assert "double" not in flt.header + flt.source and "cosf(q[i])" in flt.source
     # no friction: no friction term at all

@@ -32,8 +32,8 @@ def cmd_export_c(args) -> int:
     prepare_output_dir(out, protect=input_files(loaded), writes=list(module.files))
     for fname, text in module.files.items():
         (out / fname).write_text(text)
-    p = module.kind
-    print(f"{setup.scenario.name}: controller {args.controller!r} ({p.upper()}, {setup.n} joints, "
+    p = module.header_name.removesuffix(".h")  # the type's name as a C identifier
+    print(f"{setup.scenario.name}: controller {args.controller!r} ({module.kind}, {setup.n} joints, "
           f"h = {setup.scenario.sample_time:g} s, {precision}) -> {out / module.header_name}, "
           f"{out / module.source_name}")
     print(f"  API: {p}_reset(&s, q0, v0) once, then {p}_step(&s, q, q_ref, v_ref, a_ref, tau) every "
@@ -108,9 +108,10 @@ def cmd_analyze(args) -> int:
 def add_parsers(subparsers) -> None:
     """Add ``export-c`` and ``analyze`` to the ``ladrc`` command's subparsers."""
     e = subparsers.add_parser("export-c", help="write a controller as a C99 module (one header, one source)",
-                              description="Write the scenario's controller NAME (LADRC or PID) as C99, its gains, "
-                              "sample time and actuator limits baked in: <prefix>.h and <prefix>.c with "
-                              "<prefix>_reset and <prefix>_step (prefix ladrc or pid).")
+                              description="Write the scenario's controller NAME (of any registered type) as C99 generated "
+                              "from its Python step, its gains, sample time and actuator limits baked in: <prefix>.h "
+                              "and <prefix>.c with <prefix>_reset and <prefix>_step (prefix: the type, e.g. ladrc or "
+                              "pid).")
     e.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     e.add_argument("--controller", required=True, metavar="NAME", help="the controller's table name")
     e.add_argument("--out", type=Path, default=None, metavar="DIR",

@@ -1,14 +1,15 @@
-"""C99 code generation for the rigid-body dynamics of a serial revolute chain (RNEA and CRBA).
+"""C99 rigid-body dynamics of a serial chain (RNEA and CRBA), emitted from the compiled engine's source.
 
-:func:`chain_dynamics_c` turns a :class:`~ladrc.compiled.model.ChainModel` into C99
-functions with the chain's constants baked in; :func:`dynamics_c_module` wraps them
-into a stand-alone header and source (:class:`~ladrc.export.CModule`). The generated
-functions are the compiled engine's :func:`~ladrc.compiled.dynamics.rnea` and
-:func:`~ladrc.compiled.dynamics.crba` (same spatial algebra in the base frame, same
-floating-point operations in the same order), so in ``double`` they give the Numba
-results to rounding (bit for bit on x86-64 with ``-std=c99``, no FMA contraction) and
-Pinocchio's ``rnea``, ``crba`` and ``computeGeneralizedGravity`` to about 1e-15 relative
-(``tests/test_export_dynamics_c.py``).
+:func:`chain_dynamics_c` writes the functions :func:`~ladrc.compiled.dynamics.rnea` and
+:func:`~ladrc.compiled.dynamics.crba` (and the kinematics they call) as C99 through
+:mod:`ladrc.export.emit_c`, with the chain packed as the compiled engine packs it
+(:func:`~ladrc.compiled.model.chain_array`) baked in as one ``static const`` table; the public
+functions are thin bindings of :mod:`ladrc.export.steps`'s ``nominal_rnea``, ``nominal_crba`` and
+``add_viscous``. :func:`dynamics_c_module` wraps them into a stand-alone header and source
+(:class:`~ladrc.export.CModule`). Being the same operations in the same order, the ``double``
+functions give the Numba results bit for bit when compiled without FMA contraction
+(``-ffp-contract=off``), and Pinocchio's ``rnea``, ``crba`` and ``computeGeneralizedGravity`` to
+about 1e-15 relative (``tests/test_export_dynamics_c.py``).
 
 The API (``p`` the prefix, ``n`` the number of joints, ``real`` ``double`` or ``float``;
 angles rad, velocities rad/s, accelerations rad/s², torques N·m, inertias kg·m²)::
@@ -22,17 +23,11 @@ angles rad, velocities rad/s, accelerations rad/s², torques N·m, inertias kg·
     void p_crba(const real q[n], real M[n * n]);
         /* M = D(q), row-major (M[i*n + j] = D_ij), symmetric, armature on the diagonal          */
 
-``D(q)`` includes the chain's armature (the drives' reflected rotor inertia when the
-chain comes from the rigid-equivalent arm, see :func:`nominal_chain`); ``F_v`` is the
-``viscous`` vector given to the generator (zero by default, then no friction term is
-emitted). Convention for the nominal model of a scenario: :func:`nominal_chain`.
-
-The code needs only ``<math.h>`` (``cos``/``sin``, ``cosf``/``sinf`` in ``float``),
-uses fixed-size arrays on the stack and no dynamic memory, and compiles without
-warnings with ``cc -std=c99 -Wall -Wextra -pedantic``. Every constant is written
-with the shortest decimal that reads back as the same double (at most 17 significant
-digits, as :mod:`ladrc.export.c` writes them); the ``float`` code rounds them to
-single precision. Outputs may not alias the inputs.
+``D(q)`` includes the chain's armature; ``F_v`` is the ``viscous`` vector given to the generator
+(none by default: then no friction term is emitted). Convention for the nominal model of a
+scenario: :func:`nominal_chain`. The code needs only ``<math.h>`` (``cos``/``sin``, ``cosf``/``sinf``
+in ``float``), uses fixed-size arrays on the stack and no dynamic memory. Outputs may not alias
+the inputs.
 """
 
 from __future__ import annotations
@@ -41,13 +36,18 @@ import re
 
 import numpy as np
 
-from ..compiled.model import ChainModel, chain_from_pinocchio
+from ..compiled.model import CHAIN_COLS, ChainModel, chain_array, chain_from_pinocchio
 from ..errors import InputError
-from .c import CModule, Precision, _comment, _Num
+from . import steps
+from .cmodule import CModule, Precision, check_precision, comment, table
+from .emit_c import Arr, CEmitter
 
-__all__ = ["chain_dynamics_c", "dynamics_c_module", "nominal_chain"]
+__all__ = ["chain_dynamics_c", "dynamics_c_module", "nominal_chain", "dynamics_api"]
 
 _PREFIX = re.compile(r"[a-z_][a-z0-9_]*")
+_CHAIN_COLUMNS = ("rotation of frame i' in frame (i-1)' at q_i = 0 (9, row-major), origin of joint i (3, m), "
+                  "mass (kg), centre of mass (3, m), inertia about it xx xy xz yy yz zz (6, kg m^2), armature "
+                  "(kg m^2); the last row: gravity (3, m/s^2)")
 
 
 def nominal_chain(plant) -> tuple[ChainModel, np.ndarray]:
@@ -61,242 +61,56 @@ def nominal_chain(plant) -> tuple[ChainModel, np.ndarray]:
     Raises
     ------
     ValueError
-        The arm is not a serial chain of revolute joints (see :func:`~ladrc.compiled.model.chain_from_pinocchio`).
+        The arm is not a serial chain of supported joints (see :func:`~ladrc.compiled.model.chain_from_pinocchio`).
     """
     return chain_from_pinocchio(plant.rigid_equivalent.model), np.array(plant.drives.viscous, dtype=float)
 
 
-def _rows(num: _Num, values: np.ndarray) -> str:
-    """``{a, b, ...}`` or ``{{...}, {...}}`` for a 1- or 2-dimensional array."""
-    values = np.asarray(values, dtype=float)
-    if values.ndim == 1:
-        return "{" + ", ".join(num(x) for x in values) + "}"
-    return "{\n    " + ",\n    ".join(_rows(num, row) for row in values) + "\n}"
+def dynamics_api(em: CEmitter, p: str, chain: ChainModel, viscous: np.ndarray | None, nj: str) -> tuple[str, str, str]:
+    """Emit the four dynamics functions ``p_rnea``, ``p_nonlinear_effects``, ``p_gravity``, ``p_crba`` into ``em``.
 
-
-def _constants(chain: ChainModel, viscous: np.ndarray | None, P: str, num: _Num) -> list[str]:
-    n, real = chain.n, num.real
-    I = chain.inertia
-    inertia = np.column_stack([I[:, 0, 0], I[:, 0, 1], I[:, 0, 2], I[:, 1, 1], I[:, 1, 2], I[:, 2, 2]])
-    out = [f"static const {real} {P}_ROT[{n}][9] = {_rows(num, chain.rotation.reshape(n, 9))}; "
-           "/* rotation of frame i' in frame (i-1)' at q_i = 0, row-major */",
-           f"static const {real} {P}_TRANS[{n}][3] = {_rows(num, chain.translation)}; "
-           "/* m, origin of joint i in frame (i-1)' */",
-           f"static const {real} {P}_MASS[{n}] = {_rows(num, chain.mass)}; /* kg */",
-           f"static const {real} {P}_COM[{n}][3] = {_rows(num, chain.com)}; /* m, centre of mass in frame i' */",
-           f"static const {real} {P}_INERTIA[{n}][6] = {_rows(num, inertia)}; "
-           "/* kg m^2 about the centre of mass, frame i': xx, xy, xz, yy, yz, zz */",
-           f"static const {real} {P}_ARMATURE[{n}] = {_rows(num, chain.armature)}; /* kg m^2, added to D_ii */",
-           f"static const {real} {P}_GRAVITY[3] = {_rows(num, chain.gravity)}; /* m/s^2, base frame */"]
+    Returns ``(tables, definitions, declarations)``: the chain's ``static const`` tables (they must
+    follow ``em.enum()``), the public functions (after ``em.definitions()``) and their prototypes.
+    """
+    real, P = em.real, p.upper()
+    cols = em.constant("ladrc.compiled.model", "CHAIN_COLS", CHAIN_COLS)
+    chain_arr = Arr((f"{nj} + 1", cols), const=True, origin="chain")
+    vec, out = Arr((nj,), const=True), Arr((nj,))
+    rnea = em.function(steps.nominal_rnea, [chain_arr, vec, vec, vec, out])
+    crba = em.function(steps.nominal_crba, [chain_arr, vec, Arr((nj, nj))])
+    tables = [table(f"{P}_CHAIN", chain_array(chain), real, (f"{nj} + 1", cols),
+                    f"the chain, packed as ladrc.compiled.model.chain_array: per joint {_CHAIN_COLUMNS}")]
     if viscous is not None:
-        out.append(f"static const {real} {P}_VISCOUS[{n}] = {_rows(num, viscous)}; /* N m s/rad, F_v */")
-    return out
-
-
-_FRAMES = """
-/* Forward kinematics (base frame, spatial vectors about the base origin, linear part first):
- * S[i] = (o_i x a_i, a_i), joint i's motion axis; L[i] = (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_xz,
- * I_yy, I_yz, I_zz), link i's mass, first moment (kg m) and rotational inertia about the base origin. */
-static void {p}_frames_(const {real} q[{n}], {real} S[{n}][6], {real} L[{n}][10])
-{{
-    {real} p00 = {one}, p01 = {zero}, p02 = {zero}, p10 = {zero}, p11 = {one}, p12 = {zero};
-    {real} p20 = {zero}, p21 = {zero}, p22 = {one}, pox = {zero}, poy = {zero}, poz = {zero};
-    int i;
-    for (i = 0; i < {n}; ++i) {{
-        const {real} *r = {P}_ROT[i];
-        const {real} cq = {cos}(q[i]), sq = {sin}(q[i]);
-        const {real} t00 = p00 * r[0] + p01 * r[3] + p02 * r[6];
-        const {real} t01 = p00 * r[1] + p01 * r[4] + p02 * r[7];
-        const {real} t10 = p10 * r[0] + p11 * r[3] + p12 * r[6];
-        const {real} t11 = p10 * r[1] + p11 * r[4] + p12 * r[7];
-        const {real} t20 = p20 * r[0] + p21 * r[3] + p22 * r[6];
-        const {real} t21 = p20 * r[1] + p21 * r[4] + p22 * r[7];
-        const {real} ax = p00 * r[2] + p01 * r[5] + p02 * r[8];
-        const {real} ay = p10 * r[2] + p11 * r[5] + p12 * r[8];
-        const {real} az = p20 * r[2] + p21 * r[5] + p22 * r[8];
-        const {real} px = {P}_TRANS[i][0], py = {P}_TRANS[i][1], pz = {P}_TRANS[i][2];
-        const {real} ox = pox + (p00 * px + p01 * py + p02 * pz);
-        const {real} oy = poy + (p10 * px + p11 * py + p12 * pz);
-        const {real} oz = poz + (p20 * px + p21 * py + p22 * pz);
-        const {real} w00 = cq * t00 + sq * t01, w01 = cq * t01 - sq * t00;
-        const {real} w10 = cq * t10 + sq * t11, w11 = cq * t11 - sq * t10;
-        const {real} w20 = cq * t20 + sq * t21, w21 = cq * t21 - sq * t20;
-        const {real} mi = {P}_MASS[i];
-        const {real} lcx = {P}_COM[i][0], lcy = {P}_COM[i][1], lcz = {P}_COM[i][2];
-        const {real} cx = ox + (w00 * lcx + w01 * lcy + ax * lcz);
-        const {real} cy = oy + (w10 * lcx + w11 * lcy + ay * lcz);
-        const {real} cz = oz + (w20 * lcx + w21 * lcy + az * lcz);
-        const {real} *j = {P}_INERTIA[i]; /* xx, xy, xz, yy, yz, zz */
-        /* R J R^T + m (|c|^2 1 - c c^T) */
-        const {real} u00 = w00 * j[0] + w01 * j[1] + ax * j[2];
-        const {real} u01 = w00 * j[1] + w01 * j[3] + ax * j[4];
-        const {real} u02 = w00 * j[2] + w01 * j[4] + ax * j[5];
-        const {real} u10 = w10 * j[0] + w11 * j[1] + ay * j[2];
-        const {real} u11 = w10 * j[1] + w11 * j[3] + ay * j[4];
-        const {real} u12 = w10 * j[2] + w11 * j[4] + ay * j[5];
-        const {real} u20 = w20 * j[0] + w21 * j[1] + az * j[2];
-        const {real} u21 = w20 * j[1] + w21 * j[3] + az * j[4];
-        const {real} u22 = w20 * j[2] + w21 * j[4] + az * j[5];
-        const {real} mcx = mi * cx, mcy = mi * cy, mcz = mi * cz;
-        S[i][0] = oy * az - oz * ay;
-        S[i][1] = oz * ax - ox * az;
-        S[i][2] = ox * ay - oy * ax;
-        S[i][3] = ax;
-        S[i][4] = ay;
-        S[i][5] = az;
-        L[i][0] = mi;
-        L[i][1] = mcx;
-        L[i][2] = mcy;
-        L[i][3] = mcz;
-        L[i][4] = (u00 * w00 + u01 * w01 + u02 * ax) + (mcy * cy + mcz * cz);
-        L[i][5] = (u00 * w10 + u01 * w11 + u02 * ay) - mcx * cy;
-        L[i][6] = (u00 * w20 + u01 * w21 + u02 * az) - mcx * cz;
-        L[i][7] = (u10 * w10 + u11 * w11 + u12 * ay) + (mcx * cx + mcz * cz);
-        L[i][8] = (u10 * w20 + u11 * w21 + u12 * az) - mcy * cz;
-        L[i][9] = (u20 * w20 + u21 * w21 + u22 * az) + (mcx * cx + mcy * cy);
-        p00 = w00;
-        p01 = w01;
-        p02 = ax;
-        p10 = w10;
-        p11 = w11;
-        p12 = ay;
-        p20 = w20;
-        p21 = w21;
-        p22 = az;
-        pox = ox;
-        poy = oy;
-        poz = oz;
-    }}
-}}
-"""
-
-_RNEA = """
-/* Inverse dynamics without friction: tau = D(q) a + C(q, v) v + G(q) (armature included). */
-static void {p}_rnea_rigid_(const {real} q[{n}], const {real} v[{n}], const {real} a[{n}], {real} tau[{n}])
-{{
-    {real} S[{n}][6], L[{n}][10], F[{n}][6];
-    {real} vx = {zero}, vy = {zero}, vz = {zero}, wx = {zero}, wy = {zero}, wz = {zero};
-    /* spatial acceleration at the base origin: -gravity */
-    {real} lax = -{P}_GRAVITY[0], lay = -{P}_GRAVITY[1], laz = -{P}_GRAVITY[2];
-    {real} bx = {zero}, by = {zero}, bz = {zero};
-    {real} f0 = {zero}, f1 = {zero}, f2 = {zero}, f3 = {zero}, f4 = {zero}, f5 = {zero};
-    int i;
-    {p}_frames_(q, S, L);
-    for (i = 0; i < {n}; ++i) {{
-        const {real} qd = v[i], qdd = a[i];
-        const {real} sl0 = S[i][0], sl1 = S[i][1], sl2 = S[i][2];
-        const {real} ax = S[i][3], ay = S[i][4], az = S[i][5];
-        {real} mi, hx, hy, hz, lx, ly, lz, kx, ky, kz, fx, fy, fz, nx, ny, nz;
-        vx = vx + sl0 * qd;
-        vy = vy + sl1 * qd;
-        vz = vz + sl2 * qd;
-        wx = wx + ax * qd;
-        wy = wy + ay * qd;
-        wz = wz + az * qd;
-        lax = lax + sl0 * qdd + ((wy * sl2 - wz * sl1) + (vy * az - vz * ay)) * qd;
-        lay = lay + sl1 * qdd + ((wz * sl0 - wx * sl2) + (vz * ax - vx * az)) * qd;
-        laz = laz + sl2 * qdd + ((wx * sl1 - wy * sl0) + (vx * ay - vy * ax)) * qd;
-        bx = bx + ax * qdd + (wy * az - wz * ay) * qd;
-        by = by + ay * qdd + (wz * ax - wx * az) * qd;
-        bz = bz + az * qdd + (wx * ay - wy * ax) * qd;
-        mi = L[i][0];
-        hx = L[i][1];
-        hy = L[i][2];
-        hz = L[i][3];
-        lx = mi * vx + (wy * hz - wz * hy);
-        ly = mi * vy + (wz * hx - wx * hz);
-        lz = mi * vz + (wx * hy - wy * hx);
-        kx = L[i][4] * wx + L[i][5] * wy + L[i][6] * wz + (hy * vz - hz * vy);
-        ky = L[i][5] * wx + L[i][7] * wy + L[i][8] * wz + (hz * vx - hx * vz);
-        kz = L[i][6] * wx + L[i][8] * wy + L[i][9] * wz + (hx * vy - hy * vx);
-        fx = mi * lax + (by * hz - bz * hy);
-        fy = mi * lay + (bz * hx - bx * hz);
-        fz = mi * laz + (bx * hy - by * hx);
-        nx = L[i][4] * bx + L[i][5] * by + L[i][6] * bz + (hy * laz - hz * lay);
-        ny = L[i][5] * bx + L[i][7] * by + L[i][8] * bz + (hz * lax - hx * laz);
-        nz = L[i][6] * bx + L[i][8] * by + L[i][9] * bz + (hx * lay - hy * lax);
-        F[i][0] = fx + (wy * lz - wz * ly);
-        F[i][1] = fy + (wz * lx - wx * lz);
-        F[i][2] = fz + (wx * ly - wy * lx);
-        F[i][3] = nx + ((vy * lz - vz * ly) + (wy * kz - wz * ky));
-        F[i][4] = ny + ((vz * lx - vx * lz) + (wz * kx - wx * kz));
-        F[i][5] = nz + ((vx * ly - vy * lx) + (wx * ky - wy * kx));
-    }}
-    for (i = {n} - 1; i >= 0; --i) {{
-        f0 += F[i][0];
-        f1 += F[i][1];
-        f2 += F[i][2];
-        f3 += F[i][3];
-        f4 += F[i][4];
-        f5 += F[i][5];
-        tau[i] = ((S[i][0] * f0 + S[i][1] * f1 + S[i][2] * f2 + S[i][3] * f3 + S[i][4] * f4 + S[i][5] * f5)
-                  + {P}_ARMATURE[i] * a[i]);
-    }}
-}}
-
+        visc = em.function(steps.add_viscous, [vec, vec, out])
+        tables.append(table(f"{P}_VISCOUS", viscous, real, (nj,), "N m s/rad, F_v"))
+        friction = f"\n    {visc}({P}_VISCOUS, v, tau);"
+    else:
+        friction = ""
+    z = "{0}"
+    defs = f"""
 void {p}_rnea(const {real} q[{nj}], const {real} v[{nj}], const {real} a[{nj}], {real} tau[{nj}])
 {{
-{rnea_body}}}
+    {rnea}({P}_CHAIN, q, v, a, tau);{friction}
+}}
 
 void {p}_nonlinear_effects(const {real} q[{nj}], const {real} v[{nj}], {real} h[{nj}])
 {{
-    static const {real} zero[{n}] = {{{zero}}};
+    static const {real} zero[{nj}] = {z};
     {p}_rnea(q, v, zero, h);
 }}
 
 void {p}_gravity(const {real} q[{nj}], {real} g[{nj}])
 {{
-    static const {real} zero[{n}] = {{{zero}}};
-    {p}_rnea_rigid_(q, zero, zero, g);
+    static const {real} zero[{nj}] = {z};
+    {rnea}({P}_CHAIN, q, zero, zero, g);
 }}
-"""
 
-_CRBA = """
 void {p}_crba(const {real} q[{nj}], {real} M[{nj} * {nj}])
 {{
-    {real} S[{n}][6], L[{n}][10];
-    /* composite inertia of links j..n-1 about the base origin */
-    {real} cm = {zero}, h0 = {zero}, h1 = {zero}, h2 = {zero};
-    {real} i00 = {zero}, i01 = {zero}, i02 = {zero}, i11 = {zero}, i12 = {zero}, i22 = {zero};
-    int i, j;
-    {p}_frames_(q, S, L);
-    for (j = {n} - 1; j >= 0; --j) {{
-        {real} vx, vy, vz, wx, wy, wz, fx, fy, fz, nx, ny, nz;
-        cm += L[j][0];
-        h0 += L[j][1];
-        h1 += L[j][2];
-        h2 += L[j][3];
-        i00 += L[j][4];
-        i01 += L[j][5];
-        i02 += L[j][6];
-        i11 += L[j][7];
-        i12 += L[j][8];
-        i22 += L[j][9];
-        vx = S[j][0];
-        vy = S[j][1];
-        vz = S[j][2];
-        wx = S[j][3];
-        wy = S[j][4];
-        wz = S[j][5];
-        fx = cm * vx + (wy * h2 - wz * h1);
-        fy = cm * vy + (wz * h0 - wx * h2);
-        fz = cm * vz + (wx * h1 - wy * h0);
-        nx = i00 * wx + i01 * wy + i02 * wz + (h1 * vz - h2 * vy);
-        ny = i01 * wx + i11 * wy + i12 * wz + (h2 * vx - h0 * vz);
-        nz = i02 * wx + i12 * wy + i22 * wz + (h0 * vy - h1 * vx);
-        for (i = 0; i <= j; ++i) {{
-            const {real} val = S[i][0] * fx + S[i][1] * fy + S[i][2] * fz + S[i][3] * nx + S[i][4] * ny + S[i][5] * nz;
-            M[i * {n} + j] = val;
-            M[j * {n} + i] = val;
-        }}
-        M[j * {n} + j] += {P}_ARMATURE[j];
-    }}
+    {crba}({P}_CHAIN, q, ({real} (*)[{nj}])M);  /* M, row-major, as rows of {nj} */
 }}
 """
-
-
-def _declarations(p: str, real: str, nj: str) -> str:
-    return f"""/* Inverse dynamics: tau = D(q) a + C(q, v) v + G(q) + F_v v (N m); q rad, v rad/s, a rad/s^2. */
+    decl = f"""/* Inverse dynamics: tau = D(q) a + C(q, v) v + G(q) + F_v v (N m); q rad, v rad/s, a rad/s^2. */
 void {p}_rnea(const {real} q[{nj}], const {real} v[{nj}], const {real} a[{nj}], {real} tau[{nj}]);
 
 /* h = C(q, v) v + G(q) + F_v v = {p}_rnea(q, v, 0) (N m). */
@@ -308,33 +122,42 @@ void {p}_gravity(const {real} q[{nj}], {real} g[{nj}]);
 /* M = D(q) (kg m^2), row-major: M[i*{nj} + j] = D_ij; symmetric, armature on the diagonal. */
 void {p}_crba(const {real} q[{nj}], {real} M[{nj} * {nj}]);
 """
+    return "\n".join(tables) + "\n", defs, decl
+
+
+def _viscous(viscous, n: int) -> np.ndarray | None:
+    if viscous is None:
+        return None
+    visc = np.asarray(viscous, dtype=float).reshape(-1)
+    if visc.size != n:
+        raise InputError(f"viscous: expected {n} values, got {visc.size}")
+    return visc if np.any(visc) else None
 
 
 def chain_dynamics_c(chain: ChainModel, prefix: str, real: Precision = "double", *,
                      viscous: np.ndarray | None = None, nj: str | None = None) -> tuple[str, str]:
-    """C99 RNEA, CRBA, gravity and nonlinear effects of a serial revolute chain, constants baked in.
+    """C99 RNEA, CRBA, gravity and nonlinear effects of a serial chain, constants baked in.
 
     Parameters
     ----------
     chain : ChainModel
         The chain (e.g. ``nominal_chain(plant)[0]`` or ``chain_from_pinocchio(robot.model)``).
     prefix : str
-        C identifier prefix, lower case (``"arm"`` gives ``arm_rnea``, ``ARM_ROT``, ...).
+        C identifier prefix, lower case (``"arm"`` gives ``arm_rnea``, ``ARM_CHAIN``, ...).
     real : {"double", "float"}
         The C type of every quantity.
     viscous : array_like, shape (n,), N·m·s/rad, optional
         Viscous friction ``F_v`` included in ``p_rnea`` and ``p_nonlinear_effects``
-        (not in ``p_gravity``). ``None`` (default): no friction term.
+        (not in ``p_gravity``). ``None`` (default) or all zero: no friction term.
     nj : str, optional
-        The name of a macro holding ``n`` to use in the prototypes' array sizes (e.g.
-        ``"LADRC_NJ"`` when embedding in a module that defines it); default: the number.
+        The name of a macro holding ``n`` to use in the array sizes (e.g. ``"LADRC_NJ"`` when
+        embedding in a module that defines it); default: the number.
 
     Returns
     -------
     (source, declarations) : tuple of str
-        ``source``: the constants (``static const``), a static kinematics helper and the
-        four function definitions; it must follow ``#include <math.h>`` and the
-        declarations. ``declarations``: the four prototypes with their comments, for a header.
+        ``source``: the constants, the emitted functions and the four public definitions; it must
+        follow ``#include <math.h>`` and the declarations. ``declarations``: the four prototypes.
 
     Raises
     ------
@@ -343,28 +166,12 @@ def chain_dynamics_c(chain: ChainModel, prefix: str, real: Precision = "double",
     """
     if not isinstance(prefix, str) or not _PREFIX.fullmatch(prefix):
         raise InputError(f"prefix: expected a lower-case C identifier, got {prefix!r}")
-    num = _Num(real)
-    n = chain.n
-    visc = None
-    if viscous is not None:
-        visc = np.asarray(viscous, dtype=float).reshape(-1)
-        if visc.size != n:
-            raise InputError(f"viscous: expected {n} values, got {visc.size}")
-        if not np.any(visc):
-            visc = None
-    p, P = prefix, prefix.upper()
-    nj = str(n) if nj is None else nj
-    if visc is None:
-        rnea_body = "    {p}_rnea_rigid_(q, v, a, tau);\n"
-    else:
-        rnea_body = ("    int i;\n    {p}_rnea_rigid_(q, v, a, tau);\n"
-                     "    for (i = 0; i < {n}; ++i) {{\n        tau[i] = tau[i] + {P}_VISCOUS[i] * v[i];\n    }}\n")
-    fmt = dict(p=p, P=P, n=n, nj=nj, real=num.real, zero=num.zero(), one=num(1.0),
-               cos="cosf" if real == "float" else "cos", sin="sinf" if real == "float" else "sin")
-    fmt["rnea_body"] = rnea_body.format(**fmt)
-    source = "\n".join(_constants(chain, visc, P, num)) + "\n" + "".join(
-        t.format(**fmt) for t in (_FRAMES, _RNEA, _CRBA))
-    return source, _declarations(p, num.real, nj)
+    check_precision(real)
+    em = CEmitter(prefix, real)
+    nj = str(chain.n) if nj is None else nj
+    tables, defs, decl = dynamics_api(em, prefix, chain, _viscous(viscous, chain.n), nj)
+    source = em.enum() + "\n" + tables + "\n" + em.definitions() + defs
+    return source, decl
 
 
 def dynamics_c_module(chain: ChainModel, *, prefix: str = "arm", precision: Precision = "double",
@@ -372,24 +179,26 @@ def dynamics_c_module(chain: ChainModel, *, prefix: str = "arm", precision: Prec
     """A stand-alone C module ``<prefix>_dynamics.h``/``.c`` of :func:`chain_dynamics_c`.
 
     The header defines ``<PREFIX>_NJ`` (the number of joints) and declares the four
-    functions; ``origin`` lines go into its comment (where the model came from).
+    functions; ``origin`` lines go into its comment (where the model came from; escaped).
     """
     from .. import __version__
 
-    src, decl = chain_dynamics_c(chain, prefix, precision, viscous=viscous, nj=f"{prefix.upper()}_NJ")
-    P, n, name = prefix.upper(), chain.n, f"{prefix}_dynamics"
+    P, n, name = prefix.upper() if isinstance(prefix, str) else prefix, chain.n, f"{prefix}_dynamics"
+    src, decl = chain_dynamics_c(chain, prefix, precision, viscous=viscous, nj=f"{P}_NJ")
     guard = f"{P}_DYNAMICS_H_INCLUDED"
-    friction = ("F_v = 0 (no friction)." if viscous is None or not np.any(viscous) else
-                "F_v = [" + ", ".join(f"{float(x):.6g}" for x in np.asarray(viscous, dtype=float)) + "] N m s/rad.")
-    doc = [f"{name}.h: rigid-body dynamics of a {n}-joint serial revolute chain, generated by ladrc "
-           f"{__version__}. Regenerate, do not edit.", *(origin or []), "",
+    visc = _viscous(viscous, n)
+    friction = ("F_v = 0 (no friction)." if visc is None else
+                "F_v = [" + ", ".join(f"{float(x):.6g}" for x in visc) + "] N m s/rad.")
+    doc = [f"{name}.h: rigid-body dynamics of a {n}-joint serial chain, generated by ladrc.export.dynamics_c "
+           f"(ladrc {__version__}) from the Python source of ladrc.compiled.dynamics.rnea and crba",
+           "(through ladrc.export.emit_c). Regenerate, do not edit.", *(origin or []), "",
            "D(q) q'' + C(q, q') q' + G(q) + F_v q' = tau, with the armature on the diagonal of D:",
            "  armature = [" + ", ".join(f"{x:.6g}" for x in chain.armature) + "] kg m^2; " + friction,
            f"{precision} precision; fixed-size stack arrays, no dynamic memory; needs <math.h>.",
-           "Recursive Newton-Euler (RNEA) and composite-rigid-body (CRBA) algorithms in the base frame,",
-           "the same operations in the same order as ladrc.compiled.dynamics.rnea and crba."]
-    header = (f"{_comment(doc)}\n#ifndef {guard}\n#define {guard}\n\n#ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n"
+           "The same operations in the same order as the compiled engine (bit for bit in the default",
+           "precision when compiled without FMA contraction: -ffp-contract=off)."]
+    header = (f"{comment(doc)}\n#ifndef {guard}\n#define {guard}\n\n#ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n"
               f"#define {P}_NJ {n} /* joints */\n\n{decl}\n#ifdef __cplusplus\n}}\n#endif\n\n#endif /* {guard} */\n")
-    source = (_comment([f"{name}.c: see {name}.h for the model and the API."]) + "\n"
-              f'#include "{name}.h"\n#include <math.h>\n\n' + src)
+    source = (comment([f"{name}.c: generated by ladrc.export.dynamics_c; see {name}.h for the model and the API."])
+              + "\n" f'#include "{name}.h"\n#include <math.h>\n\n' + src)
     return CModule("dynamics", precision, f"{name}.h", f"{name}.c", header, source)

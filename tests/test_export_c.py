@@ -396,8 +396,9 @@ def _type_setup(kind: str, limited: bool, workdir: Path):
 
 
 @needs_cc
-@pytest.mark.parametrize("precision", ["double", "float"])
-@pytest.mark.parametrize("limited", [False, True], ids=["free", "limited"])
+@pytest.mark.parametrize("precision,limited", [("double", True), pytest.param("double", False, marks=pytest.mark.slow),
+                                               pytest.param("float", True, marks=pytest.mark.slow),
+                                               pytest.param("float", False, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("kind", [t.name for t in controller_types()])
 def test_every_registered_type_exports_to_the_same_controller(kind, limited, precision, workdir):
     """Every registered type, from its example table, with and without limits: double bit for bit (x86-64,

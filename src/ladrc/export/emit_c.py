@@ -37,6 +37,7 @@ Anything else (slices, tuples, ``while``, ``**``, ``//``, ``%``, strings, object
 from __future__ import annotations
 
 import ast
+import functools
 import inspect
 import math
 import textwrap
@@ -125,6 +126,12 @@ def c_real_literal(x: float, precision: str) -> str:
 
 def _source_of(fn: Callable) -> tuple[ast.FunctionDef, dict, str]:
     py = getattr(fn, "py_func", fn)
+    return _parsed(py)
+
+
+@functools.lru_cache(maxsize=None)
+def _parsed(py: Callable) -> tuple[ast.FunctionDef, dict, str]:
+    """The syntax tree of ``py`` (read once per function; the tree is never modified)."""
     tree = ast.parse(textwrap.dedent(inspect.getsource(py)))
     node = tree.body[0]
     if not isinstance(node, ast.FunctionDef):
@@ -502,7 +509,7 @@ class CEmitter:
                 or self._resolve(it.func, ctx.globals) is not range or it.keywords or not 1 <= len(it.args) <= 3):
             raise self._err(ctx, s, "a loop other than `for name in range(...)`")
         var = s.target.id
-        body_stores = {n.id for b in s.body for n in ast.walk(b) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)}
+        body_stores = _stores(s)
         if var in body_stores:
             raise self._err(ctx, s, f"the loop variable {var!r} assigned in the loop")
         bounds = it.args if len(it.args) > 1 else [ast.Constant(0), it.args[0]]
@@ -712,6 +719,18 @@ class CEmitter:
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
 _CMPOPS = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
+
+
+_STORES: dict[int, frozenset[str]] = {}
+
+
+def _stores(loop: ast.For) -> frozenset[str]:
+    """The names a loop's body assigns (the parsed trees are kept, so their ids are stable)."""
+    key = id(loop)
+    if key not in _STORES:
+        _STORES[key] = frozenset(n.id for b in loop.body for n in ast.walk(b)
+                                 if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store))
+    return _STORES[key]
 
 
 def _cname(name: str) -> str:

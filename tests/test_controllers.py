@@ -487,9 +487,12 @@ def test_the_c_export_bakes_in_the_controllers_nominal_model(paper_arm):
     nominal = scaled_links(paper_arm, 0.7)
     c = LADRC(H, np.full(6, 10.0), 1.0, model="inverse-dynamics", nominal=nominal)
     assert unsupported_reason(paper_arm, c) is None  # the compiled engine runs it (compared in test_compiled)
+    from ladrc.compiled.model import MASS
+
     src = c_module(c).source
-    masses = re.search(r"LADRC_MODEL_MASS\[6\] = \{([^}]*)\}", src).group(1)
-    written = np.array([float(x) for x in masses.split(",")])
+    body = re.search(r"LADRC_MODEL_CHAIN\[LADRC_NJ \+ 1\]\[LADRC_CHAIN_COLS\] = \{(.*?)\n\};", src, re.S).group(1)
+    rows = [[float(x.strip("() ")) for x in row.split(",")] for row in re.findall(r"\{([^{}]*)\}", body)]
+    written = np.array(rows)[:6, MASS]  # the packed chain's mass column, one row per joint
     np.testing.assert_array_equal(written, chain_from_pinocchio(nominal.model).mass)
     np.testing.assert_allclose(written, 0.7 * chain_from_pinocchio(paper_arm.model).mass, rtol=1e-15)
 

@@ -144,7 +144,20 @@ def _unknown_size(x, out):
     out[0] = w[0]
 
 
-@pytest.mark.parametrize("fn,what", [(_slice, "a slice"), (_power, "the operator Pow"),
+def _loop_variable_after(x, out):
+    for i in range(x.shape[0]):
+        out[i] = x[i]
+    out[0] = out[0] + i
+
+
+def _upper_size(x, out):
+    N = x.shape[0] + int(x[0])
+    w = np.zeros(N)
+    out[0] = w[0]
+
+
+@pytest.mark.parametrize("fn,what", [(_slice, "a slice"), (_loop_variable_after, "read after its loop"),
+                                     (_upper_size, "an array whose size is not a constant"), (_power, "the operator Pow"),
                                      (_floordiv, "the operator FloorDiv"), (_while, "unsupported statement (While)"),
                                      (_string, "a constant that is not a number"),
                                      (_alloc_in_loop, "an array allocated inside a loop"),

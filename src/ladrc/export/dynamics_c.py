@@ -38,7 +38,6 @@ import numpy as np
 
 from ..compiled.model import CHAIN_COLS, ChainModel, chain_array, chain_from_pinocchio
 from ..errors import InputError
-from . import steps
 from .cmodule import CModule, Precision, check_precision, comment, table
 from .emit_c import Arr, CEmitter
 
@@ -72,6 +71,8 @@ def dynamics_api(em: CEmitter, p: str, chain: ChainModel, viscous: np.ndarray | 
     Returns ``(tables, definitions, declarations)``: the chain's ``static const`` tables (they must
     follow ``em.enum()``), the public functions (after ``em.definitions()``) and their prototypes.
     """
+    from . import steps  # (imports Numba, through ladrc.compiled.dynamics: only when the dynamics are emitted)
+
     real, P = em.real, p.upper()
     cols = em.constant("ladrc.compiled.model", "CHAIN_COLS", CHAIN_COLS)
     chain_arr = Arr((f"{nj} + 1", cols), const=True, origin="chain")

@@ -54,7 +54,9 @@ REAL, INT = "real", "int"
 
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto if
 inline int long register restrict return short signed sizeof static struct switch typedef union unsigned void
-volatile while _Bool _Complex _Imaginary NULL""".split())
+volatile while _Bool _Complex _Imaginary NULL NAN HUGE_VAL HUGE_VALF main
+sqrt exp log tanh cos sin tan fabs copysign hypot atan2 atan fmin fmax floor ceil isnan isfinite isinf
+sqrtf expf logf tanhf cosf sinf tanf fabsf copysignf hypotf atan2f atanf fminf fmaxf floorf ceilf""".split())
 
 
 class EmitError(ValueError):
@@ -305,6 +307,7 @@ class CEmitter:
         if len(args) != len(params):
             raise EmitError(f"{qual}: called with {len(args)} arguments, takes {len(params)}")
         written = self._written_params(node, glb, qual)
+        _check_loop_variables(node, qual)
         kinds = []
         for p, a in zip(params, args):
             if isinstance(a, Arr):
@@ -443,7 +446,7 @@ class CEmitter:
                         raise self._err(ctx, s, "an array alias that is not a row")
                     ctx.views[t.id] = ast.unparse(s.value)
                 self._set(ctx, t.id, kind, s)
-                const = self._const_dims(ctx, text) if kind == INT and toplevel and _constant_int(text, ctx.ints) \
+                const = self._const_dims(ctx, text) if kind == INT and toplevel and _constant_int(text, ctx) \
                     else "?"
                 ctx.ints[t.id] = const if ctx.ints.get(t.id) in (None, const) else "?"
                 return [f"{ind}{_cname(t.id)} = {text};"]
@@ -549,7 +552,7 @@ class CEmitter:
         dims = []
         for e in elts:
             text, kind = self._scalar(ctx, e)
-            if kind != INT or not _constant_int(text, ctx.ints):
+            if kind != INT or not _constant_int(text, ctx):
                 raise self._err(ctx, call, "an array whose size is not a constant of the module")
             dims.append(_strip(self._const_dims(ctx, text)))
         return Arr(tuple(dims))
@@ -562,7 +565,7 @@ class CEmitter:
             return ctx.ints.get(m.group(0), m.group(0)) if m.group(0) in ctx.ints and ctx.ints[m.group(0)] != "?" \
                 else m.group(0)
 
-        return re.sub(r"\b[a-z_][a-z0-9_]*\b", sub, text)
+        return re.sub(r"\b[A-Za-z_][A-Za-z0-9_]*\b", sub, text)
 
     # ---- expressions ---------------------------------------------------------------------------------
     def _scalar(self, ctx: _Ctx, e: ast.expr) -> tuple[str, str]:
@@ -721,6 +724,20 @@ _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
 _CMPOPS = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
 
 
+def _check_loop_variables(node: ast.FunctionDef, qual: str) -> None:
+    """A loop variable read outside every loop that binds it would hold C's end value, not Python's last:
+    refused."""
+    bound_in: dict[str, list[ast.For]] = {}
+    for f in ast.walk(node):
+        if isinstance(f, ast.For) and isinstance(f.target, ast.Name):
+            bound_in.setdefault(f.target.id, []).append(f)
+    for name, loops in bound_in.items():
+        inside = {id(n) for f in loops for b in f.body for n in ast.walk(b)}
+        for n in ast.walk(node):
+            if isinstance(n, ast.Name) and n.id == name and isinstance(n.ctx, ast.Load) and id(n) not in inside:
+                raise EmitError(f"{qual}: the loop variable {name!r} read after its loop: {name}")
+
+
 _STORES: dict[int, frozenset[str]] = {}
 
 
@@ -754,15 +771,14 @@ def _strip(text: str) -> str:
     return text[1:-1]
 
 
-def _constant_int(text: str, ints: dict[str, str] | None = None) -> bool:
-    """Whether ``text`` is an integer constant expression: literals, enum constants (upper case) and
-    int locals of constant value (``ints``), with + - *."""
+def _constant_int(text: str, ctx: _Ctx) -> bool:
+    """Whether ``text`` is an integer constant expression: literals, names that are not the function's
+    locals or arguments (enum constants, the module's size macros) and int locals of constant value,
+    with + - *."""
     import re
 
     for tok in re.findall(r"[A-Za-z_][A-Za-z0-9_]*", text):
-        if tok.isupper() or tok[0].isupper():
-            continue
-        if ints is None or ints.get(tok, "?") == "?":
+        if tok in ctx.env and ctx.ints.get(tok, "?") == "?":
             return False
     return re.fullmatch(r"[A-Za-z0-9_ ()+*-]*", text) is not None
 

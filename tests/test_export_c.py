@@ -388,7 +388,10 @@ def _type_setup(kind: str, limited: bool, workdir: Path):
     """A scenario with one controller ``C`` of type ``kind`` (its example table), with or without limits."""
     key = f"type-{kind}-{'limited' if limited else 'free'}"
     if key not in SCENARIOS:
-        table = dict(getattr(type_named(kind), "example", None) or _EXAMPLES[kind])
+        table = getattr(type_named(kind), "example", None) or _EXAMPLES.get(kind)
+        if table is None:
+            pytest.fail(f"controller type {kind!r}: no example table (its declaration's `example`)")
+        table = dict(table)
         body = "\n".join(f"{k} = {_toml(v)}" for k, v in table.items())
         SCENARIOS[key] = textwrap.dedent(f'name = "export-{kind}"' + _COMMON.format(limits=_LIMITS if limited else "")) \
             + f'\n[controllers.C]\ntype = "{kind}"\n{body}\n'

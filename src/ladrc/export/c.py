@@ -41,7 +41,7 @@ import numpy as np
 from ..controllers.registry import ControllerType, controller_type
 from ..errors import InputError
 from .cmodule import PRECISIONS, CModule, Precision, check_precision, comment, literal, table
-from .emit_c import INT, REAL, Arr, CEmitter
+from .emit_c import INT, REAL, Arr, CEmitter, EmitError
 from .escape import c_identifier
 
 __all__ = ["CModule", "Precision", "PRECISIONS", "c_module", "c_module_for", "reset_rule", "step_function"]
@@ -172,7 +172,8 @@ def c_module(controller: object, *, precision: Precision = "double", origin: lis
     Raises
     ------
     InputError
-        Unknown precision, a controller of no registered type, a constant float cannot hold.
+        Unknown precision, a controller of no registered type or whose step is outside the emitter's
+        subset (:class:`~ladrc.export.emit_c.EmitError`'s message), a constant float cannot hold.
     """
     from .. import __version__
 
@@ -208,7 +209,10 @@ def c_module(controller: object, *, precision: Precision = "double", origin: lis
             model_tables += table(f"{P}_MODEL_VISCOUS", viscous, real, (nj,), "N m s/rad, F_v") + "\n"
         args += [Arr((f"{nj} + 1", em.constant("ladrc.compiled.model", "CHAIN_COLS", 23)), const=True, origin="chain"),
                  vec, out]
-    sample = em.function(step, args)
+    try:
+        sample = em.function(step, args)
+    except EmitError as exc:  # a step outside the emitter's subset: the type cannot be exported (yet)
+        raise InputError(f"export-c: the {entry.name!r} controller cannot be written as C: {exc}") from None
     rule = reset_rule(controller)
     row_names = {o: em.rows.get(o, {}) for o in ("state", "par", "limits")}
     header_consts = sorted({*row_names["state"].values(), *row_names["par"].values()},
@@ -317,10 +321,10 @@ typedef struct {{
                 f"            s->par[r][j] = {P}_PAR[r][j];\n        }}\n    }}\n") if par_in_state else ""
     zero = em.literal(0.0)
     body = f"""
+
 {reset_sig}
 {{
-    int j;{chr(10) + "    int r;" if par_in_state else ""}
-    (void)q0;
+    int j;{chr(10) + "    int r;" if par_in_state else ""}{"" if any(k == "q0" for _, _, k, _ in rule) else chr(10) + "    (void)q0;"}
 {chr(10).join(reset_lines).replace("NJ_", nj)}
 {copy_par}    for (j = 0; j < {nj}; ++j) {{
 {chr(10).join(f"        s->{f}[j] = {zero};" for f in zero_fields)}

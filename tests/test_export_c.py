@@ -368,12 +368,6 @@ def test_exported_c_reproduces_the_python_torques(key, name, precision, workdir)
 _EXAMPLES = {"ladrc": {"wc": [30, 15, 10, 10, 10, 10]},
              "pid": {"kp": [400, 300, 200, 150, 100, 80], "ki": [400, 400, 300, 200, 100, 0],
                      "kd": [30, 25, 20, 15, 10, 8]}}
-_LIMITS = """
-    torque_limit = [150, 400, 200, 60, 40, 30]
-    torque_rate_limit = [2e4, 2e4, 2e4, 1e4, 1e4, 1e4]
-"""
-
-
 def _toml(v) -> str:
     if isinstance(v, str):
         return f'"{v}"'
@@ -385,16 +379,24 @@ def _toml(v) -> str:
 
 
 def _type_setup(kind: str, limited: bool, workdir: Path):
-    """A scenario with one controller ``C`` of type ``kind`` (its example table), with or without limits."""
+    """A scenario with one controller ``C`` of type ``kind`` (its example table), without limits, or with
+    limits at half the torque and the torque step the free run reached (so the limited run saturates and
+    is rate-limited whatever the example's gains)."""
     key = f"type-{kind}-{'limited' if limited else 'free'}"
     if key not in SCENARIOS:
         table = getattr(type_named(kind), "example", None) or _EXAMPLES.get(kind)
         if table is None:
             pytest.fail(f"controller type {kind!r}: no example table (its declaration's `example`)")
-        table = dict(table)
-        body = "\n".join(f"{k} = {_toml(v)}" for k, v in table.items())
-        SCENARIOS[key] = textwrap.dedent(f'name = "export-{kind}"' + _COMMON.format(limits=_LIMITS if limited else "")) \
-            + f'\n[controllers.C]\ntype = "{kind}"\n{body}\n'
+        body = "\n".join(f"{k} = {_toml(v)}" for k, v in dict(table).items())
+        limits = ""
+        if limited:
+            _type_setup(kind, False, workdir)
+            tau = np.array(_log(f"type-{kind}-free", "C", workdir).log_tau)
+            steps = np.abs(np.diff(np.vstack([np.zeros(tau.shape[1]), tau]), axis=0)).max(axis=0) / 1e-3
+            limits = (f"\ntorque_limit = {_toml([float(x) for x in 0.5 * np.abs(tau).max(axis=0)])}"
+                      f"\ntorque_rate_limit = {_toml([float(x) for x in 0.5 * steps])}\n")
+        SCENARIOS[key] = textwrap.dedent(f'name = "export-{kind}"' + _COMMON.format(limits="")).replace(
+            "motor_inertia = 2e-4\n", "motor_inertia = 2e-4\n" + limits, 1) + f'\n[controllers.C]\ntype = "{kind}"\n{body}\n'
     return _setup(key, workdir)
 
 
@@ -412,6 +414,8 @@ def test_every_registered_type_exports_to_the_same_controller(kind, limited, pre
     if limited:
         tau = np.array(rec.log_tau)
         assert (np.abs(tau) == setup.torque_limit).any(), f"{kind}: the limited run never saturates"
+        steps = np.abs(np.diff(np.vstack([np.zeros(tau.shape[1]), tau]), axis=0))
+        assert np.isclose(steps, setup.torque_rate_limit * 1e-3, rtol=1e-9).any(), f"{kind}: never rate-limited"
     module = c_module_for(setup, "C", precision=precision)
     p = module.header_name[:-2]
     exe = _compile(module, workdir, f"{key}-{precision}", DRIVER.format(p=p, P=p.upper(), real=precision))

@@ -30,8 +30,11 @@ The subset it accepts, and how each piece is written:
   (``sqrtf`` etc. in single precision); ``min``/``max`` of two values keep Python's
   semantics (``b < a ? b : a``); ``float(x)`` and ``int(x)`` are casts.
 
-Anything else (slices, tuples, ``while``, ``**``, ``//``, ``%``, strings, objects) is refused with
-:class:`EmitError` naming the function and the construct: the emitter never guesses.
+Anything else (slices, tuples, ``while``, ``**``, ``//``, ``%``, strings, objects, an array allocated in
+a loop or of a size that is not a constant, a loop variable read after its loop, an argument written
+that the caller gave read-only) is refused with :class:`EmitError` naming the function and the
+construct: the emitter never guesses. Generated code carries, above each function, the qualified
+name of the Python function it is (``/* ladrc.controllers.ladrc.ladrc_law */``).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The C emitter (``ladrc.export.emit_c``) on the subset in general, beyond the functions the export uses:
-math functions, loops with steps, ``break``/``continue``, local arrays, integer arithmetic, Python's
-``min``/``max``; the C result equals Python's (within 2 units in the last place where libm and numpy's
+math functions, loops with steps, ``break``/``continue``, local arrays, integer arithmetic (with
+Python's ``%`` and ``//`` on negative numbers), Python's ``min``/``max``; the C result equals Python's (within 2 units in the last place where libm and numpy's
 transcendental functions may differ, exactly for the rest), in double; float compiles warning-free;
 constructs outside the subset are refused with the construct named.
 """
@@ -50,7 +50,7 @@ def kitchen_sink(par, x, out):
     k = 0
     for i in range(n):
         if i != 3:
-            k = k + i * 2
+            k = k + i * 2 + (i * 7 - 20) % 3 - (i - 4) // 3 + (20 - i * 7) % -3 + (i - 4) // -3
     out[n - 1] = out[n - 1] + k / 7 + (total if not (total > 2.0 and k < 100) else -total)
     return total
 
@@ -116,8 +116,7 @@ def _power(x, out):
 
 
 def _floordiv(x, out):
-    n = x.shape[0] // 2
-    out[0] = x[n]
+    out[0] = x[0] // 2.0
 
 
 def _while(x, out):
@@ -158,7 +157,7 @@ def _upper_size(x, out):
 
 @pytest.mark.parametrize("fn,what", [(_slice, "a slice"), (_loop_variable_after, "read after its loop"),
                                      (_upper_size, "an array whose size is not a constant"), (_power, "the operator Pow"),
-                                     (_floordiv, "the operator FloorDiv"), (_while, "unsupported statement (While)"),
+                                     (_floordiv, "the operator FloorDiv on reals"), (_while, "unsupported statement (While)"),
                                      (_string, "a constant that is not a number"),
                                      (_alloc_in_loop, "an array allocated inside a loop"),
                                      (_unknown_size, "an array whose size is not a constant")])

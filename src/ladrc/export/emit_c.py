@@ -30,7 +30,8 @@ The subset it accepts, and how each piece is written:
   (``sqrtf`` etc. in single precision); ``min``/``max`` of two values keep Python's
   semantics (``b < a ? b : a``); ``float(x)`` and ``int(x)`` are casts.
 
-Anything else (slices, tuples, ``while``, ``**``, ``//``, ``%``, strings, objects, an array allocated in
+Integer ``%`` and ``//`` keep Python's signs (``((a % b) + b) % b``). Anything else (slices, tuples,
+``while``, ``**``, ``//`` and ``%`` of reals, strings, objects, an array allocated in
 a loop or of a size that is not a constant, a loop variable read after its loop, an argument written
 that the caller gave read-only) is refused with :class:`EmitError` naming the function and the
 construct: the emitter never guesses. Generated code carries, above each function, the qualified
@@ -599,11 +600,15 @@ class CEmitter:
         if isinstance(e, ast.Subscript):
             return self._subscript(ctx, e)
         if isinstance(e, ast.BinOp):
-            op = _BINOPS.get(type(e.op))
-            if op is None:
-                raise self._err(ctx, e, f"the operator {type(e.op).__name__}")
             a, ak = self._scalar(ctx, e.left)
             b, bk = self._scalar(ctx, e.right)
+            if isinstance(e.op, (ast.Mod, ast.FloorDiv)) and ak == INT and bk == INT:
+                mod = f"((({a} % {b}) + {b}) % {b})"  # Python's: the sign of the divisor
+                return (mod, INT) if isinstance(e.op, ast.Mod) else (f"(({a} - {mod}) / {b})", INT)
+            op = _BINOPS.get(type(e.op))
+            if op is None:
+                raise self._err(ctx, e, f"the operator {type(e.op).__name__}"
+                                + (" on reals" if isinstance(e.op, (ast.Mod, ast.FloorDiv)) else ""))
             if op == "/" and ak == INT and bk == INT:
                 return f"((({self.real}){a}) / (({self.real}){b}))", REAL
             return f"({a} {op} {b})", (INT if ak == INT and bk == INT else REAL)

@@ -1,6 +1,9 @@
 """The exported C controllers are the Python controllers: compiled, driven with the inputs a
 Python run fed its controller (recorded by wrapping it, so sensor noise, quantization and delay
-are in them), they give the same torques.
+are in them), they give the same torques. The C is emitted from the Python source
+(``ladrc.export.emit_c``); besides the LADRC and PID variants below, every registered controller
+type is exported from its example table, with and without limits (a new type is covered without a
+test of its own), and the modules must say what generated them.
 
 Criterion, per sample k and joint j: ``|tau_C - tau_py| <= rtol·(|tau_py| + T_j)`` with
 ``T_j = max_k |tau_py|`` the joint's full-scale torque in that run, ``rtol = 1e-12`` for
@@ -11,7 +14,7 @@ gain turns that into torque). The ``float`` comparison replays the first ``FLOAT
 samples: in an open-loop replay the LADRC's integrator (its controller has a pole at z = 1)
 lets the float-vs-double rounding differences random-walk, about as the square root of the
 number of samples, which the feedback of a real loop removes. Measured: ``double`` is
-bit-for-bit equal on x86-64 (asserted there) for ``model = "none"``; with a model (or ``b0 =
+bit-for-bit equal on x86-64 (asserted there; compiled with ``-ffp-contract=off``) for ``model = "none"``; with a model (or ``b0 =
 "scheduled"``) the C module evaluates the nominal model with its generated RNEA/CRBA where Python
 calls Pinocchio, and ``double`` agrees to at most 1.6e-13 of full scale (1e-12 asserted); ``float``
 stays below 1e-4 of full scale (measured up to 9.8e-5 with a model under limits).

@@ -50,7 +50,7 @@ def unsupported_reason(plant: Plant | Robot, controller: object, reference: obje
     if ctype is None or ctype.name not in KERNEL_CONTROLLERS:
         return (f"controller of type {type(controller).__name__} (the compiled engine runs "
                 f"{', '.join(KERNEL_CONTROLLERS)}; other controllers run on the Pinocchio path)")
-    nominal = getattr(controller, "nominal", None)
+    nominal = controller.nominal
     if nominal is not None and unsupported_model_reason(nominal.model) is not None:
         return f"the controller's nominal model: {unsupported_model_reason(nominal.model)}"
     if not isinstance(plant, (Plant, Robot)) or (isinstance(plant, Plant) and type(plant) is not Plant):
@@ -132,13 +132,13 @@ def controller_arrays(controller, n: int) -> ControllerArrays:
     """The controller as the kernel takes it, after ``controller.reset`` (its state arrays are copied)."""
     if controller.n != n:
         raise InputError(f"controller: has {controller.n} joints, the plant {n}")
-    nominal = getattr(controller, "nominal", None)
+    nominal = controller.nominal
     if nominal is None:
         chain, viscous = np.zeros((1, CHAIN_COLS)), np.zeros(n)
     else:
         chain, viscous = chain_array(chain_from_pinocchio(nominal.model)), np.array(nominal.viscous_friction)
-    params = getattr(controller, "_par", controller.params)  # LADRC: the working copy (scheduled b0)
-    return ControllerArrays(int(controller_type(controller).code), np.array(params, dtype=float, order="C"),
+    return ControllerArrays(int(controller_type(controller).code),
+                            np.array(controller.working_params, dtype=float, order="C"),
                             np.ascontiguousarray(controller.limits_array), controller.limits is not None,
                             controller._state.copy(), np.zeros_like(controller._state), np.zeros(n), np.zeros(n),
                             chain, viscous, np.zeros(n))
@@ -194,14 +194,15 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     ctype = controller_type(controller)
     limited = controller.limits is not None
     flex = plant.any_flexible
-    modeled = getattr(controller, "model", "none") != "none"
-    res = SimulationResult.allocate(name, ctype.name, np.arange(0, rows, decimate) * h, n, observer=ctype.observer,
+    observer = "z" in ctype.logs  # what the type declares it logs
+    modeled = "tau_model" in ctype.logs and controller.model != "none"
+    res = SimulationResult.allocate(name, ctype.name, np.arange(0, rows, decimate) * h, n, observer=observer,
                                     limited=limited, flexible=flex,
-                                    b0=controller.b0 if ctype.observer else None, reference_kind=reference_kind,
+                                    b0=controller.b0 if "b0" in ctype.logs else None, reference_kind=reference_kind,
                                     substeps=substeps, decimate=decimate, modeled=modeled)
     none2 = np.empty((0, n))
-    logs = Logs(res.q_ref, res.q, res.v, res.tau, res.z if ctype.observer else np.empty((0, 3, n)),
-                res.f if ctype.observer else none2, res.tau_cmd if limited else none2,
+    logs = Logs(res.q_ref, res.q, res.v, res.tau, res.z if observer else np.empty((0, 3, n)),
+                res.f if observer else none2, res.tau_cmd if limited else none2,
                 res.theta if flex else none2, res.tau_sensor if flex else none2,
                 res.tau_model if modeled else none2)
     args = (plant_arrays(plant, chain), ctrl,

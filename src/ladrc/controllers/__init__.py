@@ -8,7 +8,9 @@ registered in :mod:`.registry`.
 from .b0 import model_b0
 from .ladrc import DEFAULT_WO_RATIO, LADRC, bandwidth_pd_gains, leso_gains, leso_matrices
 from .pid import PID
-from .registry import ControllerType, controller_type, controller_types, register, type_named
+from .declaration import ControllerType, SweepKey, Tunable, TuneHooks
+from .registry import controller_type, controller_types, register, type_named, type_of_spec
 
 __all__ = ["LADRC", "PID", "leso_gains", "leso_matrices", "bandwidth_pd_gains", "model_b0", "DEFAULT_WO_RATIO",
-           "ControllerType", "controller_type", "controller_types", "register", "type_named"]
+           "ControllerType", "Tunable", "TuneHooks", "SweepKey", "controller_type", "controller_types", "register",
+           "type_named", "type_of_spec"]

@@ -32,19 +32,27 @@ double integrator under state feedback has exactly those poles.
 
 from __future__ import annotations
 
-from typing import Literal
+import math
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field, PlainSerializer, PlainValidator, model_validator
 
+from .._fields import Vec, _keyword_or_vec, _Strict, _values
 from .._subset import numba_subset
 from ..errors import InputError
 from ._arrays import joint_vector, named_vector as _named_vector, sample_inputs
+from .declaration import ControllerType, SweepKey, Tunable, TuneHooks
 from .limits import limit_torque, limits_array, make_limits
 
 PdGains = Literal["paper", "exact"]
 
 #: Default ``ω_o / ω_c`` when neither ``wo`` nor ``wo_ratio`` is given (resolved once, here).
 DEFAULT_WO_RATIO = 5.0
+#: The value of every optional key of a ``type = "ladrc"`` table (:class:`LadrcSpec` takes its defaults
+#: from here; ``wo_ratio`` applies when the table gives neither ``wo`` nor ``wo_ratio``).
+DEFAULTS = {"wo_ratio": DEFAULT_WO_RATIO, "xi": 1.0, "b0": "model", "feedforward": False, "anti_windup": True,
+            "pd_gains": "paper", "model": "none", "model_mass_scale": 1.0}
 
 #: Rows of a LADRC's parameter array (shape (LADRC_PARAMS, n)): corrector gains, PD gains,
 #: b0, the prediction's input gains ``g1 = h² b0 / 2``, ``g2 = h b0``, two flags (1.0 / 0.0), the
@@ -478,6 +486,12 @@ class LADRC:
         return nonlinear_effects(m, q, v) + m.viscous_friction * v, mass_matrix(m, q)
 
     @property
+    def working_params(self) -> np.ndarray:
+        """The parameter array the next sample reads, shape (LADRC_PARAMS, n): :attr:`params`, or with a
+        scheduled ``b0`` the working copy the gain is written into (not a copy)."""
+        return self._par
+
+    @property
     def b0_now(self) -> np.ndarray:
         """The ``b0`` the last update used, shape (n,), 1/(kg·m²) (``b0`` unless scheduled)."""
         return self._par[B0].copy()
@@ -486,3 +500,153 @@ class LADRC:
     def tau_model(self) -> np.ndarray:
         """The model torque ``k`` (or ``n̂``) of the last update, shape (n,), N·m (zeros with ``model = "none"``)."""
         return self._tau_model.copy()
+
+
+# ----------------------------------------------------------------------------------------------
+# The declaration: the scenario table, and what every tool reads (ladrc.controllers.declaration)
+# ----------------------------------------------------------------------------------------------
+
+def _b0_value(x: object) -> str | float | list[float]:
+    """``b0``: ``"model"``, ``"scheduled"`` (recomputed every sample) or a per-joint vector."""
+    return "scheduled" if x == "scheduled" else _keyword_or_vec("model", False)(x)
+
+
+#: A table's ``b0``: ``"model"``, ``"scheduled"`` or numbers (1/(kg·m²)).
+B0Value = Annotated[object, PlainValidator(_b0_value), PlainSerializer(lambda v: v)]
+
+
+class LadrcSpec(_Strict):
+    """``[controllers.NAME]`` with ``type = "ladrc"`` (defaults: :data:`DEFAULTS`)."""
+
+    type: Literal["ladrc"]
+    wc: Vec
+    wo: Vec | None = None
+    wo_ratio: Vec | None = None  # DEFAULTS["wo_ratio"] when wo is not given either
+    xi: Vec = DEFAULTS["xi"]
+    b0: B0Value = DEFAULTS["b0"]
+    feedforward: bool = DEFAULTS["feedforward"]
+    anti_windup: bool = DEFAULTS["anti_windup"]
+    pd_gains: PdGains = DEFAULTS["pd_gains"]
+    model: Model = DEFAULTS["model"]  # what the controller knows (docs/controllers.md)
+    # links' mass and inertia in that model
+    model_mass_scale: float = Field(DEFAULTS["model_mass_scale"], gt=0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _one_wo(self) -> "LadrcSpec":
+        if self.wo is not None and self.wo_ratio is not None:
+            raise ValueError("give either wo or wo_ratio, not both")
+        return self
+
+    def check(self, where: str) -> None:
+        """``wc``, ``wo`` (or ``wo_ratio · wc``) and ``xi`` small enough that ``kp = wc²``,
+        ``kd = 2 ξ wc`` and ``wo²`` are finite numbers; errors name ``where.key``.
+
+        Raises
+        ------
+        ValueError
+        """
+        wc = _values(self.wc)
+        xi = _values(self.xi)
+        wo = (_values(self.wo) if self.wo is not None
+              else [r * w for r in _values(self.wo_ratio or DEFAULT_WO_RATIO) for w in wc])
+        for key, vals in (("wc", wc), ("wo" if self.wo is not None else "wo_ratio", wo)):
+            for x in vals:
+                if not (math.isfinite(x * x) and all(math.isfinite(2.0 * k * x) for k in xi)):
+                    what = "wo = wo_ratio·wc = " if key == "wo_ratio" else ""
+                    raise ValueError(f"{where}.{key}: {what}{x:g} rad/s is too large: the gains (wc², 2·xi·wc, "
+                                     f"wo²) overflow")
+
+
+def _wo_ratio_of(table: dict, n: int) -> list[float]:
+    """A table's ``ω_o/ω_c`` per joint (``wo / wc`` when it gives ``wo``, else its ``wo_ratio`` or the default)."""
+    if "wo" in table:
+        return [w / c for w, c in zip(table["wo"], table["wc"])]
+    return list(table.get("wo_ratio", [DEFAULT_WO_RATIO] * n))
+
+
+def _sweep_nominal_wo_ratio(table: dict, n: int) -> list[float] | None:
+    return None if "wo_ratio" in table else _wo_ratio_of(table, n)
+
+
+def _sweep_nominal_wo(table: dict, n: int) -> list[float] | None:
+    return None if "wo" in table else [r * c for r, c in zip(_wo_ratio_of(table, n), table["wc"])]
+
+
+def _sweep_prepare_wo_ratio(table: dict, nominal: dict, n: int) -> None:
+    """Varying ``wo_ratio`` of a table that gives ``wo``: the ``wo_ratio`` it implies instead."""
+    if "wo_ratio" not in table:
+        table["wo_ratio"] = ([w / c for w, c in zip(table.pop("wo"), nominal["wc"])] if "wo" in table
+                             else [DEFAULT_WO_RATIO] * n)
+
+
+def _sweep_prepare_wo(table: dict, nominal: dict, n: int) -> None:
+    """Varying ``wo`` of a table that gives ``wo_ratio`` (or neither): the ``wo`` it implies instead."""
+    if "wo" not in table:
+        ratio = table.pop("wo_ratio", [DEFAULT_WO_RATIO] * n)
+        table["wo"] = [r * c for r, c in zip(ratio, nominal["wc"])]
+
+
+def _tune_parameters(spec: LadrcSpec) -> tuple[str, ...]:
+    """``wc``, ``wo_ratio`` and ``b0_scale`` (inverse dynamics has no b0: its observer's input is the
+    commanded acceleration, with unit gain)."""
+    return ("wc", "wo_ratio") if spec.model == "inverse-dynamics" else ("wc", "wo_ratio", "b0_scale")
+
+
+def _tune_start(ctrl: LADRC) -> dict[str, np.ndarray]:
+    out = {"wc": np.array(ctrl.wc), "wo_ratio": np.array(ctrl.wo) / np.array(ctrl.wc)}
+    if ctrl.model != "inverse-dynamics":
+        out["b0_scale"] = np.ones(ctrl.n)
+    return out
+
+
+def _tune_apply(spec: LadrcSpec, params: dict) -> tuple[dict, np.ndarray | None]:
+    vec = lambda k: [float(x) for x in params[k]]  # noqa: E731
+    factor = np.asarray(vec("b0_scale")) if "b0_scale" in params else None
+    return {"wc": vec("wc"), "wo_ratio": vec("wo_ratio"), "wo": None}, factor
+
+
+def _tune_seed(spec: LadrcSpec, d: np.ndarray, b0_ratio: np.ndarray | None, w: float) -> dict[str, np.ndarray]:
+    """``wc = ω`` (``w``, rad/s), ``wo_ratio`` the default, ``b0`` the model's ``[D(q0)⁻¹]_jj``."""
+    n = d.size
+    out = {"wc": np.full(n, w), "wo_ratio": np.full(n, DEFAULT_WO_RATIO)}
+    if spec.model != "inverse-dynamics":
+        out["b0_scale"] = np.asarray(b0_ratio, dtype=float)  # b0 back to the model's [D(q0)^-1]_jj
+    return out
+
+
+def _tune_fallback(name: str, j: int, params: dict) -> float:
+    return 1.0  # (LADRC's tuned parameters are > 0: never used)
+
+
+def _model_terms(spec: LadrcSpec) -> str:
+    return spec.model
+
+
+def _needs_nominal(spec: LadrcSpec) -> bool:
+    return spec.model != "none" or spec.b0 == "scheduled"
+
+
+def _resolve(table: dict, ctrl: LADRC) -> None:
+    table.pop("wo_ratio", None)  # resolved once, by the controller: the run used these wo
+    table["wo"] = ctrl.wo.tolist()
+
+
+#: The LADRC type (:mod:`.registry` lists it).
+LADRC_TYPE = ControllerType(
+    name="ladrc", label="LADRC", cls=LADRC, spec=LadrcSpec,
+    param_rows=("L1", "L2", "L3", "KP", "KD", "B0", "G1", "G2", "FEEDFORWARD", "ANTI_WINDUP", "MODEL", "SCHEDULED"),
+    state_rows=("Z1", "Z2", "Z3", "U_PREV"),
+    sample=ladrc_sample, logs=("z", "f", "b0", "tau_model"), total_disturbance=ladrc_total_disturbance,
+    model_terms=_model_terms, needs_nominal=_needs_nominal, has_b0=True, resolve=_resolve,
+    defaults=DEFAULTS, example={"wc": 10.0},
+    tunables=(Tunable("wc", "rad/s", low=0.1, sampled=True),
+              Tunable("wo_ratio", "", low=2.0, high=20.0, sampled=True),
+              Tunable("b0_scale", "", span=16.0, around_seed=True)),
+    tuning=TuneHooks(parameters=_tune_parameters, start=_tune_start, apply=_tune_apply, seed=_tune_seed,
+                     fallback=_tune_fallback),
+    sweep_keys={"wc": SweepKey("positive"),
+                "wo_ratio": SweepKey("positive", _sweep_nominal_wo_ratio, _sweep_prepare_wo_ratio),
+                "wo": SweepKey("positive", _sweep_nominal_wo, _sweep_prepare_wo),
+                "xi": SweepKey("positive"),
+                "b0_scale": SweepKey("positive", lambda table, n: [1.0] * n, resolved="b0")},
+)

@@ -22,12 +22,18 @@ from typing import Literal
 
 import numpy as np
 
+from .._fields import Vec, _Strict
 from .._subset import numba_subset
 from ..errors import InputError
 from ._arrays import joint_vector, named_vector as _named_vector, sample_inputs
+from .declaration import ControllerType, SweepKey, Tunable, TuneHooks
 from .limits import limit_torque, limits_array, make_limits
 
 Derivative = Literal["error", "measurement"]
+
+#: The value of every optional key of a ``type = "pid"`` table (:class:`PidSpec` takes its defaults from
+#: here; ``integral_limit``: none).
+DEFAULTS = {"ki": 0.0, "kd": 0.0, "derivative": "error", "integral_limit": None}
 
 #: Rows of a PID's parameter array (shape (PID_PARAMS, n)): gains, the bound on the integral
 #: (``inf``: none) and a flag (1.0: derivative of the error, 0.0: of the measurement).
@@ -152,10 +158,19 @@ class PID:
                                                                                 spec.integral_limit),
                    torque_limit=torque_limit, torque_rate_limit=torque_rate_limit)
 
+    #: What the PID knows of the arm: nothing (the declaration's model terms, ``docs/controllers.md``).
+    model = "none"
+    nominal = None
+
     @property
     def n(self) -> int:
         """Number of joints."""
         return self.kp.size
+
+    @property
+    def working_params(self) -> np.ndarray:
+        """The parameter array the next sample reads: :attr:`params`."""
+        return self.params
 
     @property
     def integral(self) -> np.ndarray:
@@ -211,3 +226,55 @@ class PID:
                    self._started, y, q_ref, v_ref, a_ref, self._tau, self._tau_cmd)
         self._started = True
         return self._tau.copy()
+
+
+# ----------------------------------------------------------------------------------------------
+# The declaration: the scenario table, and what every tool reads (ladrc.controllers.declaration)
+# ----------------------------------------------------------------------------------------------
+
+class PidSpec(_Strict):
+    """``[controllers.NAME]`` with ``type = "pid"`` (defaults: :data:`DEFAULTS`)."""
+
+    type: Literal["pid"]
+    kp: Vec
+    ki: Vec = DEFAULTS["ki"]
+    kd: Vec = DEFAULTS["kd"]
+    derivative: Derivative = DEFAULTS["derivative"]
+    integral_limit: Vec | None = DEFAULTS["integral_limit"]
+
+    def check(self, where: str) -> None:
+        """Nothing beyond the fields' own checks."""
+
+
+def _tune_start(ctrl: PID) -> dict[str, np.ndarray]:
+    return {"kp": np.array(ctrl.kp), "ki": np.array(ctrl.ki), "kd": np.array(ctrl.kd)}
+
+
+def _tune_apply(spec: PidSpec, params: dict) -> tuple[dict, None]:
+    return {k: [float(x) for x in params[k]] for k in ("kp", "ki", "kd")}, None
+
+
+def _tune_seed(spec: PidSpec, d: np.ndarray, b0_ratio: None, w: float) -> dict[str, np.ndarray]:
+    """``kp = D_jj ω²``, ``kd = 2 D_jj ω``, ``ki = kp ω / 10`` (``w`` = ω, rad/s)."""
+    return {"kp": d * w * w, "ki": d * w**3 / 10.0, "kd": 2.0 * d * w}
+
+
+def _tune_fallback(name: str, j: int, params: dict) -> float:
+    """A starting value for a gain that is 0 in the scenario."""
+    kp = params["kp"][j] if params["kp"][j] > 0 else 1.0
+    return {"kp": 1.0, "ki": 0.2 * kp, "kd": 0.1 * kp}[name]
+
+
+#: The PID type (:mod:`.registry` lists it).
+PID_TYPE = ControllerType(
+    name="pid", label="PID", cls=PID, spec=PidSpec,
+    param_rows=("P_KP", "P_KI", "P_KD", "P_I_MAX", "P_DERIV_ERROR"), state_rows=("INTEGRAL", "PREV", "V0"),
+    sample=pid_sample, logs=(), model_terms=lambda spec: "none", needs_nominal=lambda spec: False, has_b0=False,
+    defaults=DEFAULTS, example={"kp": 100.0},
+    tunables=(Tunable("kp", "N·m/rad", span=1e4), Tunable("ki", "N·m/(rad·s)", span=1e4),
+              Tunable("kd", "N·m·s/rad", span=1e4)),
+    tuning=TuneHooks(parameters=lambda spec: ("kp", "ki", "kd"), start=_tune_start, apply=_tune_apply,
+                     seed=_tune_seed, fallback=_tune_fallback),
+    sweep_keys={"kp": SweepKey("nonneg"), "ki": SweepKey("nonneg"), "kd": SweepKey("nonneg"),
+                "integral_limit": SweepKey("nonneg")},
+)

@@ -1,52 +1,32 @@
 """The controller types, registered in one place.
 
-Every part of the package that must know what kind of controller it holds (the
-simulators, the compiled engine, the scenario builder, the reports) asks this
-registry instead of testing classes or attributes. An entry says:
-
-* ``name``: the scenario's ``type = "..."`` and ``SimulationResult.kind``;
-* ``cls``: the class (its ``update``/``reset`` contract, its ``params`` and
-  ``_state`` arrays);
-* ``sample``: the per-sample function (in Numba's subset, see :mod:`ladrc._subset`)
-  that ``cls.update`` calls and the studies' batch kernel compiles, with the signature
-  of :func:`~.ladrc.ladrc_sample` (the single-run kernel calls LADRC's parts,
-  :func:`~.ladrc.ladrc_observe` and :func:`~.ladrc.ladrc_law`, itself, for its model modes);
-* ``code``: its number in the compiled kernel (the position in :data:`CONTROLLER_TYPES`);
-* ``observer``: whether it has a LESO whose ``z``, ``f`` and ``b0`` are logged.
+Each type declares itself once, in its own module, as a
+:class:`~.declaration.ControllerType` (its table, parameter and state rows, per-sample function,
+logs, model terms, tunables, sweep keys, defaults: :mod:`.declaration`); this module lists them.
+Every part of the package that must know what kind of controller it holds (the simulators, the
+compiled engine, the scenario schema and builder, the studies, the reports) asks this registry and
+reads the declaration instead of testing classes or attributes. A type's ``code`` is its number in
+the compiled kernel (its position in :data:`CONTROLLER_TYPES`).
 
 Adding a type: ``docs/controllers.md``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-
-from .ladrc import LADRC, ladrc_sample
-from .pid import PID, pid_sample
-
-
-@dataclass(frozen=True)
-class ControllerType:
-    """One registered controller type (see the module doc)."""
-
-    name: str
-    cls: type
-    sample: Callable
-    observer: bool
-
-    @property
-    def code(self) -> int:
-        """The type's number in the compiled kernel."""
-        return CONTROLLER_TYPES.index(self)
-
+from .declaration import ControllerType
+from .ladrc import LADRC_TYPE
+from .pid import PID_TYPE
 
 #: Every controller type, in kernel-code order (:func:`register` appends).
-CONTROLLER_TYPES: tuple[ControllerType, ...] = (
-    ControllerType("ladrc", LADRC, ladrc_sample, observer=True),
-    ControllerType("pid", PID, pid_sample, observer=False),
-)
-LADRC_CODE, PID_CODE = 0, 1
+CONTROLLER_TYPES: tuple[ControllerType, ...] = (LADRC_TYPE, PID_TYPE)
+#: The compiled kernels' numbers of the two built-in types (their controller branch is written by hand,
+#: ``compiled/kernel.py``, ``compiled/lanes_kernel.py``).
+LADRC_CODE, PID_CODE = CONTROLLER_TYPES.index(LADRC_TYPE), CONTROLLER_TYPES.index(PID_TYPE)
+
+
+def code_of(entry: ControllerType) -> int:
+    """The type's number in the compiled kernel."""
+    return CONTROLLER_TYPES.index(entry)
 
 
 def register(entry: ControllerType) -> ControllerType:
@@ -96,3 +76,16 @@ def type_named(name: str) -> ControllerType:
 def is_observer_kind(kind: str) -> bool:
     """True when results of controller type ``kind`` carry the observer's ``z``, ``f`` and ``b0``."""
     return type_named(kind).observer
+
+
+def type_of_spec(spec: object) -> ControllerType:
+    """The registered type of a ``[controllers.NAME]`` table (by its ``type``)."""
+    return type_named(spec.type)
+
+
+def label(kind: str) -> str:
+    """How reports name controller type ``kind`` (its declared label; the name itself if unregistered)."""
+    for entry in CONTROLLER_TYPES:
+        if entry.name == kind:
+            return entry.label
+    return kind

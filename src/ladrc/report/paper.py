@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics, settling_time
 from ..robot.dynamics import gravity_torque
 from ..scenario import Setup, build, run_setup
-from ..scenario.schema import LadrcSpec
+from ..controllers.ladrc import LadrcSpec
 from ..simulation import SimulationResult
 from .plots import (divergence_note, plot_disturbance_estimate, plot_overview, plot_step_response,
                     plot_tracking_panels, step_zoom_time)

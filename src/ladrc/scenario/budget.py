@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import ScenarioError
+from ..controllers import type_of_spec
 from .build import Setup
-from .schema import LadrcSpec
 
 #: The largest estimated peak memory of a run's logs, tables and CSV text, bytes (4 GiB).
 MAX_MEMORY_BYTES = 4 << 30
@@ -53,9 +53,9 @@ class RunBudget:
 def log_columns(setup: Setup, name: str) -> int:
     """Numbers per logged row of controller ``name`` (``t`` included)."""
     n = setup.n
-    cols = 1 + 4 * n
-    if isinstance(setup.controller_specs[name], LadrcSpec):
-        cols += 4 * n  # z1..z3, f
+    spec = setup.controller_specs[name]
+    ctype = type_of_spec(spec)
+    cols = 1 + 4 * n + ctype.log_columns(n, ctype.model_terms(spec) != "none")  # the type's own (z1..z3, f, ...)
     if setup.torque_limit is not None:
         cols += n  # tau_cmd
     if setup.plant is not None and setup.plant.any_flexible:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controllers import LADRC, PID, model_b0, type_named
+from ..controllers import model_b0, type_of_spec
 from ..controllers._arrays import joint_vector
 from ..errors import InputError, ScenarioError
 from ..robot import Robot, load_builtin, load_urdf
@@ -20,7 +20,7 @@ from ..signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDi
                        StepDisturbance, StepReference)
 from ..simulation import Drives, Plant, SensorSpec
 from .load import LoadedScenario
-from .schema import LadrcSpec, PidSpec, Scenario
+from .schema import ControllerSpec, Scenario
 
 
 def per_joint(value: object, n: int, field_name: str, *, positive: bool = False,
@@ -46,9 +46,9 @@ class Setup:
     q0, v0 : ndarray, shape (n,)
         Initial state (rad, rad/s).
     reference, disturbance : objects with ``evaluate(t)``
-    controller_specs : dict of str to LadrcSpec or PidSpec
+    controller_specs : dict of str to a controller type's table (:data:`~.schema.ControllerSpec`)
     b0 : dict of str to ndarray
-        The resolved ``b0`` of each LADRC controller, shape (n,).
+        The resolved ``b0`` of each controller whose type has one (``has_b0``), shape (n,).
     plant : Plant
         What is simulated: links, drives (rigid or flexible), friction.
     sensor : SensorSpec
@@ -62,7 +62,7 @@ class Setup:
     v0: np.ndarray
     reference: object
     disturbance: object
-    controller_specs: dict[str, LadrcSpec | PidSpec]
+    controller_specs: dict[str, ControllerSpec]
     b0: dict[str, np.ndarray] = field(default_factory=dict)
     base_dir: Path = Path(".")
     plant: Plant | None = None
@@ -75,13 +75,12 @@ class Setup:
         """Number of joints."""
         return self.robot.n
 
-    def make_controller(self, name: str) -> LADRC | PID:
-        """A fresh controller (its state is reset by the simulator)."""
+    def make_controller(self, name: str):
+        """A fresh controller of the table's type (its state is reset by the simulator)."""
         spec = self.controller_specs[name]
         try:
-            knows = getattr(spec, "model", "none") != "none" or getattr(spec, "b0", None) == "scheduled"
-            extra = {"nominal": self.nominal_model(name)} if knows else {}
-            return type_named(spec.type).cls.from_spec(spec, self.n, self.scenario.sample_time,
+            extra = {"nominal": self.nominal_model(name)} if type_of_spec(spec).needs_nominal(spec) else {}
+            return type_of_spec(spec).cls.from_spec(spec, self.n, self.scenario.sample_time,
                                                        b0=self.b0.get(name), torque_limit=self.torque_limit,
                                                        torque_rate_limit=self.torque_rate_limit,
                                                        where=f"controllers.{name}", **extra)
@@ -89,12 +88,12 @@ class Setup:
             raise ScenarioError(str(exc)) from None
 
     def nominal_model(self, name: str) -> Robot:
-        """The model controller ``name`` knows (``model = "gravity"`` or ``"inverse-dynamics"``): the
+        """The model controller ``name`` knows (its type's ``needs_nominal``, e.g. ``model = "gravity"``): the
         rigid-body arm of ``[robot]`` with its viscous friction and every drive's reflected inertia,
-        without the payload, each link's mass and inertia times ``model_mass_scale``. Not in it:
-        Coulomb/Stribeck friction, joint flexibility, sensor effects."""
-        return scaled_links(self.robot.replace(payload_mass=0.0),
-                            float(getattr(self.controller_specs[name], "model_mass_scale", 1.0)))
+        without the payload, each link's mass and inertia times the table's ``model_mass_scale`` (a key
+        of every type that may need the model). Not in it: Coulomb/Stribeck friction, joint flexibility,
+        sensor effects."""
+        return scaled_links(self.robot.replace(payload_mass=0.0), float(self.controller_specs[name].model_mass_scale))
 
     def resolved(self) -> dict:
         """The scenario as a plain dict with every default filled, vectors expanded to
@@ -129,10 +128,11 @@ class Setup:
                 if (isinstance(value, (bool, str)) and key != "b0") or key == "model_mass_scale":
                     continue
                 c[key] = per_joint(value, n, f"controllers.{name}.{key}").tolist() if key != "b0" else None
-            if c["type"] == "ladrc":
+            ctype = type_of_spec(self.controller_specs[name])
+            if ctype.has_b0:
                 c["b0"] = "scheduled" if self.controller_specs[name].b0 == "scheduled" else self.b0[name].tolist()
-                c.pop("wo_ratio", None)  # resolved once, by the controller: the run used these wo
-                c["wo"] = self.make_controller(name).wo.tolist()
+            if ctype.resolve is not None:  # what the controller resolves once (LADRC: wo)
+                ctype.resolve(c, self.make_controller(name))
         return d
 
 
@@ -245,7 +245,7 @@ def build(loaded: LoadedScenario, *, links: Robot | None = None) -> Setup:
     v0 = per_joint(sc.initial.v, n, "initial.v")
     b0: dict[str, np.ndarray] = {}
     for name, spec in sc.controllers.items():
-        if isinstance(spec, LadrcSpec):
+        if type_of_spec(spec).has_b0:  # the table's b0 (and model_mass_scale, for "scheduled")
             b0[name] = (model_b0(robot, q0) if spec.b0 == "model"
                         else model_b0(scaled_links(robot.replace(payload_mass=0.0), spec.model_mass_scale), q0)
                         if spec.b0 == "scheduled"

@@ -15,37 +15,10 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
 
+from .._fields import Vec, _keyword_or_vec, _number, _Strict, _values, _vec  # noqa: F401 (re-exported)
+from ..controllers.registry import controller_types
 from ..simulation.plant import MAX_SUBSTEPS  # the cap of "auto" too
 from ..simulation.sensors import BLENDED, Measure
-
-
-def _number(x: object, allow_inf: bool = False) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise ValueError(f"expected a number or a list of numbers, got {x!r}")
-    if not (math.isfinite(x) or (allow_inf and x == math.inf)):
-        raise ValueError(f"expected a finite number{' or inf' if allow_inf else ''}, got {x!r}")
-    return float(x)
-
-
-def _vec(x: object, allow_inf: bool = False) -> float | list[float]:
-    if isinstance(x, (list, tuple)):
-        if not x:
-            raise ValueError("expected a number or a non-empty list of numbers, got []")
-        return [_number(e, allow_inf) for e in x]
-    return _number(x, allow_inf)
-
-
-def _keyword_or_vec(keyword: str, allow_inf: bool):
-    """A validator accepting the string ``keyword`` or a per-joint vector."""
-
-    def check(x: object) -> str | float | list[float]:
-        if x == keyword:
-            return keyword
-        if isinstance(x, str):
-            raise ValueError(f"expected \"{keyword}\" or a list of numbers, got {x!r}")
-        return _vec(x, allow_inf)
-
-    return check
 
 
 #: Scenario and controller names become file and folder names: letters, digits, ``_``, ``-`` and
@@ -78,25 +51,9 @@ def _valid_durations(duration: float, sample_time: float) -> tuple[float, float]
     hi = (k + 1) * sample_time
     return lo, hi
 
-#: A per-joint quantity: one number (every joint) or a list with one value per joint.
-Vec = Annotated[object, PlainValidator(_vec), PlainSerializer(lambda v: v)]
-def _b0_value(x: object) -> str | float | list[float]:
-    """``b0``: ``"model"``, ``"scheduled"`` (recomputed every sample) or a per-joint vector."""
-    return "scheduled" if x == "scheduled" else _keyword_or_vec("model", False)(x)
-
-
-B0 = Annotated[object, PlainValidator(_b0_value), PlainSerializer(lambda v: v)]
 #: Like ``Vec``, and ``inf`` is allowed (e.g. "rigid", "no limit").
 VecInf = Annotated[object, PlainValidator(lambda x: _vec(x, True)), PlainSerializer(lambda v: v)]
 Limit = Annotated[object, PlainValidator(_keyword_or_vec("urdf", True)), PlainSerializer(lambda v: v)]
-
-
-def _values(v: object) -> list[float]:
-    return [] if v is None or isinstance(v, str) else (list(v) if isinstance(v, list) else [v])
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 
 
 class JointsSpec(_Strict):
@@ -237,54 +194,9 @@ DisturbanceSpec = Annotated[Union[NoDisturbanceSpec, ConstantDisturbanceSpec, St
                                   SineDisturbanceSpec, CsvDisturbanceSpec], Field(discriminator="kind")]
 
 
-class LadrcSpec(_Strict):
-    """``[controllers.NAME]`` with ``type = "ladrc"``."""
-
-    type: Literal["ladrc"]
-    wc: Vec
-    wo: Vec | None = None
-    wo_ratio: Vec | None = None
-    xi: Vec = 1.0
-    b0: B0 = "model"
-    feedforward: bool = False
-    anti_windup: bool = True
-    pd_gains: Literal["paper", "exact"] = "paper"
-    model: Literal["none", "gravity", "inverse-dynamics"] = "none"  # what the controller knows (docs/controllers.md)
-    model_mass_scale: float = Field(1.0, gt=0, allow_inf_nan=False)  # links' mass and inertia in that model
-
-    @model_validator(mode="after")
-    def _one_wo(self) -> "LadrcSpec":
-        if self.wo is not None and self.wo_ratio is not None:
-            raise ValueError("give either wo or wo_ratio, not both")
-        return self
-
-
-def _check_gains_finite(spec: LadrcSpec, where: str) -> None:
-    """``wc``, ``wo`` (or ``wo_ratio · wc``) and ``xi`` small enough that ``kp = wc²``,
-    ``kd = 2 ξ wc`` and ``wo²`` are finite numbers."""
-    wc = _values(spec.wc)
-    xi = _values(spec.xi)
-    wo = _values(spec.wo) if spec.wo is not None else [r * w for r in _values(spec.wo_ratio or 5.0) for w in wc]
-    for key, vals in (("wc", wc), ("wo" if spec.wo is not None else "wo_ratio", wo)):
-        for x in vals:
-            if not (math.isfinite(x * x) and all(math.isfinite(2.0 * k * x) for k in xi)):
-                what = "wo = wo_ratio·wc = " if key == "wo_ratio" else ""
-                raise ValueError(f"{where}.{key}: {what}{x:g} rad/s is too large: the gains (wc², 2·xi·wc, wo²) "
-                                 f"overflow")
-
-
-class PidSpec(_Strict):
-    """``[controllers.NAME]`` with ``type = "pid"``."""
-
-    type: Literal["pid"]
-    kp: Vec
-    ki: Vec = 0.0
-    kd: Vec = 0.0
-    derivative: Literal["error", "measurement"] = "error"
-    integral_limit: Vec | None = None
-
-
-ControllerSpec = Annotated[Union[LadrcSpec, PidSpec], Field(discriminator="type")]
+#: ``[controllers.NAME]``: the table of one of the registered controller types (each declares its own,
+#: :mod:`ladrc.controllers.registry`), told apart by ``type``.
+ControllerSpec = Annotated[Union[tuple(t.spec for t in controller_types())], Field(discriminator="type")]
 
 
 def _substeps(x: object) -> int | str:
@@ -326,8 +238,7 @@ class Scenario(_Strict):
         check_name(self.name, "name")
         for cname, spec in self.controllers.items():
             check_name(cname, "controllers")
-            if isinstance(spec, LadrcSpec):
-                _check_gains_finite(spec, f"controllers.{cname}")
+            spec.check(f"controllers.{cname}")
         if self.sample_time > self.duration:
             raise ValueError(f"sample_time {self.sample_time} is longer than duration {self.duration}")
         samples = self.duration / self.sample_time

@@ -17,7 +17,6 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from ..controllers.ladrc import ladrc_total_disturbance
 from ..controllers.registry import controller_type
 from ..errors import DivergenceError, InputError
 from ..robot import Robot
@@ -302,13 +301,15 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
     meas = Q if spec.measure == "link" else THETA  # the coordinate whose acceleration the logged f uses
     chan = np.zeros((CHANNELS, n))
     ctype = controller_type(controller)
-    observer = ctype is not None and ctype.observer
-    limited = getattr(controller, "limits", None) is not None
-    b0 = np.array(controller.b0) if observer else None
+    logs = ctype.logs if ctype is not None else ()  # what the type declares it logs (none: unregistered)
+    observer = "z" in logs
+    limited = getattr(controller, "limits", None) is not None  # (an unregistered controller may have none)
+    modeled = "tau_model" in logs and controller.model != "none"
     res = SimulationResult.allocate(name, ctype.name if ctype is not None else type(controller).__name__,
                                     np.arange(0, rows, decimate) * h, n, observer=observer, limited=limited,
-                                    flexible=flex, b0=b0, reference_kind=reference_kind, substeps=substeps,
-                                    decimate=decimate, modeled=observer and getattr(controller, "model", "none") != "none")
+                                    flexible=flex, b0=np.array(controller.b0) if "b0" in logs else None,
+                                    reference_kind=reference_kind, substeps=substeps, decimate=decimate,
+                                    modeled=modeled)
     x = np.zeros((STATE_ROWS, n))
     x[Q], x[V], x[THETA], x[W] = q0, v0, q0, v0
     ks = np.zeros((RK4_STAGES,) + x.shape)
@@ -341,10 +342,10 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
                 res.tau_sensor[i] = plant.sensor_torque(x[Q], x[V], x[THETA], x[W], tau, k1[V])
             if observer:
                 res.z[i] = controller.z
-                ladrc_total_disturbance(controller._par, k1[W] if meas == THETA else k1[V], tau,
+                ctype.total_disturbance(controller.working_params, k1[W] if meas == THETA else k1[V], tau,
                                         controller._state, res.f[i])
-                if res.tau_model is not None:
-                    res.tau_model[i] = controller.tau_model
+            if modeled:
+                res.tau_model[i] = controller.tau_model
         if progress is not None and k % every == 0:
             progress(k / rows)
         if k == steps:

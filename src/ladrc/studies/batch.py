@@ -354,24 +354,15 @@ def _kernel(threads: int):
     return (jit_kernels() if threads > 1 else kernels()).closed_loop
 
 
-#: Runs (samples × controllers) from which a study compiles the batch kernel when it is not in the
-#: cache: its first compilation (~15–30 s on 2 cores) is won back only by a large study (a run costs
-#: ~0.03 s less on it than on the single-run kernel, ``docs/performance.md``).
-LANES_COMPILE_RUNS = 2000
-
-
 def use_lanes(study: Study, samples: int) -> bool:
     """Whether ``samples`` samples of ``study`` go to the batch kernel: on the compiled engine, when they
-    fill at least half of its lanes (below that, the single runs cost less than the padded lanes), and
-    the kernel is compiled already or the study is large enough to pay for it
-    (:data:`LANES_COMPILE_RUNS`)."""
-    from ..compiled.engine import jit_is_cached
+    fill at least half of its lanes (below that, the single runs cost less than the padded lanes). A
+    study whose batch kernel is not in the cache yet compiles it (its first compilation, ~15–30 s on 2
+    cores, instead of the single-run kernel's, which a study on the lanes does not load unless a run
+    cannot take the lanes, :func:`run_block`)."""
     from ..compiled.layout import LANES
 
-    if study.engine == "pinocchio" or 2 * samples < LANES:
-        return False
-    cached = jit_is_cached("lanes_kernel", "closed_loop_lanes")
-    return cached or samples * len(study.controllers) >= LANES_COMPILE_RUNS
+    return study.engine != "pinocchio" and 2 * samples >= LANES
 
 
 def run_chunk(study: Study, samples: Sequence[int], values: np.ndarray, threads: int = 1) -> list[SampleOutcome]:

@@ -39,6 +39,8 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from ..analysis import METRIC_NAMES, compute_metrics
+from ..controllers import type_named
+from ..controllers.declaration import Domain
 from ..errors import ScenarioError
 from ..scenario import build, builtin_names, builtin_text, parse_scenario, run_setup
 from ..scenario.build import Setup, per_joint
@@ -160,8 +162,6 @@ class SweepSpec(_Strict):
 # The quantities a sweep may vary
 # ----------------------------------------------------------------------------------------------
 
-Domain = Literal["any", "nonneg", "positive"]
-
 #: ``robot.KEY``: (per joint?, domain).
 ROBOT_KEYS: dict[str, tuple[bool, Domain]] = {
     "payload_mass": (False, "nonneg"),       # kg at the tool point
@@ -174,11 +174,15 @@ JOINT_KEYS: dict[str, Domain] = {
     "coulomb_friction": "nonneg", "stribeck_friction": "nonneg", "stribeck_velocity": "positive",
     "torque_limit": "positive", "torque_rate_limit": "positive",
 }
-#: ``controllers.NAME.KEY`` by controller type: domain (every one is per joint).
-CONTROLLER_KEYS: dict[str, dict[str, Domain]] = {
-    "ladrc": {"wc": "positive", "wo_ratio": "positive", "wo": "positive", "xi": "positive", "b0_scale": "positive"},
-    "pid": {"kp": "nonneg", "ki": "nonneg", "kd": "nonneg", "integral_limit": "nonneg"},
-}
+#: ``controllers.NAME.KEY``: each controller type declares its own (``ControllerType.sweep_keys``,
+#: every one per joint); :func:`controller_keys`.
+
+
+def controller_keys(kind: str) -> dict:
+    """The ``controllers.NAME.KEY`` a sweep may vary on a controller of type ``kind``: key to
+    :class:`~ladrc.controllers.SweepKey` (its domain, nominal value and rewrite)."""
+    return dict(type_named(kind).sweep_keys)
+
 #: ``sensors.KEY`` (scalar) and ``initial.KEY`` (per joint).
 SENSOR_KEYS: dict[str, Domain] = {"noise_std": "nonneg"}
 INITIAL_KEYS: dict[str, Domain] = {"q": "any", "v": "any"}
@@ -371,18 +375,18 @@ def _parse_parameter(key: str, raw: object, nominal: dict, n: int, link_mass: Se
         cname, _, name = path[len("controllers."):].rpartition(".")
         ctrls = nominal["controllers"]
         if cname == "*":
-            controllers = tuple(c for c, d in ctrls.items() if name in CONTROLLER_KEYS[d["type"]])
+            controllers = tuple(c for c, d in ctrls.items() if name in controller_keys(d["type"]))
             if not controllers:
                 raise StudyError(f"{where}: no controller of the scenario has the key {name!r}")
         elif cname in ctrls:
             controllers = (cname,)
-            keys = CONTROLLER_KEYS[ctrls[cname]["type"]]
+            keys = controller_keys(ctrls[cname]["type"])
             if name not in keys:
                 raise StudyError(f"{where}: unknown key {name!r} for a {ctrls[cname]['type']} controller "
                                  f"(can vary: {', '.join(keys)})")
         else:
             raise StudyError(f"{where}: no controller {cname!r} in the scenario (controllers: {', '.join(ctrls)})")
-        per_joint_, domain = True, CONTROLLER_KEYS[ctrls[controllers[0]]["type"]][name]
+        per_joint_, domain = True, controller_keys(ctrls[controllers[0]]["type"])[name].domain
     elif path.startswith("sensors."):
         section, name = "sensors", path[len("sensors."):]
         if name not in SENSOR_KEYS:
@@ -433,13 +437,9 @@ def _nominal_value(p: Parameter, nominal: dict, link_mass: Sequence[float]) -> f
     if p.section == "initial":
         return nominal["initial"][p.name]
     c = nominal["controllers"][p.controllers[0]]
-    if p.name == "b0_scale":
-        return [1.0] * n
-    if p.name == "wo_ratio" and "wo_ratio" not in c:
-        return [w / wc for w, wc in zip(c["wo"], c["wc"])] if "wo" in c else [5.0] * n
-    if p.name == "wo" and "wo" not in c:
-        return [r * wc for r, wc in zip(c.get("wo_ratio", [5.0] * n), c["wc"])]
-    return c.get(p.name, [math.inf] * n)
+    key = controller_keys(c["type"])[p.name]
+    value = None if key.nominal is None else key.nominal(c, n)  # the type's own rule (LADRC: wo from wo_ratio)
+    return c.get(p.name, [math.inf] * n) if value is None else value
 
 
 # ----------------------------------------------------------------------------------------------
@@ -741,17 +741,16 @@ def variant(study: Study, values: Sequence[float]) -> tuple[dict, np.ndarray | N
             for cname in p.controllers:
                 c = d["controllers"][cname]
                 nc = nom["controllers"][cname]
-                if p.name == "b0_scale":
-                    c["b0"] = list(c["b0"])
+                key = controller_keys(c["type"])[p.name]
+                if key.resolved is not None:  # a factor on a resolved field (b0_scale on b0)
+                    c[key.resolved] = list(c[key.resolved])
                     for j in _joints(p, n):
-                        c["b0"][j] = float(nc["b0"][j] * value)
+                        c[key.resolved][j] = float(nc[key.resolved][j] * value)
                     continue
                 sub = dataclasses.replace(p, controllers=(cname,))
                 nominal_vec = _nominal_value(sub, nom, study.link_mass)
-                if p.name == "wo_ratio" and "wo_ratio" not in c:
-                    c["wo_ratio"] = [w / wc for w, wc in zip(c.pop("wo"), nc["wc"])] if "wo" in c else [5.0] * n
-                elif p.name == "wo" and "wo" not in c:
-                    c["wo"] = [r * wc for r, wc in zip(c.pop("wo_ratio", [5.0] * n), nc["wc"])]
+                if key.prepare is not None:
+                    key.prepare(c, nc, n)
                 c[p.name] = _set(c.get(p.name, [math.inf] * n), p, nominal_vec, value)
     return d, link_mass
 

@@ -23,14 +23,17 @@ The task is the scenario itself (its plant, initial state, reference, disturbanc
 
 Candidates compare by violation first, then by cost (:meth:`Evaluation.key`).
 
-The search is a coordinate search in log space: each pass visits every joint and every parameter
-and tries the current value times ``f^k``, ``k = ±1, ±2`` (``f = 2`` on the first pass, then its
-square root on each next pass). When the best value is the outermost one tried, the range is
-widened one step at a time in that direction while it keeps improving; a parameter that ends on a
-hard bound is reported (:attr:`TuneResult.notes`), never silently. The hard bounds: the sampling
-bound ``ω_o h = wo_ratio·wc·h <= max_wo_h`` on LADRC, ``wo_ratio`` in [:data:`WO_RATIO_BOUNDS`],
-``b0_scale`` within :data:`B0_SCALE_BOUNDS` of both the scenario's ``b0`` and the model's, PID gains
-within ``10^±4`` of their start.
+The search space is the controller type's declaration (``ControllerType.tunables`` and
+``ControllerType.tuning``, :mod:`ladrc.controllers.declaration`): no type is tuned by a rule
+written here. The search is a coordinate search, in log space for a ``log`` tunable: each pass
+visits every joint and every parameter and tries the current value times ``f^k``, ``k = ±1, ±2``
+(``f = 2`` on the first pass, then its square root on each next pass). When the best value is the
+outermost one tried, the range is widened one step at a time in that direction while it keeps
+improving; a parameter that ends on a hard bound is reported (:attr:`TuneResult.notes`), never
+silently. The hard bounds are each tunable's (:func:`_bounds`): today LADRC ``wc >= 0.1 rad/s``,
+``wo_ratio`` in [2, 20], ``b0_scale`` within 16× of both the scenario's ``b0`` and the model's, the
+sampling bound ``ω_o h = wo_ratio·wc·h <= max_wo_h`` on the ``sampled`` tunables; PID gains within
+``10^±4`` of their start.
 
 Each stage's candidates run together on the studies' batch path (:class:`CandidateRuns`: the
 single-run kernel on threads, the chain model, tables and substep count shared by every run). A
@@ -53,7 +56,9 @@ import numpy as np
 from ..analysis import rms_error
 from ..errors import InputError
 from ..scenario.build import Setup
-from ..scenario.schema import LadrcSpec
+from ..controllers import controller_types, type_named, type_of_spec
+from ..controllers.registry import label
+from ..controllers.declaration import ControllerType
 from ..simulation import SensorSpec
 
 #: Longest run used while searching (s); the final comparison uses the whole scenario.
@@ -64,15 +69,12 @@ DEFAULT_ENCODER_COUNTS = 2**16
 DEFAULT_NOISE_SHARE = 0.05
 #: Sampling bound: ``ω_o h`` at most this.
 DEFAULT_MAX_WO_H = 0.5
-WO_RATIO_BOUNDS = (2.0, 20.0)
-B0_SCALE_BOUNDS = (1.0 / 16.0, 16.0)
-WC_MIN = 0.1  # rad/s
-PID_SPAN = 1e4
 #: Violation of a diverged run: ``DIVERGED_VIOLATION · (2 − share of the run simulated)``, so that
 #: any finished run beats it and a run that lasts longer beats one that diverges earlier.
 DIVERGED_VIOLATION = 1e9
-#: Natural frequency (rad/s) of the model-based seed: PID ``kp = D_jj ω²``, ``kd = 2 D_jj ω``,
-#: ``ki = kp ω / 10``; LADRC ``wc = ω``, ``wo_ratio = 5``, ``b0`` the model's ``[D(q0)⁻¹]_jj``.
+#: Natural frequency (rad/s) of the model-based seed (each type's ``tuning.seed``: PID ``kp = D_jj ω²``,
+#: ``kd = 2 D_jj ω``, ``ki = kp ω / 10``; LADRC ``wc = ω``, the default ``wo_ratio``, ``b0`` the model's
+#: ``[D(q0)⁻¹]_jj``).
 SEED_OMEGA = 10.0
 DEFAULT_PASSES = 2
 #: Poses along the reference (besides the start pose) at which the coupled loop must be stable.
@@ -167,51 +169,41 @@ class TuneResult:
     by_model: dict = field(default_factory=dict)
 
 
-def parameter_names(kind: str, model: str = "none") -> tuple[str, ...]:
-    """The tuned parameters of a controller type (LADRC ``model = "inverse-dynamics"`` has no ``b0``: its
-    observer's input is the commanded acceleration, with unit gain)."""
-    if kind != "ladrc":
-        return ("kp", "ki", "kd")
-    return ("wc", "wo_ratio") if model == "inverse-dynamics" else ("wc", "wo_ratio", "b0_scale")
+def parameter_names(spec) -> tuple[str, ...]:
+    """The tuned parameters of a controller table: its type's declared ones for it
+    (``ControllerType.tuning.parameters``; LADRC ``model = "inverse-dynamics"`` has no ``b0``)."""
+    return tuple(type_of_spec(spec).tuning.parameters(spec))
 
 
 def start_parameters(setup: Setup, name: str) -> dict[str, np.ndarray]:
     """The scenario's own values of :func:`parameter_names`, each shape (n,)."""
-    ctrl = setup.make_controller(name)
-    if isinstance(setup.controller_specs[name], LadrcSpec):
-        out = {"wc": np.array(ctrl.wc), "wo_ratio": np.array(ctrl.wo) / np.array(ctrl.wc)}
-        if ctrl.model != "inverse-dynamics":
-            out["b0_scale"] = np.ones(setup.n)
-        return out
-    return {"kp": np.array(ctrl.kp), "ki": np.array(ctrl.ki), "kd": np.array(ctrl.kd)}
+    return type_of_spec(setup.controller_specs[name]).tuning.start(setup.make_controller(name))
 
 
 def with_parameters(setup: Setup, name: str, params: dict[str, Sequence[float]]) -> Setup:
     """``setup`` with controller ``name``'s parameters replaced (see :func:`parameter_names`)."""
     spec = setup.controller_specs[name]
-    vec = lambda k: [float(x) for x in params[k]]  # noqa: E731
-    if isinstance(spec, LadrcSpec):
-        new = spec.model_copy(update={"wc": vec("wc"), "wo_ratio": vec("wo_ratio"), "wo": None})
-        b0 = dict(setup.b0)
-        if "b0_scale" in params:
-            b0[name] = np.asarray(setup.b0[name]) * np.asarray(vec("b0_scale"))
-    else:
-        new = spec.model_copy(update={"kp": vec("kp"), "ki": vec("ki"), "kd": vec("kd")})
-        b0 = setup.b0
+    update, b0_factor = type_of_spec(spec).tuning.apply(spec, params)
+    new = spec.model_copy(update=update)
+    b0 = setup.b0
+    if b0_factor is not None:
+        b0 = {**setup.b0, name: np.asarray(setup.b0[name]) * b0_factor}
     specs = {**setup.controller_specs, name: new}
     scenario = setup.scenario.model_copy(update={"controllers": {**setup.scenario.controllers, name: new}})
     return dataclasses.replace(setup, scenario=scenario, controller_specs=specs, b0=b0)
 
 
 def with_model(setup: Setup, name: str, model: str) -> Setup:
-    """``setup`` with LADRC controller ``name``'s ``model`` replaced (``"none"``, ``"gravity"`` or
-    ``"inverse-dynamics"``); a scheduled ``b0`` becomes its value at ``q0`` with inverse dynamics (which
-    has no b0)."""
-    from ..controllers.ladrc import MODELS
+    """``setup`` with controller ``name``'s ``model`` replaced (``"none"``, ``"gravity"`` or
+    ``"inverse-dynamics"``; a key of the types whose table has one, LADRC's); a scheduled ``b0`` becomes
+    its value at ``q0`` with inverse dynamics (which has no b0)."""
+    from ..controllers.declaration import MODEL_TERMS as MODELS
 
     spec = setup.controller_specs[name]
-    if not isinstance(spec, LadrcSpec):
-        raise InputError(f"--model: {name!r} is a {spec.type.upper()} controller; the model is a LADRC option")
+    if model_key(spec) is None:
+        having = [t.label for t in controller_types() if "model" in t.spec.model_fields]
+        raise InputError(f"--model: {name!r} is a {type_of_spec(spec).label} controller; the model is an option of "
+                         f"{', '.join(having)}")
     if model not in MODELS:
         raise InputError(f"--model: expected one of {', '.join(MODELS)} or 'all', got {model!r}")
     update: dict = {"model": model}
@@ -426,12 +418,20 @@ def linear_growth(setup: Setup, name: str, params: dict, poses: list[tuple]) -> 
     return worst
 
 
+def fastest_rate_h(kind: str, params: dict, h: float) -> np.ndarray | None:
+    """``ω_o h`` per joint: the product of the type's ``sampled`` tunables (LADRC ``wc · wo_ratio``) times
+    the sample time ``h`` (s); ``None`` for a type without (PID)."""
+    sampled = [t.name for t in type_named(kind).tunables if t.sampled and t.name in params]
+    if not sampled:
+        return None
+    return np.prod([np.asarray(params[k], dtype=float) for k in sampled], axis=0) * h
+
+
 def sampling_excess(kind: str, params: dict, h: float, max_wo_h: float) -> float:
-    """LADRC: ``Σ_j max(0, ω_o h / max_wo_h − 1)`` with ``ω_o = wo_ratio·wc`` (``h`` in s); 0 for PID."""
-    if kind != "ladrc":
-        return 0.0
-    wo_h = np.asarray(params["wc"]) * np.asarray(params["wo_ratio"]) * h
-    return float(np.sum(np.maximum(0.0, wo_h / max_wo_h - 1.0)))
+    """``Σ_j max(0, ω_o h / max_wo_h − 1)`` with ``ω_o`` the type's fastest rate (:func:`fastest_rate_h`;
+    LADRC ``wo_ratio·wc``), ``h`` in s; 0 for a type without one (PID)."""
+    wo_h = fastest_rate_h(kind, params, h)
+    return 0.0 if wo_h is None else float(np.sum(np.maximum(0.0, wo_h / max_wo_h - 1.0)))
 
 
 def with_stability(run: Evaluation, sampling: float, growth: float) -> Evaluation:
@@ -551,40 +551,44 @@ def model_seed(setup: Setup, name: str) -> dict[str, np.ndarray]:
 
     from ..controllers import model_b0
 
-    w, n = SEED_OMEGA, setup.n
     spec = setup.controller_specs[name]
-    if isinstance(spec, LadrcSpec):  # b0 back to the model's [D(q0)^-1]_jj
-        if spec.model == "inverse-dynamics":
-            return {"wc": np.full(n, w), "wo_ratio": np.full(n, 5.0)}
-        scale = np.asarray(model_b0(setup.robot, setup.q0)) / np.asarray(setup.b0[name])
-        return {"wc": np.full(n, w), "wo_ratio": np.full(n, 5.0), "b0_scale": scale}
-    d = np.diag(mass_matrix(setup.robot, setup.q0))
-    return {"kp": d * w * w, "ki": d * w**3 / 10.0, "kd": 2.0 * d * w}
+    ctype = type_of_spec(spec)
+    ratio = (np.asarray(model_b0(setup.robot, setup.q0)) / np.asarray(setup.b0[name])
+             if ctype.has_b0 and name in setup.b0 else None)
+    return ctype.tuning.seed(spec, np.diag(mass_matrix(setup.robot, setup.q0)), ratio, SEED_OMEGA)
 
 
 def _bounds(kind: str, pname: str, j: int, params: dict, start: dict, h: float, max_wo_h: float,
             seed: dict | None = None) -> tuple[float, float, str, str]:
-    """Hard ``(low, high)`` of one parameter of joint ``j``, and why each bound is there."""
-    if pname == "wc":
-        return WC_MIN, max_wo_h / (h * params["wo_ratio"][j]), f"wc >= {WC_MIN:g} rad/s", \
-            f"the sampling bound wo·h <= {max_wo_h:g}"
-    if pname == "wo_ratio":
-        hi = min(WO_RATIO_BOUNDS[1], max_wo_h / (h * params["wc"][j]))
-        why = (f"the sampling bound wo·h <= {max_wo_h:g}" if hi < WO_RATIO_BOUNDS[1]
-               else f"wo_ratio <= {WO_RATIO_BOUNDS[1]:g}")
-        return WO_RATIO_BOUNDS[0], hi, f"wo_ratio >= {WO_RATIO_BOUNDS[0]:g}", why
-    if pname == "b0_scale":
-        r = 1.0 if seed is None else float(seed["b0_scale"][j])  # around the scenario's b0 and the model's
-        lo, hi = min(1.0, r) * B0_SCALE_BOUNDS[0], max(1.0, r) * B0_SCALE_BOUNDS[1]
-        return lo, hi, f"b0_scale >= {lo:.4g}", f"b0_scale <= {hi:.4g}"
-    ref = start[pname][j] if start[pname][j] > 0 else _seed(pname, j, params)
-    return ref / PID_SPAN, ref * PID_SPAN, f"{pname} >= start/{PID_SPAN:g}", f"{pname} <= start·{PID_SPAN:g}"
-
-
-def _seed(pname: str, j: int, params: dict) -> float:
-    """A starting value for a PID gain that is 0 in the scenario."""
-    kp = params["kp"][j] if params["kp"][j] > 0 else 1.0
-    return {"kp": 1.0, "ki": 0.2 * kp, "kd": 0.1 * kp}[pname]
+    """Hard ``(low, high)`` of one parameter of joint ``j`` (its :class:`~ladrc.controllers.Tunable`), and
+    why each bound is there."""
+    ctype = type_named(kind)
+    t = ctype.tunable(pname)
+    unit = f" {t.unit}" if t.unit else ""
+    lo, hi = t.low, t.high
+    why_lo, why_hi = f"{pname} >= {t.low:g}{unit}", f"{pname} <= {t.high:g}{unit}"
+    if t.span is not None:
+        ref = start[pname][j] if start[pname][j] > 0 else ctype.tuning.fallback(pname, j, params)
+        if t.around_seed:  # around both the scenario's value and the model-based seed's
+            r = ref if seed is None else float(seed[pname][j])
+            a, b = min(ref, r) / t.span, max(ref, r) * t.span
+            why_a, why_b = f"{pname} >= {a:.4g}", f"{pname} <= {b:.4g}"
+        else:
+            a, b = ref / t.span, ref * t.span
+            why_a, why_b = f"{pname} >= start/{t.span:g}", f"{pname} <= start·{t.span:g}"
+        if a > lo:
+            lo, why_lo = a, why_a
+        if b < hi:
+            hi, why_hi = b, why_b
+    if t.sampled:  # ω_o h <= max_wo_h, the other sampled factors held
+        others = 1.0
+        for o in ctype.tunables:
+            if o.sampled and o.name != pname and o.name in params:
+                others *= float(params[o.name][j])
+        cap = max_wo_h / (h * others)
+        if cap < hi:
+            hi, why_hi = cap, f"the sampling bound wo·h <= {max_wo_h:g}"
+    return lo, hi, why_lo, why_hi
 
 
 def check_options(setup: Setup, name: str | None, *, duration: float | None = None, passes: int = DEFAULT_PASSES,
@@ -599,8 +603,7 @@ def check_options(setup: Setup, name: str | None, *, duration: float | None = No
     """
     sc = setup.scenario
     if name is None:
-        ladrcs = [c for c, s in sc.controllers.items() if s.type == "ladrc"]
-        name = ladrcs[0] if ladrcs else next(iter(sc.controllers))
+        name = default_controller(setup)
     if name not in sc.controllers:
         raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
                          f"(available: {', '.join(sc.controllers)})")
@@ -658,18 +661,19 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                                    max_wo_h=max_wo_h)
     if model is not None:
         setup = with_model(setup, name, model)
-    kind = sc.controllers[name].type
+    spec = setup.controller_specs[name]
+    kind = spec.type
     n, h = setup.n, sc.sample_time
     limit = torque_bound(setup) if torque_limit is None else np.broadcast_to(
         np.asarray(torque_limit, dtype=float), (n,)).copy()
     noise_bound = noise_share * limit
     sensor, sensor_note = tuning_sensor(setup)
-    tuned_model = getattr(setup.controller_specs[name], "model", None)
-    names = parameter_names(kind, tuned_model or "none")
+    tuned_model = model_key(spec)
+    names = parameter_names(spec)
     start_p = start_parameters(setup, name)
     notes: list[str] = []
-    if kind == "ladrc":
-        wo_h = start_p["wc"] * start_p["wo_ratio"] * h
+    wo_h = fastest_rate_h(kind, start_p, h)
+    if wo_h is not None:
         for j in np.flatnonzero(wo_h > max_wo_h):
             notes.append(f"joint {j + 1}: the scenario's wo·h = {wo_h[j]:.3g} is above the sampling bound "
                          f"{max_wo_h:g}; the search starts there and moves inside it")
@@ -691,12 +695,47 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                       duration, cands.made + 2, notes, tuned, tuned_model)
 
 
+def _step(ctype: ControllerType, pname: str, x: float, f: float, k: int) -> float:
+    """``k`` steps of the search's factor ``f`` from ``x``: ``x · f^k`` on a ``log`` tunable, ``x + k (f − 1) |x|``
+    on a ``linear`` one (the same first step, then even ones)."""
+    if ctype.tunable(pname).scale == "log":
+        return x * f**k
+    return x + k * (f - 1.0) * abs(x)
+
+
+def _widen(ctype: ControllerType, pname: str, x: float, f: float, up: bool) -> float:
+    """One step of :func:`_step` beyond the edge ``x`` (``up``: above it)."""
+    if ctype.tunable(pname).scale == "log":
+        return x * f if up else x / f
+    return x + (1.0 if up else -1.0) * (f - 1.0) * abs(x)
+
+
+def model_key(spec) -> str | None:
+    """The table's ``model`` (the model terms it asks for: a key of the types that have one, LADRC's), or
+    ``None`` for a type whose table has no such key (PID)."""
+    return spec.model if "model" in type(spec).model_fields else None
+
+
+def _steps(ctype: ControllerType, pname: str, j: int, params: dict, x0: float, f: float) -> list[float]:
+    """The five values of a parameter a pass tries, around ``x0`` (its type's ``tuning.fallback`` when 0)."""
+    base = x0 if x0 > 0 else ctype.tuning.fallback(pname, j, params)
+    return [_step(ctype, pname, base, f, k) for k in (-2, -1, 0, 1, 2)]
+
+
+def default_controller(setup: Setup) -> str:
+    """The controller ``tune`` tunes when none is named: the scenario's first with an observer (the type
+    declares it logs ``z``: LADRC), else its first."""
+    observers = [c for c, s in setup.controller_specs.items() if type_of_spec(s).observer]
+    return observers[0] if observers else next(iter(setup.controller_specs))
+
+
 def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: list[str],
                        progress: Progress | None) -> tuple[Evaluation, Evaluation]:
     """The search of the module docstring from the scenario's gains ``start_p``: ``(start, best)``, both
     complete; the edges it meets are appended to ``notes``."""
     t = cands.task
     setup, name, kind, names = t.setup, t.name, t.kind, t.names
+    ctype = type_named(kind)
     n, h = setup.n, setup.scenario.sample_time
     steps = passes * n * len(names)
     stage_no = 0
@@ -725,8 +764,7 @@ def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: lis
                 cur = copy_params(best.params)
                 lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, t.max_wo_h, seed)
                 x0 = cur[pname][j]
-                base = x0 if x0 > 0 else _seed(pname, j, cur)
-                values = sorted({float(np.clip(base * f**k, lo, hi)) for k in (-2, -1, 0, 1, 2)} | {float(x0)})
+                values = sorted({float(np.clip(v, lo, hi)) for v in _steps(ctype, pname, j, cur, x0, f)} | {float(x0)})
                 trials = []
                 for v in values:
                     p = copy_params(cur)
@@ -738,9 +776,9 @@ def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: lis
                     bv = best.params[pname][j]
                     tried = sorted(values)
                     if bv == tried[-1] and bv < hi * (1 - 1e-12):
-                        nv = float(min(bv * f, hi))
+                        nv = float(min(_widen(ctype, pname, bv, f, True), hi))
                     elif bv == tried[0] and bv > lo * (1 + 1e-12) and bv > 0:
-                        nv = float(max(bv / f, lo))
+                        nv = float(max(_widen(ctype, pname, bv, f, False), lo))
                     else:
                         break
                     p = copy_params(best.params)
@@ -771,13 +809,11 @@ def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs)
     is no worse than the scenario. ``kwargs``: :func:`tune`'s options."""
     if not models:
         raise InputError("--model: no model to tune")
-    sc = setup.scenario
     if name is None:
-        ladrcs = [c for c, s in sc.controllers.items() if s.type == "ladrc"]
-        name = ladrcs[0] if ladrcs else next(iter(sc.controllers))
+        name = default_controller(setup)
     results = {m: tune(setup, name, model=m, **kwargs) for m in models}
     pick = min(results, key=lambda m: results[m].best_full.key())
-    own = getattr(setup.controller_specs.get(name), "model", None)
+    own = model_key(setup.controller_specs[name])
     lines = [f"model {m}: tuned Σ rms_error {r.best_full.cost:.4g} rad, violation {r.best_full.violation:.3g}, "
              f"coupled loop slowest Re(s) {r.best_full.linear_growth:+.3g} 1/s (scenario's gains with it: "
              f"{r.start_full.cost:.4g} rad, violation {r.start_full.violation:.3g})" for m, r in results.items()]
@@ -800,7 +836,7 @@ def summary(result: TuneResult) -> str:
                         else ("diverged" if e.diverged else
                               f"violation {e.violation:.3g}: torque or noise limits, the wo·h bound or an unstable "
                               f"coupled loop; see below"))
-    what = f"{r.kind.upper()}" + (f", model = {r.model!r}" if r.model is not None else "")
+    what = f"{label(r.kind)}" + (f", model = {r.model!r}" if r.model is not None else "")
     runs = r.evaluations + sum(x.evaluations for m, x in r.by_model.items() if m != r.model)
     lines = [f"# ladrc tune: {r.controller} ({what}), {runs} runs of {r.duration:g} s"
              + (f" over {len(r.by_model)} models" if r.by_model else "")

@@ -47,8 +47,9 @@ def _analyzed_controller(setup, name: str | None) -> str:
 
     sc = setup.scenario
     if name is None:
-        ladrcs = [c for c, spec in sc.controllers.items() if spec.type == "ladrc"]
-        return ladrcs[0] if ladrcs else next(iter(sc.controllers))
+        from ..controllers.registry import default_controller
+
+        return default_controller(sc.controllers)
     if name not in sc.controllers:
         raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
                          f"(available: {', '.join(sc.controllers)})")

@@ -90,18 +90,21 @@ def cmd_identify(args) -> int:
     if h != log.sample_time and not math.isclose(h, log.sample_time, rel_tol=1e-6):
         print(f"  note: the log's sample time {log.sample_time:g} s differs from the scenario's {h:g} s: "
               f"the delay is in the log's samples")
+    from ..controllers import type_of_spec
+
     for name, spec in setup.scenario.controllers.items():
         ctrl = setup.make_controller(name)
         css = joint_ss(ctrl)
+        ctype = type_of_spec(spec)
         for j, e in est.items():
-            b0 = float(ctrl.b0[j]) if spec.type == "ladrc" else e.b
+            b0 = float(ctrl.b0[j]) if ctype.has_b0 else e.b
             rng = stable_ratio_interval(css[j], b0, e.viscous_friction, e.delay_samples, h)
             r = e.b / b0
             where = ("unstable even at b = b0" if rng is None else
                      f"stable for b/b0 in [{rng[0]:.4g}, {rng[1]:.4g}]; the estimate b/b0 = {r:.4g} is "
                      + ("inside" if rng[0] < r < rng[1] else "OUTSIDE"))
-            label = f"b0 = {b0:.5g}" if spec.type == "ladrc" else "its plant b at the estimate"
-            print(f"  {name} ({spec.type.upper()}), joint {j + 1}, {label}, {e.delay_samples}-sample delay: {where}")
+            label = f"b0 = {b0:.5g}" if ctype.has_b0 else "its plant b at the estimate"
+            print(f"  {name} ({ctype.label}), joint {j + 1}, {label}, {e.delay_samples}-sample delay: {where}")
     out = args.out if args.out is not None else Path("results") / setup.scenario.name / "identify"
     out.mkdir(parents=True, exist_ok=True)
     resolved = setup.resolved()
@@ -114,7 +117,7 @@ def cmd_identify(args) -> int:
     frag = {"robot": {"viscous_friction": viscous, "joints": {"coulomb_friction": coulomb}},
             "sensors": {"delay_samples": max(delays)}, "controllers": {}}
     for name, spec in setup.scenario.controllers.items():
-        if spec.type == "ladrc":
+        if type_of_spec(spec).has_b0:
             b0 = [float(x) for x in setup.b0[name]]
             for j, e in est.items():
                 b0[j] = e.b

@@ -228,9 +228,10 @@ def restore_controller(controller, args: tuple) -> None:
     controller._state[:] = ctrl.state
     controller._tau[:] = ctrl.tau
     controller._tau_cmd[:] = ctrl.tau_cmd
-    if hasattr(controller, "_tau_model"):
+    if "tau_model" in controller_type(controller).logs:
         controller._tau_model[:] = ctrl.tau_model
-        controller._par[:] = ctrl.params
+    if controller.working_params is not controller.params:  # a working copy the kernel may have written (b0)
+        controller.working_params[:] = ctrl.params
     controller._started = True
 
 

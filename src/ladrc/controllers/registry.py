@@ -83,6 +83,13 @@ def type_of_spec(spec: object) -> ControllerType:
     return type_named(spec.type)
 
 
+def default_controller(specs: dict) -> str:
+    """The controller a command works on when none is named (``tune``, ``analyze``, ``export-c``): the first
+    of ``specs`` (name to table, in scenario order) whose type has an observer, else the first."""
+    observers = [name for name, spec in specs.items() if type_of_spec(spec).observer]
+    return observers[0] if observers else next(iter(specs))
+
+
 def label(kind: str) -> str:
     """How reports name controller type ``kind`` (its declared label; the name itself if unregistered)."""
     for entry in CONTROLLER_TYPES:

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controllers.ladrc import DEFAULT_WO_RATIO
 from ..errors import InputError
 
 EXCITE_NAME = "EXCITE"
@@ -166,7 +167,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     data["initial"] = {"q": q0.tolist(), "v": [0.0] * n}
     data["disturbance"] = {"kind": "none"}
     data["reference"] = {"kind": "csv", "file": str(ref_path.resolve())}
-    data["controllers"] = {EXCITE_NAME: {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0,
+    data["controllers"] = {EXCITE_NAME: {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": DEFAULT_WO_RATIO,
                                          "feedforward": True, "b0": "model"}}
     path = out / "excite.toml"
     peak = np.zeros(n)

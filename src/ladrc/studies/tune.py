@@ -57,7 +57,7 @@ from ..analysis import rms_error
 from ..errors import InputError
 from ..scenario.build import Setup
 from ..controllers import controller_types, type_named, type_of_spec
-from ..controllers.registry import label
+from ..controllers.registry import default_controller, label
 from ..controllers.declaration import ControllerType
 from ..simulation import SensorSpec
 
@@ -603,7 +603,7 @@ def check_options(setup: Setup, name: str | None, *, duration: float | None = No
     """
     sc = setup.scenario
     if name is None:
-        name = default_controller(setup)
+        name = default_controller(setup.controller_specs)
     if name not in sc.controllers:
         raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
                          f"(available: {', '.join(sc.controllers)})")
@@ -722,13 +722,6 @@ def _steps(ctype: ControllerType, pname: str, j: int, params: dict, x0: float, f
     return [_step(ctype, pname, base, f, k) for k in (-2, -1, 0, 1, 2)]
 
 
-def default_controller(setup: Setup) -> str:
-    """The controller ``tune`` tunes when none is named: the scenario's first with an observer (the type
-    declares it logs ``z``: LADRC), else its first."""
-    observers = [c for c, s in setup.controller_specs.items() if type_of_spec(s).observer]
-    return observers[0] if observers else next(iter(setup.controller_specs))
-
-
 def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: list[str],
                        progress: Progress | None) -> tuple[Evaluation, Evaluation]:
     """The search of the module docstring from the scenario's gains ``start_p``: ``(start, best)``, both
@@ -810,7 +803,7 @@ def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs)
     if not models:
         raise InputError("--model: no model to tune")
     if name is None:
-        name = default_controller(setup)
+        name = default_controller(setup.controller_specs)
     results = {m: tune(setup, name, model=m, **kwargs) for m in models}
     pick = min(results, key=lambda m: results[m].best_full.key())
     own = model_key(setup.controller_specs[name])

@@ -1,0 +1,189 @@
+"""Controller types as declarations (issue 19, item 1): every registered declaration is complete and
+its table loads; outside ``controllers/`` no code branches on a controller type, except the sites
+listed in :data:`ALLOWED` (each with its reason), so the list can only shrink."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ladrc.controllers import controller_types
+from ladrc.controllers.declaration import LOGGABLE, MODEL_TERMS, ControllerType, SweepKey, Tunable, TuneHooks
+
+PACKAGE = Path(__file__).parents[1] / "src" / "ladrc"
+
+# --------------------------------------------------------------------------- each declaration
+
+
+@pytest.mark.parametrize("ctype", controller_types(), ids=lambda t: t.name)
+def test_the_declaration_is_complete(ctype: ControllerType):
+    for f in dataclasses.fields(ControllerType):
+        value = getattr(ctype, f.name)
+        assert value is not None or f.name in ("total_disturbance", "resolve"), f.name
+    assert ctype.name and ctype.label and isinstance(ctype.cls, type)
+    assert set(ctype.logs) <= set(LOGGABLE)
+    assert ("f" in ctype.logs) == (ctype.total_disturbance is not None)
+    assert ctype.spec.model_fields["type"].annotation.__args__ == (ctype.name,)
+    assert callable(ctype.spec.check)
+    # the rows are named once each, and the module's constants agree with the names
+    module = __import__(ctype.cls.__module__, fromlist=["_"])
+    for rows in (ctype.param_rows, ctype.state_rows):
+        assert len(set(rows)) == len(rows) and rows
+        assert [getattr(module, r) for r in rows] == list(range(len(rows)))
+    assert isinstance(ctype.tuning, TuneHooks) and ctype.tunables
+    for t in ctype.tunables:
+        assert isinstance(t, Tunable) and t.scale in ("log", "linear") and t.low < t.high
+        assert t.span is None or t.span > 1
+    assert all(isinstance(k, SweepKey) and k.domain in ("any", "nonneg", "positive") for k in ctype.sweep_keys.values())
+
+
+@pytest.mark.parametrize("ctype", controller_types(), ids=lambda t: t.name)
+def test_the_schema_accepts_the_example_with_its_defaults(ctype: ControllerType):
+    """The minimal table loads, so does it with every declared default written out, and the two build
+    the same controller; the table's own field defaults are the declared ones."""
+    from pydantic import TypeAdapter
+
+    from ladrc.scenario.schema import ControllerSpec
+
+    adapter = TypeAdapter(ControllerSpec)
+    bare = adapter.validate_python({"type": ctype.name, **ctype.example})
+    full = adapter.validate_python({"type": ctype.name, **ctype.example,
+                                    **{k: v for k, v in ctype.defaults.items() if v is not None}})
+    assert type(bare) is ctype.spec and type(full) is ctype.spec
+    for key, value in ctype.defaults.items():
+        if key in ctype.spec.model_fields and ctype.spec.model_fields[key].default is not None:
+            assert ctype.spec.model_fields[key].default == value, key
+    n, h = 2, 1e-3
+    kw = {"b0": np.ones(n)}
+    a = ctype.cls.from_spec(bare, n, h, **kw)
+    b = ctype.cls.from_spec(full, n, h, **kw)
+    np.testing.assert_array_equal(a.params, b.params)
+    assert a.params.shape == (len(ctype.param_rows), n) and a._state.shape == (len(ctype.state_rows), n)
+    assert ctype.model_terms(bare) in MODEL_TERMS and not ctype.needs_nominal(bare)
+    # the tuning hooks round-trip: the start values, applied to the table, build the same controller
+    names = ctype.tuning.parameters(bare)
+    start = ctype.tuning.start(a)
+    assert set(names) <= set(start) and all(ctype.tunable(k) for k in names)
+    update, _ = ctype.tuning.apply(bare, start)
+    np.testing.assert_allclose(ctype.cls.from_spec(bare.model_copy(update=update), n, h, **kw).params, a.params,
+                               rtol=1e-14)
+
+
+def test_the_default_wo_ratio_is_written_once():
+    """The literal of ``DEFAULT_WO_RATIO`` stands in one place of the package's code."""
+    hits = [f"{p.relative_to(PACKAGE)}:{i}" for p in PACKAGE.rglob("*.py")
+            for i, line in enumerate(p.read_text().splitlines(), 1)
+            if re.search(r"\b5\.0\b", line) and re.search(r"\bwo\b|wo_ratio|WO_RATIO", line)]
+    assert hits == ["controllers/ladrc.py:" + str(next(
+        i for i, line in enumerate((PACKAGE / "controllers/ladrc.py").read_text().splitlines(), 1)
+        if line.startswith("DEFAULT_WO_RATIO = 5.0")))], hits
+
+
+# --------------------------------------------------------------------------- no branch on the type
+
+#: What counts as a branch on a controller type: a class test, a string compare with a type's name,
+#: the observer flag standing for "is LADRC", attribute probes, the kernel codes.
+BRANCH = re.compile(r"isinstance\([^)]*\b(LADRC|PID|LadrcSpec|PidSpec)\b|[!=]= *[\"'](ladrc|pid)[\"']|\.observer\b"
+                    r"|getattr\(|hasattr\(|\b(LADRC|PID)_CODE\b")
+
+_NOT_A_TYPE = "not a controller type: reads a named field of its own object"
+_KERNEL = ("the compiled kernels' controller step is written by hand for the two built-in types (to be "
+           "generated from the declarations, as the lanes are: issue 19 item 1's kernel part)")
+_EXPORT = "export/*: another helper generates the C from the step functions (issue 19 item 2)"
+_HTML = "report/html.py: another helper's file"
+_REPORT = "report text written for LADRC's laws and the PID baseline (report/*: another helper's files)"
+_COUPLED = ("the coupled analysis realizes each type's law by hand (issue 19 item 3: the analysis as a driver of "
+            "the step function); analysis/coupled.py is another helper's file")
+_LESO = "the single-joint analysis is of LADRC's LESO itself (analysis/linear.py; issue 19 item 3)"
+_PROTOCOL = "the reference engine also runs unregistered controllers (the Controller protocol): a probe of it"
+
+#: (file under src/ladrc, the line stripped) -> why it is still there. Every entry must still match a
+#: line (a stale one fails the test), so the list only shrinks.
+ALLOWED: dict[tuple[str, str], str] = {
+    ("robot/model.py", 'arr = np.array(getattr(self, name), dtype=float)'): _NOT_A_TYPE,
+    ("robot/model.py", 'current = getattr(self, key)'): _NOT_A_TYPE,
+    ("report/pid_baseline.py", 'name = next(c for c, s in setup.scenario.controllers.items() if s.type == "pid")'):
+        _REPORT,
+    ("report/paper.py", "rows = [[f\"{m} ({METRIC_UNITS.get(m, '')})\"] + [fmt(x) for x in getattr(metrics, m)] "
+                        "for m in METRIC_NAMES]"): _NOT_A_TYPE,
+    ("report/paper.py", 'if isinstance(spec, LadrcSpec):'): _REPORT,
+    ("report/paper.py", 'if r.kind == "pid":'): _REPORT,
+    ("report/paper.py", 'model = getattr(run.setup.controller_specs.get(name), "model", "none")'): _REPORT,
+    ("report/paper.py", 'pids = [c for c in names if res[c].kind == "pid"]'): _REPORT,
+    ("report/paper.py", 'getattr(r.setup.scenario.reference, "ramp_time", 0.0) for r in runs.values()) else "")'):
+        "a reference kind's field, not a controller type",
+    ("report/paper.py", 'ramp = getattr(sc.reference, "ramp_time", 0.0)'): "a reference kind's field",
+    ("report/paper.py", 'if not getattr(ref, "ramp_time", 0.0):'): "a reference kind's field",
+    ("report/paper.py", 'ramp = float(getattr(run.setup.scenario.reference, "ramp_time", 0.0))'):
+        "a reference kind's field",
+    ("report/paper.py", 'raw_cell = lambda key, j: fmt(float(getattr(mr, key)[j])) if mr is not None else "—"  '
+                        '# noqa: E731'): _NOT_A_TYPE,
+    ("export/c.py", 'if isinstance(controller, LADRC):'): _EXPORT,
+    ("export/c.py", 'if isinstance(controller, PID):'): _EXPORT,
+    ("export/c.py", 'if spec.type == "ladrc":'): _EXPORT,
+    ("export/c.py", 'if spec.type == "ladrc" and (spec.model != "none" or spec.b0 == "scheduled"):'): _EXPORT,
+    ("scenario/build.py", 'vec = lambda key, **kw: per_joint(getattr(j, key), n, f"robot.joints.{key}", **kw)  '
+                          '# noqa: E731'): _NOT_A_TYPE,
+    ("studies/batch.py", 'return RunOutcome(None, np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float))'):
+        _NOT_A_TYPE,
+    ("studies/batch.py", 'return np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float).reshape('
+                         'len(METRIC_NAMES), -1, LANES)'): _NOT_A_TYPE,
+    ("studies/sweep.py", 'np.array([getattr(m, k) for k in METRIC_NAMES], dtype=float)))'): _NOT_A_TYPE,
+    ("files.py", 'reason = getattr(exc, "strerror", None) or str(exc)'): _NOT_A_TYPE,
+    ("cli/main.py", 'if getattr(section, "file", None) is not None:'): "a reference or disturbance kind's field",
+    ("cli/main.py", 'where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""'): _NOT_A_TYPE,
+    ("cli/embedded.py", 'is_ladrc = setup.scenario.controllers[name].type == "ladrc"'): _LESO,
+    ("analysis/metrics.py", 'return {f.name: [None if not np.isfinite(x) else float(x) for x in getattr(self, '
+                            'f.name)]'): _NOT_A_TYPE,
+    ("analysis/coupled.py", 'if isinstance(ctrl, LADRC):'): _COUPLED,
+    ("analysis/coupled.py", 'if isinstance(ctrl, PID):'): _COUPLED,
+    ("analysis/coupled.py", 'if isinstance(ctrl, LADRC) and ctrl.model == "inverse-dynamics":'): _COUPLED,
+    ("analysis/linear.py", 'return [name for name, spec in setup.scenario.controllers.items() if spec.type == '
+                           '"ladrc"]'): _LESO,
+    ("simulation/simulate.py", 'own = getattr(controller, "sample_time", None)'): _PROTOCOL,
+    ("simulation/simulate.py", 'limited = getattr(controller, "limits", None) is not None  # (an unregistered '
+                               'controller may have none)'): _PROTOCOL,
+    ("compiled/lanes_kernel.py", 'from ..controllers.registry import LADRC_CODE'): _KERNEL,
+    ("compiled/lanes_kernel.py", 'if ctrl.code == LADRC_CODE:  # the registered sample functions (model = '
+                                 '"none": checked by pack)'): _KERNEL,
+    ("compiled/lanes_pack.py", 'from ..controllers.registry import LADRC_CODE'): _KERNEL,
+    ("compiled/lanes_pack.py", 'if ctrl.code == LADRC_CODE and (ctrl.params[MODEL, 0] != MODEL_NONE or '
+                               'ctrl.params[SCHEDULED, 0] != 0.0):'): _KERNEL,
+    ("compiled/kernel.py", 'from ..controllers.registry import LADRC_CODE'): _KERNEL,
+    ("compiled/kernel.py", 'observer = ctrl.code == LADRC_CODE'): _KERNEL,
+    ("compiled/simulate.py", 'if obj is not None and not callable(getattr(obj, "evaluate", None)):'):
+        "a reference or disturbance object's evaluate(t), not a controller type",
+    ("compiled/lanes.py", 'fn = getattr(mod, spec.name)'): _NOT_A_TYPE,
+    ("compiled/lanes.py", 'src = inspect.getsource(getattr(fn, "py_func", fn))'): "a Numba dispatcher or a function",
+    ("compiled/batch.py", 'if hasattr(os, "sched_getaffinity"):'): "the platform's API, not a controller type",
+    ("compiled/_jit.py", 'if not str(getattr(py_func, "__module__", "")).startswith("ladrc."):'): _NOT_A_TYPE,
+}
+
+
+def branch_sites() -> Counter:
+    """``(file, stripped line)`` of every :data:`BRANCH` match outside ``controllers/``, counted."""
+    sites: Counter = Counter()
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE).as_posix()
+        if rel.startswith("controllers/"):
+            continue
+        for line in path.read_text().splitlines():
+            stripped = line.strip()
+            if stripped.startswith("#") or not BRANCH.search(stripped):
+                continue
+            sites[(rel, stripped)] += 1
+    return sites
+
+
+def test_no_branch_on_a_controller_type_outside_the_declarations():
+    sites = branch_sites()
+    new = sorted(f"{f}: {line}" for (f, line) in sites if (f, line) not in ALLOWED)
+    assert not new, "branches on a controller type outside controllers/ (read the declaration instead):\n" + \
+        "\n".join(new)
+    gone = sorted(f"{f}: {line}" for (f, line) in ALLOWED if (f, line) not in sites)
+    assert not gone, "allowed sites that are gone (remove them from ALLOWED):\n" + "\n".join(gone)

@@ -6,7 +6,7 @@ Runs, on the same scenarios:
 
 * ``compiled``  — this project's compiled engine (one Numba kernel per run; the
   ahead-of-time module when it is built, else the JIT);
-* ``pinocchio`` — this project's Pinocchio path (``ladrc.simulation.simulate``:
+* ``pinocchio`` — this project's Pinocchio path (``ladrc.simulation.simulate_reference``:
   a Python loop, Pinocchio's ABA for the dynamics);
 * ``mujoco``    — when ``mujoco`` is installed: the same URDF loaded into MuJoCo,
   ``mj_step`` with its RK4 integrator, driven by this project's NumPy controllers

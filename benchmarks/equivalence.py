@@ -4,7 +4,7 @@
 
 For each scenario and controller: the largest difference over the run of the joint
 angles (rad) and of the torques (relative to the largest torque), compiled engine
-against ``ladrc.simulation.simulate``. The numbers quoted in ``docs/performance.md``.
+against ``ladrc.simulation.simulate_reference``. The numbers quoted in ``docs/performance.md``.
 """
 
 from __future__ import annotations

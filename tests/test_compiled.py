@@ -32,7 +32,8 @@ from ladrc.robot import load_builtin, load_urdf
 from ladrc.scenario import build, load_scenario, load_scenario_text
 from ladrc.signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDisturbance, SineReference,
                            StepDisturbance, StepReference)
-from ladrc.simulation import Sensor, SensorSpec, rk4_interval, simulate
+from ladrc.engines import simulate
+from ladrc.simulation import Sensor, SensorSpec, rk4_interval
 
 from ladrc.compiled import (BatchCase, UnsupportedByCompiled, run_setup_compiled, setup_cases, simulate_batch,
                             simulate_compiled, unsupported_reason)

@@ -21,7 +21,7 @@ from ladrc.controllers import LADRC, PID, leso_gains, leso_matrices, model_b0
 from ladrc.errors import InputError
 from ladrc.robot import Robot, inverse_inertia_diagonal, load_builtin, load_urdf
 from ladrc.signals import ConstantDisturbance, SineReference, StepReference
-from ladrc.simulation import simulate
+from ladrc.engines import simulate
 
 DATA = Path(__file__).parent / "data"
 J = 0.05  # rotor inertia, kg·m² (rotor.urdf izz)

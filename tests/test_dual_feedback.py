@@ -23,7 +23,8 @@ from ladrc.errors import InputError, ScenarioError
 from ladrc.robot import load_urdf
 from ladrc.scenario import build, builtin_text, load_scenario_text, run_setup
 from ladrc.signals import ConstantDisturbance, StepReference
-from ladrc.simulation import Drives, Plant, Sensor, SensorSpec, simulate
+from ladrc.engines import simulate
+from ladrc.simulation import Drives, Plant, Sensor, SensorSpec
 from ladrc.simulation.integrate import Q, STATE_ROWS, THETA, V, W
 from ladrc.simulation.sensors import CHANNELS, initial_deflection, true_channels
 

@@ -21,7 +21,7 @@ from ladrc.cli.main import main
 from ladrc.controllers import PID
 from ladrc.robot import Robot, forward_dynamics, load_urdf
 from ladrc.signals import ConstantDisturbance, StepReference
-from ladrc.simulation import simulate
+from ladrc.engines import simulate
 
 from conftest import DATA, SHORT
 

@@ -30,7 +30,8 @@ from ladrc.errors import ScenarioError
 from ladrc.robot import gravity_torque, load_builtin, load_urdf
 from ladrc.scenario import build, load_scenario, load_scenario_text, run_setup
 from ladrc.signals import ConstantDisturbance, StepReference
-from ladrc.simulation import DEFAULT_FRICTION_SMOOTHING, Drives, Plant, SensorSpec, auto_substeps, simulate
+from ladrc.engines import simulate
+from ladrc.simulation import DEFAULT_FRICTION_SMOOTHING, Drives, Plant, SensorSpec, auto_substeps
 from ladrc.simulation.plant import AUTO_STEP_TARGET
 
 DATA = Path(__file__).parent / "data"

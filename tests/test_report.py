@@ -157,11 +157,11 @@ def test_plot_tracking_one_axes_per_joint_with_reference_and_q():
     assert "rad" in fig.axes[0].get_ylabel() and "(s)" in fig.axes[-1].get_xlabel()
 
 
-def test_result_plot_draws_into_given_axes():
+def test_plot_tracking_draws_into_given_axes():
     r = sine_result("PID", "pid", 0.1)
     fig = Figure()
     ax = fig.subplots()
-    assert r.plot(joints=[3], ax=ax) is fig
+    assert plot_tracking(r, joints=[3], axes=ax) is fig
     np.testing.assert_array_equal(ax.lines[1].get_ydata(), r.q[:, 2])
 
 

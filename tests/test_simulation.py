@@ -416,7 +416,7 @@ def test_sine_constant_and_csv_disturbances(tmp_path):
 
 # --------------------------------------------------------------------------- one sample time, engines, decimation
 
-from ladrc.simulation import simulate as simulate_any  # noqa: E402  (the public entry point, both engines)
+from ladrc.engines import simulate as simulate_any  # noqa: E402  (the public entry point, both engines)
 
 
 @pytest.mark.parametrize("engine", ["compiled", "pinocchio"])

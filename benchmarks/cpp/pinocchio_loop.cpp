@@ -1,4 +1,4 @@
-// The closed loop of ladrc.simulation.simulate in C++ on Pinocchio: the "C++ Pinocchio loop"
+// The closed loop of ladrc.simulation.simulate_reference in C++ on Pinocchio: the "C++ Pinocchio loop"
 // the compiled engine is compared with (benchmarks/bench_engines.py --cpp builds and runs it).
 //
 // Same algorithm as the Python loop: per sample, the controller (discrete current-form LESO +

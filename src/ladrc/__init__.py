@@ -15,7 +15,8 @@ from .controllers import LADRC, PID, model_b0
 from .errors import DivergenceError, InputError, LadrcError, RobotModelError, ScenarioError
 from .robot import Robot, load_builtin, load_urdf
 from .scenario import Setup, build, load_scenario, run_setup
-from .simulation import SimulationResult, simulate
+from .engines import simulate
+from .simulation import SimulationResult
 
 try:
     __version__ = version("ladrc")

@@ -1,7 +1,7 @@
 """The compiled engine: the whole closed loop as one Numba kernel.
 
 * ``simulate_compiled`` has the signature and result of
-  :func:`ladrc.simulation.simulate` (the Pinocchio path, which stays the reference);
+  :func:`ladrc.simulation.simulate_reference` (the Pinocchio path, which stays the reference);
 * ``simulate_batch`` runs many :class:`BatchCase` (e.g. variants made with
   ``dataclasses.replace`` on ``setup_cases(setup)``) on all cores;
 * ``run_setup_compiled`` is ``ladrc.scenario.run_setup`` on this engine;

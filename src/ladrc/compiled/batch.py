@@ -1,7 +1,7 @@
 """Many closed-loop runs in one call, on all cores: :func:`simulate_batch`.
 
 A batch is a list of :class:`BatchCase` (one per run: plant, controller,
-reference, ..., exactly the arguments of :func:`ladrc.simulation.simulate`).
+reference, ..., exactly the arguments of :func:`ladrc.engines.simulate`).
 Variants of one scenario are made with :func:`dataclasses.replace` on the cases
 :func:`setup_cases` returns, e.g. other gains::
 
@@ -38,7 +38,7 @@ from .simulate import UnsupportedByCompiled, finish, prepare, restore_controller
 
 @dataclass(frozen=True)
 class BatchCase:
-    """One run of a batch: the arguments of :func:`ladrc.simulation.simulate`.
+    """One run of a batch: the arguments of :func:`ladrc.engines.simulate`.
 
     ``on_divergence`` defaults to ``"return"`` here: a diverged run comes back
     with ``result.diverged`` set and does not stop the batch.

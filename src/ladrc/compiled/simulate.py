@@ -1,5 +1,5 @@
 """The compiled engine's entry point: :func:`simulate_compiled`, a drop-in for
-:func:`ladrc.simulation.simulate`.
+:func:`ladrc.engines.simulate`.
 
 What happens in Python (once per run, vectorized): the plant's arrays are
 extracted from its Pinocchio model, the reference and the disturbance are
@@ -31,7 +31,7 @@ from .model import CHAIN_COLS, ChainModel, chain_array, chain_from_pinocchio, un
 
 class UnsupportedByCompiled(InputError):
     """The compiled engine cannot run this combination; the message says which part and why.
-    ``ladrc.simulation.simulate`` (the Pinocchio path) can."""
+    ``ladrc.simulation.simulate_reference`` (the Pinocchio path) can."""
 
 
 def unsupported_reason(plant: Plant | Robot, controller: object, reference: object = None,
@@ -222,7 +222,7 @@ def with_steps(args: tuple, steps: int) -> tuple:
 
 
 def restore_controller(controller, args: tuple) -> None:
-    """Leave ``controller`` in the state :func:`ladrc.simulation.simulate` leaves it in: after its last
+    """Leave ``controller`` in the state :func:`ladrc.engines.simulate` leaves it in: after its last
     update (the kernel updated a copy of its state arrays)."""
     ctrl = args[1]
     controller._state[:] = ctrl.state
@@ -255,7 +255,7 @@ def simulate_compiled(plant: Plant | Robot, controller, reference, disturbance, 
                       substeps: int | Literal["auto"] = "auto", max_speed: float = DEFAULT_MAX_SPEED,
                       on_divergence: Literal["raise", "return"] = "raise",
                       progress: Callable[[float], None] | None = None, decimate: int = 1) -> SimulationResult:
-    """:func:`ladrc.simulation.simulate` with ``engine="compiled"``: same arguments, same
+    """:func:`ladrc.engines.simulate` with ``engine="compiled"``: same arguments, same
     :class:`SimulationResult`.
 
     The whole loop (sensor, controller, plant dynamics, RK4, logging, divergence
@@ -264,7 +264,7 @@ def simulate_compiled(plant: Plant | Robot, controller, reference, disturbance, 
 
     Parameters
     ----------
-    As :func:`ladrc.simulation.simulate`. ``progress`` is called with 0.0 before
+    As :func:`ladrc.engines.simulate`. ``progress`` is called with 0.0 before
     and 1.0 after the run (the kernel does not call back into Python).
 
     Raises

@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from ..errors import InputError
-from ..simulation import ENGINES, Engine, SimulationResult, simulate_reference
+from ..engines import ENGINES, Engine
+from ..simulation import SimulationResult, simulate_reference
 from ..simulation.simulate import check_decimate
 from .build import Setup
 

@@ -156,9 +156,3 @@ class SimulationResult:
         from .csvio import write_table
 
         write_table(path, *self.columns(), "csv")
-
-    def plot(self, joints=None, ax=None):
-        """Plot ``q`` against ``q_ref`` per joint (see :func:`ladrc.report.plots.plot_tracking`)."""
-        from ..report.plots import plot_tracking
-
-        return plot_tracking(self, joints=joints, axes=ax)

@@ -255,7 +255,7 @@ def with_substeps(setup: Setup) -> Setup:
 def _reference_run(c):
     """One :class:`~ladrc.compiled.BatchCase` on the Pinocchio path (what the compiled engine cannot run),
     a divergence returned."""
-    from ..simulation import simulate
+    from ..engines import simulate
 
     return simulate(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, c.sample_time,
                     name=c.name, reference_kind=c.reference_kind, sensor=c.sensor, substeps=c.substeps,

@@ -13,9 +13,9 @@ import math
 import re
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
+from pydantic import Field, PlainSerializer, PlainValidator, model_validator
 
-from .._fields import Vec, _keyword_or_vec, _number, _Strict, _values, _vec  # noqa: F401 (re-exported)
+from .._fields import Vec, _keyword_or_vec, _Strict, _values, _vec
 from ..controllers.registry import controller_types
 from ..simulation.plant import MAX_SUBSTEPS  # the cap of "auto" too
 from ..simulation.sensors import BLENDED, Measure

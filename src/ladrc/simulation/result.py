@@ -16,8 +16,9 @@ class SimulationResult:
     ----------
     controller : str
         Controller name (the scenario table name, e.g. ``"LADRC"``).
-    kind : {"ladrc", "pid"}
-        Controller type.
+    kind : str
+        Controller type: a registered type's name (``"ladrc"``, ``"pid"``; :mod:`ladrc.controllers.registry`),
+        or the class name of an unregistered controller.
     t : ndarray, shape (N,), s
         Sample times, from 0.
     q_ref : ndarray, shape (N, n), rad

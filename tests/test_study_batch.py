@@ -107,3 +107,19 @@ def test_the_default_run_records_what_workers_0_records(study, tmp_path):
     assert default.where == serial.where == "in-process" and serial.workers == 1
     assert default.ran == serial.ran == study.total and default.complete
     assert _rows(tmp_path / "default") == _rows(tmp_path / "serial")
+
+
+def test_a_study_uses_the_lanes_whenever_they_apply_compiled_or_not(study, tmp_path, monkeypatch):
+    """A fresh install's first study runs on the batch kernel (its compile included): whether the kernel
+    is in the cache does not decide it; only the engine and whether half the lanes fill."""
+    import dataclasses
+
+    from ladrc.compiled import engine
+    from ladrc.compiled.layout import LANES
+    from ladrc.studies.batch import use_lanes
+
+    monkeypatch.setattr(engine, "_JIT_DIR", tmp_path / "empty-cache")  # nothing compiled yet
+    assert not engine.jit_is_cached("lanes_kernel", "closed_loop_lanes")
+    assert use_lanes(study, LANES // 2) and use_lanes(study, 10 * LANES)
+    assert not use_lanes(study, LANES // 2 - 1)
+    assert not use_lanes(dataclasses.replace(study, engine="pinocchio"), 10 * LANES)

@@ -151,9 +151,6 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("compiled/lanes_kernel.py", 'from ..controllers.registry import LADRC_CODE'): _KERNEL,
     ("compiled/lanes_kernel.py", 'if ctrl.code == LADRC_CODE:  # the registered sample functions (model = '
                                  '"none": checked by pack)'): _KERNEL,
-    ("compiled/lanes_pack.py", 'from ..controllers.registry import LADRC_CODE'): _KERNEL,
-    ("compiled/lanes_pack.py", 'if ctrl.code == LADRC_CODE and (ctrl.params[MODEL, 0] != MODEL_NONE or '
-                               'ctrl.params[SCHEDULED, 0] != 0.0):'): _KERNEL,
     ("compiled/kernel.py", 'from ..controllers.registry import LADRC_CODE'): _KERNEL,
     ("compiled/kernel.py", 'observer = ctrl.code == LADRC_CODE'): _KERNEL,
     ("compiled/simulate.py", 'if obj is not None and not callable(getattr(obj, "evaluate", None)):'):

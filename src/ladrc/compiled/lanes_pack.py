@@ -16,8 +16,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..controllers.ladrc import MODEL, MODEL_NONE, SCHEDULED
-from ..controllers.registry import LADRC_CODE
 from .layout import LANES, ControllerArrays, Inputs, Logs, PlantArrays, RunSpec, SensorArrays
 
 
@@ -42,8 +40,8 @@ def unsupported_lane_reason(args: tuple) -> str | None:
     if args[4].x0.shape[1] == 1:
         return ("one joint (NumPy sums a one-column table pairwise and a wider one row by row, so the lanes' "
                 "metrics would differ from the single run's in the last bits)")
-    if ctrl.code == LADRC_CODE and (ctrl.params[MODEL, 0] != MODEL_NONE or ctrl.params[SCHEDULED, 0] != 0.0):
-        return "a LADRC with a model or a scheduled b0 (its model's dynamics have no lane version)"
+    if ctrl.nominal.shape[0] > 1:  # it carries its nominal arm (a LADRC with a model or a scheduled b0)
+        return "a controller that evaluates its nominal model (its model's dynamics have no lane version)"
     return None
 
 

@@ -54,11 +54,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analysis import rms_error
+from ..controllers import controller_types, type_named, type_of_spec
+from ..controllers.declaration import ControllerType
+from ..controllers.registry import default_controller, label
 from ..errors import InputError
 from ..scenario.build import Setup
-from ..controllers import controller_types, type_named, type_of_spec
-from ..controllers.registry import default_controller, label
-from ..controllers.declaration import ControllerType
 from ..simulation import SensorSpec
 
 #: Longest run used while searching (s); the final comparison uses the whole scenario.
@@ -202,8 +202,8 @@ def with_model(setup: Setup, name: str, model: str) -> Setup:
     spec = setup.controller_specs[name]
     if model_key(spec) is None:
         having = [t.label for t in controller_types() if "model" in t.spec.model_fields]
-        raise InputError(f"--model: {name!r} is a {type_of_spec(spec).label} controller; the model is an option of "
-                         f"{', '.join(having)}")
+        raise InputError(f"--model: {name!r} is a {type_of_spec(spec).label} controller; the model is a "
+                         f"{'/'.join(having)} option")
     if model not in MODELS:
         raise InputError(f"--model: expected one of {', '.join(MODELS)} or 'all', got {model!r}")
     update: dict = {"model": model}

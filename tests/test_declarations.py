@@ -184,3 +184,18 @@ def test_no_branch_on_a_controller_type_outside_the_declarations():
         "\n".join(new)
     gone = sorted(f"{f}: {line}" for (f, line) in ALLOWED if (f, line) not in sites)
     assert not gone, "allowed sites that are gone (remove them from ALLOWED):\n" + "\n".join(gone)
+
+
+def test_the_budget_counts_the_columns_each_type_logs():
+    """``log_columns`` (from the declarations' logs) is the number of CSV columns a run writes, for every
+    law of LADRC (none, gravity, inverse dynamics) and PID, with and without torque limits."""
+    import dataclasses as dc
+
+    from ladrc.scenario import build, load_scenario, run_setup
+    from ladrc.scenario.budget import log_columns
+
+    setup = build(load_scenario("paper-tracking-bare"))
+    short = dc.replace(setup, scenario=setup.scenario.model_copy(update={"duration": 0.005}))
+    for s in (short, dc.replace(short, torque_limit=np.full(short.n, 1e3))):
+        for name, res in run_setup(s, engine="pinocchio").items():
+            assert log_columns(s, name) == len(res.columns()[0]), name

@@ -1,8 +1,8 @@
 """What a run will cost, estimated before it starts, and the limits past which it is refused.
 
 A scenario's run holds every controller's log in memory (one row of ``t, q_ref, q, v,
-tau`` and, as the controller and plant have them, ``z1..z3, f, tau_cmd, theta,
-tau_sensor`` per logged sample), tabulates the reference and disturbance once per
+tau`` and, as the controller and plant have them, ``z1..z3, f, tau_model`` (what the controller's type
+declares it logs), ``tau_cmd, theta, tau_sensor`` per logged sample), tabulates the reference and disturbance once per
 sample (compiled engine) and writes each log as CSV text (about 25 bytes a number, one
 file at a time). Its work is ``samples × substeps`` RK4 steps per controller.
 :func:`run_budget` estimates both; :func:`check_budget` refuses a run past

@@ -10,6 +10,7 @@ that imports the public names, is a node of its own. The packages must form a DA
 from __future__ import annotations
 
 import ast
+import functools
 from collections import defaultdict
 from pathlib import Path
 
@@ -32,6 +33,7 @@ def _node(module: str) -> str:
     return parts[1] if len(parts) > 1 else "ladrc"
 
 
+@functools.lru_cache(maxsize=1)
 def import_edges() -> dict[tuple[str, str], list[str]]:
     """``(from package, to package)`` -> the sites (``module:line``) of every import between two packages."""
     modules = _modules()

@@ -60,7 +60,7 @@ def import_edges() -> dict[tuple[str, str], list[str]]:
                 a, b = _node(name), _node(target)
                 if a != b:
                     edges[a, b].append(f"{name}:{node.lineno}")
-    return edges
+    return dict(edges)
 
 
 def _cycles(edges) -> list[list[str]]:

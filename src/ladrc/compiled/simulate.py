@@ -1,5 +1,5 @@
 """The compiled engine's entry point: :func:`simulate_compiled`, a drop-in for
-:func:`ladrc.simulation.simulate`.
+:func:`ladrc.engines.simulate`.
 
 What happens in Python (once per run, vectorized): the plant's arrays are
 extracted from its Pinocchio model, the reference and the disturbance are
@@ -31,7 +31,7 @@ from .model import CHAIN_COLS, ChainModel, chain_array, chain_from_pinocchio, un
 
 class UnsupportedByCompiled(InputError):
     """The compiled engine cannot run this combination; the message says which part and why.
-    ``ladrc.simulation.simulate`` (the Pinocchio path) can."""
+    ``ladrc.simulation.simulate_reference`` (the Pinocchio path) can."""
 
 
 def unsupported_reason(plant: Plant | Robot, controller: object, reference: object = None,
@@ -50,7 +50,7 @@ def unsupported_reason(plant: Plant | Robot, controller: object, reference: obje
     if ctype is None or ctype.name not in KERNEL_CONTROLLERS:
         return (f"controller of type {type(controller).__name__} (the compiled engine runs "
                 f"{', '.join(KERNEL_CONTROLLERS)}; other controllers run on the Pinocchio path)")
-    nominal = getattr(controller, "nominal", None)
+    nominal = controller.nominal
     if nominal is not None and unsupported_model_reason(nominal.model) is not None:
         return f"the controller's nominal model: {unsupported_model_reason(nominal.model)}"
     if not isinstance(plant, (Plant, Robot)) or (isinstance(plant, Plant) and type(plant) is not Plant):
@@ -132,13 +132,13 @@ def controller_arrays(controller, n: int) -> ControllerArrays:
     """The controller as the kernel takes it, after ``controller.reset`` (its state arrays are copied)."""
     if controller.n != n:
         raise InputError(f"controller: has {controller.n} joints, the plant {n}")
-    nominal = getattr(controller, "nominal", None)
+    nominal = controller.nominal
     if nominal is None:
         chain, viscous = np.zeros((1, CHAIN_COLS)), np.zeros(n)
     else:
         chain, viscous = chain_array(chain_from_pinocchio(nominal.model)), np.array(nominal.viscous_friction)
-    params = getattr(controller, "_par", controller.params)  # LADRC: the working copy (scheduled b0)
-    return ControllerArrays(int(controller_type(controller).code), np.array(params, dtype=float, order="C"),
+    return ControllerArrays(int(controller_type(controller).code),
+                            np.array(controller.working_params, dtype=float, order="C"),
                             np.ascontiguousarray(controller.limits_array), controller.limits is not None,
                             controller._state.copy(), np.zeros_like(controller._state), np.zeros(n), np.zeros(n),
                             chain, viscous, np.zeros(n))
@@ -194,14 +194,15 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     ctype = controller_type(controller)
     limited = controller.limits is not None
     flex = plant.any_flexible
-    modeled = getattr(controller, "model", "none") != "none"
-    res = SimulationResult.allocate(name, ctype.name, np.arange(0, rows, decimate) * h, n, observer=ctype.observer,
+    observer = "z" in ctype.logs  # what the type declares it logs
+    modeled = "tau_model" in ctype.logs and controller.model != "none"
+    res = SimulationResult.allocate(name, ctype.name, np.arange(0, rows, decimate) * h, n, observer=observer,
                                     limited=limited, flexible=flex,
-                                    b0=controller.b0 if ctype.observer else None, reference_kind=reference_kind,
+                                    b0=controller.b0 if "b0" in ctype.logs else None, reference_kind=reference_kind,
                                     substeps=substeps, decimate=decimate, modeled=modeled)
     none2 = np.empty((0, n))
-    logs = Logs(res.q_ref, res.q, res.v, res.tau, res.z if ctype.observer else np.empty((0, 3, n)),
-                res.f if ctype.observer else none2, res.tau_cmd if limited else none2,
+    logs = Logs(res.q_ref, res.q, res.v, res.tau, res.z if observer else np.empty((0, 3, n)),
+                res.f if observer else none2, res.tau_cmd if limited else none2,
                 res.theta if flex else none2, res.tau_sensor if flex else none2,
                 res.tau_model if modeled else none2)
     args = (plant_arrays(plant, chain), ctrl,
@@ -221,15 +222,16 @@ def with_steps(args: tuple, steps: int) -> tuple:
 
 
 def restore_controller(controller, args: tuple) -> None:
-    """Leave ``controller`` in the state :func:`ladrc.simulation.simulate` leaves it in: after its last
+    """Leave ``controller`` in the state :func:`ladrc.engines.simulate` leaves it in: after its last
     update (the kernel updated a copy of its state arrays)."""
     ctrl = args[1]
     controller._state[:] = ctrl.state
     controller._tau[:] = ctrl.tau
     controller._tau_cmd[:] = ctrl.tau_cmd
-    if hasattr(controller, "_tau_model"):
+    if "tau_model" in controller_type(controller).logs:
         controller._tau_model[:] = ctrl.tau_model
-        controller._par[:] = ctrl.params
+    if controller.working_params is not controller.params:  # a working copy the kernel may have written (b0)
+        controller.working_params[:] = ctrl.params
     controller._started = True
 
 
@@ -253,7 +255,7 @@ def simulate_compiled(plant: Plant | Robot, controller, reference, disturbance, 
                       substeps: int | Literal["auto"] = "auto", max_speed: float = DEFAULT_MAX_SPEED,
                       on_divergence: Literal["raise", "return"] = "raise",
                       progress: Callable[[float], None] | None = None, decimate: int = 1) -> SimulationResult:
-    """:func:`ladrc.simulation.simulate` with ``engine="compiled"``: same arguments, same
+    """:func:`ladrc.engines.simulate` with ``engine="compiled"``: same arguments, same
     :class:`SimulationResult`.
 
     The whole loop (sensor, controller, plant dynamics, RK4, logging, divergence
@@ -262,7 +264,7 @@ def simulate_compiled(plant: Plant | Robot, controller, reference, disturbance, 
 
     Parameters
     ----------
-    As :func:`ladrc.simulation.simulate`. ``progress`` is called with 0.0 before
+    As :func:`ladrc.engines.simulate`. ``progress`` is called with 0.0 before
     and 1.0 after the run (the kernel does not call back into Python).
 
     Raises

@@ -1,8 +1,8 @@
 """What a run will cost, estimated before it starts, and the limits past which it is refused.
 
 A scenario's run holds every controller's log in memory (one row of ``t, q_ref, q, v,
-tau`` and, as the controller and plant have them, ``z1..z3, f, tau_cmd, theta,
-tau_sensor`` per logged sample), tabulates the reference and disturbance once per
+tau`` and, as the controller and plant have them, ``z1..z3, f, tau_model`` (what the controller's type
+declares it logs), ``tau_cmd, theta, tau_sensor`` per logged sample), tabulates the reference and disturbance once per
 sample (compiled engine) and writes each log as CSV text (about 25 bytes a number, one
 file at a time). Its work is ``samples × substeps`` RK4 steps per controller.
 :func:`run_budget` estimates both; :func:`check_budget` refuses a run past
@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import ScenarioError
+from ..controllers import type_of_spec
 from .build import Setup
-from .schema import LadrcSpec
 
 #: The largest estimated peak memory of a run's logs, tables and CSV text, bytes (4 GiB).
 MAX_MEMORY_BYTES = 4 << 30
@@ -53,9 +53,9 @@ class RunBudget:
 def log_columns(setup: Setup, name: str) -> int:
     """Numbers per logged row of controller ``name`` (``t`` included)."""
     n = setup.n
-    cols = 1 + 4 * n
-    if isinstance(setup.controller_specs[name], LadrcSpec):
-        cols += 4 * n  # z1..z3, f
+    spec = setup.controller_specs[name]
+    ctype = type_of_spec(spec)
+    cols = 1 + 4 * n + ctype.log_columns(n, ctype.model_terms(spec) != "none")  # the type's own (z1..z3, f, ...)
     if setup.torque_limit is not None:
         cols += n  # tau_cmd
     if setup.plant is not None and setup.plant.any_flexible:

@@ -25,8 +25,9 @@ class SimulationResult:
     ----------
     controller : str
         Controller name (the scenario table name, e.g. ``"LADRC"``).
-    kind : {"ladrc", "pid"}
-        Controller type.
+    kind : str
+        Controller type: a registered type's name (``"ladrc"``, ``"pid"``; :mod:`ladrc.controllers.registry`),
+        or the class name of an unregistered controller.
     t : ndarray, shape (N,), s
         Sample times, from 0.
     q_ref : ndarray, shape (N, n), rad
@@ -165,9 +166,3 @@ class SimulationResult:
         from .csvio import write_table
 
         write_table(path, *self.columns(), "csv")
-
-    def plot(self, joints=None, ax=None):
-        """Plot ``q`` against ``q_ref`` per joint (see :func:`ladrc.report.plots.plot_tracking`)."""
-        from ..report.plots import plot_tracking
-
-        return plot_tracking(self, joints=joints, axes=ax)

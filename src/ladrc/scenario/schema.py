@@ -15,7 +15,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field, PlainSerializer, PlainValidator, model_validator
 
-from .._fields import Vec, _keyword_or_vec, _Strict, _values, _vec
+from .._fields import Vec, _keyword_or_vec, _number, _Strict, _values, _vec
 from ..controllers.registry import controller_types
 from ..simulation.plant import MAX_SUBSTEPS  # the cap of "auto" too
 from ..simulation.sensors import BLENDED, Measure

@@ -21,7 +21,7 @@ def cmd_export_c(args) -> int:
     from ..export import c_module_for
     from ..scenario import build, load_scenario
 
-    from ..files import prepare_output_dir
+    from ..files import prepare_output_dir, write_output
     from .main import input_files
 
     loaded = load_scenario(args.scenario)
@@ -31,7 +31,7 @@ def cmd_export_c(args) -> int:
     out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "c" / args.controller
     prepare_output_dir(out, protect=input_files(loaded), writes=list(module.files))
     for fname, text in module.files.items():
-        (out / fname).write_text(text)
+        write_output(out / fname, text)
     p = module.kind
     print(f"{setup.scenario.name}: controller {args.controller!r} ({p.upper()}, {setup.n} joints, "
           f"h = {setup.scenario.sample_time:g} s, {precision}) -> {out / module.header_name}, "
@@ -67,7 +67,7 @@ def cmd_analyze(args) -> int:
         raise InputError(f"--poses: must be >= 0, got {args.poses}")
     import numpy as np
 
-    from ..files import prepare_output_dir
+    from ..files import prepare_output_dir, write_output
     from .main import input_files
 
     loaded = load_scenario(args.scenario)
@@ -96,9 +96,9 @@ def cmd_analyze(args) -> int:
         if analysis is not None:
             for fname, fig in (("bode.png", plot_bode(analysis)),
                                ("stability_range.png", plot_stability_range(analysis))):
-                fig.savefig(out / fname, dpi=110)
+                write_output(out / fname, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110))
                 written.append(fname)
-        (out / "analysis.json").write_text(json.dumps(data, indent=2) + "\n")
+        write_output(out / "analysis.json", json.dumps(data, indent=2) + "\n")
         print(f"wrote {', '.join(written + ['analysis.json'])} in {out}/")
     if args.json:
         print(json.dumps(data))
@@ -107,13 +107,15 @@ def cmd_analyze(args) -> int:
 
 def add_parsers(subparsers) -> None:
     """Add ``export-c`` and ``analyze`` to the ``ladrc`` command's subparsers."""
+    from ..files import output_path
+
     e = subparsers.add_parser("export-c", help="write a controller as a C99 module (one header, one source)",
                               description="Write the scenario's controller NAME (LADRC or PID) as C99, its gains, "
                               "sample time and actuator limits baked in: <prefix>.h and <prefix>.c with "
                               "<prefix>_reset and <prefix>_step (prefix ladrc or pid).")
     e.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     e.add_argument("--controller", required=True, metavar="NAME", help="the controller's table name")
-    e.add_argument("--out", type=Path, default=None, metavar="DIR",
+    e.add_argument("--out", type=output_path, default=None, metavar="DIR",
                    help="output folder (default results/<name>/c/<controller>/)")
     e.add_argument("--float", dest="single", action="store_true",
                    help="single precision (float) instead of double")
@@ -130,7 +132,7 @@ def add_parsers(subparsers) -> None:
                    help="a controller of the scenario, LADRC or PID (default: the first LADRC)")
     a.add_argument("--poses", type=int, default=8, metavar="N",
                    help="poses along the reference for the coupled analysis, besides the start pose (default 8)")
-    a.add_argument("--out", type=Path, default=None, metavar="DIR",
+    a.add_argument("--out", type=output_path, default=None, metavar="DIR",
                    help="folder for bode.png, stability_range.png, analysis.json (default results/<name>/analysis/)")
     a.add_argument("--no-plots", action="store_true", help="print only, write nothing")
     a.add_argument("--json", action="store_true", help="print the analysis as one JSON object on the last line")

@@ -40,14 +40,19 @@ def cmd_identify(args) -> int:
 
     from ..analysis.coupled import joint_ss
     from ..errors import InputError
+    from ..files import prepare_output_dir, write_output
     from ..identify import excitation_scenario, excited_joints, identify_joint, read_log, stable_ratio_interval
+    from ..identify.excite import EXCITE_FILES
     from ..scenario import build, load_scenario
+    from .main import input_files
 
     if args.excite is not None:
         if args.log is not None or args.scenario is not None:
             raise InputError("--excite: give the scenario to excite alone (no LOG, no --scenario)")
-        setup = build(load_scenario(args.excite))
+        loaded = load_scenario(args.excite)
+        setup = build(loaded)
         out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "excite"
+        prepare_output_dir(out, protect=input_files(loaded), writes=EXCITE_FILES)  # before the excitation runs
         path, ex = excitation_scenario(setup, out, _joint_list(args.joints, setup.n), args.excite_duration,
                                        args.amplitude, args.f0, args.f1)
         print(f"wrote {path} and {out / 'excite_reference.csv'}: joints {ex.joints} one after another, "
@@ -64,10 +69,14 @@ def cmd_identify(args) -> int:
         return EXIT_OK
     if args.log is None or args.scenario is None:
         raise InputError("identify: give LOG.csv and --scenario S.toml (or --excite S.toml)")
-    setup = build(load_scenario(args.scenario))
+    loaded = load_scenario(args.scenario)
+    setup = build(loaded)
     log = read_log(args.log)
     if log.n != setup.n:
         raise InputError(f"LOG: {args.log} has {log.n} joints, the scenario's robot {setup.n}")
+    out = args.out if args.out is not None else Path("results") / setup.scenario.name / "identify"
+    prepare_output_dir(out, protect=[Path(args.log), *input_files(loaded)],  # before the identification runs
+                       writes=["identified.toml", "identified.json"])
     joints = _joint_list(args.joints, setup.n)
     joints = [j - 1 for j in joints] if joints is not None else excited_joints(log)
     if not joints:
@@ -102,8 +111,6 @@ def cmd_identify(args) -> int:
                      + ("inside" if rng[0] < r < rng[1] else "OUTSIDE"))
             label = f"b0 = {b0:.5g}" if spec.type == "ladrc" else "its plant b at the estimate"
             print(f"  {name} ({spec.type.upper()}), joint {j + 1}, {label}, {e.delay_samples}-sample delay: {where}")
-    out = args.out if args.out is not None else Path("results") / setup.scenario.name / "identify"
-    out.mkdir(parents=True, exist_ok=True)
     resolved = setup.resolved()
     viscous = list(resolved["robot"]["viscous_friction"])
     coulomb = list(resolved["robot"]["joints"]["coulomb_friction"])
@@ -126,14 +133,14 @@ def cmd_identify(args) -> int:
         head.append(f"# the joints' delays differ ({delays} samples): delay_samples is the largest")
     head += [f"# joint {e.joint}: gravity offset the model does not give: {e.gravity_offset:.5g} N·m"
              for e in est.values()]
-    (out / "identified.toml").write_text("\n".join(head) + "\n" + tomli_w.dumps(frag))
+    write_output(out / "identified.toml", "\n".join(head) + "\n" + tomli_w.dumps(frag))
     full = {"log": str(args.log), "scenario": setup.scenario.name,
             "joints": {str(e.joint): {**e.to_dict(), "gravity_offset": e.gravity_offset,
                                       "ci95_gravity_offset": list(e.ci95["gravity_offset"]), "samples": e.samples,
                                       "rms_residual": e.rms_residual,
                                       "delay_rms_residuals": [float(x) for x in e.delay_residuals],
                                       "b_model": float(b_model[e.joint - 1])} for e in est.values()}}
-    (out / "identified.json").write_text(json.dumps(full, indent=2) + "\n")
+    write_output(out / "identified.json", json.dumps(full, indent=2) + "\n")
     print(f"wrote identified.toml (the scenario fragment: [robot] viscous_friction, [robot.joints] "
           f"coulomb_friction, [sensors] delay_samples, b0) and identified.json in {out}/")
     if args.json:
@@ -143,6 +150,8 @@ def cmd_identify(args) -> int:
 
 def add_parser(sub) -> None:
     """Add ``identify`` to the ``ladrc`` sub-command parsers."""
+    from ..files import output_path
+
     p = sub.add_parser("identify", help="identify b (1/inertia), friction and delay per joint from a log; "
                        "or write an excitation scenario (--excite)",
                        description="From a CSV log with columns t, q_j, tau_j (this toolkit's CSV, or a user's), "
@@ -154,7 +163,7 @@ def add_parser(sub) -> None:
     p.add_argument("log", nargs="?", default=None, metavar="LOG.csv", help="the log (columns t, q_j, tau_j)")
     p.add_argument("--scenario", default=None, metavar="S.toml", help="the scenario of the logged arm")
     p.add_argument("--excite", default=None, metavar="S.toml", help="write an excitation scenario for S instead")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=output_path, default=None, metavar="DIR",
                    help="output folder (default results/<name>/identify/ or .../excite/)")
     p.add_argument("--json", action="store_true", help="print the estimates as one JSON object on the last line")
     p.add_argument("--joints", default=None, metavar="1,3",

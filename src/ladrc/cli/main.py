@@ -83,6 +83,23 @@ def run_files(controllers, table_format: str = "csv") -> list[str]:
     return names
 
 
+def paper_files(table_format: str = "csv") -> list[str]:
+    """The names ``ladrc paper`` writes in its output folder, known before it runs (relative paths; the
+    LESO figures depend on the results and are checked when written)."""
+    from ..report.model_need import FIGURE_NAME as MODEL_FIGURE
+    from ..report.paper import PaperRun, paper_figure_names
+    from ..report.robustness import FIGURE_NAME
+    from ..scenario import build, load_scenario
+
+    names = ["report.md", "report.html", FIGURE_NAME, MODEL_FIGURE]
+    runs = {}
+    for name in PAPER_SCENARIOS:
+        setup = build(load_scenario(name))
+        runs[name] = PaperRun(setup, {}, {})
+        names += [f"{name}/{f}" for f in run_files(setup.scenario.controllers, table_format)]
+    return names + paper_figure_names(runs)
+
+
 def _run_one(spec: str, out: Path | None, plots: bool, label: str | None = None, engine: str = "compiled",
              table_format: str = "csv", decimate: int = 1, protect: list[Path] | None = None):
     """Load, build, check, simulate and write one scenario. Returns (setup, results, metrics, out_dir).
@@ -155,9 +172,11 @@ def cmd_paper(args) -> int:
     from ..files import prepare_output_dir
     from ..scenario import run_setup
 
+    from ..files import write_output
+
     t0 = time.perf_counter()
     out: Path = args.out
-    prepare_output_dir(out)
+    prepare_output_dir(out, writes=paper_files(args.format))  # every file known beforehand, before any run
     runs = {}
     for name in PAPER_SCENARIOS:
         setup, results, metrics, _ = _run_one(name, out / name, plots=False, label=name, engine=args.engine,
@@ -197,12 +216,12 @@ def cmd_paper(args) -> int:
     baseline = tuned_pid_baseline(track.setup)  # "PID (tuned)": the same task and limits (ladrc tune)
     md = paper_report_markdown(runs, list(figures), robustness=study, raw_step=raw_step, model_study=model_study,
                                tracking_extra=pid_baseline_markdown(baseline, track.results, track.metrics))
-    (out / "report.md").write_text(md)
+    write_output(out / "report.md", md)
     pages = [HtmlScenario(n, r.setup, r.results) for n, r in runs.items()]
     if raw_step is not None:
         pages.append(HtmlScenario("paper-experiment (raw step)", raw_step.setup, raw_step.results,
                                   note="Table 2's raw-step variant: the targets applied as steps at t = 0."))
-    (out / "report.html").write_text(report_html(pages, md, title=PAPER_TITLE, robustness=study))
+    write_output(out / "report.html", report_html(pages, md, title=PAPER_TITLE, robustness=study))
     print(f"paper: {len(figures)} figures, report.md and report.html in {out}/ ({time.perf_counter() - t0:.1f} s)")
     expected = {("paper-tracking-bare", c) for c in DECENTRALIZED}  # the bare links' point: reported, not a failure
     for name, run in runs.items():
@@ -251,6 +270,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
+    from ..files import output_path
 
     p = _Parser(prog="ladrc", description="LADRC and PID trajectory tracking for robot arms "
                                 "(Qiao et al.), from URDF and TOML scenarios.")
@@ -258,7 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="simulate a scenario (a .toml path or a built-in name)")
     r.add_argument("scenario", metavar="SCENARIO")
-    r.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default results/<name>/)")
+    r.add_argument("--out", type=output_path, default=None, metavar="DIR", help="output folder (default results/<name>/)")
     r.add_argument("--no-plots", action="store_true", help="write CSV and JSON only")
     r.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
     r.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)
@@ -266,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="log every N-th sample (default 1: every sample); for long runs")
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="reproduce the paper's simulations: figures and report.md")
-    pp.add_argument("--out", type=Path, default=Path("results/paper"), metavar="DIR",
+    pp.add_argument("--out", type=output_path, default=Path("results/paper"), metavar="DIR",
                     help="output folder (default results/paper/)")
     pp.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
     pp.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)

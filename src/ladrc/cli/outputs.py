@@ -1,4 +1,5 @@
-"""Writing a run's files: the only place (with the CLI) that touches the disk."""
+"""Writing a run's files: the only place (with the CLI) that touches the disk, every file through
+:func:`ladrc.files.write_output`."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 import tomli_w
 
 from ..analysis import METRIC_NAMES, Metrics, compute_metrics
+from ..files import write_output
 from ..scenario import Setup
 from ..simulation import SimulationResult
 from ..simulation.csvio import TableFormat, write_table
@@ -36,13 +38,9 @@ def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
     ``table_format``) each, with the columns of :meth:`SimulationResult.columns`."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    p = out_dir / "scenario.toml"
-    p.write_text("# Resolved scenario: defaults filled, one value per joint, b0 evaluated.\n"
-                 + tomli_w.dumps(setup.resolved()))
-    written.append(p)
-    p = out_dir / "metrics.json"
-    p.write_text(json.dumps(metrics_json(results, metrics), indent=2) + "\n")
-    written.append(p)
+    written.append(write_output(out_dir / "scenario.toml", "# Resolved scenario: defaults filled, one value per "
+                                "joint, b0 evaluated.\n" + tomli_w.dumps(setup.resolved())))
+    written.append(write_output(out_dir / "metrics.json", json.dumps(metrics_json(results, metrics), indent=2) + "\n"))
     for name, r in results.items():
         p = out_dir / f"{name}.{table_format}"
         write_table(p, *r.columns(), table_format)
@@ -79,9 +77,7 @@ def write_run_figures(out_dir: Path, results: dict[str, SimulationResult], dpi: 
             draw(j, ax)
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 5), fontsize="small")
-        p = out_dir / file_name
-        fig.savefig(p, dpi=dpi)
-        written.append(p)
+        written.append(write_output(out_dir / file_name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi)))
     return written
 
 
@@ -94,7 +90,5 @@ def write_run_report(out_dir: Path, setup: Setup, results: dict[str, SimulationR
     name = setup.scenario.name
     title = f"ladrc run: {name}"
     md = paper_report_markdown({name: PaperRun.from_setup(setup, results)}, figure_names, title=title)
-    written = [out_dir / "report.md", out_dir / "report.html"]
-    written[0].write_text(md)
-    written[1].write_text(report_html([HtmlScenario(name, setup, results)], md, title=title))
-    return written
+    return [write_output(out_dir / "report.md", md),
+            write_output(out_dir / "report.html", report_html([HtmlScenario(name, setup, results)], md, title=title))]

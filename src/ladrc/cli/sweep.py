@@ -12,6 +12,7 @@ what is missing and retries the failed ones).
 
 from __future__ import annotations
 
+import errno
 import sys
 from pathlib import Path
 
@@ -22,15 +23,15 @@ def _note(msg: str) -> None:
     print(f"ladrc: {msg}", file=sys.stderr, flush=True)
 
 
-def _out_folder(path: Path, option: str) -> Path:
-    """``path`` created as a folder (``InputError`` naming ``option`` where it cannot be)."""
-    from ..errors import InputError
+def report_files(plots: bool, table_format: str | None) -> list[str]:
+    """The names :func:`_write_report` may write in its folder."""
+    from ..report.sweep import FIGURE_NAMES
 
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{option}: cannot create the folder {str(path)!r} ({exc.strerror or exc})") from None
-    return path
+    return ["summary.md", *([f"results.{table_format}"] if table_format else []), *(FIGURE_NAMES if plots else ())]
+
+
+#: errno values of a full disk or a file size limit: a sweep that meets one is incomplete (exit 1), not refused.
+_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
 
 
 class _SweepBar:
@@ -81,9 +82,11 @@ def _write_report(results_dir: Path, out_dir: Path, plots: bool, table_format: s
     from ..report.sweep import summary_markdown, summary_text, sweep_figures
     from ..studies.store import export_results, load_results
 
+    from ..files import write_output
+
     results = load_results(results_dir)
     print(summary_text(results))
-    (out_dir / "summary.md").write_text(summary_markdown(results))
+    write_output(out_dir / "summary.md", summary_markdown(results))
     names = ["summary.md"]
     if table_format is not None:
         names.append(export_results(results_dir, table_format, out_dir).name)
@@ -98,8 +101,9 @@ def _write_report(results_dir: Path, out_dir: Path, plots: bool, table_format: s
 
 def cmd_sweep(args) -> int:
     from ..errors import InputError
-    from ..studies.runner import run_sweep, scheduler_address, summary_line
-    from ..studies.store import ResultStore
+    from ..files import prepare_output_dir, same_file
+    from ..studies.runner import STUDY_COPY, run_sweep, scheduler_address, summary_line
+    from ..studies.store import DATABASE_FILES, RecordError, ResultStore
     from ..studies.sweep import load_study
 
     if args.workers is not None and args.workers < 0:
@@ -111,6 +115,11 @@ def cmd_sweep(args) -> int:
     study = load_study(args.study, controllers=_names(args.controllers), samples=args.samples, engine=args.engine)
     if args.workers != 0:
         scheduler_address(args.scheduler)  # a malformed address fails before anything is written
+    # every file it writes checked first; the study run from its own copy (DIR/study.toml) leaves it alone
+    own_copy = not study.source.startswith("builtin:") and same_file(study.source, args.out / STUDY_COPY)
+    prepare_output_dir(args.out, protect=[p for p in study.inputs if not (own_copy and p == study.source)],
+                       writes=[*DATABASE_FILES, *([] if own_copy else [STUDY_COPY]),
+                               *report_files(not args.no_plots, args.format)])
     if not args.restart:
         ResultStore.open(args.out, study).close()  # so does a damaged or foreign results file
     grid = f" × {study.grid_points} grid points" if study.grid_points > 1 else ""
@@ -121,9 +130,17 @@ def cmd_sweep(args) -> int:
     try:
         run = run_sweep(study, args.out, workers=args.workers, scheduler=args.scheduler, chunk_size=args.chunk_size,
                         progress=bar, restart=args.restart, notify=_note)
+        names = _write_report(args.out, args.out, not args.no_plots, args.format)
+    except (RecordError, OSError) as exc:  # a full disk: what is recorded stays, the same command resumes
+        if isinstance(exc, OSError) and exc.errno not in _FULL:
+            raise
+        bar.close()
+        what = str(exc) if isinstance(exc, RecordError) else f"cannot write {exc.filename!r} ({exc.strerror})"
+        _note(f"sweep incomplete: {what}; the samples recorded so far are kept: free some space and run the same "
+              f"command again (it resumes)")
+        return EXIT_INCOMPLETE
     finally:
         bar.close()
-    names = _write_report(args.out, args.out, not args.no_plots, args.format)
     print(f"\nwrote {', '.join(['results.sqlite', *names])} in {args.out}/")
     print(summary_line(run))
     if run.lost:
@@ -135,10 +152,13 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_sweep_report(args) -> int:
-    from ..studies.store import load_results
+    from ..files import prepare_output_dir
+    from ..studies.store import DATABASE_FILES, load_results
 
     load_results(args.dir)  # an unusable folder is refused before anything is written
-    out = _out_folder(args.out, "--out") if args.out is not None else args.dir
+    out = args.out if args.out is not None else args.dir
+    prepare_output_dir(out, protect=[args.dir / f for f in DATABASE_FILES],
+                       writes=report_files(not args.no_plots, args.format))
     names = _write_report(args.dir, out, not args.no_plots, args.format)
     print(f"\nwrote {', '.join(names)} in {out}/")
     return EXIT_OK
@@ -146,13 +166,15 @@ def cmd_sweep_report(args) -> int:
 
 def add_parsers(sub) -> None:
     """Add ``sweep`` and ``sweep-report`` to the ``ladrc`` sub-command parsers."""
+    from ..files import output_path
+
     from .main import TABLE_FORMATS
     s = sub.add_parser("sweep", help="run a Monte Carlo / gain sweep (a study file or a built-in study)",
                        description="Run every sample of a study (a scenario plus a [sweep] table, docs/sweeps.md) "
                        "and record each one as it finishes in DIR/results.sqlite. Run again after an interruption: "
                        "only the missing samples run.")
     s.add_argument("study", metavar="STUDY", help="a study .toml path or a built-in study name")
-    s.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (results, table, figures)")
+    s.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output folder (results, table, figures)")
     s.add_argument("--workers", type=int, default=None, metavar="N",
                    help="default: no Dask, this process on one thread per core; 0: this process, one thread; "
                    "N >= 1: a local Dask cluster of N worker processes (at most the cores available); with "
@@ -177,8 +199,8 @@ def add_parsers(sub) -> None:
                    "damaged or holds another study)")
     s.set_defaults(func=cmd_sweep)
     r = sub.add_parser("sweep-report", help="redraw a sweep's table and figures from its saved results")
-    r.add_argument("dir", type=Path, metavar="DIR", help="the folder given to ladrc sweep --out")
-    r.add_argument("--out", type=Path, default=None, metavar="DIR2", help="write them here instead of DIR")
+    r.add_argument("dir", type=output_path, metavar="DIR", help="the folder given to ladrc sweep --out")
+    r.add_argument("--out", type=output_path, default=None, metavar="DIR2", help="write them here instead of DIR")
     r.add_argument("--no-plots", action="store_true", help="table only, no figures")
     r.add_argument("--format", choices=TABLE_FORMATS, default=None,
                    help="also export the results table as results.csv or results.parquet")

@@ -55,7 +55,7 @@ def cmd_tune(args) -> int:
     from ..compiled.engine import ensure_aot
     from ..controllers.ladrc import MODELS
     from ..errors import InputError
-    from ..files import prepare_output_dir
+    from ..files import prepare_output_dir, write_output
     from ..scenario import build, load_scenario, run_setup
     from ..studies.tune import check_options, summary, tune, tune_models
     from .main import input_files
@@ -85,7 +85,7 @@ def cmd_tune(args) -> int:
     finally:
         progress.close()
     head = summary(result)
-    out.write_text(head + tomli_w.dumps(result.tuned))
+    write_output(out, head + tomli_w.dumps(result.tuned))
     sys.stdout.write(head)
     print(f"wrote {out} ({time.perf_counter() - t0:.1f} s)")
     if args.check:
@@ -102,6 +102,8 @@ def cmd_tune(args) -> int:
 
 def add_parser(sub) -> None:
     """Add ``tune`` to the ``ladrc`` sub-command parsers."""
+    from ..files import output_path
+
     from ..studies.tune import DEFAULT_MAX_WO_H, DEFAULT_NOISE_SHARE, DEFAULT_PASSES, MAX_TUNE_DURATION
 
     t = sub.add_parser("tune", help="tune LADRC (wc, wo_ratio, b0 scale) or PID (kp, ki, kd) per joint for the "
@@ -113,7 +115,7 @@ def add_parser(sub) -> None:
     t.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     t.add_argument("--controller", default=None, metavar="NAME",
                    help="the controller to tune, LADRC or PID (default: the first LADRC)")
-    t.add_argument("--out", type=Path, default=None, metavar="FILE",
+    t.add_argument("--out", type=output_path, default=None, metavar="FILE",
                    help="the tuned scenario (default results/<name>/tuned.toml)")
     t.add_argument("--check", action="store_true", help="re-run the tuned scenario and print the metrics "
                    "before and after")

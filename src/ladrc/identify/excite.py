@@ -36,8 +36,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..files import write_output
 
 EXCITE_NAME = "EXCITE"
+#: The files :func:`excitation_scenario` writes in its output folder: the scenario, its reference.
+EXCITE_FILES = ("excite.toml", "excite_reference.csv")
 MAX_ROUNDS = 4
 LIMIT_SHARE = 0.8
 
@@ -157,7 +160,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     a_max = np.where(np.isfinite(limit), 0.5 * budget / d, np.inf)
     v_max = LIMIT_SHARE * np.array(setup.robot.velocity_limit, dtype=float)
     out.mkdir(parents=True, exist_ok=True)
-    ref_path = out / "excite_reference.csv"
+    ref_path = out / EXCITE_FILES[1]
     data = setup.resolved()
     data["name"] = f"{setup.scenario.name}-excite"
     data["description"] = (f"Excitation for ladrc identify: joints {joints} one after another, chirp "
@@ -168,13 +171,15 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     data["reference"] = {"kind": "csv", "file": str(ref_path.resolve())}
     data["controllers"] = {EXCITE_NAME: {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0,
                                          "feedforward": True, "b0": "model"}}
-    path = out / "excite.toml"
+    path = out / EXCITE_FILES[0]
     peak = np.zeros(n)
     for _ in range(MAX_ROUNDS):
         t, q = chirp_table(q0, joints, amp, duration, f0, f1, h, a_max, v_max)
         header = "t," + ",".join(f"q_{j}" for j in range(1, n + 1))
-        np.savetxt(ref_path, np.column_stack([t, q]), delimiter=",", header=header, comments="", fmt="%.17g")
-        path.write_text("# ladrc identify --excite: run it, then identify its log\n" + tomli_w.dumps(data))
+        table = np.column_stack([t, q])
+        write_output(ref_path, lambda tmp: np.savetxt(tmp, table, delimiter=",", header=header, comments="",
+                                                      fmt="%.17g"))
+        write_output(path, "# ladrc identify --excite: run it, then identify its log\n" + tomli_w.dumps(data))
         s = build(load_scenario(path))
         r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
         if r.diverged:

@@ -261,12 +261,10 @@ def save_figures(figures: dict[str, Figure], out_dir: Path, dpi: int = 110) -> l
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, fig in figures.items():
-        path = out_dir / name
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
-    return paths
+    from ..files import write_output
+
+    return [write_output(out_dir / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi))
+            for name, fig in figures.items()]
 
 
 # --------------------------------------------------------------------------- markdown

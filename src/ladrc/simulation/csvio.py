@@ -49,7 +49,8 @@ def write_table(path: str | Path, names: list[str], table: np.ndarray, format: T
     Parameters
     ----------
     path : str or Path
-        The file to write (replaced if it exists).
+        The file to write (replaced if it exists, through :func:`ladrc.files.write_output`: a
+        temporary file renamed into place; a link or special file there is refused).
     names : list of str
         Column names, in order (the CSV header line).
     table : ndarray, shape (m, len(names))
@@ -60,8 +61,7 @@ def write_table(path: str | Path, names: list[str], table: np.ndarray, format: T
     """
     if format not in TABLE_FORMATS:
         raise ValueError(f"format: expected one of {', '.join(TABLE_FORMATS)}, got {format!r}")
+    from ..files import write_output
+
     frame = table_frame(names, table)
-    if format == "csv":
-        frame.write_csv(path)
-    else:
-        frame.write_parquet(path)
+    write_output(path, frame.write_csv if format == "csv" else frame.write_parquet)

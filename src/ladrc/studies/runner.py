@@ -33,7 +33,6 @@ import logging
 import math
 import os
 import re
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,6 +40,7 @@ from pathlib import Path
 
 
 from ..compiled.batch import available_cores
+from ..files import same_file, write_output
 from ..compiled.layout import LANES
 from .batch import iter_chunks, run_chunk, use_lanes
 from .store import ResultStore, set_aside
@@ -298,11 +298,10 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
             notify(f"--restart: the old results are kept as {moved}")
     store = ResultStore.open(out_dir, study)
     try:
-        try:
-            if study.source.startswith("builtin:") or not Path(study.source).is_file():
-                (out_dir / STUDY_COPY).write_text(study.text)
-            elif Path(study.source).resolve() != (out_dir / STUDY_COPY).resolve():
-                shutil.copyfile(study.source, out_dir / STUDY_COPY)
+        copy = out_dir / STUDY_COPY
+        try:  # the study run from its own copy (DIR/study.toml, or a link to it) leaves it as it is
+            if study.source.startswith("builtin:") or not same_file(study.source, copy):
+                write_output(copy, study.text)
         except OSError as exc:
             raise StudyError(f"{out_dir / STUDY_COPY}: cannot write the copy of the study file "
                              f"({exc.strerror or exc})") from None

@@ -43,6 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import METRIC_NAMES
+from ..errors import LadrcError
+from ..files import check_output_file, write_output
 from ..simulation.csvio import TABLE_FORMATS, TableFormat
 from .sweep import SampleOutcome, Study, StudyError
 
@@ -55,6 +57,13 @@ RESTART_HINT = (f"run the sweep again with --restart to start over (the old file
                 f"{RESULTS_FILE}.bak-<n>), or give another --out")
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _SIDE_FILES = ("-wal", "-shm")
+#: Every file SQLite writes for the database (the database, its WAL, shared memory and rollback journal).
+DATABASE_FILES = tuple(RESULTS_FILE + side for side in ("", *_SIDE_FILES, "-journal"))
+
+
+class RecordError(LadrcError, RuntimeError):
+    """Rows could not be recorded (the disk is full, a file size limit, an I/O error): the chunk's
+    transaction is rolled back, what was committed before stays, and a rerun resumes."""
 
 
 def _q(name: str) -> str:
@@ -121,6 +130,25 @@ def _meta_json(meta: dict[str, str], key: str, path: Path) -> object:
         raise _unusable(path, f"meta.{key} is not valid JSON ({str(meta[key])[:40]!r})") from None
 
 
+def _check_rows(conn: sqlite3.Connection, path: Path, keys: list[str]) -> None:
+    """Refuse a ``results`` table holding a value its column cannot hold (text in a metric, a varied value
+    that is not a number, a status that is not one of the three), naming the first one found."""
+    bad = [(k, f"typeof({_q(k)}) NOT IN ('real', 'integer')") for k in keys]
+    bad += [(m, f"typeof({_q(m)}) NOT IN ('real', 'integer', 'null')") for m in METRIC_NAMES]
+    bad += [("sample", "typeof(sample) != 'integer'"), ("joint", "typeof(joint) != 'integer' OR joint < 1"),
+            ("controller", "typeof(controller) != 'text'"), ("diverged", "diverged IS NOT 0 AND diverged IS NOT 1"),
+            ("status", "status IS NULL OR status NOT IN ('ok', 'diverged', 'error')"),
+            ("message", "typeof(message) NOT IN ('text', 'null')")]
+    which = "CASE " + " ".join(f"WHEN {cond} THEN {i}" for i, (_, cond) in enumerate(bad)) + " END"
+    value = "CASE " + " ".join(f"WHEN {cond} THEN quote({_q(c)})" for c, cond in bad) + " END"
+    row = conn.execute(f"SELECT {which}, {value}, quote(sample), quote(controller), quote(joint) FROM results "
+                       f"WHERE {' OR '.join(f'({cond})' for _, cond in bad)} LIMIT 1").fetchone()
+    if row is not None:
+        short = [v if len(v) <= 40 else v[:40] + "..." for v in row[1:]]
+        raise _unusable(path, f"the results table is damaged: column {bad[row[0]][0]!r} holds {short[0]} (sample "
+                        f"{short[1]}, controller {short[2]}, joint {short[3]})")
+
+
 def _check_layout(conn: sqlite3.Connection, path: Path) -> tuple[dict[str, str], list[str]]:
     """The ``meta`` of an existing sweep database and its varied keys; ``StudyError`` where they or the
     ``results`` table's columns are missing or do not fit together."""
@@ -146,6 +174,7 @@ def _check_layout(conn: sqlite3.Connection, path: Path) -> tuple[dict[str, str],
             missing, extra = [c for c in expected if c not in cols], [c for c in cols if c not in expected]
             raise _unusable(path, f"the results table's columns are not those of its study (missing {missing}, "
                             f"unexpected {extra})")
+        _check_rows(conn, path, keys)
     return meta, keys
 
 
@@ -210,8 +239,16 @@ class ResultStore:
         except OSError as exc:
             raise StudyError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from None
         path = out_dir / RESULTS_FILE
-        if path.exists() or path.is_symlink():
-            _check_file(path)
+        for name in DATABASE_FILES:  # SQLite writes these in place: never through a link or into a FIFO
+            check_output_file(out_dir / name)
+        if not (path.exists() or path.is_symlink()):
+            try:  # created whole (tables and study): a new database appears complete, or not at all
+                write_output(path, lambda tmp: cls._create(tmp, study), exclusive=True)
+            except FileExistsError:
+                pass  # another run created it meanwhile: opened and checked as any existing one
+            except (OSError, sqlite3.DatabaseError) as exc:
+                raise StudyError(f"{path}: cannot write ({getattr(exc, 'strerror', None) or exc})") from None
+        _check_file(path)
         conn = _connect(path)
         try:
             if _tables(conn):  # an existing database: checked before anything is written to it
@@ -225,6 +262,15 @@ class ResultStore:
             conn.close()
             raise
         return cls(path, conn, study.parameter_keys, study.n)
+
+    @classmethod
+    def _create(cls, tmp: Path, study: Study) -> None:
+        """A new database for ``study`` at ``tmp`` (an empty file): its tables and description."""
+        conn = sqlite3.connect(str(tmp), timeout=30.0, isolation_level=None)
+        try:
+            cls._prepare(conn, tmp, study)
+        finally:
+            conn.close()
 
     @staticmethod
     def _prepare(conn: sqlite3.Connection, path: Path, study: Study) -> None:
@@ -273,6 +319,12 @@ class ResultStore:
 
         Rows already recorded are kept (duplicates are ignored), except the ``error`` rows of
         a pair that is written again: those are replaced (a failed sample is retried).
+
+        Raises
+        ------
+        RecordError
+            The transaction could not be committed (disk full, file size limit, I/O error): it is
+            rolled back, the rows committed before stay.
         """
         outcomes = list(outcomes)
         rows = []
@@ -282,17 +334,22 @@ class ResultStore:
                 rows.append((o.sample, *o.values, o.controller, j + 1, *ms, int(o.status == "diverged"), o.status,
                              o.message))
         pairs = sorted({(o.sample, o.controller) for o in outcomes})
-        self._conn.execute("BEGIN IMMEDIATE")
         try:
-            self._conn.executemany("DELETE FROM results WHERE sample = ? AND controller = ? AND status = 'error'",
-                                   pairs)
-            before = self._conn.total_changes
-            self._conn.executemany(self._insert, rows)
-            added = self._conn.total_changes - before
-            self._conn.execute("COMMIT")
-        except BaseException:
-            self._conn.execute("ROLLBACK")
-            raise
+            self._conn.execute("BEGIN IMMEDIATE")
+            try:
+                self._conn.executemany("DELETE FROM results WHERE sample = ? AND controller = ? "
+                                       "AND status = 'error'", pairs)
+                before = self._conn.total_changes
+                self._conn.executemany(self._insert, rows)
+                added = self._conn.total_changes - before
+                self._conn.execute("COMMIT")
+            except BaseException:
+                if self._conn.in_transaction:
+                    self._conn.execute("ROLLBACK")
+                raise
+        except sqlite3.OperationalError as exc:
+            raise RecordError(f"{self.path}: cannot record samples ({exc}; the disk may be full or a file size "
+                              f"limit reached)") from None
         return added
 
     def close(self) -> None:
@@ -422,8 +479,4 @@ def export_results(out_dir: Path, format: TableFormat, dest_dir: Path | None = N
     schema = {c: types.get(c, pl.Float64) for c in cols}
     frame = pl.DataFrame(rows, schema=schema, orient="row")
     dest = (Path(out_dir) if dest_dir is None else Path(dest_dir)) / f"results.{format}"
-    if format == "csv":
-        frame.write_csv(dest)
-    else:
-        frame.write_parquet(dest)
-    return dest
+    return write_output(dest, frame.write_csv if format == "csv" else frame.write_parquet)

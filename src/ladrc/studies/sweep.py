@@ -255,6 +255,9 @@ class Study:
     engine : {"auto", "compiled", "pinocchio"}
     link_mass : tuple of float, kg
         Nominal mass of each link (``robot.link_mass``'s nominal value).
+    inputs : tuple of str
+        The user's files the study reads (the study file, the base scenario of ``sweep.scenario``,
+        the URDF, the CSV reference and disturbance): a sweep never writes over them.
     """
 
     name: str
@@ -270,6 +273,7 @@ class Study:
     tolerance: dict[str, tuple[float, ...]]
     engine: str
     link_mass: tuple[float, ...]
+    inputs: tuple[str, ...] = ()
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -509,6 +513,15 @@ def _base_scenario(ref: str, base_dir: Path) -> tuple[dict, Path, str]:
         raise StudyError(f"{source}: not valid TOML ({exc})") from None
 
 
+def _input_files(source: str, scenario_source: str, nominal: dict) -> tuple[str, ...]:
+    """The files a study reads: its file and its base scenario (unless built in), and the resolved
+    scenario's URDF and CSV files."""
+    files = [s for s in dict.fromkeys((source, scenario_source)) if not s.startswith("builtin:")]
+    files += [nominal["robot"]["urdf"]] if "urdf" in nominal["robot"] else []
+    files += [nominal[s]["file"] for s in ("reference", "disturbance") if "file" in nominal[s]]
+    return tuple(files)
+
+
 def study_from_text(text: str, source: str, base_dir: Path, *, controllers: Sequence[str] | None = None,
                     samples: int | None = None, engine: Engine | None = None) -> Study:
     """Parse and validate a study given as TOML text (see :func:`load_study`)."""
@@ -564,7 +577,8 @@ def study_from_data(data: dict, text: str, source: str, base_dir: Path, *, contr
     study = Study(name=nominal["name"], source=source, text=text, base_dir=Path(folder), nominal=nominal, n=n,
                   parameters=params, samples=spec.samples if samples is None else int(samples), seed=spec.seed,
                   controllers=tuple(dict.fromkeys(chosen)), tolerance=tolerance,
-                  engine=spec.engine if engine is None else engine, link_mass=link_mass)
+                  engine=spec.engine if engine is None else engine, link_mass=link_mass,
+                  inputs=_input_files(source, scenario_source, nominal))
     if study.samples < 1:
         raise StudyError(f"{source}: sweep.samples: must be >= 1, got {study.samples}")
     try:  # a sample that cannot even be built is an input error, not 1000 recorded failures

@@ -115,7 +115,7 @@ def _other_study(db: Path) -> None:
 
 DAMAGE = {
     "not-sqlite": (_not_sqlite, "not an SQLite database"),
-    "a-directory": (_directory, "not a regular file"),
+    "a-directory": (_directory, "is a folder, where a file is to be written"),
     "truncated": (_truncated, "results.sqlite: "),
     "corrupt-page": (_corrupt, "results.sqlite: "),
     "header-only": (_header_only, "results.sqlite: "),
@@ -239,13 +239,13 @@ def test_an_unreadable_study_file_is_exit_2_naming_it(work, capsys, make, culpri
 def test_an_output_folder_that_is_a_file_is_exit_2(work, capsys):
     (work / "taken").write_text("mine")
     _expect_exit_2(work, capsys, ["sweep", "study.toml", "--out", "taken/sub", "--workers", "0"],
-                   "cannot create the output folder", out=work / "taken" / "sub")
+                   "--out: cannot create the folder", out=work / "taken" / "sub")
     _expect_exit_2(work, capsys, ["sweep-report", "out", "--out", "taken", "--no-plots"], "--out: cannot create",
                    out=work / "out")
     assert (work / "taken").read_text() == "mine"
     (work / "fresh" / "study.toml").mkdir(parents=True)   # the copy of the study file cannot be written
     _expect_exit_2(work, capsys, ["sweep", "study.toml", "--out", "fresh", "--workers", "0"],
-                   "cannot write the copy of the study file", out=work / "fresh")
+                   "study.toml' is a folder, where a file is to be written", out=work / "fresh")
 
 
 # ---------------------------------------------------------------------------------------------- recovery

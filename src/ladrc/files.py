@@ -115,42 +115,50 @@ def _kind(mode: int) -> str | None:
     return "not a regular file"
 
 
-def check_output_file(path: str | Path, field: str = "--out") -> None:
-    """Refuse an output path where writing could reach anything but a new file of its own.
+def output_problem(path: str | Path) -> str | None:
+    """Why writing a new file at ``path`` could reach anything but that file, or ``None``.
 
-    A missing path, or a regular file with one link, is fine (it is replaced). Nothing is opened.
-
-    Raises
-    ------
-    InputError
-        One line naming ``field`` and the path: a symbolic link (dangling too), a regular file
-        with more than one hard link, a FIFO, socket or device, or a folder.
+    ``None`` for a missing path or a regular file with one link (it is replaced). Nothing is
+    opened. Otherwise a phrase such as ``"is a symbolic link (to '/etc/passwd'); refusing to write
+    through it"``: a symbolic link (dangling too), a regular file with more than one hard link, a
+    FIFO, socket or device, a folder.
     """
     p = Path(path)
     try:
         st = os.lstat(p)
     except FileNotFoundError:
-        return
+        return None
     except (OSError, ValueError) as exc:
-        raise InputError(f"{field}: cannot check {_shown(p)} ({getattr(exc, 'strerror', None) or exc})") from None
+        return f"cannot be checked ({getattr(exc, 'strerror', None) or exc})"
     if stat.S_ISLNK(st.st_mode):
         try:
             target = os.readlink(p)
         except OSError:
             target = "?"
         dangling = "" if os.path.exists(p) else ", which does not exist"
-        raise InputError(f"{field}: {_shown(p)} is a symbolic link (to {_shown(target)}{dangling}); refusing to "
-                         f"write through it: remove it or choose another output folder")
+        return f"is a symbolic link (to {_shown(target)}{dangling}); refusing to write through it"
     if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"{field}: {_shown(p)} is a folder, where a file is to be written; remove it or choose "
-                         f"another output folder")
+        return "is a folder, where a file is to be written"
     kind = _kind(st.st_mode)
     if kind is not None:
-        raise InputError(f"{field}: {_shown(p)} is {kind}, not a regular file; refusing to open it: remove it or "
-                         f"choose another output folder")
+        return f"is {kind}, not a regular file; refusing to open it"
     if st.st_nlink > 1:
-        raise InputError(f"{field}: {_shown(p)} has {st.st_nlink} hard links (another name shares its contents); "
-                         f"refusing to write over it: remove it or choose another output folder")
+        return (f"has {st.st_nlink} hard links (another name shares its contents); refusing to write over it")
+    return None
+
+
+def check_output_file(path: str | Path, field: str = "--out") -> None:
+    """Refuse an output path where writing could reach anything but a new file of its own
+    (:func:`output_problem`).
+
+    Raises
+    ------
+    InputError
+        One line naming ``field``, the path and the problem, ending with what to do.
+    """
+    problem = output_problem(path)
+    if problem is not None:
+        raise InputError(f"{field}: {_shown(path)} {problem}: remove it or choose another output folder")
 
 
 def _umask() -> int:

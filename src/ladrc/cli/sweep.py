@@ -101,7 +101,7 @@ def _write_report(results_dir: Path, out_dir: Path, plots: bool, table_format: s
 
 def cmd_sweep(args) -> int:
     from ..errors import InputError
-    from ..files import prepare_output_dir, same_file
+    from ..files import check_not_input, prepare_output_dir, same_file
     from ..studies.runner import STUDY_COPY, run_sweep, scheduler_address, summary_line
     from ..studies.store import DATABASE_FILES, RecordError, ResultStore
     from ..studies.sweep import load_study
@@ -117,9 +117,11 @@ def cmd_sweep(args) -> int:
         scheduler_address(args.scheduler)  # a malformed address fails before anything is written
     # every file it writes checked first; the study run from its own copy (DIR/study.toml) leaves it alone
     own_copy = not study.source.startswith("builtin:") and same_file(study.source, args.out / STUDY_COPY)
-    prepare_output_dir(args.out, protect=[p for p in study.inputs if not (own_copy and p == study.source)],
-                       writes=[*DATABASE_FILES, *([] if own_copy else [STUDY_COPY]),
-                               *report_files(not args.no_plots, args.format)])
+    protect = [p for p in study.inputs if not (own_copy and p == study.source)]
+    prepare_output_dir(args.out, protect=protect,
+                       writes=[*([] if own_copy else [STUDY_COPY]), *report_files(not args.no_plots, args.format)])
+    for name in DATABASE_FILES:  # what is there is checked by the store (--restart sets it aside)
+        check_not_input(args.out / name, protect)
     if not args.restart:
         ResultStore.open(args.out, study).close()  # so does a damaged or foreign results file
     grid = f" × {study.grid_points} grid points" if study.grid_points > 1 else ""

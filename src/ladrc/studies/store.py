@@ -44,7 +44,7 @@ import numpy as np
 
 from ..analysis import METRIC_NAMES
 from ..errors import LadrcError
-from ..files import check_output_file, write_output
+from ..files import output_problem, write_output
 from ..simulation.csvio import TABLE_FORMATS, TableFormat
 from .sweep import SampleOutcome, Study, StudyError
 
@@ -179,18 +179,19 @@ def _check_layout(conn: sqlite3.Connection, path: Path) -> tuple[dict[str, str],
 
 
 def set_aside(out_dir: Path) -> Path | None:
-    """Move ``out_dir/results.sqlite`` (and its WAL files) to ``results.sqlite.bak-<n>``, ``n`` the first
-    unused number; returns the new path, or ``None`` when there was no results file."""
+    """Move ``out_dir/results.sqlite`` (and its WAL, shared-memory and journal files) to
+    ``results.sqlite.bak-<n>``, ``n`` the first unused number; returns the new path, or ``None`` when
+    there was none of them. Each is renamed as it is (a link stays a link): nothing is written."""
     path = Path(out_dir) / RESULTS_FILE
-    if not (path.exists() or path.is_symlink()):
+    sides = [name[len(RESULTS_FILE):] for name in DATABASE_FILES]
+    if not any(os.path.lexists(f"{path}{side}") for side in sides):
         return None
     n = 1
-    while any(Path(f"{path}.bak-{n}{side}").exists() for side in ("", *_SIDE_FILES)):
+    while any(os.path.lexists(f"{path}.bak-{n}{side}") for side in sides):
         n += 1
     dest = Path(f"{path}.bak-{n}")
-    os.replace(path, dest)
-    for side in _SIDE_FILES:
-        if Path(f"{path}{side}").exists():
+    for side in sides:
+        if os.path.lexists(f"{path}{side}"):
             os.replace(f"{path}{side}", f"{dest}{side}")
     return dest
 
@@ -240,7 +241,9 @@ class ResultStore:
             raise StudyError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from None
         path = out_dir / RESULTS_FILE
         for name in DATABASE_FILES:  # SQLite writes these in place: never through a link or into a FIFO
-            check_output_file(out_dir / name)
+            problem = output_problem(out_dir / name)
+            if problem is not None:
+                raise _unusable(out_dir / name, problem)
         if not (path.exists() or path.is_symlink()):
             try:  # created whole (tables and study): a new database appears complete, or not at all
                 write_output(path, lambda tmp: cls._create(tmp, study), exclusive=True)

@@ -240,7 +240,7 @@ def test_an_output_folder_that_is_a_file_is_exit_2(work, capsys):
     (work / "taken").write_text("mine")
     _expect_exit_2(work, capsys, ["sweep", "study.toml", "--out", "taken/sub", "--workers", "0"],
                    "--out: cannot create the folder", out=work / "taken" / "sub")
-    _expect_exit_2(work, capsys, ["sweep-report", "out", "--out", "taken", "--no-plots"], "--out: cannot create",
+    _expect_exit_2(work, capsys, ["sweep-report", "out", "--out", "taken", "--no-plots"], "--out: 'taken' is a file",
                    out=work / "out")
     assert (work / "taken").read_text() == "mine"
     (work / "fresh" / "study.toml").mkdir(parents=True)   # the copy of the study file cannot be written

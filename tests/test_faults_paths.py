@@ -201,9 +201,12 @@ def _no_temporary_files(root: Path) -> None:
 
 
 CASES = [(c, t, h) for c, cmd in COMMANDS.items() for t in cmd.targets for h in HAZARDS]
+#: Each command's first output × every hazard runs in the quick suite, its other outputs in the full one.
+_QUICK = {(c, cmd.targets[0]) for c, cmd in COMMANDS.items()}
 
 
-@pytest.mark.parametrize("command, target, hazard", CASES, ids=[f"{c}:{t}:{h}" for c, t, h in CASES])
+@pytest.mark.parametrize("command, target, hazard", [
+    pytest.param(c, t, h, id=f"{c}:{t}:{h}", marks=() if (c, t) in _QUICK else pytest.mark.slow) for c, t, h in CASES])
 def test_a_hazard_at_an_output_path_is_refused_with_one_line(work, capsys, request, command, target, hazard):
     cmd = COMMANDS[command]
     if cmd.needs_sweep:
@@ -383,6 +386,27 @@ def test_an_empty_output_path_is_exit_2(work, capsys, case):
     assert _tree(work, work / "__none__") == before and sorted(os.listdir(work / "out")) == []
 
 
+OUT_ITSELF = {
+    "dangling-symlink": (lambda work: os.symlink(work / "missing", work / "o"), "is a symbolic link to a folder that "
+                         "does not exist"),
+    "fifo": (lambda work: os.mkfifo(work / "o"), "'o' is a file, not a folder"),
+    "file": (lambda work: (work / "o").write_bytes(OUTSIDE), "'o' is a file, not a folder"),
+}
+OUT_COMMANDS = {"run": ("run", "s.toml", "--out", "o"), "sweep": ("sweep", "study.toml", "--out", "o"),
+                "export-c": ("export-c", "s.toml", "--controller", "PID", "--out", "o"),
+                "identify-excite": ("identify", "--excite", "s.toml", "--out", "o")}
+
+
+@pytest.mark.parametrize("command", list(OUT_COMMANDS))
+@pytest.mark.parametrize("case", list(OUT_ITSELF))
+def test_an_output_folder_that_is_not_a_folder_is_exit_2(work, capsys, command, case):
+    make, fragment = OUT_ITSELF[case]
+    make(work)
+    before = _tree(work, work / "__none__")
+    _one_line(capsys, main(list(OUT_COMMANDS[command])), 2, "--out: ", fragment)
+    assert _tree(work, work / "__none__") == before and not (work / "missing").exists()
+
+
 # ---------------------------------------------------------------------------------------------- write_output
 
 def test_write_output_replaces_a_link_that_appears_after_the_check(work, monkeypatch):
@@ -471,7 +495,7 @@ DAMAGED_ROWS = {
 }
 
 
-@pytest.mark.parametrize("command", ["sweep", "sweep-report"])
+@pytest.mark.parametrize("command", ["sweep", pytest.param("sweep-report", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("case", list(DAMAGED_ROWS))
 def test_a_results_table_with_a_value_its_column_cannot_hold_is_damaged(work, capsys, recorded, command, case):
     shutil.copytree(recorded, work / "out", dirs_exist_ok=True)
@@ -497,4 +521,5 @@ def test_restart_replaces_a_damaged_results_table(work, capsys, recorded):
 
 
 def test_the_corpus_is_large_enough():
-    assert len(CASES) + len(INPUT_CASES) + len(EMPTY_OUT) + len(DAMAGED_ROWS) * 2 >= 80
+    assert (len(CASES) + len(INPUT_CASES) + len(EMPTY_OUT) + len(OUT_ITSELF) * len(OUT_COMMANDS)
+            + len(DAMAGED_ROWS) * 2) >= 80

@@ -311,6 +311,9 @@ def prepare_output_dir(path: Path, field: str = "--out", protect: Iterable[str |
         raise InputError(f"{field}: expected a path, got ''")
     if path.exists() and not path.is_dir():
         raise InputError(f"{field}: {shown} is a file, not a folder")
+    if path.is_symlink() and not path.exists():
+        raise InputError(f"{field}: {shown} is a symbolic link to a folder that does not exist "
+                         f"({_shown(os.readlink(path))})")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except (OSError, ValueError) as exc:

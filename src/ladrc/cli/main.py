@@ -1,8 +1,8 @@
 """The ``ladrc`` command line.
 
-Exit status: 0 success, 1 a sweep left samples unrun or failed (run it again), 2 invalid
-input (one line on stderr, no traceback), 3 a simulation diverged (the rows
-before it are still written).
+Exit status: 0 success, 1 a sweep left samples unrun or failed, or the disk filled up while it
+recorded (run it again), 2 invalid input or an unusable output path (one line on stderr, no
+traceback), 3 a simulation diverged (the rows before it are still written).
 """
 
 from __future__ import annotations

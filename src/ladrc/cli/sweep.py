@@ -6,8 +6,8 @@ three commands on their own (``python -m ladrc.cli.sweep sweep STUDY --out DIR``
 Exit status: 0 success (diverged samples are results, not failures), 2 invalid
 input or an unusable output folder (one line on stderr; ``--restart`` sets a
 damaged or foreign ``results.sqlite`` aside), 1 an incomplete sweep (a chunk was
-lost with its worker, or samples failed; running the same command again runs
-what is missing and retries the failed ones).
+lost with its worker, samples failed, or the disk filled up while it recorded;
+running the same command again runs what is missing and retries the failed ones).
 """
 
 from __future__ import annotations

@@ -10,16 +10,20 @@ Table ``results``, one row per sample, controller and joint::
 The rows of one chunk of samples are written in one transaction (a sample is
 either wholly there or absent) and the primary key makes every
 ``(sample, controller, joint)`` unique, so a killed run leaves only complete
-samples and a rerun adds only the missing ones. The journal is SQLite's WAL: a
+samples and a rerun adds only the missing ones; a transaction that cannot be
+committed (a full disk) is :class:`RecordError`, rolled back. A new database is
+created whole (:func:`ladrc.files.write_output`). The journal is SQLite's WAL: a
 reader (pandas, polars, ``sqlite3``) can open the file while a sweep writes.
 Table ``meta`` holds the study's fingerprint, its file and what the report needs;
 it is created in the same transaction as ``results``, and every reopening checks
 it (and the file) before any row is trusted:
 
 * a file that is not SQLite, fails SQLite's integrity check, has ``results`` rows
-  but no fingerprint (``meta`` dropped), unreadable ``meta`` JSON or foreign columns
-  is refused (:class:`StudyError`, one line ending with what to do: ``--restart``,
-  which sets the file aside with :func:`set_aside`);
+  but no fingerprint (``meta`` dropped), unreadable ``meta`` JSON, foreign columns or a
+  value its column cannot hold (text in a metric, :func:`_check_rows`), or that (or one of
+  its side files, :data:`DATABASE_FILES`) is a link, FIFO or folder, is refused
+  (:class:`StudyError`, one line ending with what to do: ``--restart``, which sets the
+  file aside with :func:`set_aside`);
 * a ``(sample, controller)`` pair counts as recorded only with one row per joint and
   no ``error`` status: deleted rows are run again, and failed samples are retried
   (their ``error`` rows replaced).

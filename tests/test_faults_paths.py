@@ -162,6 +162,13 @@ def _socket(work: Path, target: Path) -> None:
         s.bind(str(target.relative_to(work)))
 
 
+def _device(work: Path, target: Path) -> None:
+    try:  # a character device like /dev/null (1, 3): writes to it would vanish
+        os.mknod(target, stat.S_IFCHR | 0o600, os.makedev(1, 3))
+    except (OSError, AttributeError) as exc:
+        pytest.skip(f"cannot create a device node here ({exc})")
+
+
 def _folder(work: Path, target: Path) -> None:
     target.mkdir()
     (target / "keep.txt").write_bytes(OUTSIDE)
@@ -173,6 +180,7 @@ HAZARDS = {
     "hardlink-to-outside": (_hardlink, "has 2 hard links"),
     "fifo": (_fifo, "is a FIFO, not a regular file; refusing to open it"),
     "socket": (_socket, "is a socket, not a regular file"),
+    "device": (_device, "is a device, not a regular file; refusing to open it"),
     "folder-in-the-way": (_folder, "is a folder, where a file is to be written"),
 }
 
@@ -190,6 +198,8 @@ def _still_there(work: Path, hazard: str, target: Path) -> None:
         assert stat.S_ISFIFO(st.st_mode)
     elif hazard == "socket":
         assert stat.S_ISSOCK(st.st_mode)
+    elif hazard == "device":
+        assert stat.S_ISCHR(st.st_mode) and st.st_rdev == os.makedev(1, 3)
     else:
         assert stat.S_ISDIR(st.st_mode) and os.listdir(target) == ["keep.txt"]
         assert (target / "keep.txt").read_bytes() == OUTSIDE
@@ -335,7 +345,7 @@ def test_no_command_overwrites_one_of_its_inputs_whatever_its_name(work, capsys,
     protected = make(work)
     before = _tree(work, work / "__none__")
     stats = {p: os.lstat(p) for p in [*(work / "out").rglob("*"), protected]}
-    _one_line(capsys, main(list(argv)), 2, "an input file of this run; choose another output folder")
+    _one_line(capsys, main(list(argv)), 2, "would overwrite an input file of this run (", "); choose another output folder")
     assert _tree(work, work / "__none__") == before            # the input and everything else unchanged
     for p, st in stats.items():
         now = os.lstat(p)

@@ -276,8 +276,8 @@ def check_not_input(target: str | Path, protect: Iterable[str | Path], field: st
     for p in protect:
         p_path, p_id = _identity(Path(p))
         if (t_path is not None and t_path == p_path) or (t_id is not None and t_id == p_id):
-            raise InputError(f"{field}: writing {_shown(target)} would overwrite {_shown(p)}, an input file of this "
-                             f"run; choose another output folder")
+            raise InputError(f"{field}: writing {_shown(target)} would overwrite an input file of this run "
+                             f"({_shown(p)}); choose another output folder")
 
 
 def prepare_output_dir(path: Path, field: str = "--out", protect: Iterable[str | Path] = (),

@@ -169,10 +169,8 @@ def cmd_paper(args) -> int:
     from ..report.html import HtmlScenario, report_html
     from ..report.paper import (PAPER_TITLE, PaperRun, paper_figures, paper_report_markdown, raw_step_setup,
                                 save_figures)
-    from ..files import prepare_output_dir
+    from ..files import prepare_output_dir, write_output
     from ..scenario import run_setup
-
-    from ..files import write_output
 
     t0 = time.perf_counter()
     out: Path = args.out

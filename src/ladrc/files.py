@@ -63,8 +63,7 @@ def read_input_text(path: str | Path, field: str, max_bytes: int) -> str:
         reason = getattr(exc, "strerror", None) or str(exc)
         raise InputError(f"{field}: cannot read {shown} ({reason})") from None
     if not stat.S_ISREG(st.st_mode):
-        kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
-                else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "not a plain file")
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else _kind(st.st_mode)
         raise InputError(f"{field}: {shown} is {kind}, expected a regular file")
     if st.st_size > max_bytes:
         raise InputError(f"{field}: {shown} is {_mib(st.st_size)}, larger than the limit {_mib(max_bytes)}")
@@ -112,7 +111,7 @@ def _kind(mode: int) -> str | None:
         return "a device"
     if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
         return None
-    return "not a regular file"
+    return "a special file"
 
 
 def output_problem(path: str | Path) -> str | None:

@@ -60,11 +60,15 @@ def _csv_scenario(file: str) -> str:
 
 
 def _log_csv() -> str:
-    """A 6-joint log that ``read_log`` accepts (t, q_j, tau_j at the scenario's 1 ms)."""
-    t = np.arange(400) * 0.001
+    """A 6-joint log that ``read_log`` accepts (t, q_j, tau_j at the scenario's 1 ms), long enough for
+    the identification's window."""
+    t = np.arange(1500) * 0.001
     cols = [t] + [0.1 * np.sin((j + 1) * 3 * t) for j in range(6)] + [np.cos((j + 1) * 3 * t) for j in range(6)]
     head = "t," + ",".join(f"q_{j}" for j in range(1, 7)) + "," + ",".join(f"tau_{j}" for j in range(1, 7))
     return head + "\n" + "\n".join(",".join(repr(float(x)) for x in row) for row in np.column_stack(cols)) + "\n"
+
+
+LOG = _log_csv()
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +85,7 @@ def work(tmp_path, monkeypatch) -> Path:
     """A working folder (the current one) with a scenario, a study, a log and a file of the user's."""
     (tmp_path / "s.toml").write_text(SHORT)
     (tmp_path / "study.toml").write_text(SHORT + SWEEP)
-    (tmp_path / "log.csv").write_text(_log_csv())
+    (tmp_path / "log.csv").write_text(LOG)
     (tmp_path / "outside.txt").write_bytes(OUTSIDE)
     (tmp_path / "out").mkdir()
     monkeypatch.chdir(tmp_path)
@@ -319,7 +323,7 @@ INPUT_CASES = {
     "analyze:scenario-symlinked-as-stability_range.png": (("analyze", "s.toml", "--out", "out"),
                                                           _symlinked("s.toml", "out/stability_range.png")),
     "identify:log-named-identified.json": (("identify", "out/identified.json", "--scenario", "s.toml",
-                                            "--out", "out"), _place(_log_csv(), "out/identified.json")),
+                                            "--out", "out"), _place(LOG, "out/identified.json")),
     "identify:scenario-named-identified.toml": (("identify", "log.csv", "--scenario", "out/identified.toml",
                                                  "--out", "out"), _place(SHORT, "out/identified.toml")),
     "identify:log-hardlinked-as-identified.toml": (("identify", "log.csv", "--scenario", "s.toml", "--out", "out"),

@@ -534,6 +534,25 @@ def test_restart_replaces_a_damaged_results_table(work, capsys, recorded):
     assert _rows(work / "out") == good and (work / "out" / f"{RESULTS_FILE}.bak-1").is_file()
 
 
+def test_restart_sets_a_linked_results_file_aside_without_writing_through_it(work, capsys):
+    os.symlink(work / "outside.txt", work / "out" / RESULTS_FILE)
+    argv = ["sweep", "study.toml", "--out", "out", "--workers", "0", "--no-plots"]
+    _one_line(capsys, main(argv), 2, "results.sqlite: is a symbolic link", "--restart")
+    assert main([*argv, "--restart"]) == 0
+    assert os.readlink(work / "out" / f"{RESULTS_FILE}.bak-1") == str(work / "outside.txt")
+    assert (work / "outside.txt").read_bytes() == OUTSIDE and len(_rows(work / "out")) == 2 * 2 * 6
+
+
+def test_a_rerun_replaces_its_own_outputs(work, capsys):
+    argv = ["run", "s.toml", "--out", "out", "--no-plots"]
+    assert main(argv) == 0
+    before = {p.name: p.stat().st_ino for p in (work / "out").iterdir()}
+    assert main(argv) == 0
+    after = {p.name: p.stat().st_ino for p in (work / "out").iterdir()}
+    assert set(after) == set(before) and all(after[n] != before[n] for n in after)   # renamed into place
+    assert all(p.stat().st_nlink == 1 for p in (work / "out").iterdir())
+
+
 def test_the_corpus_is_large_enough():
     assert (len(CASES) + len(INPUT_CASES) + len(EMPTY_OUT) + len(OUT_ITSELF) * len(OUT_COMMANDS)
             + len(DAMAGED_ROWS) * 2) >= 80

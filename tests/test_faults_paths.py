@@ -99,6 +99,12 @@ def _tree(root: Path, skip: Path) -> dict[str, bytes]:
             if p.is_file() and not p.is_symlink() and skip not in p.parents and p != skip}
 
 
+def _entries(folder: Path) -> dict[str, tuple[int, int, int]]:
+    """Everything under ``folder`` (links and special files too, not followed): name -> (mode, size, mtime_ns)."""
+    return {str(p.relative_to(folder)): (st.st_mode, st.st_size, st.st_mtime_ns)
+            for p in folder.rglob("*") for st in [os.lstat(p)]}
+
+
 def _one_line(capsys, code: int, expected: int, *fragments: str) -> str:
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
@@ -229,13 +235,14 @@ def test_a_hazard_at_an_output_path_is_refused_with_one_line(work, capsys, reque
     path.parent.mkdir(parents=True, exist_ok=True)
     make, fragment = HAZARDS[hazard]
     make(work, path)
-    before = _tree(work, work / cmd.out)
+    before, inside = _tree(work, work / cmd.out), _entries(work / cmd.out)
     line = _one_line(capsys, main(list(cmd.argv)), 2, fragment, Path(target).name)
     if Path(target).name.startswith(RESULTS_FILE):
         assert "--restart" in line                       # the results database: set aside to start over
     _still_there(work, hazard, path)
     _no_temporary_files(work)
     assert _tree(work, work / cmd.out) == before        # nothing written outside the output folder
+    assert _entries(work / cmd.out) == inside            # nor in it: refused before any work
 
 
 # ---------------------------------------------------------------------------------------------- inputs

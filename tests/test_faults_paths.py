@@ -356,7 +356,8 @@ def test_no_command_overwrites_one_of_its_inputs_whatever_its_name(work, capsys,
     protected = make(work)
     before = _tree(work, work / "__none__")
     stats = {p: os.lstat(p) for p in [*(work / "out").rglob("*"), protected]}
-    _one_line(capsys, main(list(argv)), 2, "would overwrite an input file of this run (", "); choose another output folder")
+    _one_line(capsys, main(list(argv)), 2, "would overwrite an input file of this run (",
+              "); choose another output folder")
     assert _tree(work, work / "__none__") == before            # the input and everything else unchanged
     for p, st in stats.items():
         now = os.lstat(p)

@@ -276,7 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="simulate a scenario (a .toml path or a built-in name)")
     r.add_argument("scenario", metavar="SCENARIO")
-    r.add_argument("--out", type=output_path, default=None, metavar="DIR", help="output folder (default results/<name>/)")
+    r.add_argument("--out", type=output_path, default=None, metavar="DIR",
+                   help="output folder (default results/<name>/)")
     r.add_argument("--no-plots", action="store_true", help="write CSV and JSON only")
     r.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
     r.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)

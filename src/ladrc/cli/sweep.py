@@ -176,7 +176,8 @@ def add_parsers(sub) -> None:
                        "and record each one as it finishes in DIR/results.sqlite. Run again after an interruption: "
                        "only the missing samples run.")
     s.add_argument("study", metavar="STUDY", help="a study .toml path or a built-in study name")
-    s.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output folder (results, table, figures)")
+    s.add_argument("--out", type=output_path, required=True, metavar="DIR",
+                   help="output folder (results, table, figures)")
     s.add_argument("--workers", type=int, default=None, metavar="N",
                    help="default: no Dask, this process on one thread per core; 0: this process, one thread; "
                    "N >= 1: a local Dask cluster of N worker processes (at most the cores available); with "

@@ -273,13 +273,13 @@ def save_figures(figures: dict[str, Figure], out_dir: Path, dpi: int = 110,
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    from ..files import write_output
+
     paths = []
     for name, fig in figures.items():
         if progress is not None:
             progress(name)
-        path = out_dir / name
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
+        paths.append(write_output(out_dir / name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi)))
     return paths
 
 

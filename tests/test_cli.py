@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -14,6 +15,11 @@ import pytest
 from ladrc.cli.main import main
 
 from conftest import SHORT
+
+if sys.version_info >= (3, 11):
+    from tomllib import loads as _toml_loads
+else:  # pragma: no cover
+    from tomli import loads as _toml_loads
 
 
 def _ladrc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -127,6 +133,37 @@ def test_scenarios_show_version(tmp_path, capsys):
     assert main(["run", str(tmp_path / "copy.toml"), "--out", str(tmp_path / "o"), "--no-plots"]) in (0,)
     r = _ladrc("--version", cwd=tmp_path)
     assert r.returncode == 0 and r.stdout.startswith("ladrc ")
+
+
+def test_scenarios_lists_and_show_prints_the_builtin_studies(capsys):
+    from ladrc.studies.sweep import builtin_study_names
+
+    assert main(["scenarios"]) == 0
+    listing = capsys.readouterr().out
+    studies = builtin_study_names()
+    assert "paper-tracking-robustness" in studies
+    for name in studies:
+        line = next(x for x in listing.splitlines() if x.split()[:1] == [name])
+        assert "samples of paper-tracking" in line and "robot.payload_mass" in line
+        assert main(["show", name]) == 0
+        shown = capsys.readouterr().out
+        assert _toml_loads(shown)["sweep"]["scenario"] == "paper-tracking"  # the study file, as shipped
+    assert main(["show", "no-such-study"]) == 2
+    err = capsys.readouterr().err
+    assert "paper-tracking-robustness" in err and "paper-tracking-bare" in err and "Traceback" not in err
+
+
+def test_help_of_every_subcommand_formats_its_percent_signs():
+    # argparse %-formats help= strings but not description=: a "%%" in a description reached users
+    from ladrc.cli.main import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    texts = {"ladrc": parser.format_help()} | {name: p.format_help() for name, p in sub.choices.items()}
+    assert {"run", "paper", "scenarios", "show", "identify", "sweep", "tune"} <= set(texts)
+    for name, text in texts.items():
+        assert "%%" not in text, name
+    assert "95 % intervals" in " ".join(texts["identify"].split())
 
 
 def test_help_lists_commands(tmp_path):

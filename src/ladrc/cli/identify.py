@@ -147,7 +147,7 @@ def add_parser(sub) -> None:
                        "or write an excitation scenario (--excite)",
                        description="From a CSV log with columns t, q_j, tau_j (this toolkit's CSV, or a user's), "
                        "estimate per excited joint the input gain b, viscous and Coulomb friction, the gravity "
-                       "offset the model does not give and the delay in whole samples, with 95 %% intervals; write a "
+                       "offset the model does not give and the delay in whole samples, with 95 % intervals; write a "
                        "scenario fragment and print the stable b/b0 interval of the scenario's controllers. "
                        "With --excite S.toml, write an excitation scenario whose log identifies well "
                        "(docs/identify.md).")

@@ -218,16 +218,33 @@ def cmd_paper(args) -> int:
 
 def cmd_scenarios(args) -> int:
     from ..scenario import builtin_names, load_scenario
+    from ..studies.sweep import builtin_study_names, load_study
 
-    for name in builtin_names():
-        print(f"{name:<20} {load_scenario(name).scenario.description}")
+    scenarios, studies = builtin_names(), builtin_study_names()
+    width = max(map(len, scenarios + studies))
+    print("built-in scenarios (ladrc run NAME; ladrc show NAME prints one):")
+    for name in scenarios:
+        print(f"  {name:<{width}}  {load_scenario(name).scenario.description}")
+    print("built-in studies (ladrc sweep NAME; ladrc show NAME prints one):")
+    for name in studies:
+        st = load_study(name)
+        varied = ", ".join(p.key for p in st.parameters)
+        print(f"  {name:<{width}}  {st.total} samples of {st.name}, {', '.join(st.controllers)}; varies {varied}")
     return EXIT_OK
 
 
 def cmd_show(args) -> int:
-    from ..scenario import builtin_text
+    from ..scenario import builtin_names, builtin_text
+    from ..scenario.schema import short_repr
+    from ..studies.sweep import builtin_study_names, builtin_study_text
 
-    sys.stdout.write(builtin_text(args.name))
+    if args.name in builtin_names():
+        sys.stdout.write(builtin_text(args.name))
+    elif args.name in builtin_study_names():
+        sys.stdout.write(builtin_study_text(args.name))
+    else:
+        raise InputError(f"show: unknown built-in {short_repr(args.name)} (scenarios: {', '.join(builtin_names())}; "
+                         f"studies: {', '.join(builtin_study_names())})")
     return EXIT_OK
 
 
@@ -273,9 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--decimate", type=_positive_int, default=1, metavar="N",
                     help="log every N-th sample (default 1)")
     pp.set_defaults(func=cmd_paper)
-    s = sub.add_parser("scenarios", help="list the built-in scenarios")
+    s = sub.add_parser("scenarios", help="list the built-in scenarios and studies")
     s.set_defaults(func=cmd_scenarios)
-    sh = sub.add_parser("show", help="print a built-in scenario (to copy and edit)")
+    sh = sub.add_parser("show", help="print a built-in scenario or study (to copy and edit)")
     sh.add_argument("name", metavar="NAME")
     sh.set_defaults(func=cmd_show)
     from .bench import add_parser as add_bench_parser

@@ -4,6 +4,7 @@ truth; the excitation stays within its limits; the command's outputs and errors.
 
 from __future__ import annotations
 
+import io
 import json
 import sys
 import textwrap
@@ -69,6 +70,13 @@ ARM = textwrap.dedent("""
 NOISY = {"rotor": SensorSpec(2**16, 1e-5, 2, 3), "arm": SensorSpec(2**16, 1e-5, 1, 5)}
 
 
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal (tqdm draws its bar only there)."""
+
+    def isatty(self) -> bool:
+        return True
+
+
 @pytest.fixture(scope="module")
 def excited(tmp_path_factory):
     """Per case: the setup, the excitation run of joint 1 and the truth (b = 1/D_11 with the others held,
@@ -90,8 +98,15 @@ def excited(tmp_path_factory):
 @pytest.mark.parametrize("case", ["rotor", "arm"])
 def test_noiseless_log_recovers_b_and_friction_within_half_a_percent(excited, case):
     setup, _, result, (b, fv, fc), _ = excited[case]
+    told = []
     e = identify_joint(measured_log(result, SensorSpec()), 0, setup.robot,
-                       friction_smoothing=setup.plant.drives.friction_smoothing)
+                       friction_smoothing=setup.plant.drives.friction_smoothing,
+                       progress=lambda stage, frac: told.append((stage, frac)))
+    stages = [stage for stage, _ in told]
+    fracs = [frac for _, frac in told]
+    assert stages[0] == "model torque" and stages[-1] == "done" and "bootstrap" in stages
+    assert [x for x in stages if x.startswith("delay ")] == [f"delay {d}/10" for d in range(11)]
+    assert fracs[0] == 0.0 and fracs[-1] == 1.0 and fracs == sorted(fracs)
     assert e.delay_samples == 0
     assert e.b == pytest.approx(b, rel=5e-3)
     assert e.viscous_friction == pytest.approx(fv, rel=5e-3)
@@ -139,13 +154,19 @@ def test_stable_ratio_interval_brackets_one_and_shrinks_with_delay():
     assert r3[1] < r0[1]
 
 
-def test_identify_command_json_fragment_and_b0_interval(excited, tmp_path, capsys):
+def test_identify_command_json_fragment_and_b0_interval_with_progress(excited, tmp_path, capsys, monkeypatch):
     setup, _, result, (b, fv, fc), scen = excited["rotor"]
     log = tmp_path / "rotor_log.csv"
     write_log(log, measured_log(result, NOISY["rotor"]))
     out = tmp_path / "id"
+    tty = _Terminal()  # the progress bar shows on a terminal only
+    monkeypatch.setattr(sys, "stderr", tty)
     assert main(["identify", str(log), "--scenario", str(scen), "--out", str(out), "--json"]) == 0
     text = capsys.readouterr().out
+    bar = tty.getvalue()
+    for stage in ("identify: reading LOG", "identify: joint 1, model torque", "identify: joint 1, delay 10/10",
+                  "identify: joint 1, bootstrap", "identify: LADRC: stable b/b0 interval, joint 1"):
+        assert stage in bar, stage
     data = json.loads(text.strip().splitlines()[-1])
     assert list(data) == ["joints"] and list(data["joints"]) == ["1"]
     j1 = data["joints"]["1"]
@@ -169,11 +190,14 @@ def test_identify_command_json_fragment_and_b0_interval(excited, tmp_path, capsy
     assert build(load_scenario(merged)).sensor.delay_samples == 2
 
 
-def test_identify_command_excite_writes_a_runnable_scenario(excited, tmp_path, capsys):
+def test_identify_command_excite_writes_a_runnable_scenario(excited, tmp_path, capsys, monkeypatch):
     *_, scen = excited["rotor"]
     out = tmp_path / "exc"
+    tty = _Terminal()
+    monkeypatch.setattr(sys, "stderr", tty)
     assert main(["identify", "--excite", str(scen), "--out", str(out), "--excite-duration", "2"]) == 0
     assert "peak torque" in capsys.readouterr().out
+    assert "identify --excite: run 1 of at most 4" in tty.getvalue()
     s = build(load_scenario(out / "excite.toml"))
     assert list(s.scenario.controllers) == ["EXCITE"] and s.scenario.duration == 2.0
 

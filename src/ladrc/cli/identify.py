@@ -30,6 +30,42 @@ def _joint_list(text: str | None, n: int | None = None) -> list[int] | None:
     return joints
 
 
+class _Stages:
+    """One progress bar on stderr over a command's stages (tqdm; none when stderr is not a terminal).
+
+    ``total`` and ``at``'s ``done`` are in work units (``cmd_identify``: reading the log is one, each
+    joint's identification one, each controller's stable intervals one: about equal times on the
+    paper arm's excitation log)."""
+
+    def __init__(self, label: str, total: float) -> None:
+        from tqdm import tqdm
+
+        self.label = label
+        self._stage: str | None = None
+        self._bar = tqdm(total=total, desc=label, disable=None, file=sys.stderr, leave=False,
+                         bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+
+    def retotal(self, total: float) -> None:
+        self._bar.total = total
+
+    def at(self, done: float, stage: str) -> None:
+        """Move the bar to ``done`` units, naming the ``stage`` (shown at once when it changes)."""
+        if stage != self._stage:
+            self._stage = stage
+            self._bar.set_description(f"{self.label}: {stage}", refresh=False)
+            self._bar.n = max(self._bar.n, done)
+            self._bar.refresh()
+        else:
+            self._bar.update(max(0.0, done - self._bar.n))
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+def _note(msg: str) -> None:
+    print(f"ladrc: {msg}", file=sys.stderr, flush=True)
+
+
 def _fmt_ci(ci) -> str:
     return f"[{ci[0]:.5g}, {ci[1]:.5g}]"
 
@@ -48,8 +84,17 @@ def cmd_identify(args) -> int:
             raise InputError("--excite: give the scenario to excite alone (no LOG, no --scenario)")
         setup = build(load_scenario(args.excite))
         out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "excite"
-        path, ex = excitation_scenario(setup, out, _joint_list(args.joints, setup.n), args.excite_duration,
-                                       args.amplitude, args.f0, args.f1)
+        joints = _joint_list(args.joints, setup.n)
+        from ..compiled.engine import jit_is_cached, load_aot
+
+        if load_aot() is None and not jit_is_cached():  # what the excitation's runs load (engine.kernels)
+            _note("compiling the simulation kernel with Numba (first run only; cached afterwards)...")
+        bar = _Stages("identify --excite", 1.0)
+        try:
+            path, ex = excitation_scenario(setup, out, joints, args.excite_duration, args.amplitude, args.f0,
+                                           args.f1, progress=lambda stage, frac: bar.at(frac, stage))
+        finally:
+            bar.close()
         print(f"wrote {path} and {out / 'excite_reference.csv'}: joints {ex.joints} one after another, "
               f"{ex.duration:g} s each, chirp {ex.f0:g}-{ex.f1:g} Hz, LADRC-FF at {ex.f_ctrl:g} Hz")
         for j in ex.joints:
@@ -65,15 +110,34 @@ def cmd_identify(args) -> int:
     if args.log is None or args.scenario is None:
         raise InputError("identify: give LOG.csv and --scenario S.toml (or --excite S.toml)")
     setup = build(load_scenario(args.scenario))
-    log = read_log(args.log)
-    if log.n != setup.n:
-        raise InputError(f"LOG: {args.log} has {log.n} joints, the scenario's robot {setup.n}")
-    joints = _joint_list(args.joints, setup.n)
-    joints = [j - 1 for j in joints] if joints is not None else excited_joints(log)
-    if not joints:
-        raise InputError(f"LOG: no joint of {args.log} moves enough to be identified")
-    eps = float(setup.plant.drives.friction_smoothing)
-    est = {j: identify_joint(log, j, setup.robot, args.window, args.max_delay, friction_smoothing=eps) for j in joints}
+    controllers = setup.scenario.controllers
+    bar = _Stages("identify", 1 + setup.n + len(controllers))
+    try:
+        bar.at(0, "reading LOG")
+        log = read_log(args.log)
+        if log.n != setup.n:
+            raise InputError(f"LOG: {args.log} has {log.n} joints, the scenario's robot {setup.n}")
+        joints = _joint_list(args.joints, setup.n)
+        joints = [j - 1 for j in joints] if joints is not None else excited_joints(log)
+        if not joints:
+            raise InputError(f"LOG: no joint of {args.log} moves enough to be identified")
+        bar.retotal(1 + len(joints) + len(controllers))
+        eps = float(setup.plant.drives.friction_smoothing)
+        est = {}
+        for k, j in enumerate(joints):
+            est[j] = identify_joint(log, j, setup.robot, args.window, args.max_delay, friction_smoothing=eps,
+                                    progress=lambda stage, frac, k=k, j=j: bar.at(1 + k + frac, f"joint {j + 1}, {stage}"))
+        intervals = {}  # (controller, joint): (b0, stable b/b0 interval or None)
+        for c, (name, spec) in enumerate(controllers.items()):
+            ctrl = setup.make_controller(name)
+            css = joint_ss(ctrl)
+            for k, (j, e) in enumerate(est.items()):
+                bar.at(1 + len(joints) + c + k / len(est), f"{name}: stable b/b0 interval, joint {j + 1}")
+                b0 = float(ctrl.b0[j]) if spec.type == "ladrc" else e.b
+                intervals[name, j] = (b0, stable_ratio_interval(css[j], b0, e.viscous_friction, e.delay_samples,
+                                                                setup.scenario.sample_time))
+    finally:
+        bar.close()
     from ..robot.dynamics import inverse_inertia_diagonal
 
     b_model = inverse_inertia_diagonal(setup.robot, setup.q0)
@@ -90,12 +154,9 @@ def cmd_identify(args) -> int:
     if h != log.sample_time and not math.isclose(h, log.sample_time, rel_tol=1e-6):
         print(f"  note: the log's sample time {log.sample_time:g} s differs from the scenario's {h:g} s: "
               f"the delay is in the log's samples")
-    for name, spec in setup.scenario.controllers.items():
-        ctrl = setup.make_controller(name)
-        css = joint_ss(ctrl)
+    for name, spec in controllers.items():
         for j, e in est.items():
-            b0 = float(ctrl.b0[j]) if spec.type == "ladrc" else e.b
-            rng = stable_ratio_interval(css[j], b0, e.viscous_friction, e.delay_samples, h)
+            b0, rng = intervals[name, j]
             r = e.b / b0
             where = ("unstable even at b = b0" if rng is None else
                      f"stable for b/b0 in [{rng[0]:.4g}, {rng[1]:.4g}]; the estimate b/b0 = {r:.4g} is "

@@ -43,6 +43,7 @@ so the textbook ``σ²(AᵀA)⁻¹`` would be too narrow.
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -279,7 +280,8 @@ def _solve(A: np.ndarray, y: np.ndarray, Z: np.ndarray | None) -> np.ndarray:
 
 
 def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_delay: int = DEFAULT_MAX_DELAY,
-                   friction_smoothing: float | None = None, seed: int = 0) -> JointEstimate:
+                   friction_smoothing: float | None = None, seed: int = 0,
+                   progress: Callable[[str, float], None] | None = None) -> JointEstimate:
     """Identify joint ``j`` (0-based) from ``log`` (see the module docstring).
 
     Parameters
@@ -298,6 +300,10 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
         default: the plain sign.
     seed : int
         Seed of the bootstrap.
+    progress : callable(stage, fraction), optional
+        Told as the work goes: ``stage`` one of ``"model torque"``, ``"delay d/max_delay"``,
+        ``"bootstrap"``, ``"done"``; ``fraction`` of this joint's work done, 0 to 1, non-decreasing
+        (weights from a measured run: the model torque 20 %, the delay search 60 %, the bootstrap 20 %).
 
     Raises
     ------
@@ -314,16 +320,20 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     N = log.t.size
     if N - max_delay < 4 * window + MIN_SAMPLES:
         raise InputError(f"LOG: {N} samples are too few for a {window}-sample window and {max_delay} samples of delay")
+    tell = progress if progress is not None else (lambda stage, fraction: None)
+    tell("model torque", 0.0)
     # The model's torque is a function of the angle's path: computed once on the logged angle, then
     # shifted with it for each trial delay.
     other_all = None if robot is None else coupling_torque(robot, log.q, h, j, window)
     residuals = np.full(max_delay + 1, np.inf)
     for d in range(max_delay + 1):  # q_log(k + d) is the angle the torque tau(k) moved
+        tell(f"delay {d}/{max_delay}", 0.2 + 0.6 * d / (max_delay + 1))
         other = None if other_all is None else other_all[d:]
         A, y, _ = _regression(log.q[d:], log.tau[:N - d], other, j, h, window, friction_smoothing)
         r = y - A @ _solve(A, y, None)
         residuals[d] = float(np.sqrt(np.mean(r**2)))
     d = int(np.argmin(residuals))
+    tell("bootstrap", 0.8)
     A, y, Z = _regression(log.q[d:], log.tau[:N - d], None if other_all is None else other_all[d:], j, h, window,
                           friction_smoothing, None if log.q_ref is None else log.q_ref[:N - d])
     theta = _solve(A, y, Z)
@@ -334,6 +344,8 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     boots = np.empty((BOOTSTRAP_SAMPLES, 4))
     nblocks = max(1, m // block)
     for i in range(BOOTSTRAP_SAMPLES):
+        if i % 40 == 0:
+            tell("bootstrap", 0.8 + 0.2 * i / BOOTSTRAP_SAMPLES)
         idx = (rng.integers(0, m - block + 1, nblocks)[:, None] + np.arange(block)).reshape(-1)
         boots[i] = _solve(A[idx], y[idx], None if Z is None else Z[idx])
     J, fv, fc, g = (float(x) for x in theta)
@@ -342,6 +354,7 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     pct = lambda x: (float(np.percentile(x, 2.5)), float(np.percentile(x, 97.5)))  # noqa: E731
     ci = {"b": pct(bb), "viscous_friction": pct(boots[:, 1]), "coulomb_friction": pct(boots[:, 2]),
           "gravity_offset": pct(boots[:, 3])}
+    tell("done", 1.0)
     return JointEstimate(j + 1, 1.0 / J, fv, fc, g, d, ci, m, rms, residuals)
 
 

@@ -30,6 +30,7 @@ stroke may end between 80 % and 100 % of its limit: the command says so).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,8 +100,8 @@ def chirp_table(q0: np.ndarray, joints: list[int], amplitude: np.ndarray, durati
 
 
 def excitation_scenario(setup, out: Path, joints: list[int] | None = None, duration: float = 20.0,
-                        amplitude: float = 1.0, f0: float = 0.1, f1: float = 8.0, f_ctrl: float | None = None
-                        ) -> tuple[Path, Excitation]:
+                        amplitude: float = 1.0, f0: float = 0.1, f1: float = 8.0, f_ctrl: float | None = None,
+                        progress: Callable[[str, float], None] | None = None) -> tuple[Path, Excitation]:
     """Write ``out/excite.toml`` and ``out/excite_reference.csv`` (see the module docstring).
 
     Parameters
@@ -115,6 +116,9 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     amplitude : float, rad
     f0, f1 : float, Hz
     f_ctrl : float, Hz, optional (default ``f1/2``)
+    progress : callable(stage, fraction), optional
+        Told before each simulated round (``stage`` ``"run k of at most MAX_ROUNDS"``, ``fraction``
+        ``(k - 1)/MAX_ROUNDS``) and at the end (``"done"``, 1).
 
     Returns
     -------
@@ -170,7 +174,9 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
                                          "feedforward": True, "b0": "model"}}
     path = out / "excite.toml"
     peak = np.zeros(n)
-    for _ in range(MAX_ROUNDS):
+    for k in range(MAX_ROUNDS):
+        if progress is not None:
+            progress(f"run {k + 1} of at most {MAX_ROUNDS}", k / MAX_ROUNDS)
         t, q = chirp_table(q0, joints, amp, duration, f0, f1, h, a_max, v_max)
         header = "t," + ",".join(f"q_{j}" for j in range(1, n + 1))
         np.savetxt(ref_path, np.column_stack([t, q]), delimiter=",", header=header, comments="", fmt="%.17g")
@@ -190,4 +196,6 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
             break
         amp = np.where(over > 1.0, amp / over, amp)
         a_max = np.where(over > 1.0, a_max / over, a_max)
+    if progress is not None:
+        progress("done", 1.0)
     return path, Excitation(joints, amp, a_max, float(duration), f0, f1, f_ctrl, peak, limit)

@@ -511,7 +511,7 @@ def test_kernel_takes_one_named_structure_per_concern():
 
 
 @pytest.mark.slow
-def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory):
+def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path, monkeypatch):
     import shutil
 
     pytest.importorskip("numba.pycc")
@@ -519,12 +519,17 @@ def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory
         pytest.skip("no C compiler")
     from ladrc.compiled import engine
 
-    folder = tmp_path_factory.mktemp("aot") / "module"
-    aot = engine._load_module(engine.build_aot(folder))
+    # The module `ladrc run` builds and loads (ensure_aot), in the session's cache: built here unless a
+    # run before this test (or an earlier session, same sources: the folder is keyed on them) built it.
+    monkeypatch.setenv("LADRC_AOT", "1")
+    notes = []
+    aot = engine.ensure_aot(notes.append)
+    assert aot.source == "aot", notes
+    assert engine.load_aot() is not None and engine.aot_dir().is_relative_to(engine.cache_root())
     jit = engine.jit_kernels()
     for measure in ("motor", "motor+torque"):  # one channel; two channels and the low-pass
         text = HARDWARE.format(side="motor", measure=measure, extra=BLEND_KEYS.get(measure, ""))
-        _aot_matches_jit(build(load_scenario_text(text, "hardware", folder.parent)), jit, aot)
+        _aot_matches_jit(build(load_scenario_text(text, "hardware", tmp_path)), jit, aot)
 
 
 def _aot_matches_jit(setup, jit, aot):
@@ -637,16 +642,25 @@ def test_jit_cache_lives_in_the_keyed_folder():
 @pytest.mark.slow
 def test_an_edit_to_a_dependency_is_not_hidden_by_the_jit_cache(tmp_path):
     """Numba's own cache checks only the file of the compiled function: edit ``compiled/dynamics.py``
-    (gravity's sign in the ABA) in a copy of the package, keep the JIT cache, run again."""
+    (gravity's sign in the ABA) in a copy of the package, keep the JIT cache, run again.
+
+    One compile, not two: the copy (same sources, same time stamps) starts from this session's JIT
+    cache when it has one, so the first run loads the kernel; it compiles when the cache is cold.
+    Either way the first run leaves a valid cache of the unedited kernel for the second to reuse
+    wrongly."""
     import os
     import shutil
     import subprocess
     import sys
 
     import ladrc
+    from ladrc.compiled import engine
 
     pkg = tmp_path / "src" / "ladrc"
     shutil.copytree(Path(ladrc.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    assert engine.cache_key(pkg) == engine.cache_key()  # the copy's JIT cache is this session's folder name
+    if engine.jit_cache_dir().is_dir():
+        shutil.copytree(engine.jit_cache_dir(), tmp_path / "cache" / engine.jit_cache_dir().name)
     code = ("import numpy as np; from ladrc import build, load_scenario; from ladrc.compiled import simulate_compiled;"
             "s = build(load_scenario('paper-tracking')); c = s.make_controller('PID');"
             "r = simulate_compiled(s.plant, c, s.reference, s.disturbance, s.q0, s.v0, 0.2); print(repr(r.q[-1, 1]))")

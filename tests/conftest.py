@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 import textwrap
 from pathlib import Path
@@ -11,11 +12,27 @@ import pytest
 
 
 def pytest_configure(config) -> None:
-    """Compiled kernels (JIT cache, ahead-of-time module) go to a temporary folder, never to the
-    user's ``~/.cache/ladrc``, unless ``LADRC_CACHE_DIR`` is set (CI may keep one between runs).
-    Set here, before any test module imports the compiled engine (its cache folder is fixed then)."""
-    if not os.environ.get("LADRC_CACHE_DIR"):
+    """Compiled kernels (JIT cache, ahead-of-time module) go to pytest's cache folder of this checkout
+    (``.pytest_cache/d/ladrc-kernels``), never to the user's ``~/.cache/ladrc``: the first run in a
+    checkout compiles them (about a minute), later runs load them. The folders are keyed on every
+    source the kernels depend on (``ladrc.compiled.engine.cache_key``), so an edit compiles afresh;
+    the keys of other versions are removed. ``LADRC_CACHE_DIR`` overrides the folder; without
+    pytest's cache (``-p no:cacheprovider``) it is a temporary one. Set here, before any test module
+    imports the compiled engine (its cache folder is fixed then)."""
+    if os.environ.get("LADRC_CACHE_DIR"):
+        return
+    cache = getattr(config, "cache", None)
+    if cache is None:
         os.environ["LADRC_CACHE_DIR"] = tempfile.mkdtemp(prefix="ladrc-test-cache-")
+        return
+    folder = Path(cache.mkdir("ladrc-kernels"))
+    os.environ["LADRC_CACHE_DIR"] = str(folder)
+    from ladrc.compiled.engine import cache_key
+
+    key = cache_key()
+    for old in folder.glob("*-*"):  # jit-<key>, aot-<key> of other versions of the sources
+        if old.is_dir() and old.name.split("-", 1)[1] != key:
+            shutil.rmtree(old, ignore_errors=True)
 
 from ladrc.robot import Robot, load_builtin, load_urdf
 

@@ -182,12 +182,13 @@ def test_paper_tracking_full_20_s_agrees_to_1e9_rad(tracking):
     _assert_same_run(rp, rc)
 
 
+@pytest.mark.slow
 def test_paper_tracking_every_controller_agrees(tracking):
     for rp, rc in _scenario_runs(tracking, duration=3.0):
         _assert_same_run(rp, rc)
 
 
-@pytest.mark.parametrize("name", ["paper-disturbance", "paper-experiment"])
+@pytest.mark.parametrize("name", ["paper-disturbance", pytest.param("paper-experiment", marks=pytest.mark.slow)])
 def test_other_paper_scenarios_agree(name):
     setup = build(load_scenario(name))
     for rp, rc in _scenario_runs(setup, duration=1.5):
@@ -361,13 +362,16 @@ def test_divergence_has_the_same_message_time_joint_and_rows():
 
 @pytest.mark.slow
 def test_same_inputs_give_bit_identical_results(tracking):
-    a, b = (simulate_batch(setup_cases(tracking), workers=w) for w in (1, 2))
+    duration = 4.0  # of the 20 s: a thread-order dependence would show in the first samples already
+    cases = [replace(c, duration=duration) for c in setup_cases(tracking)]
+    a, b = (simulate_batch(cases, workers=w) for w in (1, 2))
+    assert a[0].t[-1] == duration
     for ra, rb in zip(a, b):
         for name in FIELDS:
             x, y = getattr(ra, name), getattr(rb, name)
             assert (x is None and y is None) or np.array_equal(x, y), name
     alone = simulate_compiled(tracking.plant, tracking.make_controller("PID"), tracking.reference,
-                              tracking.disturbance, tracking.q0, tracking.v0, tracking.scenario.duration,
+                              tracking.disturbance, tracking.q0, tracking.v0, duration,
                               tracking.scenario.sample_time, name="PID", reference_kind="sine")
     assert np.array_equal(alone.q, a[2].q) and np.array_equal(alone.tau, a[2].tau)
 

@@ -124,6 +124,7 @@ def test_parquet_is_smaller_than_csv_for_a_result_table(tmp_path, short_scenario
     assert (tmp_path / "r.parquet").stat().st_size < 0.6 * (tmp_path / "r.csv").stat().st_size
 
 
+@pytest.mark.slow
 def test_the_reference_engine_writes_its_files_without_numba(tmp_path, short_scenario):
     code = ("import sys; from ladrc.scenario import build, load_scenario, run_setup; "
             f"rs = run_setup(build(load_scenario({str(short_scenario)!r})), engine='pinocchio'); "

@@ -114,7 +114,7 @@ def test_noiseless_log_recovers_b_and_friction_within_half_a_percent(excited, ca
     assert e.ci95["b"][0] <= e.b <= e.ci95["b"][1]
 
 
-@pytest.mark.parametrize("case", ["rotor", "arm"])
+@pytest.mark.parametrize("case", ["rotor", pytest.param("arm", marks=pytest.mark.slow)])
 def test_quantized_noisy_delayed_log_recovers_b_3pc_friction_10pc_and_the_delay(excited, case, tmp_path):
     setup, _, result, (b, fv, fc), _ = excited[case]
     sensor = NOISY[case]
@@ -143,6 +143,7 @@ def test_excitation_stays_within_torque_and_position_limits(excited):
     assert excited_joints(measured_log(result, SensorSpec())) == [0]  # and only it moves
 
 
+@pytest.mark.slow
 def test_stable_ratio_interval_brackets_one_and_shrinks_with_delay():
     from ladrc import LADRC
     from ladrc.analysis.coupled import ladrc_joint_ss

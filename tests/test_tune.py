@@ -291,11 +291,14 @@ def _same_evaluation(a: Evaluation, b: Evaluation) -> bool:
             and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in arrays))
 
 
-@pytest.mark.parametrize("scenario,controller,options,skips", [
-    ("undamped", "LADRC", {}, True), ("undamped", "PID", {}, True), ("undamped", "PID", {"workers": 1}, True),
-    ("undamped", "LADRC", {"model": "gravity"}, True),
-    ("undamped", "LADRC", {"max_wo_h": 0.05}, False),  # on this arm no candidate is then linearly stable
-    ("paper-disturbance", "LADRC", {}, True),          # a tabulated (sine) disturbance
+@pytest.mark.parametrize("scenario,controller,options,skips", [  # 2-3 s each: one in the quick run
+    pytest.param("undamped", "LADRC", {}, True, marks=pytest.mark.slow),
+    pytest.param("undamped", "PID", {}, True, marks=pytest.mark.slow),
+    ("undamped", "PID", {"workers": 1}, True),
+    pytest.param("undamped", "LADRC", {"model": "gravity"}, True, marks=pytest.mark.slow),
+    pytest.param("undamped", "LADRC", {"max_wo_h": 0.05}, False,  # on this arm no candidate is then linearly stable
+                 marks=pytest.mark.slow),
+    pytest.param("paper-disturbance", "LADRC", {}, True, marks=pytest.mark.slow),  # a tabulated (sine) disturbance
     pytest.param("paper-experiment", "LADRC", {}, True, marks=pytest.mark.slow)])  # flexible, noise, delay
 def test_the_lazy_evaluation_finds_what_the_exhaustive_one_finds(undamped, scenario, controller, options, skips,
                                                                  monkeypatch):

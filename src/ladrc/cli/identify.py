@@ -34,8 +34,8 @@ class _Stages:
     """One progress bar on stderr over a command's stages (tqdm; none when stderr is not a terminal).
 
     ``total`` and ``at``'s ``done`` are in work units (``cmd_identify``: reading the log is one, each
-    joint's identification one, each controller's stable intervals one: about equal times on the
-    paper arm's excitation log)."""
+    joint's identification one, each controller's stable intervals one: times of the same order on
+    the paper arm's six-joint excitation log, measured)."""
 
     def __init__(self, label: str, total: float) -> None:
         from tqdm import tqdm

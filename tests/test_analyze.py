@@ -178,6 +178,7 @@ def test_analyze_setup_on_paper_tracking():
     assert table.count("\n") >= 7 and "observer poles" in table and "|C(-1)|" in table
 
 
+@pytest.mark.slow
 def test_cli_analyze_prints_the_table_writes_plots_and_ends_with_json(tmp_path, capsys):
     out = tmp_path / "analysis"
     assert main(["analyze", "paper-tracking", "--json", "--out", str(out)]) == 0

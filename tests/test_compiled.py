@@ -680,9 +680,14 @@ def test_an_edit_to_a_dependency_is_not_hidden_by_the_jit_cache(tmp_path):
     assert after != before
 
 
-@pytest.mark.parametrize("model, scheduled", [("gravity", False), ("inverse-dynamics", False), ("none", True),
-                                              ("gravity", True)])
-@pytest.mark.parametrize("arm_name", ["paper-arm", "arm7", "ur5-like"])
+_MODEL_CASES = [(m, s, a) for a in ("paper-arm", "arm7", "ur5-like")
+                for m, s in (("gravity", False), ("inverse-dynamics", False), ("none", True), ("gravity", True))]
+_QUICK_MODEL_CASES = {("gravity", False, "paper-arm"), ("inverse-dynamics", False, "arm7"), ("none", True, "ur5-like")}
+
+
+@pytest.mark.parametrize("model, scheduled, arm_name", [  # 1-2 s each: three in the quick run, one per arm
+    pytest.param(*c, id=f"{c[2]}-{c[0]}-{c[1]}", marks=() if c in _QUICK_MODEL_CASES else pytest.mark.slow)
+    for c in _MODEL_CASES])
 def test_model_aware_ladrc_agrees_between_the_engines(model, scheduled, arm_name):
     from ladrc.controllers import model_b0
     from ladrc.scenario.build import scaled_links

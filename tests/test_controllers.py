@@ -364,6 +364,7 @@ def test_controller_types_are_registered_once_with_distinct_codes():
         type_named("mpc")
 
 
+@pytest.mark.slow
 def test_the_adding_a_controller_type_example_in_the_docs_runs(tmp_path):
     """docs/controllers.md's worked example, run as written in a fresh process (it registers a type)."""
     import re
@@ -511,6 +512,7 @@ def test_scheduled_b0_is_the_inverse_inertia_diagonal_at_each_measured_q(paper_a
         LADRC(H, np.full(6, 10.0), 1.0, scheduled_b0=True)
 
 
+@pytest.mark.slow
 def test_bare_paper_arm_numbers_of_the_issue():
     """paper-tracking-bare, 20 s: the inverse-dynamics law within its bounds (measured 0.406 / 0.128 rad),
     and a 2 kg payload it does not know costs at most 1.25x (measured 1.11x)."""
@@ -529,7 +531,7 @@ def test_bare_paper_arm_numbers_of_the_issue():
     assert total(loaded["LADRC-ID"]) <= 1.25 * total(nominal["LADRC-ID"])
 
 
-@pytest.mark.parametrize("urdf, viscous", [("ur5_like.urdf", 0.5), ("arm7.urdf", None)])
+@pytest.mark.parametrize("urdf, viscous", [("ur5_like.urdf", 0.5), pytest.param("arm7.urdf", None, marks=pytest.mark.slow)])
 def test_inverse_dynamics_tracks_light_arms_where_the_decentralized_law_does_not(urdf, viscous):
     """0.3 sin(2t) on every joint from rest, 10 s at 1 kHz, wc = 10, wo = 50, feed-forward: with the arm's
     model every joint within 5 mrad rms (measured 3.1 and 3.0 mrad); the same gains without it, Σ > 1 rad."""

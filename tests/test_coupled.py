@@ -93,7 +93,7 @@ def _plant_step(plant, x, u, h, substeps=100):
     return np.concatenate([out[0], out[1], out[2][fi], out[3][fi]])
 
 
-@pytest.mark.parametrize("which", ["bare", "flexible"])
+@pytest.mark.parametrize("which", ["bare", pytest.param("flexible", marks=pytest.mark.slow)])
 def test_zoh_plant_is_the_finite_difference_of_the_simulators_own_integration(bare, which):
     setup = bare if which == "bare" else _flexible_no_coulomb()
     plant, n, h = setup.plant, setup.n, 1e-3
@@ -169,7 +169,8 @@ def _growth_rate(setup, name: str, seconds: float) -> float:
     return float(np.polyfit(t[half:], logs[half:], 1)[0])
 
 
-@pytest.mark.parametrize("which", ["bare", "flexible", "flexible-motor", "flexible-motor+torque"])
+@pytest.mark.parametrize("which", ["bare", pytest.param("flexible", marks=pytest.mark.slow), pytest.param("flexible-motor", marks=pytest.mark.slow),
+                                   pytest.param("flexible-motor+torque", marks=pytest.mark.slow)])
 def test_predicted_start_pose_eigenvalues_match_a_brute_force_simulation(bare, which):
     # "flexible": paper-experiment's own sensor (motor+link, the low-pass in series before LADRC)
     setup = bare if which == "bare" else _flexible_no_coulomb(which.partition("-")[2] or None)
@@ -212,6 +213,7 @@ def test_torque_noise_uses_the_encoder_step_and_noise():
     assert m.torque_noise == pytest.approx(m.noise_gain_nyquist * math.sqrt((2 * math.pi / 4096) ** 2 / 12 + 1e-8))
 
 
+@pytest.mark.slow
 def test_analyze_json_reports_the_coupled_loop_for_ladrc_and_pid(tmp_path, capsys):
     p = tmp_path / "bare.toml"
     p.write_text(BARE + '[controllers.PID]\ntype = "pid"\nkp = 20\nki = 1\nkd = 8\n')
@@ -414,7 +416,7 @@ def bare_paper():
     return build(load_scenario("paper-tracking-bare"))
 
 
-@pytest.mark.parametrize("name", ["LADRC-ID", "LADRC-G"])
+@pytest.mark.parametrize("name", ["LADRC-ID", pytest.param("LADRC-G", marks=pytest.mark.slow)])
 def test_model_aware_start_pose_prediction_matches_a_brute_force_simulation(bare_paper, name):
     """The predicted loop ``T^k z(0)`` against the real controller object on the linearized plant: equal
     trajectories (to the controller's second-order terms), so equal eigenvalues; LADRC-G's growth rate

@@ -155,6 +155,7 @@ def test_stable_ratio_interval_brackets_one_and_shrinks_with_delay():
     assert r3[1] < r0[1]
 
 
+@pytest.mark.slow
 def test_identify_command_json_fragment_and_b0_interval_with_progress(excited, tmp_path, capsys, monkeypatch):
     setup, _, result, (b, fv, fc), scen = excited["rotor"]
     log = tmp_path / "rotor_log.csv"

@@ -89,6 +89,7 @@ def load_scenario_from_dict(d: dict, folder: Path):
     return build(load_scenario(p))
 
 
+@pytest.mark.slow
 def test_an_optimum_on_a_hard_bound_is_reported(undamped):
     # A light arm without torque limits, tuned fast: the sampling bound wo·h stops wc, and says so.
     setup = build(load_scenario(undamped))

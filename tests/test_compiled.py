@@ -341,6 +341,7 @@ def test_a_robot_is_simulated_as_its_rigid_plant():
 # divergence, determinism, batches, fallbacks
 
 
+@pytest.mark.slow
 def test_divergence_has_the_same_message_time_joint_and_rows():
     robot = load_builtin("paper-arm")
     n, h = 6, 1e-3

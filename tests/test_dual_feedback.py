@@ -136,7 +136,7 @@ def test_motor_feedback_leaves_the_deflection_and_blending_removes_it(rotor_plan
         assert r.theta[-1, 0] - Q_REF == pytest.approx(-TAU_D / K, rel=1e-6)  # now the motor carries it
 
 
-@pytest.mark.parametrize("measure", ["motor+link", "motor+torque"])
+@pytest.mark.parametrize("measure", [pytest.param("motor+link", marks=pytest.mark.slow), "motor+torque"])
 def test_both_engines_agree_on_the_rotor(rotor_plant, measure):
     rc = _hold(rotor_plant, measure)
     rp = _hold(rotor_plant, measure, engine="pinocchio")

@@ -221,6 +221,7 @@ def test_pid_integral_is_frozen_while_saturated_toward_the_error(rotor):
     assert np.any(integral[end:] != 0.0)
 
 
+@pytest.mark.slow
 def test_pid_anti_windup_overshoots_less_than_an_unaware_clipped_pid(rotor):
     # The unaware PID goes on integrating while clipped: ~0.46 rad·s over its first 0.8 s at the limit,
     # i.e. ~9 N·m of integral torque, 45 times the limit, which only negative error can unwind. The

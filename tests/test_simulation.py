@@ -143,6 +143,7 @@ def ladrc_run(robot, **kw) -> SimulationResult:
     return simulate(robot, LADRC(H, WC, b0), StepReference(STEP), dist, Q0, V0, 0.5, H, name="LADRC", **kw)
 
 
+@pytest.mark.slow
 def test_simulation_is_deterministic(paper_arm):
     a = ladrc_run(paper_arm)
     b = ladrc_run(paper_arm)
@@ -474,7 +475,7 @@ def test_decimation_logs_every_nth_sample_of_the_same_run(paper_arm, engine, dec
                          decimate=bad)
 
 
-@pytest.mark.parametrize("engine", ["compiled", "pinocchio"])
+@pytest.mark.parametrize("engine", ["compiled", pytest.param("pinocchio", marks=pytest.mark.slow)])
 def test_divergence_carries_its_time_and_joint_as_data_also_when_decimated(paper_arm, engine):
     b0 = 0.1 * model_b0(paper_arm, Q0)
     runs = [simulate_any(paper_arm, LADRC(H, WC, b0), StepReference(STEP), zeros(6), Q0, np.zeros(6), 2.0,

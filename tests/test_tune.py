@@ -252,6 +252,7 @@ def test_tune_models_runs_the_same_search_per_model_and_keeps_the_best(undamped)
     assert compute_metrics(res).rms_error.sum() == pytest.approx(r.best_full.cost, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_tune_command_model_option(undamped, tmp_path, capsys):
     out = tmp_path / "tuned.toml"
     assert main(["tune", str(undamped), "--controller", "LADRC", "--model", "inverse-dynamics", "--passes", "1",

@@ -188,12 +188,13 @@ def test_paper_tracking_full_20_s_agrees_to_1e9_rad(tracking):
     _assert_same_run(rp, rc)
 
 
+@pytest.mark.slow
 def test_paper_tracking_every_controller_agrees(tracking):
     for rp, rc in _scenario_runs(tracking, duration=3.0):
         _assert_same_run(rp, rc)
 
 
-@pytest.mark.parametrize("name", ["paper-disturbance", "paper-experiment"])
+@pytest.mark.parametrize("name", ["paper-disturbance", pytest.param("paper-experiment", marks=pytest.mark.slow)])
 def test_other_paper_scenarios_agree(name):
     setup = build(load_scenario(name))
     for rp, rc in _scenario_runs(setup, duration=1.5):
@@ -346,6 +347,7 @@ def test_a_robot_is_simulated_as_its_rigid_plant():
 # divergence, determinism, batches, fallbacks
 
 
+@pytest.mark.slow
 def test_divergence_has_the_same_message_time_joint_and_rows():
     robot = load_builtin("paper-arm")
     n, h = 6, 1e-3
@@ -367,13 +369,16 @@ def test_divergence_has_the_same_message_time_joint_and_rows():
 
 @pytest.mark.slow
 def test_same_inputs_give_bit_identical_results(tracking):
-    a, b = (simulate_batch(setup_cases(tracking), workers=w) for w in (1, 2))
+    duration = 4.0  # of the 20 s: a thread-order dependence would show in the first samples already
+    cases = [replace(c, duration=duration) for c in setup_cases(tracking)]
+    a, b = (simulate_batch(cases, workers=w) for w in (1, 2))
+    assert a[0].t[-1] == duration
     for ra, rb in zip(a, b):
         for name in FIELDS:
             x, y = getattr(ra, name), getattr(rb, name)
             assert (x is None and y is None) or np.array_equal(x, y), name
     alone = simulate_compiled(tracking.plant, tracking.make_controller("PID"), tracking.reference,
-                              tracking.disturbance, tracking.q0, tracking.v0, tracking.scenario.duration,
+                              tracking.disturbance, tracking.q0, tracking.v0, duration,
                               tracking.scenario.sample_time, name="PID", reference_kind="sine")
     assert np.array_equal(alone.q, a[2].q) and np.array_equal(alone.tau, a[2].tau)
 
@@ -517,7 +522,7 @@ def test_kernel_takes_one_named_structure_per_concern():
 
 
 @pytest.mark.slow
-def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory):
+def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path, monkeypatch):
     import shutil
 
     pytest.importorskip("numba.pycc")
@@ -525,12 +530,17 @@ def test_ahead_of_time_module_gives_the_jit_results_bit_for_bit(tmp_path_factory
         pytest.skip("no C compiler")
     from ladrc.compiled import engine
 
-    folder = tmp_path_factory.mktemp("aot") / "module"
-    aot = engine._load_module(engine.build_aot(folder))
+    # The module `ladrc run` builds and loads (ensure_aot), in the session's cache: built here unless a
+    # run before this test (or an earlier session, same sources: the folder is keyed on them) built it.
+    monkeypatch.setenv("LADRC_AOT", "1")
+    notes = []
+    aot = engine.ensure_aot(notes.append)
+    assert aot.source == "aot", notes
+    assert engine.load_aot() is not None and engine.aot_dir().is_relative_to(engine.cache_root())
     jit = engine.jit_kernels()
     for measure in ("motor", "motor+torque"):  # one channel; two channels and the low-pass
         text = HARDWARE.format(side="motor", measure=measure, extra=BLEND_KEYS.get(measure, ""))
-        _aot_matches_jit(build(load_scenario_text(text, "hardware", folder.parent)), jit, aot)
+        _aot_matches_jit(build(load_scenario_text(text, "hardware", tmp_path)), jit, aot)
 
 
 def _aot_matches_jit(setup, jit, aot):
@@ -643,16 +653,25 @@ def test_jit_cache_lives_in_the_keyed_folder():
 @pytest.mark.slow
 def test_an_edit_to_a_dependency_is_not_hidden_by_the_jit_cache(tmp_path):
     """Numba's own cache checks only the file of the compiled function: edit ``compiled/dynamics.py``
-    (gravity's sign in the ABA) in a copy of the package, keep the JIT cache, run again."""
+    (gravity's sign in the ABA) in a copy of the package, keep the JIT cache, run again.
+
+    One compile, not two: the copy (same sources, same time stamps) starts from this session's JIT
+    cache when it has one, so the first run loads the kernel; it compiles when the cache is cold.
+    Either way the first run leaves a valid cache of the unedited kernel for the second to reuse
+    wrongly."""
     import os
     import shutil
     import subprocess
     import sys
 
     import ladrc
+    from ladrc.compiled import engine
 
     pkg = tmp_path / "src" / "ladrc"
     shutil.copytree(Path(ladrc.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    assert engine.cache_key(pkg) == engine.cache_key()  # the copy's JIT cache is this session's folder name
+    if engine.jit_cache_dir().is_dir():
+        shutil.copytree(engine.jit_cache_dir(), tmp_path / "cache" / engine.jit_cache_dir().name)
     code = ("import numpy as np; from ladrc import build, load_scenario; from ladrc.compiled import simulate_compiled;"
             "s = build(load_scenario('paper-tracking')); c = s.make_controller('PID');"
             "r = simulate_compiled(s.plant, c, s.reference, s.disturbance, s.q0, s.v0, 0.2); print(repr(r.q[-1, 1]))")
@@ -668,9 +687,14 @@ def test_an_edit_to_a_dependency_is_not_hidden_by_the_jit_cache(tmp_path):
     assert after != before
 
 
-@pytest.mark.parametrize("model, scheduled", [("gravity", False), ("inverse-dynamics", False), ("none", True),
-                                              ("gravity", True)])
-@pytest.mark.parametrize("arm_name", ["paper-arm", "arm7", "ur5-like"])
+_MODEL_CASES = [(m, s, a) for a in ("paper-arm", "arm7", "ur5-like")
+                for m, s in (("gravity", False), ("inverse-dynamics", False), ("none", True), ("gravity", True))]
+_QUICK_MODEL_CASES = {("gravity", False, "paper-arm"), ("inverse-dynamics", False, "arm7"), ("none", True, "ur5-like")}
+
+
+@pytest.mark.parametrize("model, scheduled, arm_name", [  # 1-2 s each: three in the quick run, one per arm
+    pytest.param(*c, id=f"{c[2]}-{c[0]}-{c[1]}", marks=() if c in _QUICK_MODEL_CASES else pytest.mark.slow)
+    for c in _MODEL_CASES])
 def test_model_aware_ladrc_agrees_between_the_engines(model, scheduled, arm_name):
     from ladrc.controllers import model_b0
     from ladrc.scenario.build import scaled_links

@@ -36,10 +36,9 @@ def _fmt_ci(ci) -> str:
 
 def cmd_identify(args) -> int:
     """Identify a log (or write an excitation scenario with ``--excite``)."""
-    import tomli_w
-
     from ..analysis.coupled import joint_ss
     from ..errors import InputError
+    from ..escaping import toml_comment, toml_document
     from ..identify import excitation_scenario, excited_joints, identify_joint, read_log, stable_ratio_interval
     from ..scenario import build, load_scenario
 
@@ -121,12 +120,12 @@ def cmd_identify(args) -> int:
             frag["controllers"][name] = {"b0": b0}
     if not frag["controllers"]:
         del frag["controllers"]
-    head = [f"# ladrc identify {args.log}: joints {[j + 1 for j in joints]} identified, the scenario's values elsewhere"]
+    head = [f"ladrc identify {args.log}: joints {[j + 1 for j in joints]} identified, the scenario's values elsewhere"]
     if len(delays) > 1:
-        head.append(f"# the joints' delays differ ({delays} samples): delay_samples is the largest")
-    head += [f"# joint {e.joint}: gravity offset the model does not give: {e.gravity_offset:.5g} N·m"
+        head.append(f"the joints' delays differ ({delays} samples): delay_samples is the largest")
+    head += [f"joint {e.joint}: gravity offset the model does not give: {e.gravity_offset:.5g} N·m"
              for e in est.values()]
-    (out / "identified.toml").write_text("\n".join(head) + "\n" + tomli_w.dumps(frag))
+    (out / "identified.toml").write_text("".join(toml_comment(h) + "\n" for h in head) + toml_document(frag))
     full = {"log": str(args.log), "scenario": setup.scenario.name,
             "joints": {str(e.joint): {**e.to_dict(), "gravity_offset": e.gravity_offset,
                                       "ci95_gravity_offset": list(e.ci95["gravity_offset"]), "samples": e.samples,

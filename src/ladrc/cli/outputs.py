@@ -5,9 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import tomli_w
-
 from ..analysis import METRIC_NAMES, Metrics, compute_metrics
+from ..escaping import toml_document
 from ..scenario import Setup
 from ..simulation import SimulationResult
 from ..simulation.csvio import TableFormat, write_table
@@ -38,7 +37,7 @@ def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
     written = []
     p = out_dir / "scenario.toml"
     p.write_text("# Resolved scenario: defaults filled, one value per joint, b0 evaluated.\n"
-                 + tomli_w.dumps(setup.resolved()))
+                 + toml_document(setup.resolved()))
     written.append(p)
     p = out_dir / "metrics.json"
     p.write_text(json.dumps(metrics_json(results, metrics), indent=2) + "\n")

@@ -50,11 +50,10 @@ def _metric_lines(label: str, m) -> list[str]:
 
 def cmd_tune(args) -> int:
     """Tune, write the tuned scenario, optionally check it."""
-    import tomli_w
-
     from ..compiled.engine import ensure_aot
     from ..controllers.ladrc import MODELS
     from ..errors import InputError
+    from ..escaping import toml_document
     from ..files import prepare_output_dir
     from ..scenario import build, load_scenario, run_setup
     from ..studies.tune import check_options, summary, tune, tune_models
@@ -85,7 +84,7 @@ def cmd_tune(args) -> int:
     finally:
         progress.close()
     head = summary(result)
-    out.write_text(head + tomli_w.dumps(result.tuned))
+    out.write_text(head + toml_document(result.tuned))
     sys.stdout.write(head)
     print(f"wrote {out} ({time.perf_counter() - t0:.1f} s)")
     if args.check:

@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..escaping import csv_header
 from ..files import MAX_CSV_BYTES, read_input_text
 
 #: Savitzky–Golay window of the regression's common filter, in seconds (rounded to an odd sample count).
@@ -142,7 +143,7 @@ def write_log(path: str | Path, log: Log) -> None:
     if log.q_ref is not None:
         names += [f"q_ref_{j}" for j in range(1, n + 1)]
         blocks.append(log.q_ref)
-    np.savetxt(path, np.hstack(blocks), delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    np.savetxt(path, np.hstack(blocks), delimiter=",", header=csv_header(names), comments="", fmt="%.17g")
 
 
 def measured_log(result, sensor) -> Log:

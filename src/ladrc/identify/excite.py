@@ -120,9 +120,8 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     -------
     (path of the scenario, Excitation)
     """
-    import tomli_w
-
     from ..compiled import setup_cases, simulate_batch
+    from ..escaping import csv_header, toml_document
     from ..robot.dynamics import gravity_torque, mass_matrix
     from ..scenario import build, load_scenario
 
@@ -172,9 +171,9 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     peak = np.zeros(n)
     for _ in range(MAX_ROUNDS):
         t, q = chirp_table(q0, joints, amp, duration, f0, f1, h, a_max, v_max)
-        header = "t," + ",".join(f"q_{j}" for j in range(1, n + 1))
+        header = csv_header(["t"] + [f"q_{j}" for j in range(1, n + 1)])
         np.savetxt(ref_path, np.column_stack([t, q]), delimiter=",", header=header, comments="", fmt="%.17g")
-        path.write_text("# ladrc identify --excite: run it, then identify its log\n" + tomli_w.dumps(data))
+        path.write_text("# ladrc identify --excite: run it, then identify its log\n" + toml_document(data))
         s = build(load_scenario(path))
         r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
         if r.diverged:

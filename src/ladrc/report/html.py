@@ -19,13 +19,15 @@ This module builds text; it writes no file.
 
 from __future__ import annotations
 
-import html
+import base64
+import functools
+import gzip
+import hashlib
 import json
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import markdown
 import numpy as np
 import pinocchio as pin
 import plotly.graph_objects as go
@@ -34,13 +36,14 @@ from plotly.offline import get_plotlyjs
 from plotly.subplots import make_subplots
 
 from ..analysis.metrics import SETTLING_BAND
+from ..escaping import html_attribute, html_text, markdown_html, plotly_text, script_json
 from ..robot.model import Robot
 from ..scenario import Setup
 from ..simulation import SimulationResult
 from .plots import robust_limits
 
 #: At most this many points per trace on the page (min/max per bucket; the CSVs keep every sample).
-DISPLAY_POINTS = 1600
+DISPLAY_POINTS = 1000
 
 #: Frames per second of simulated time in the 3D replay (the arm's pose is sampled at these times).
 ARM_FRAME_RATE = 25.0
@@ -216,22 +219,22 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
     fig.add_trace(_line(longest.t, longest.q_ref[:, j], "reference q_ref", REFERENCE_COLOR, "reference", show=True,
                         dash="dash", width=1.6, max_points=max_points, hover=ref_hover), row=1, col=1)
     limit = scenario.setup.torque_limit
-    for i, (name, r) in enumerate(results.items()):
-        c = _color(i)
-        fig.add_trace(_line(r.t, r.q[:, j], name, c, name, show=True, max_points=max_points,
+    for i, (key, r) in enumerate(results.items()):
+        c, name = _color(i), plotly_text(key)
+        fig.add_trace(_line(r.t, r.q[:, j], name, c, key, show=True, max_points=max_points,
                             hover=f"{name}<br>q = %{{y:.5g}} rad<extra></extra>"), row=1, col=1)
-        fig.add_trace(_line(r.t, np.abs(r.q_ref[:, j] - r.q[:, j]), f"{name} |e|", c, name, show=False,
+        fig.add_trace(_line(r.t, np.abs(r.q_ref[:, j] - r.q[:, j]), f"{name} |e|", c, key, show=False,
                             max_points=max_points, hover=f"{name}<br>|e| = %{{y:.3e}} rad<extra></extra>"), row=2, col=1)
-        fig.add_trace(_line(r.t, r.tau[:, j], f"{name} tau", c, name, show=False, max_points=max_points,
+        fig.add_trace(_line(r.t, r.tau[:, j], f"{name} tau", c, key, show=False, max_points=max_points,
                             hover=f"{name}<br>tau = %{{y:.4g}} N·m<extra></extra>"), row=3, col=1)
         if r.tau_cmd is not None:
-            fig.add_trace(_line(r.t, r.tau_cmd[:, j], f"{name} tau_cmd", c, name, show=False, dash="dot", width=1.0,
+            fig.add_trace(_line(r.t, r.tau_cmd[:, j], f"{name} tau_cmd", c, key, show=False, dash="dot", width=1.0,
                                 max_points=max_points, hover=f"{name}<br>tau_cmd = %{{y:.4g}} N·m<extra></extra>"),
                           row=3, col=1)
-        if name in leso:
-            fig.add_trace(_line(r.t, r.f[:, j], f"{name} f", c, name, show=False, max_points=max_points,
+        if key in leso:
+            fig.add_trace(_line(r.t, r.f[:, j], f"{name} f", c, key, show=False, max_points=max_points,
                                 hover=f"{name}<br>f = %{{y:.4g}} rad/s²<extra></extra>"), row=4, col=1)
-            fig.add_trace(_line(r.t, r.z[:, 2, j], f"{name} z3", c, name, show=False, dash="dash", width=1.0,
+            fig.add_trace(_line(r.t, r.z[:, 2, j], f"{name} z3", c, key, show=False, dash="dash", width=1.0,
                                 max_points=max_points, hover=f"{name}<br>z3 = %{{y:.4g}} rad/s²<extra></extra>"),
                           row=4, col=1)
     if np.any(tau_d != 0.0):
@@ -264,7 +267,7 @@ def joint_figure(scenario: HtmlScenario, joint: int, max_points: int = DISPLAY_P
                 fig.update_yaxes(range=list(limits), row=row, col=1)
     fig.update_layout(
         height=250 + int(900 * sum(heights)), margin={"l": 70, "r": 20, "t": 95, "b": 40},
-        title={"text": f"{scenario.name}: joint {joint}", "x": 0.01, "y": 0.995, "yanchor": "top",
+        title={"text": f"{plotly_text(scenario.name)}: joint {joint}", "x": 0.01, "y": 0.995, "yanchor": "top",
                "font": {"size": 15}},
         legend={"orientation": "h", "yanchor": "bottom", "y": 1.04, "x": 0.0, "font": {"size": 11}},
         hovermode="x", template="plotly_white", uirevision="keep")
@@ -309,7 +312,7 @@ def arm_replay(scenario: HtmlScenario, frame_rate: float = ARM_FRAME_RATE) -> tu
     fig = go.Figure()
     fig.add_trace(_chain_trace(poses[0][0], "reference q_ref", "#999999", width=4, opacity=0.8))
     for i, name in enumerate(results):
-        fig.add_trace(_chain_trace(poses[1 + i][0], name, _color(i)))
+        fig.add_trace(_chain_trace(poses[1 + i][0], plotly_text(name), _color(i)))
     allp = np.concatenate([p.reshape(-1, 3) for p in poses])
     center = 0.5 * (allp.max(axis=0) + allp.min(axis=0))
     half = 0.55 * float(np.max(allp.max(axis=0) - allp.min(axis=0))) or 0.5
@@ -345,11 +348,12 @@ def robustness_figure(study) -> go.Figure:
                         horizontal_spacing=0.07)
     for k, param in enumerate(params, start=1):
         _, scale = PARAMETER_LABELS.get(param, (param, "linear"))
-        for i, c in enumerate(study.controllers):
-            values, errs = study.series(param, c)
+        for i, key in enumerate(study.controllers):
+            values, errs = study.series(param, key)
+            c = plotly_text(key)
             finite_x = np.isfinite(values) & np.isfinite(errs)
             fig.add_trace(go.Scatter(x=values[finite_x], y=errs[finite_x], mode="lines+markers", name=c,
-                                     legendgroup=c, showlegend=k == 1, line={"color": _color(i)},
+                                     legendgroup=key, showlegend=k == 1, line={"color": _color(i)},
                                      hovertemplate=f"{c}<br>%{{x:.4g}}: Σ rms_error %{{y:.4g}} rad<extra></extra>"),
                           row=1, col=k)
             rigid = ~np.isfinite(values) & np.isfinite(errs)
@@ -381,93 +385,279 @@ section h2 { font-size: 18px; }
 .player input[type=range] { flex: 1 1 180px; }
 .player .time { font-variant-numeric: tabular-nums; min-width: 95px; }
 .plots > div { margin-bottom: 10px; }
+.figure:empty { background: repeating-linear-gradient(-45deg, #fafafa 0 12px, #f3f3f3 12px 24px); }
 .report { padding: 8px 24px 40px 24px; max-width: 1300px; font-size: 14px; }
 .report table { border-collapse: collapse; margin: 8px 0 14px 0; font-size: 12.5px; }
 .report th, .report td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; }
 .report th:first-child, .report td:first-child { text-align: left; }
 .report code { background: #f3f3f3; padding: 0 3px; }
 .note { font-size: 12px; color: #555; }
+#ladrc-status { color: #c00000; }
 """
 
-# Glue only: the time cursor of each scenario moves its arm (Plotly.restyle) and a line on its plots
-# (Plotly.relayout); play/pause/speed drive the cursor; a click on a plot moves it.
+# The page's only script. It unpacks plotly.js (gzip, base64) and runs it as an inline script that
+# the page's Content-Security-Policy allows by its hash; unpacks the figures' arrays (float32, bytes
+# grouped by significance, gzip, base64); draws each figure when it comes near the viewport
+# (IntersectionObserver), one at a time; and wires the time cursor of each scenario to its arm
+# (Plotly.restyle) and to a line on its plots (Plotly.relayout); a click on a plot moves the cursor.
 _GLUE = r"""
 (function () {
-  const DATA = JSON.parse(document.getElementById("ladrc-replay").textContent);
-  const state = {};
+  "use strict";
+  const META = JSON.parse(document.getElementById("ladrc-figures").textContent);
+  const status = document.getElementById("ladrc-status");
+  function bytesOf(id) {
+    const s = atob(document.getElementById(id).textContent.trim()), b = new Uint8Array(s.length);
+    for (let i = 0; i < s.length; i++) b[i] = s.charCodeAt(i);
+    return b;
+  }
+  async function inflate(id) {
+    const stream = new Blob([bytesOf(id)]).stream().pipeThrough(new DecompressionStream("gzip"));
+    return new Uint8Array(await new Response(stream).arrayBuffer());
+  }
+  let PACK = null;
+  function floats(ref) {  // [byte offset, count]: float32 bit patterns, differenced, byte plane by byte plane
+    const off = ref[0], n = ref[1], p0 = PACK.subarray(off, off + n), p1 = PACK.subarray(off + n, off + 2 * n),
+          p2 = PACK.subarray(off + 2 * n, off + 3 * n), p3 = PACK.subarray(off + 3 * n, off + 4 * n);
+    const bits = new Uint32Array(n);
+    let acc = 0;
+    for (let i = 0; i < n; i++) {
+      acc = (acc + (p0[i] | (p1[i] << 8) | (p2[i] << 16) | (p3[i] << 24))) >>> 0;
+      bits[i] = acc;
+    }
+    return new Float32Array(bits.buffer);
+  }
+  function resolve(node) {
+    if (Array.isArray(node)) return node.map(resolve);
+    if (node === null || typeof node !== "object") return node;
+    if (Object.prototype.hasOwnProperty.call(node, "ladrcArray")) return floats(node.ladrcArray);
+    const out = {};
+    for (const k of Object.keys(node)) out[k] = resolve(node[k]);
+    return out;
+  }
+  const cursor = {}, drawn = {}, owner = {}, state = {}, replay = {}, timings = [];
+  function mark(what) { timings.push([what, Math.round(performance.now())]); }
+  function drawOne(id) {
+    const spec = META.figures[id], el = document.getElementById(id);
+    const layout = resolve(spec.layout);
+    layout.template = META.templates[spec.template];
+    const sid = owner[id];
+    if (sid !== undefined && layout.shapes && layout.shapes.length && !id.endsWith("-arm")) {
+      const t = cursor[sid] || 0; layout.shapes[0].x0 = t; layout.shapes[0].x1 = t;
+    }
+    const data = resolve(spec.data);
+    if (sid !== undefined && id.endsWith("-arm")) {
+      const k = state[sid].frame;
+      data.forEach(function (tr, i) { const p = armPoints(sid, i, k); tr.x = p[0]; tr.y = p[1]; tr.z = p[2]; });
+    }
+    return Plotly.newPlot(el, data, layout, META.config).then(function () {
+      el.style.height = "";
+      mark("drew " + id);
+      if (sid !== undefined && !id.endsWith("-arm")) {
+        el.on("plotly_click", function (ev) {
+          if (ev.points && ev.points.length) setFrame(sid, nearest(replay[sid].t, +ev.points[0].x), false);
+        });
+      }
+      return el;
+    });
+  }
+  let queue = Promise.resolve();
+  function draw(id) {  // one figure at a time, each after the browser had a frame to answer input
+    if (drawn[id]) return drawn[id];
+    const p = queue.then(() => new Promise(r => requestAnimationFrame(() => r()))).then(() => drawOne(id));
+    queue = p.catch(() => null);
+    drawn[id] = p;
+    return p;
+  }
   function nearest(ts, t) {
     let lo = 0, hi = ts.length - 1;
     while (lo < hi) { const mid = (lo + hi + 1) >> 1; if (ts[mid] <= t) lo = mid; else hi = mid - 1; }
     if (lo + 1 < ts.length && ts[lo + 1] - t < t - ts[lo]) lo += 1;
     return lo;
   }
-  function setFrame(id, k, fromPlayer) {
-    const d = DATA[id], s = state[id];
+  function armPoints(sid, i, k) {  // arms[i][(3 * point + xyz) * frames + k]
+    const d = replay[sid], a = d.arms[i], p = d.points, f = d.t.length, xs = [], ys = [], zs = [];
+    for (let j = 0; j < p; j++) { const o = 3 * j * f + k; xs.push(a[o]); ys.push(a[o + f]); zs.push(a[o + 2 * f]); }
+    return [xs, ys, zs];
+  }
+  function isDrawn(id) { return document.getElementById(id).classList.contains("js-plotly-plot"); }
+  function setFrame(sid, k, fromPlayer) {
+    const d = replay[sid], s = state[sid];
     k = Math.max(0, Math.min(d.t.length - 1, k | 0));
     s.frame = k;
-    const xs = [], ys = [], zs = [], idx = [];
-    d.arms.forEach(function (arm, i) {
-      const pts = arm[k];
-      xs.push(pts.map(p => p[0])); ys.push(pts.map(p => p[1])); zs.push(pts.map(p => p[2])); idx.push(i);
-    });
-    Plotly.restyle(d.arm, {x: xs, y: ys, z: zs}, idx);
     const t = d.t[k];
-    d.plots.forEach(function (pid) { Plotly.relayout(pid, {"shapes[0].x0": t, "shapes[0].x1": t}); });
+    cursor[sid] = t;
+    if (isDrawn(d.arm)) {
+      const xs = [], ys = [], zs = [], idx = [];
+      d.arms.forEach(function (arm, i) { const p = armPoints(sid, i, k); xs.push(p[0]); ys.push(p[1]); zs.push(p[2]); idx.push(i); });
+      Plotly.restyle(d.arm, {x: xs, y: ys, z: zs}, idx);
+    }
+    d.plots.forEach(function (pid) { if (isDrawn(pid)) Plotly.relayout(pid, {"shapes[0].x0": t, "shapes[0].x1": t}); });
     s.slider.value = k;
     s.label.textContent = "t = " + t.toFixed(3) + " s";
     if (!fromPlayer) s.simTime = t;
   }
-  function tick(id, now) {
-    const s = state[id], d = DATA[id];
+  function tick(sid, now) {
+    const s = state[sid], d = replay[sid];
     if (!s.playing) return;
     if (s.last !== null) s.simTime += (now - s.last) / 1000 * s.speed;
     s.last = now;
     const end = d.t[d.t.length - 1];
     if (s.simTime > end) s.simTime = 0;
     const k = nearest(d.t, s.simTime);
-    if (k !== s.frame) setFrame(id, k, true);
-    requestAnimationFrame(n => tick(id, n));
+    if (k !== s.frame) setFrame(sid, k, true);
+    requestAnimationFrame(n => tick(sid, n));
   }
-  Object.keys(DATA).forEach(function (id) {
-    const root = document.getElementById(id + "-player");
-    const s = state[id] = {frame: 0, simTime: 0, playing: false, last: null, speed: 1,
-      slider: root.querySelector("input"), label: root.querySelector(".time")};
-    const button = root.querySelector("button"), speed = root.querySelector("select");
-    s.slider.max = DATA[id].t.length - 1;
-    s.slider.addEventListener("input", () => setFrame(id, +s.slider.value, false));
-    speed.addEventListener("change", () => { s.speed = +speed.value; });
-    button.addEventListener("click", function () {
-      s.playing = !s.playing; s.last = null;
-      button.textContent = s.playing ? "❚❚ pause" : "▶ play";
-      if (s.playing) requestAnimationFrame(n => tick(id, n));
-    });
-    DATA[id].plots.forEach(function (pid) {
-      document.getElementById(pid).on("plotly_click", function (ev) {
-        if (ev.points && ev.points.length) setFrame(id, nearest(DATA[id].t, +ev.points[0].x), false);
+  async function start() {
+    if (typeof DecompressionStream === "undefined") {
+      throw new Error("this browser cannot unpack the page (it needs DecompressionStream: Chrome 80, Firefox 113, Safari 16.4 or later)");
+    }
+    mark("start");
+    const lib = await inflate("ladrc-plotly");
+    mark("unpacked plotly.js");
+    const script = document.createElement("script");  // allowed by its hash in the page's Content-Security-Policy
+    script.textContent = new TextDecoder().decode(lib);
+    document.head.appendChild(script);
+    if (typeof Plotly === "undefined") throw new Error("plotly.js did not load");
+    mark("ran plotly.js");
+    PACK = await inflate("ladrc-arrays");
+    mark("unpacked the arrays");
+    Object.keys(META.replay).forEach(function (sid) {
+      const r = META.replay[sid], t = new Float64Array(r.frames);
+      for (let k = 0; k < r.frames; k++) t[k] = Math.round(k / r.rate * 1e6) / 1e6;
+      replay[sid] = {arm: r.arm, plots: r.plots, points: r.points, t: t, arms: r.arms.map(floats)};
+      owner[r.arm] = sid; r.plots.forEach(pid => { owner[pid] = sid; });
+      const root = document.getElementById(sid + "-player");
+      const s = state[sid] = {frame: 0, simTime: 0, playing: false, last: null, speed: 1,
+        slider: root.querySelector("input"), label: root.querySelector(".time")};
+      const button = root.querySelector("button"), speed = root.querySelector("select");
+      s.slider.max = r.frames - 1;
+      s.slider.addEventListener("input", () => setFrame(sid, +s.slider.value, false));
+      speed.addEventListener("change", () => { s.speed = +speed.value; });
+      button.addEventListener("click", function () {
+        s.playing = !s.playing; s.last = null;
+        button.textContent = s.playing ? "❚❚ pause" : "▶ play";
+        if (s.playing) requestAnimationFrame(n => tick(sid, n));
       });
     });
-  });
-  window.ladrcReport = {setFrame: (id, k) => setFrame(id, k, false), frames: id => DATA[id].t.length,
-                        sections: () => Object.keys(DATA)};
+    const ids = Object.keys(META.figures);
+    const visible = [];
+    const seen = new Promise(function (done) {
+      const observer = new IntersectionObserver(function (entries) {
+        entries.forEach(function (e) {
+          if (e.isIntersecting) { observer.unobserve(e.target); visible.push(draw(e.target.id)); }
+        });
+        done();
+      }, {rootMargin: "600px 0px"});
+      ids.forEach(id => observer.observe(document.getElementById(id)));
+    });
+    window.ladrcReport = {
+      setFrame: (sid, k) => setFrame(sid, k, false), frames: sid => replay[sid].t.length,
+      sections: () => Object.keys(replay), figures: () => ids.slice(), draw: draw,
+      drawAll: () => Promise.all(ids.map(draw)), timings: () => timings.slice(), ready: false};
+    await seen;
+    await Promise.all(visible);
+    window.ladrcReport.ready = true;
+    mark("ready");
+    status.textContent = "";
+  }
+  start().catch(function (err) { status.textContent = "The plots could not be drawn: " + err.message; throw err; });
 })();
 """
 
+#: Plotly's configuration of every figure on the page.
+_CONFIG = {"displaylogo": False, "responsive": True, "scrollZoom": False}
 
-def _figure_div(fig: go.Figure, div_id: str) -> str:
-    return pio.to_html(fig, include_plotlyjs=False, full_html=False, div_id=div_id, validate=False,
-                       config={"displaylogo": False, "responsive": True, "scrollZoom": False})
+
+class _Pack:
+    """The page's float32 arrays, one after another, losslessly packed for gzip: each array's bit
+    patterns as differences to the previous value (uint32, wrapping), stored byte plane by byte
+    plane (the four bytes grouped by significance). gzip makes this about 45 % smaller than the
+    plain floats (measured on ``ladrc paper``'s page)."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.size = 0
+
+    def add(self, values) -> dict:
+        a = np.ascontiguousarray(np.asarray(values, dtype="<f4").ravel())
+        ref = {"ladrcArray": [self.size, int(a.size)]}
+        bits = a.view("<u4")
+        delta = np.diff(bits, prepend=np.uint32(0)).astype("<u4")  # uint32 arithmetic wraps
+        planes = delta.view(np.uint8).reshape(-1, 4).T.tobytes()
+        self.parts.append(planes)
+        self.size += len(planes)
+        return ref
+
+    def payload(self) -> str:
+        return _gzip_base64(b"".join(self.parts))
+
+
+def _gzip_base64(data: bytes) -> str:
+    """``data`` gzip-compressed (level 9, no time stamp: the same input gives the same page), base64."""
+    return base64.b64encode(gzip.compress(data, 9, mtime=0)).decode("ascii")
+
+
+@functools.lru_cache(maxsize=1)
+def _plotly_bundle() -> tuple[str, str]:
+    """plotly.js packed for the page (gzip, base64) and the CSP source of its text (``'sha256-…'``)."""
+    text = get_plotlyjs().encode("utf-8")
+    return _gzip_base64(text), _csp_hash(text)
+
+
+def _csp_hash(script: bytes) -> str:
+    return "'sha256-" + base64.b64encode(hashlib.sha256(script).digest()).decode("ascii") + "'"
+
+
+def content_security_policy() -> str:
+    """The page's Content-Security-Policy: scripts only by the hashes of its own glue and of plotly.js.
+
+    Nothing is loaded from anywhere (``default-src 'none'``); no inline script other than those
+    two runs, whatever a page's text holds; ``eval`` is not allowed. Styles may be inline
+    (Plotly sets them); images only from ``data:`` and ``blob:`` URLs (Plotly's own).
+    """
+    return ("default-src 'none'; script-src " + _csp_hash(_GLUE.encode("utf-8")) + " " + _plotly_bundle()[1]
+            + "; style-src 'unsafe-inline'; img-src data: blob:; font-src data:; base-uri 'none'; "
+            "form-action 'none'")
+
+
+def _figure_spec(fig: go.Figure, pack: _Pack, templates: list) -> dict:
+    """One figure for the page: its traces and layout as JSON-ready dicts, every array in ``pack``,
+    the template shared with the page's other figures."""
+    data = []
+    for tr in fig.data:
+        arrays = {k: getattr(tr, k) for k in ("x", "y", "z") if getattr(tr, k, None) is not None}
+        spec = tr.to_plotly_json()
+        for k, v in arrays.items():
+            spec[k] = pack.add(v)
+        data.append(spec)
+    layout = fig.layout.to_plotly_json()
+    template = layout.pop("template", None)
+    key = pio.json.to_json_plotly(template)
+    if key not in templates:
+        templates.append(key)
+    return {"data": data, "layout": layout, "template": templates.index(key)}
+
+
+def _figure_div(fig: go.Figure, div_id: str, figures: dict, pack: _Pack, templates: list) -> str:
+    figures[div_id] = _figure_spec(fig, pack, templates)
+    height = int(fig.layout.height or 450)
+    return f'<div class="figure" id="{html_attribute(div_id)}" style="height:{height}px"></div>'
 
 
 def _markdown_body(text: str) -> str:
-    """``report.md`` as HTML, without its image embeds (the PNGs are files beside the page, not in it)."""
+    """``report.md`` as HTML (:func:`ladrc.escaping.markdown_html`), without its image embeds (the PNGs
+    are files beside the page, not in it) and its first heading."""
     text = re.sub(r"^!\[[^\]]*\]\([^)]*\)\s*$", "", text, flags=re.M)
-    body = markdown.markdown(text, extensions=["tables"], output_format="html")
-    return re.sub(r"<h1>.*?</h1>", "", body, count=1, flags=re.S)
+    return re.sub(r"<h1>.*?</h1>", "", markdown_html(text), count=1, flags=re.S)
 
 
 def report_html(scenarios: Sequence[HtmlScenario], report_markdown: str, *, title: str,
                 robustness=None, max_points: int = DISPLAY_POINTS, frame_rate: float = ARM_FRAME_RATE) -> str:
     """The text of ``report.html``.
+
+    User text (scenario names and descriptions, controller names, ``report_markdown``'s text,
+    ``title``) goes through :mod:`ladrc.escaping`; the page's Content-Security-Policy
+    (:func:`content_security_policy`) runs no script but its own.
 
     Parameters
     ----------
@@ -489,25 +679,28 @@ def report_html(scenarios: Sequence[HtmlScenario], report_markdown: str, *, titl
         A complete HTML document with every script and style inline.
     """
     parts, replay, nav = [], {}, []
+    figures, templates, pack = {}, [], _Pack()
     for s_i, sc in enumerate(scenarios):
         sid = f"s{s_i}"
-        nav.append(f'<a href="#{sid}">{html.escape(sc.name)}</a>')
+        nav.append(f'<a href="#{sid}">{html_text(sc.name)}</a>')
         arm_fig, frames = arm_replay(sc, frame_rate)
         plot_ids = [f"{sid}-j{j}" for j in range(1, sc.setup.n + 1)]
-        replay[sid] = {"arm": f"{sid}-arm", "plots": plot_ids, **frames}
+        replay[sid] = {"arm": f"{sid}-arm", "plots": plot_ids, "rate": frame_rate, "frames": len(frames["t"]),
+                       "points": sc.setup.n + 2,  # each pose along time: [point][xyz][frame]
+                       "arms": [pack.add(np.asarray(a, dtype=float).transpose(1, 2, 0)) for a in frames["arms"]]}
         desc = sc.setup.scenario.description
-        controllers = ", ".join(html.escape(c) for c in sc.results)
-        diverged = "".join(f'<p class="note" style="color:#c00000">{html.escape(r.diverged)}</p>'
+        controllers = ", ".join(html_text(c) for c in sc.results)
+        diverged = "".join(f'<p class="note" style="color:#c00000">{html_text(r.diverged)}</p>'
                            for r in sc.results.values() if r.diverged)
-        plots = "\n".join(_figure_div(joint_figure(sc, j, max_points), pid)
+        plots = "\n".join(_figure_div(joint_figure(sc, j, max_points), pid, figures, pack, templates)
                           for j, pid in zip(range(1, sc.setup.n + 1), plot_ids))
         parts.append(f"""
 <section class="scenario" id="{sid}">
-<h2>{html.escape(sc.name)}</h2>
-<p>{html.escape(desc)} Controllers: {controllers}.{" " + html.escape(sc.note) if sc.note else ""}</p>{diverged}
+<h2>{html_text(sc.name)}</h2>
+<p>{html_text(desc)} Controllers: {controllers}.{" " + html_text(sc.note) if sc.note else ""}</p>{diverged}
 <div class="layout">
 <div class="side">
-{_figure_div(arm_fig, f"{sid}-arm")}
+{_figure_div(arm_fig, f"{sid}-arm", figures, pack, templates)}
 <div class="player" id="{sid}-player">
 <button type="button">▶ play</button>
 <input type="range" min="0" max="0" step="1" value="0" aria-label="time cursor">
@@ -529,24 +722,28 @@ controller (in the plots: in every row of that joint).</p>
     if robustness is not None:
         nav.append('<a href="#robustness">robustness</a>')
         parts.append(f'<section class="scenario" id="robustness"><h2>Robustness to plant changes</h2>'
-                     f'{_figure_div(robustness_figure(robustness), "robustness-plot")}</section>')
+                     f'{_figure_div(robustness_figure(robustness), "robustness-plot", figures, pack, templates)}'
+                     '</section>')
     nav.append('<a href="#report">tables and assumptions</a>')
-    replay_json = json.dumps(replay, separators=(",", ":")).replace("</", "<\\/")
+    meta = {"figures": figures, "templates": [json.loads(t) for t in templates], "replay": replay, "config": _CONFIG}
+    plotly_js, _ = _plotly_bundle()
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
 <meta charset="utf-8">
+<meta http-equiv="Content-Security-Policy" content="{html_attribute(content_security_policy())}">
 <meta name="viewport" content="width=device-width, initial-scale=1">
-<title>{html.escape(title)}</title>
+<title>{html_text(title)}</title>
 <style>{_CSS}</style>
-<script>{get_plotlyjs()}</script>
 </head>
 <body>
 <header>
-<h1>{html.escape(title)}</h1>
+<h1>{html_text(title)}</h1>
 <p>Interactive view of the results: drag to zoom (double-click to reset), hover for values, click a legend entry to
-hide a controller. For display every trace is decimated to at most {max_points} points (the minimum and maximum of
-each time bucket, so peaks are kept); the CSV files beside this page hold every sample.</p>
+hide a controller. Each plot is drawn when it scrolls into view. For display every trace is decimated to at most
+{max_points} points (the minimum and maximum of each time bucket, so peaks are kept); the CSV files beside this
+page hold every sample.</p>
+<p id="ladrc-status">Unpacking the plots…</p>
 <nav>{" ".join(nav)}</nav>
 </header>
 {"".join(parts)}
@@ -554,7 +751,9 @@ each time bucket, so peaks are kept); the CSV files beside this page hold every 
 <h2>Tables and assumptions (the text of report.md)</h2>
 {_markdown_body(report_markdown)}
 </section>
-<script type="application/json" id="ladrc-replay">{replay_json}</script>
+<script type="application/octet-stream" id="ladrc-plotly">{plotly_js}</script>
+<script type="application/octet-stream" id="ladrc-arrays">{pack.payload()}</script>
+<script type="application/json" id="ladrc-figures">{script_json(pio.json.to_json_plotly(meta))}</script>
 <script>{_GLUE}</script>
 </body>
 </html>

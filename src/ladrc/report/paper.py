@@ -21,6 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics, settling_time
+from ..escaping import markdown_code, markdown_text
 from ..robot.dynamics import gravity_torque
 from ..scenario import Setup, build, run_setup
 from ..scenario.schema import LadrcSpec
@@ -411,7 +412,7 @@ def _assumptions_section(runs: dict[str, PaperRun]) -> list[str]:
     robot = first.setup.robot
     arm = ", ".join(fmt(float(a)) for a in robot.armature)
     return ["## What these simulations assume", "",
-            f"- Plant: `{robot.name}` ({robot.n} revolute joints), the reconstruction of Table 1 described in "
+            f"- Plant: {markdown_code(robot.name)} ({robot.n} revolute joints), the reconstruction of Table 1 described in "
             "`docs/paper-arm.md`; viscous friction "
             f"[{', '.join(fmt(float(x)) for x in robot.viscous_friction)}] N·m·s/rad.",
             f"- Reflected rotor inertia (armature) per joint: [{arm}] kg·m², an assumption about the paper's "
@@ -635,7 +636,7 @@ def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str],
     sc = run.setup.scenario
     lines = [f"## {scenario}", ""]
     if sc.description:
-        lines += [sc.description, ""]
+        lines += [markdown_text(sc.description), ""]
     controllers = "; ".join(_describe_controller(run, c) for c in run.results)
     lines += [f"Duration {fmt(sc.duration)} s, sample time {fmt(sc.sample_time)} s, "
               f"{sc.reference.kind} reference, {run.setup.n} joints. Controllers: {controllers}.", ""]

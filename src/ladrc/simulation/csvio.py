@@ -19,6 +19,8 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from ..escaping import csv_header
+
 #: The file formats of a result table (``--format`` of ``ladrc run``, ``paper`` and ``sweep``).
 TableFormat = Literal["csv", "parquet"]
 TABLE_FORMATS: tuple[str, ...] = get_args(TableFormat)
@@ -55,13 +57,15 @@ def write_table(path: str | Path, names: list[str], table: np.ndarray, format: T
     table : ndarray, shape (m, len(names))
         The values; every one reads back as the same double.
     format : {"csv", "parquet"}
-        ``"csv"``: header line, ``,`` separators, ``\\n`` line ends, shortest round-trip
+        ``"csv"``: header line (:func:`ladrc.escaping.csv_header`), ``,`` separators, ``\\n`` line ends, shortest round-trip
         numbers. ``"parquet"``: ``Float64`` columns, zstd compression.
     """
     if format not in TABLE_FORMATS:
         raise ValueError(f"format: expected one of {', '.join(TABLE_FORMATS)}, got {format!r}")
     frame = table_frame(names, table)
     if format == "csv":
-        frame.write_csv(path)
+        with open(path, "w", encoding="utf-8", newline="") as f:
+            f.write(csv_header(names) + "\n")
+            frame.write_csv(f, include_header=False)
     else:
         frame.write_parquet(path)

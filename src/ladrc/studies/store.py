@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import METRIC_NAMES
+from ..escaping import csv_header
 from ..simulation.csvio import TABLE_FORMATS, TableFormat
 from .sweep import SampleOutcome, Study, StudyError
 
@@ -423,7 +424,9 @@ def export_results(out_dir: Path, format: TableFormat, dest_dir: Path | None = N
     frame = pl.DataFrame(rows, schema=schema, orient="row")
     dest = (Path(out_dir) if dest_dir is None else Path(dest_dir)) / f"results.{format}"
     if format == "csv":
-        frame.write_csv(dest)
+        with open(dest, "w", encoding="utf-8", newline="") as f:
+            f.write(csv_header(cols) + "\n")
+            frame.write_csv(f, include_header=False)
     else:
         frame.write_parquet(dest)
     return dest

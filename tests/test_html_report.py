@@ -7,7 +7,10 @@ Python package (the ``test`` extra), which drives that system browser through
 
 from __future__ import annotations
 
+import base64
 import dataclasses
+import gzip
+import hashlib
 import io
 import os
 import re
@@ -18,8 +21,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ladrc.report.html import (DISPLAY_POINTS, HtmlScenario, arm_replay, chain_points, decimate_minmax,
-                               joint_figure, report_html)
+from ladrc.report.html import (DISPLAY_POINTS, HtmlScenario, arm_replay, chain_points, content_security_policy,
+                               decimate_minmax, joint_figure, report_html)
 from ladrc.report.paper import PaperRun, paper_figure_names, paper_report_markdown
 from ladrc.scenario import build, builtin_text, load_scenario_text, run_setup
 
@@ -125,10 +128,18 @@ def test_arm_replay_frames_follow_q(scenarios):
 
 def test_page_is_self_contained(page_file):
     text = page_file.read_text()
-    assert text.count("* plotly.js v") == 1  # the library inlined once
+    packed = text.split('<script type="application/octet-stream" id="ladrc-plotly">')[1].split("</script>")[0]
+    library = gzip.decompress(base64.b64decode(packed)).decode()
+    assert library.count("* plotly.js v") == 1 and text.count('id="ladrc-plotly"') == 1  # the library inlined once
+    assert content_security_policy() in text.replace("&#x27;", "'")  # allowed by its hash, as the glue is
+    assert _csp_source(library) in content_security_policy()
     assert not re.search(r"<(script|link|img|iframe)[^>]+(src|href)=", text)  # nothing loaded from elsewhere
     assert "decimated" in text and str(DISPLAY_POINTS) in text
     assert "What these simulations assume" in text and "<table>" in text
+
+
+def _csp_source(script: str) -> str:
+    return "'sha256-" + base64.b64encode(hashlib.sha256(script.encode()).digest()).decode() + "'"
 
 
 # --------------------------------------------------------------------------- in Chromium
@@ -160,7 +171,8 @@ def browser_page(page_file):
         page.on("pageerror", lambda e: log["console"].append(("pageerror", str(e))))
         page.on("request", lambda r: log["requests"].append(r.url))
         page.goto(page_file.as_uri(), timeout=180000)  # a loaded 2-core machine takes its time
-        page.wait_for_function("window.ladrcReport !== undefined", timeout=60000)
+        page.wait_for_function("() => window.ladrcReport !== undefined && window.ladrcReport.ready", timeout=60000)
+        page.evaluate("() => window.ladrcReport.drawAll().then(() => true)")  # figures are drawn as they come into view
         page.wait_for_timeout(1500)
         yield page, log
         browser.close()
@@ -190,14 +202,14 @@ def test_browser_no_console_errors_no_network(browser_page, page_file):
 @pytest.mark.slow
 def test_browser_every_plot_and_arm_renders(browser_page, scenarios):
     page, _ = browser_page
-    ids = page.evaluate("Array.from(document.querySelectorAll('.js-plotly-plot')).map(d => d.id)")
+    ids = page.evaluate("() => Array.from(document.querySelectorAll('.js-plotly-plot')).map(d => d.id)")
     expected = [f"s{i}-{part}" for i, sc in enumerate(scenarios)
                 for part in ["arm"] + [f"j{j}" for j in range(1, sc.setup.n + 1)]] + ["robustness-plot"]
     assert sorted(ids) == sorted(expected)
     for pid in expected:
         if pid.endswith("arm"):
             continue
-        drawn = page.evaluate(f"document.getElementById('{pid}').querySelectorAll('.scatterlayer .trace path.js-line')"
+        drawn = page.evaluate(f"() => document.getElementById('{pid}').querySelectorAll('.scatterlayer .trace path.js-line')"
                               ".length")
         assert drawn >= 4, pid
         img = _pixels(page, f"#{pid}")
@@ -212,15 +224,15 @@ def test_browser_every_plot_and_arm_renders(browser_page, scenarios):
 @pytest.mark.slow
 def test_browser_play_advances_the_cursor(browser_page):
     page, _ = browser_page
-    page.evaluate("window.ladrcReport.setFrame('s1', 0)")
+    page.evaluate("() => window.ladrcReport.setFrame('s1', 0)")
     button = page.locator("#s1-player button")
     button.click()
-    page.wait_for_function("+document.querySelector('#s1-player input').value > 0", timeout=20000)
+    page.wait_for_function("() => +document.querySelector('#s1-player input').value > 0", timeout=20000)
     button.click()  # pause: the cursor stops
     page.wait_for_timeout(200)
-    held = page.evaluate("+document.querySelector('#s1-player input').value")
+    held = page.evaluate("() => +document.querySelector('#s1-player input').value")
     page.wait_for_timeout(500)
-    assert page.evaluate("+document.querySelector('#s1-player input').value") == held
+    assert page.evaluate("() => +document.querySelector('#s1-player input').value") == held
     assert "play" in button.inner_text()
 
 
@@ -229,17 +241,17 @@ def test_browser_time_cursor_moves_the_arm(browser_page, scenarios):
     page, _ = browser_page
     sc = scenarios[0]
     before = _pixels(page, "#s0-arm")
-    k = page.evaluate("window.ladrcReport.frames('s0')") - 1
+    k = page.evaluate("() => window.ladrcReport.frames('s0')") - 1
     page.evaluate(f"""() => {{ const s = document.querySelector('#s0-player input');
                         s.value = {k}; s.dispatchEvent(new Event('input')); }}""")
     page.wait_for_timeout(500)
-    t_k = page.evaluate("document.getElementById('s0-j1').layout.shapes[0].x0")
+    t_k = page.evaluate("() => document.getElementById('s0-j1').layout.shapes[0].x0")
     assert t_k == pytest.approx(k / 50.0)
     assert "t = " + f"{t_k:.3f}" in page.inner_text("#s0-player .time")
     r = sc.results["PID"]
     row = int(np.argmin(np.abs(r.t - t_k)))
     want = chain_points(sc.setup.robot, r.q[row:row + 1])[0]
-    got = np.array(page.evaluate("['x','y','z'].map(a => Array.from(document.getElementById('s0-arm').data[3][a]))")).T
+    got = np.array(page.evaluate("() => ['x','y','z'].map(a => Array.from(document.getElementById('s0-arm').data[3][a]))")).T
     np.testing.assert_allclose(got, want, atol=1e-4)
     after = _pixels(page, "#s0-arm")
     assert before.shape == after.shape and np.mean(np.any(before != after, axis=2)) > 0.002  # the picture moved

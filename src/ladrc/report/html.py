@@ -524,7 +524,7 @@ _GLUE = r"""
     Object.keys(META.replay).forEach(function (sid) {
       const r = META.replay[sid], t = new Float64Array(r.frames);
       for (let k = 0; k < r.frames; k++) t[k] = Math.round(k / r.rate * 1e6) / 1e6;
-      replay[sid] = {arm: r.arm, plots: r.plots, points: r.points, t: t, arms: r.arms.map(floats)};
+      replay[sid] = {arm: r.arm, plots: r.plots, points: r.points, t: t, arms: r.arms.map(resolve)};
       owner[r.arm] = sid; r.plots.forEach(pid => { owner[pid] = sid; });
       const root = document.getElementById(sid + "-player");
       const s = state[sid] = {frame: 0, simTime: 0, playing: false, last: null, speed: 1,

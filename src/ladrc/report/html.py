@@ -9,10 +9,20 @@ kinematics (Pinocchio), and the text of ``report.md`` (metrics tables,
 assumptions). A time cursor (play, pause, scrub, speed) moves the arm and a
 vertical line on every plot of its scenario; a click on a plot moves the cursor.
 
-Everything is inline: plotly.js once, the figures as JSON, a few lines of glue
-script. The page loads nothing over the network. For display each trace is
-decimated to at most :data:`DISPLAY_POINTS` points (the minimum and maximum of
-each bucket are kept, so peaks survive); the CSV files keep every sample.
+Everything is inline and the page loads nothing over the network: plotly.js once, gzip-packed
+(base64), which the page's one script unpacks (``DecompressionStream``) and runs as an inline
+script; the figures' arrays, losslessly packed the same way (float32, :class:`_Pack`); the
+figures' traces and layouts as JSON (:func:`ladrc.escaping.script_json`). Each figure is drawn
+when it comes within 600 px of the viewport (``IntersectionObserver``), one at a time, so the
+page is interactive once plotly.js runs and the first screen is drawn. For display each trace is
+decimated to at most :data:`DISPLAY_POINTS` points (the minimum and maximum of each bucket, at
+their own times, so peaks survive); the CSV files keep every sample.
+
+User text reaches the page only through :mod:`ladrc.escaping`, and the page's
+Content-Security-Policy (:func:`content_security_policy`) allows two scripts, by their hashes:
+its own and plotly.js. Lines are SVG (``scatter``), not WebGL (``scattergl``): a page of 36
+figures would need 36 WebGL contexts beside the 3D views', and browsers keep about 16 alive
+(older ones go blank); at 1000 points a trace SVG draws fast enough.
 
 This module builds text; it writes no file.
 """
@@ -450,7 +460,6 @@ _GLUE = r"""
       data.forEach(function (tr, i) { const p = armPoints(sid, i, k); tr.x = p[0]; tr.y = p[1]; tr.z = p[2]; });
     }
     return Plotly.newPlot(el, data, layout, META.config).then(function () {
-      el.style.height = "";
       mark("drew " + id);
       if (sid !== undefined && !id.endsWith("-arm")) {
         el.on("plotly_click", function (ev) {
@@ -544,7 +553,10 @@ _GLUE = r"""
     const seen = new Promise(function (done) {
       const observer = new IntersectionObserver(function (entries) {
         entries.forEach(function (e) {
-          if (e.isIntersecting) { observer.unobserve(e.target); visible.push(draw(e.target.id)); }
+          if (!e.isIntersecting) return;
+          observer.unobserve(e.target);
+          const drawing = draw(e.target.id), box = e.boundingClientRect;
+          if (box.top < window.innerHeight && box.bottom > 0) visible.push(drawing);  // on the first screen
         });
         done();
       }, {rootMargin: "600px 0px"});
@@ -641,7 +653,7 @@ def _figure_spec(fig: go.Figure, pack: _Pack, templates: list) -> dict:
 def _figure_div(fig: go.Figure, div_id: str, figures: dict, pack: _Pack, templates: list) -> str:
     figures[div_id] = _figure_spec(fig, pack, templates)
     height = int(fig.layout.height or 450)
-    return f'<div class="figure" id="{html_attribute(div_id)}" style="height:{height}px"></div>'
+    return f'<div class="figure" id="{html_attribute(div_id)}" style="height:{height}px; width:100%"></div>'
 
 
 def _markdown_body(text: str) -> str:

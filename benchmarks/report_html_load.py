@@ -48,24 +48,24 @@ def load_once(browser, page_path: Path, draw_all: bool) -> dict:
     page.add_init_script(_WATCH)
     t0 = time.perf_counter()
     page.goto(page_path.resolve().as_uri(), wait_until="commit", timeout=120000)
-    page.wait_for_function("() => window.ladrcReport !== undefined && window.ladrcReport.ready === true",
-                           timeout=120000, polling=50)
-    page.evaluate("1")
+    page.wait_for_function("() => window.ladrcReport !== undefined && window.ladrcReport.ready !== false",
+                           timeout=300000, polling=50)  # a page without `ready` draws everything first
+    page.evaluate("() => 1")
     out = {"interactive": time.perf_counter() - t0}
-    sections = page.evaluate("window.ladrcReport.sections()")
+    sections = page.evaluate("() => window.ladrcReport.sections()")
     if sections:
         sid = sections[0]
-        page.evaluate(f"window.ladrcReport.setFrame('{sid}', 0)")
+        page.evaluate(f"() => window.ladrcReport.setFrame('{sid}', 0)")
         t1 = time.perf_counter()
         page.click(f"#{sid}-player button")
         page.wait_for_function(f"() => +document.querySelector('#{sid}-player input').value > 0", timeout=60000, polling=20)
         out["first input"] = time.perf_counter() - t1
         page.click(f"#{sid}-player button")
     if draw_all:
-        page.evaluate("window.ladrcReport.drawAll().then(() => true)")
+        page.evaluate("() => window.ladrcReport.drawAll ? window.ladrcReport.drawAll().then(() => true) : true")
         out["all drawn"] = time.perf_counter() - t0
-    out["timings"] = page.evaluate("window.ladrcReport.timings()")
-    out["csp violations"] = page.evaluate("window.__ladrcViolations")
+    out["timings"] = page.evaluate("() => window.ladrcReport.timings ? window.ladrcReport.timings() : []")
+    out["csp violations"] = page.evaluate("() => window.__ladrcViolations")
     out["console errors"] = errors
     page.close()
     return out

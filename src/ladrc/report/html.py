@@ -470,9 +470,11 @@ _GLUE = r"""
     });
   }
   let queue = Promise.resolve();
-  function draw(id) {  // one figure at a time, each after the browser had a frame to answer input
+  const idle = window.requestIdleCallback ? (f => window.requestIdleCallback(f, {timeout: 500}))
+                                          : (f => setTimeout(f, 0));
+  function draw(id) {  // one figure at a time, each once the browser has answered pending input
     if (drawn[id]) return drawn[id];
-    const p = queue.then(() => new Promise(r => requestAnimationFrame(() => r()))).then(() => drawOne(id));
+    const p = queue.then(() => new Promise(r => idle(() => r()))).then(() => drawOne(id));
     queue = p.catch(() => null);
     drawn[id] = p;
     return p;

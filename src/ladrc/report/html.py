@@ -499,7 +499,9 @@ _GLUE = r"""
     cursor[sid] = t;
     if (isDrawn(d.arm)) {
       const xs = [], ys = [], zs = [], idx = [];
-      d.arms.forEach(function (arm, i) { const p = armPoints(sid, i, k); xs.push(p[0]); ys.push(p[1]); zs.push(p[2]); idx.push(i); });
+      d.arms.forEach(function (arm, i) {
+        const p = armPoints(sid, i, k); xs.push(p[0]); ys.push(p[1]); zs.push(p[2]); idx.push(i);
+      });
       Plotly.restyle(d.arm, {x: xs, y: ys, z: zs}, idx);
     }
     d.plots.forEach(function (pid) { if (isDrawn(pid)) Plotly.relayout(pid, {"shapes[0].x0": t, "shapes[0].x1": t}); });
@@ -520,7 +522,8 @@ _GLUE = r"""
   }
   async function start() {
     if (typeof DecompressionStream === "undefined") {
-      throw new Error("this browser cannot unpack the page (it needs DecompressionStream: Chrome 80, Firefox 113, Safari 16.4 or later)");
+      throw new Error("this browser cannot unpack the page (it needs DecompressionStream: Chrome 80, " +
+                      "Firefox 113, Safari 16.4 or later)");
     }
     mark("start");
     const lib = await inflate("ladrc-plotly");

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..escaping import markdown_text
 from ..studies.store import SweepResults
 from ..studies.summary import TABLE_METRICS, controller_samples, influence, quantity_bins, summarize
 
@@ -47,11 +48,13 @@ def _tolerance_text(info: dict) -> str:
     return ", ".join(parts) + " on every joint"
 
 
-def _header(results: SweepResults) -> str:
+def _header(results: SweepResults, name: str | None = None) -> str:
+    """The summary's first line; ``name`` (default: the study's) as the target's escaping wrote it."""
     info = results.info
     n_samples = len(np.unique(results.sample))
     grid = f" × {info['grid_points']} grid points" if info.get("grid_points", 1) > 1 else ""
-    return (f"{info['name']}: {n_samples} of {info['total']} samples recorded ({info['samples']} draws{grid}, "
+    name = info["name"] if name is None else name
+    return (f"{name}: {n_samples} of {info['total']} samples recorded ({info['samples']} draws{grid}, "
             f"seed {info['seed']}); pass: {_tolerance_text(info)}")
 
 
@@ -89,10 +92,11 @@ def summary_markdown(results: SweepResults, tolerance: dict | None = None) -> st
     for m in TABLE_METRICS:
         cols += [f"{m} median ({_UNITS[m]})", f"{m} p95"]
     cols += ["pass", "diverged", "failed to run"]
-    lines = [f"# Sweep: {results.info['name']}", "", _header(results) + ".", "",
+    name = markdown_text(results.info["name"])
+    lines = [f"# Sweep: {name}", "", _header(results, name) + ".", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
-        cells = [r.controller, "all" if r.joint is None else str(r.joint), str(r.samples)]
+        cells = [markdown_text(r.controller), "all" if r.joint is None else str(r.joint), str(r.samples)]
         for m in TABLE_METRICS:
             cells += [_fmt(x) for x in r.percentiles[m]]
         cells += [_pct(r.pass_share), _pct(r.diverged_share), _pct(r.error_share)]

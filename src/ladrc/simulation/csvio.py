@@ -57,8 +57,8 @@ def write_table(path: str | Path, names: list[str], table: np.ndarray, format: T
     table : ndarray, shape (m, len(names))
         The values; every one reads back as the same double.
     format : {"csv", "parquet"}
-        ``"csv"``: header line (:func:`ladrc.escaping.csv_header`), ``,`` separators, ``\\n`` line ends, shortest round-trip
-        numbers. ``"parquet"``: ``Float64`` columns, zstd compression.
+        ``"csv"``: header line (:func:`ladrc.escaping.csv_header`), ``,`` separators, ``\\n`` line
+        ends, shortest round-trip numbers. ``"parquet"``: ``Float64`` columns, zstd compression.
     """
     if format not in TABLE_FORMATS:
         raise ValueError(f"format: expected one of {', '.join(TABLE_FORMATS)}, got {format!r}")

@@ -138,6 +138,31 @@ def test_page_is_self_contained(page_file):
     assert "What these simulations assume" in text and "<table>" in text
 
 
+def test_page_arrays_unpack_to_the_figures_values(page_file, scenarios):
+    """The packed arrays (float32 bit patterns differenced, byte planes, gzip) read back exactly, as the glue does."""
+    import json
+
+    text = page_file.read_text()
+    block = lambda name: text.split(f'id="{name}">')[1].split("</script>")[0]  # noqa: E731
+    pack = gzip.decompress(base64.b64decode(block("ladrc-arrays")))
+    meta = json.loads(block("ladrc-figures"))
+
+    def floats(ref):
+        off, n = ref["ladrcArray"]
+        planes = [np.frombuffer(pack, np.uint8, n, off + b * n).astype(np.uint64) << np.uint64(8 * b) for b in range(4)]
+        return (np.cumsum(sum(planes)) % (1 << 32)).astype(np.uint32).view(np.float32)
+
+    fig = joint_figure(scenarios[1], 3)
+    spec = meta["figures"]["s1-j3"]
+    assert [t["name"] for t in spec["data"]] == [t.name for t in fig.data]
+    for tr, packed in zip(fig.data, spec["data"]):
+        np.testing.assert_array_equal(floats(packed["x"]), np.asarray(tr.x, np.float32))
+        np.testing.assert_array_equal(floats(packed["y"]), np.asarray(tr.y, np.float32))
+    arm = np.asarray(arm_replay(scenarios[0], frame_rate=50.0)[1]["arms"][2], np.float32)  # [frame][point][xyz]
+    got = floats(meta["replay"]["s0"]["arms"][2]).reshape(arm.shape[1], 3, arm.shape[0])  # [point][xyz][frame]
+    np.testing.assert_array_equal(got.transpose(2, 0, 1), arm)
+
+
 def _csp_source(script: str) -> str:
     return "'sha256-" + base64.b64encode(hashlib.sha256(script.encode()).digest()).decode() + "'"
 

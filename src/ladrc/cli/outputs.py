@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import tomli_w
-
 from ..analysis import METRIC_NAMES, Metrics, compute_metrics
 from ..files import write_output
+from ..escaping import toml_document
 from ..scenario import Setup
 from ..simulation import SimulationResult
 from ..simulation.csvio import TableFormat, write_table
@@ -43,7 +42,7 @@ def write_run(out_dir: Path, setup: Setup, results: dict[str, SimulationResult],
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     written.append(write_output(out_dir / "scenario.toml", "# Resolved scenario: defaults filled, one value per "
-                                "joint, b0 evaluated.\n" + tomli_w.dumps(setup.resolved())))
+                                "joint, b0 evaluated.\n" + toml_document(setup.resolved())))
     written.append(write_output(out_dir / "metrics.json", json.dumps(metrics_json(results, metrics), indent=2) + "\n"))
     for name, r in results.items():
         p = out_dir / f"{name}.{table_format}"

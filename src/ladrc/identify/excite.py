@@ -128,9 +128,8 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     -------
     (path of the scenario, Excitation)
     """
-    import tomli_w
-
     from ..compiled import setup_cases, simulate_batch
+    from ..escaping import csv_header, toml_document
     from ..robot.dynamics import gravity_torque, mass_matrix
     from ..scenario import build, load_scenario
 
@@ -182,11 +181,11 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
         if progress is not None:
             progress(f"run {k + 1} of at most {MAX_ROUNDS}", k / MAX_ROUNDS)
         t, q = chirp_table(q0, joints, amp, duration, f0, f1, h, a_max, v_max)
-        header = "t," + ",".join(f"q_{j}" for j in range(1, n + 1))
+        header = csv_header(["t"] + [f"q_{j}" for j in range(1, n + 1)])
         table = np.column_stack([t, q])
         write_output(ref_path, lambda tmp: np.savetxt(tmp, table, delimiter=",", header=header, comments="",
                                                       fmt="%.17g"))
-        write_output(path, "# ladrc identify --excite: run it, then identify its log\n" + tomli_w.dumps(data))
+        write_output(path, "# ladrc identify --excite: run it, then identify its log\n" + toml_document(data))
         s = build(load_scenario(path))
         r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
         if r.diverged:

@@ -22,6 +22,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..analysis.metrics import METRIC_NAMES, Metrics, compute_metrics, settling_time
+from ..escaping import markdown_code, markdown_text
 from ..robot.dynamics import gravity_scale, gravity_torque
 from ..scenario import Setup, build, run_setup
 from ..controllers.ladrc import LadrcSpec
@@ -463,9 +464,9 @@ def _assumptions_section(runs: dict[str, PaperRun]) -> list[str]:
     first = runs[_ordered(runs)[0]]
     robot = first.setup.robot
     arm = ", ".join(fmt(float(a)) for a in robot.armature)
-    plant = (f"- Plant: `{robot.name}` ({joint_kinds(robot)}), the reconstruction of Table 1 described in "
-             "`docs/paper-arm.md`" if robot.source == "builtin:paper-arm" else
-             f"- Plant: `{robot.name}` ({joint_kinds(robot)}) from `{robot.source}`")
+    plant = (f"- Plant: {markdown_code(robot.name)} ({joint_kinds(robot)}), the reconstruction of Table 1 described "
+             "in `docs/paper-arm.md`" if robot.source == "builtin:paper-arm" else
+             f"- Plant: {markdown_code(robot.name)} ({joint_kinds(robot)}) from {markdown_code(str(robot.source))}")
     return ["## What these simulations assume", "",
             plant + "; viscous friction "
             f"[{', '.join(fmt(float(x)) for x in robot.viscous_friction)}] N·m·s/rad.", *robot_lines(robot),
@@ -830,7 +831,7 @@ def _scenario_section(scenario: str, run: PaperRun, figure_names: Sequence[str],
     sc = run.setup.scenario
     lines = [f"## {scenario}", ""]
     if sc.description:
-        lines += [sc.description, ""]
+        lines += [markdown_text(sc.description), ""]
     controllers = "; ".join(_describe_controller(run, c) for c in run.results)
     lines += [f"Duration {fmt(sc.duration)} s, sample time {fmt(sc.sample_time)} s, "
               f"{sc.reference.kind} reference, {run.setup.n} joints. Controllers: {controllers}.", ""]

@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import METRIC_NAMES
+from ..escaping import csv_header
 from ..errors import LadrcError
 from ..files import output_problem, write_output
 from ..simulation.csvio import TABLE_FORMATS, TableFormat
@@ -486,4 +487,11 @@ def export_results(out_dir: Path, format: TableFormat, dest_dir: Path | None = N
     schema = {c: types.get(c, pl.Float64) for c in cols}
     frame = pl.DataFrame(rows, schema=schema, orient="row")
     dest = (Path(out_dir) if dest_dir is None else Path(dest_dir)) / f"results.{format}"
-    return write_output(dest, frame.write_csv if format == "csv" else frame.write_parquet)
+    if format == "csv":
+        def write(tmp: Path) -> None:
+            with open(tmp, "w", encoding="utf-8", newline="") as f:
+                f.write(csv_header(cols) + "\n")
+                frame.write_csv(f, include_header=False)
+
+        return write_output(dest, write)
+    return write_output(dest, frame.write_parquet)

@@ -375,6 +375,64 @@ class SimulationSpec(_Strict):
     max_speed: float = Field(100.0, gt=0)  # rad/s
 
 
+def _interval(x: object, integer: bool = False) -> list:
+    """``[lo, hi]`` with ``lo <= hi``, finite (integers where ``integer``)."""
+    if not isinstance(x, (list, tuple)) or len(x) != 2:
+        raise ValueError(f"expected [lo, hi], got {short_repr(x)}")
+    if integer:
+        if any(isinstance(e, bool) or not isinstance(e, int) for e in x):
+            raise ValueError(f"expected two integers [lo, hi], got {short_repr(x)}")
+        lo, hi = int(x[0]), int(x[1])
+    else:
+        lo, hi = _number(x[0]), _number(x[1])
+    if not lo <= hi:
+        raise ValueError(f"lo ({lo:g}) must not exceed hi ({hi:g}), got {short_repr(x)}")
+    return [lo, hi]
+
+
+def _bounded(kind: str, low: float, high: float | None = None, low_open: bool = False):
+    """An interval validator whose ends lie in ``[low, high]`` (``(low, high]`` with ``low_open``)."""
+
+    def check(x: object) -> list:
+        lo, hi = _interval(x, integer=kind == "int")
+        if (lo <= low if low_open else lo < low) or (high is not None and hi > high):
+            rng = f"{'(' if low_open else '['}{low:g}, {'inf' if high is None else f'{high:g}'}]"
+            raise ValueError(f"[{lo:g}, {hi:g}] must lie in {rng}")
+        return [lo, hi]
+
+    return check
+
+
+#: The ends of the ``[uncertainty]`` intervals: the bounds they must lie in.
+UNCERTAINTY_MAX_DELAY = 1000  # samples, as sensors.delay_samples
+UNCERTAINTY_MAX_SCALE = 100.0  # mass_scale and friction_scale
+PayloadRange = Annotated[object, PlainValidator(_bounded("float", 0.0)), PlainSerializer(lambda v: v)]
+ScaleRange = Annotated[object, PlainValidator(_bounded("float", 0.0, UNCERTAINTY_MAX_SCALE, low_open=True)),
+                       PlainSerializer(lambda v: v)]
+FrictionRange = Annotated[object, PlainValidator(_bounded("float", 0.0, UNCERTAINTY_MAX_SCALE)),
+                          PlainSerializer(lambda v: v)]
+DelayRange = Annotated[object, PlainValidator(_bounded("int", 0, UNCERTAINTY_MAX_DELAY)),
+                       PlainSerializer(lambda v: v)]
+
+
+class UncertaintySpec(_Strict):
+    """``[uncertainty]`` (optional): the set of plants a controller must hold on (docs/scenarios.md).
+
+    Every key is optional; an absent interval is the nominal value. ``payload_mass``: kg, at the
+    payload's frame (``[robot.payload]``, default the flange), replacing the scenario's payload mass;
+    ``mass_scale``: the plant's link masses and inertias against the controller's model (which stays
+    nominal); ``delay_samples``: the sensor's delay (integers); ``friction_scale``: every friction
+    coefficient (viscous, Coulomb, Stribeck) times the factor; ``encoder_bits``: every member measures
+    with a ``2**encoder_bits``-count encoder (replacing ``[sensors] encoder_counts``).
+    """
+
+    payload_mass: PayloadRange | None = None
+    mass_scale: ScaleRange | None = None
+    delay_samples: DelayRange | None = None
+    friction_scale: FrictionRange | None = None
+    encoder_bits: int | None = Field(None, ge=1, le=52)
+
+
 class Scenario(_Strict):
     """A whole scenario file."""
 
@@ -389,6 +447,7 @@ class Scenario(_Strict):
     controllers: dict[str, ControllerSpec] = Field(min_length=1)
     sensors: SensorsSpec = SensorsSpec()
     simulation: SimulationSpec = SimulationSpec()
+    uncertainty: UncertaintySpec | None = None
 
     @model_validator(mode="after")
     def _sampling(self) -> "Scenario":

@@ -396,6 +396,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .identify import add_parser as add_identify_parser
 
     add_identify_parser(sub)
+    from .certify import add_parser as add_certify_parser
+
+    add_certify_parser(sub)
     return p
 
 

@@ -98,7 +98,10 @@ def write_run_report(out_dir: Path, setup: Setup, results: dict[str, SimulationR
 
     name = setup.scenario.name
     title = f"ladrc run: {name}"
+    from ..report.certificate import certificate_section
+
     md = paper_report_markdown({name: PaperRun.from_setup(setup, results)}, figure_names, title=title)
+    md += certificate_section(out_dir)  # the certificate `ladrc certify --out` wrote here, if any
     written = [out_dir / "report.md", out_dir / "report.html"]
     written[0].write_text(md)
     written[1].write_text(report_html([HtmlScenario(name, setup, results)], md, title=title))

@@ -337,7 +337,8 @@ def certify(setup: Setup, *, controllers: Sequence[str] | None = None, interior:
         raise InputError(f"--samples: {len(mem)} members, more than the limit {MAX_MEMBERS}")
     arm = nominal_arm(setup)
     source = setup.scenario.name
-    setups = [member_setup(resolved, m, arm, setup.base_dir, source) for m in mem]
+    arms: dict = {}
+    setups = [member_setup(resolved, m, arm, setup.base_dir, source, arms) for m in mem]
     if lanes is None:
         from ..compiled.engine import jit_is_cached
         from .batch import LANES_COMPILE_RUNS

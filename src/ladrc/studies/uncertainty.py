@@ -10,8 +10,8 @@ combination of the ends of the intervals with ``lo < hi``) and a seeded uniform 
 A member is applied to the nominal scenario's resolved dict (:meth:`ladrc.scenario.Setup.resolved`: the
 controllers keep the nominal design, ``b0`` resolved on the nominal plant) the way the robustness study
 varies its plants (:func:`.robustness.robustness_variants`: the payload, the friction), plus the sensor's
-delay and encoder; the mass scale multiplies the links of the arm the plant is built on
-(:func:`ladrc.scenario.build.scaled_links`), while a controller that knows a model gets
+delay and encoder; the mass scale multiplies every link's mass and inertia in the arm's URDF
+(:func:`scaled_urdf_text`, the arm the plant is built on), while a controller that knows a model gets
 ``model_mass_scale / mass_scale`` so that its model stays the nominal one. :func:`write_member` writes a
 member as a scenario file (with, for ``mass_scale != 1``, the arm's URDF with its masses scaled beside
 it) that ``ladrc run`` simulates as :func:`member_setup` builds it.
@@ -28,7 +28,7 @@ import numpy as np
 
 from ..robot import Robot
 from ..scenario import build, parse_scenario
-from ..scenario.build import Setup, load_arm, scaled_links
+from ..scenario.build import Setup, load_arm
 from ..scenario.load import LoadedScenario
 from ..scenario.schema import UncertaintySpec
 from .robustness import robustness_variants
@@ -161,14 +161,39 @@ def member_scenario(resolved: dict, member: Member) -> dict:
     return d
 
 
-def member_setup(resolved: dict, member: Member, arm: Robot, base_dir: Path, source: str) -> Setup:
+def member_setup(resolved: dict, member: Member, arm: Robot, base_dir: Path, source: str,
+                 arms: dict | None = None) -> Setup:
     """The :class:`~ladrc.scenario.build.Setup` of ``member``: :func:`member_scenario` built on ``arm`` (the
-    nominal arm ``[robot]`` loads, :func:`ladrc.scenario.build.load_arm`) with its links times
-    ``mass_scale``."""
+    nominal arm ``[robot]`` loads, :func:`ladrc.scenario.build.load_arm`), or, when ``mass_scale != 1``, on
+    the arm loaded from :func:`scaled_urdf_text` of its URDF (the file :func:`write_member` writes, so that
+    ``ladrc run`` of it builds the same plant bit for bit). ``arms``: a cache ``{mass_scale: Robot}``."""
     d = member_scenario(resolved, member)
-    links = scaled_links(arm, member.mass_scale)
+    links = arm if member.mass_scale == 1.0 else None
+    if links is None and arms is not None:
+        links = arms.get(member.mass_scale)
+    if links is None:
+        links = scaled_arm(resolved, member.mass_scale)
+        if arms is not None:
+            arms[member.mass_scale] = links
     return build(LoadedScenario(parse_scenario(d, f"{source} ({member.kind} {member.index})"), base_dir, source),
                  links=links)
+
+
+def _urdf_text(resolved: dict) -> str:
+    from ..robot.model import builtin_urdf_text
+
+    rob = resolved["robot"]
+    return Path(rob["urdf"]).read_text() if "urdf" in rob else builtin_urdf_text(rob["model"])
+
+
+def scaled_arm(resolved: dict, scale: float) -> Robot:
+    """The arm of a resolved scenario with every link's mass and inertia times ``scale``, loaded from
+    :func:`scaled_urdf_text` (its ``controlled`` and ``locked`` joints kept)."""
+    from ..robot.model import load_urdf_string
+
+    rob = resolved["robot"]
+    return load_urdf_string(scaled_urdf_text(_urdf_text(resolved), scale), source=f"mass_scale {scale:g}",
+                            controlled=rob.get("controlled"), locked=rob.get("locked"))
 
 
 def nominal_arm(setup: Setup) -> Robot:
@@ -178,7 +203,7 @@ def nominal_arm(setup: Setup) -> Robot:
 
 def scaled_urdf_text(text: str, scale: float) -> str:
     """A URDF's text with every link's ``<mass value>`` and ``<inertia>`` moments times ``scale``
-    (centres of mass kept): the arm :func:`ladrc.scenario.build.scaled_links` makes, as a file."""
+    (centres of mass kept): the arm :func:`ladrc.scenario.build.scaled_links` makes, to rounding, as a file."""
     root = ET.fromstring(text)
     for inertial in root.iter("inertial"):
         mass = inertial.find("mass")
@@ -198,15 +223,12 @@ def write_member(folder: Path, stem: str, resolved: dict, member: Member, descri
     the scenario's path."""
     import tomli_w
 
-    from ..robot.model import builtin_urdf_text
-
     d = member_scenario(resolved, member)
     d["description"] = description
     rob = d["robot"]
     if member.mass_scale != 1.0:
-        text = Path(rob["urdf"]).read_text() if "urdf" in rob else builtin_urdf_text(rob.pop("model"))
         urdf = folder / f"{stem}.urdf"
-        urdf.write_text(scaled_urdf_text(text, member.mass_scale))
+        urdf.write_text(scaled_urdf_text(_urdf_text(resolved), member.mass_scale))
         rob.pop("model", None)
         rob["urdf"] = urdf.name
     path = folder / f"{stem}.toml"
@@ -215,4 +237,4 @@ def write_member(folder: Path, stem: str, resolved: dict, member: Member, descri
 
 
 __all__ = ["Member", "QUANTITIES", "MAX_INTERIOR", "members", "member_scenario", "member_setup", "nominal_arm",
-           "nominal_member", "scaled_urdf_text", "write_member"]
+           "nominal_member", "scaled_arm", "scaled_urdf_text", "write_member"]

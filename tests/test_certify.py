@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ladrc.analysis.along import refine
+from ladrc.analysis.along import PoseLimitError, refine
 from ladrc.cli.main import main
 from ladrc.errors import ScenarioError
 from ladrc.scenario import build, builtin_text, load_scenario, parse_scenario
@@ -169,7 +169,7 @@ def test_refinement_finds_a_narrow_unstable_stretch_between_coarse_poses():
 
 
 def test_refinement_refuses_too_many_poses():
-    with pytest.raises(ValueError, match="limit"):
+    with pytest.raises(PoseLimitError, match="limit"):
         refine(lambda t: -1.0, 0.0, 1000.0, coarse_step=0.01, max_poses=1000)
 
 

@@ -26,6 +26,10 @@ THRESHOLD = 1.0
 MAX_POSES = 100_000
 
 
+class PoseLimitError(ValueError):
+    """:func:`refine` would evaluate more than ``max_poses`` poses."""
+
+
 @dataclass(frozen=True)
 class Refined:
     """A curve sampled by :func:`refine`.
@@ -64,14 +68,14 @@ def refine(f: Callable[[float], float], t0: float, t1: float, *, coarse_step: fl
     threshold : float
         In ``f``'s unit (``> 0``).
     max_poses : int
-        ``ValueError`` when the grid or the refinement would evaluate more poses.
+        :class:`PoseLimitError` when the grid or the refinement would evaluate more poses.
     """
     if not (0 < min_step <= coarse_step and threshold > 0 and t1 >= t0):
         raise ValueError(f"refine: need 0 < min_step ({min_step:g}) <= coarse_step ({coarse_step:g}), "
                          f"threshold > 0 ({threshold:g}), t0 <= t1 ({t0:g}, {t1:g})")
     k = max(1, math.ceil((t1 - t0) / coarse_step - 1e-9))
     if k + 1 > max_poses:
-        raise ValueError(f"refine: {k + 1} coarse poses, more than the limit {max_poses}")
+        raise PoseLimitError(f"refine: {k + 1} coarse poses, more than the limit {max_poses}")
     ts = list(np.linspace(t0, t1, k + 1))
     vals = {float(t): float(f(float(t))) for t in ts}
     stack = [(float(a), float(b)) for a, b in zip(ts[:-1], ts[1:])]
@@ -82,7 +86,7 @@ def refine(f: Callable[[float], float], t0: float, t1: float, *, coarse_step: fl
         if not moved or b - a <= min_step * (1 + 1e-9):
             continue
         if len(vals) >= max_poses:
-            raise ValueError(f"refine: more than {max_poses} poses needed (the curve moves too much for "
+            raise PoseLimitError(f"refine: more than {max_poses} poses needed (the curve moves too much for "
                              f"threshold {threshold:g})")
         m = 0.5 * (a + b)
         vals[m] = float(f(m))

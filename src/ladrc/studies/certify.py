@@ -27,15 +27,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analysis import rms_error
-from ..analysis.along import COARSE_STEP, MIN_STEP, THRESHOLD, stability_along
+from ..analysis.along import COARSE_STEP, MIN_STEP, THRESHOLD, PoseLimitError, stability_along
 from ..analysis.coupled import start_pose_stability
 from ..analysis.limits import saturated_share, speed_ratio
 from ..errors import InputError
 from ..scenario.build import Setup
-from .uncertainty import Member, member_setup, members, nominal_arm
+from .uncertainty import MAX_INTERIOR, Member, member_setup, members, nominal_arm
 
-#: The most members (nominal, corners and interior) a certification runs.
-MAX_MEMBERS = 4096
+#: The most members a certification runs: the nominal plant, 2**4 corners and the interior's bound.
+MAX_MEMBERS = 1 + 2 ** 4 + MAX_INTERIOR
 
 
 @dataclass(frozen=True)
@@ -352,8 +352,11 @@ def certify(setup: Setup, *, controllers: Sequence[str] | None = None, interior:
         stab = []
         for i in corners:
             say(f"{name}: coupled loop along the reference, {mem[i].kind} {mem[i].index}")
-            stab.append(stability_check(setups[i], mem[i], name, coarse_step=coarse_step, min_step=min_step,
-                                        threshold=threshold))
+            try:
+                stab.append(stability_check(setups[i], mem[i], name, coarse_step=coarse_step, min_step=min_step,
+                                            threshold=threshold))
+            except PoseLimitError as exc:  # more poses than the bound (ladrc.analysis.along.MAX_POSES)
+                raise InputError(f"--coarse-step: {exc}") from None
         say(f"{name}: Monte Carlo over {len(mem)} members ({'lanes' if lanes else engine})")
         results = _run_members(setups, name, engine, lanes, arm)
         runs = [member_run(m, s, r) for m, s, r in zip(mem, setups, results)]

@@ -283,3 +283,20 @@ def test_run_report_includes_the_certificate(certified):
 
     md = certificate_section(d / "out")
     assert "| LADRC | yes |" in md and "| PID-HOT | NO |" in md
+
+
+@pytest.mark.slow
+def test_run_into_the_certificates_folder_shows_it_in_report_md_and_html(certified):
+    d, _, _ = certified
+    assert main(["run", str(d / "two.toml"), "--engine", "pinocchio", "--out", str(d / "out")]) == 0
+    md = (d / "out" / "report.md").read_text()
+    assert "Certificate: two does NOT hold" in md and "| PID-HOT | NO |" in md
+    assert "Certificate: two does NOT hold" in (d / "out" / "report.html").read_text()
+
+
+def test_the_documented_example_has_the_done_when_set():
+    setup = build(load_scenario(DATA / "scenarios" / "panda_certify.toml"))
+    u = setup.scenario.uncertainty
+    assert (u.payload_mass, u.mass_scale, u.delay_samples, u.encoder_bits) == ([0.0, 1.0], [0.77, 1.3], [0, 1], 16)
+    ms = members(setup.resolved(), u, interior=16)
+    assert [m.kind for m in ms].count("corner") == 8 and len(ms) == 25

@@ -278,13 +278,19 @@ class Certificate:
                 "controllers": {n: c.to_dict() for n, c in self.controllers.items()}}
 
 
-def _run_members(setups: Sequence[Setup], name: str, engine: str, lanes: bool, arm) -> list:
+def _run_members(setups: Sequence[Setup], name: str, engine: str, lanes: bool, arm,
+                 say: Callable[[str], None]) -> list:
     """Controller ``name``'s result on every setup, in order: the compiled kernels (the batch kernel's
-    lanes with ``lanes``; :func:`.batch.run_lanes`), or the Pinocchio loop."""
+    lanes with ``lanes``; :func:`.batch.run_lanes`), or the Pinocchio loop. ``say(what)`` before each
+    block of runs."""
     from ..scenario import run_setup
 
     if engine == "pinocchio":
-        return [run_setup(s, controllers=[name], engine="pinocchio")[name] for s in setups]
+        out = []
+        for i, s in enumerate(setups):
+            say(f"{name}: Monte Carlo, member {i + 1} of {len(setups)} (pinocchio)")
+            out.append(run_setup(s, controllers=[name], engine="pinocchio")[name])
+        return out
     from ..compiled.layout import LANES
     from .batch import Template, _kernel, _prepare_one, lanes_kernel, run_lanes
 
@@ -294,6 +300,8 @@ def _run_members(setups: Sequence[Setup], name: str, engine: str, lanes: bool, a
     out: list = []
     for a in range(0, len(setups), LANES):  # a block at a time: the logs of LANES runs at most in memory
         block = setups[a:a + LANES]
+        say(f"{name}: Monte Carlo, members {a + 1}-{a + len(block)} of {len(setups)} "
+            f"({'lanes' if lanes else 'compiled'})")
         prepared = [_prepare_one(s, name, tmpl, []) for s in block]
         ready = [p for p in prepared if p is not None]
         results = iter(run_lanes(ready, closed_loop, batch, results=True))
@@ -357,8 +365,7 @@ def certify(setup: Setup, *, controllers: Sequence[str] | None = None, interior:
                                             threshold=threshold))
             except PoseLimitError as exc:  # more poses than the bound (ladrc.analysis.along.MAX_POSES)
                 raise InputError(f"--coarse-step: {exc}") from None
-        say(f"{name}: Monte Carlo over {len(mem)} members ({'lanes' if lanes else engine})")
-        results = _run_members(setups, name, engine, lanes, arm)
+        results = _run_members(setups, name, engine, lanes, arm, say)
         runs = [member_run(m, s, r) for m, s, r in zip(mem, setups, results)]
         del results
         c = None

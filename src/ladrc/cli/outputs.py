@@ -93,6 +93,9 @@ def write_run_report(out_dir: Path, setup: Setup, results: dict[str, SimulationR
 
     name = setup.scenario.name
     title = f"ladrc run: {name}"
+    from ..report.certificate import certificate_section
+
     md = paper_report_markdown({name: PaperRun.from_setup(setup, results)}, figure_names, title=title)
+    md += certificate_section(out_dir)  # the certificate `ladrc certify --out` wrote here, if any
     return [write_output(out_dir / "report.md", md),
             write_output(out_dir / "report.html", report_html([HtmlScenario(name, setup, results)], md, title=title))]

@@ -165,13 +165,17 @@ class _Recorder:
 
 
 def _knows_model(spec) -> bool:
-    return getattr(spec, "model", "none") != "none" or getattr(spec, "b0", None) == "scheduled"
+    """Whether the controller evaluates its nominal arm (its declaration says so): then its C computes
+    the model with generated code where Python calls Pinocchio."""
+    from ..controllers import type_of_spec
+
+    return bool(type_of_spec(spec).needs_nominal(spec))
 
 
 def verify_c(setup, name: str, *, seconds: float = VERIFY_SECONDS, passes: int = TIMING_PASSES,
              workdir: Path | None = None) -> CCheck:
     """Check controller ``name``'s exported C (``double``) against its Python run on ``setup`` (module doc)."""
-    from ..simulation import simulate
+    from ..engines import simulate
     from . import c_module_for
 
     freq, source = cpu_frequency()

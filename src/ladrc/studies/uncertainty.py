@@ -86,14 +86,14 @@ def nominal_member(resolved: dict) -> Member:
                   1.0, sens.get("encoder_counts"))
 
 
-def members(resolved: dict, spec: UncertaintySpec | None, *, interior: int = 16, seed: int = 0) -> list[Member]:
+def members(resolved: dict, uncertainty: UncertaintySpec | None, *, interior: int = 16, seed: int = 0) -> list[Member]:
     """The nominal plant, the corners of the set and ``interior`` seeded samples of its inside.
 
     Parameters
     ----------
     resolved : dict
         The nominal scenario (:meth:`~ladrc.scenario.Setup.resolved`).
-    spec : UncertaintySpec or None
+    uncertainty : UncertaintySpec or None
         ``None``: the nominal plant alone.
     interior : int
         Uniform draws inside the box (``delay_samples``: uniform over its integers), 0 to
@@ -110,12 +110,12 @@ def members(resolved: dict, spec: UncertaintySpec | None, *, interior: int = 16,
     if not 0 <= interior <= MAX_INTERIOR:
         raise ValueError(f"interior: expected 0 to {MAX_INTERIOR} samples, got {interior}")
     nom = nominal_member(resolved)
-    if spec is None:
+    if uncertainty is None:
         return [nom]
-    enc = nom.encoder_counts if spec.encoder_bits is None else 2 ** spec.encoder_bits
+    enc = nom.encoder_counts if uncertainty.encoder_bits is None else 2 ** uncertainty.encoder_bits
     base = {"payload_mass": nom.payload_mass, "mass_scale": 1.0, "delay_samples": nom.delay_samples,
             "friction_scale": 1.0}
-    ranges = {k: getattr(spec, k) for k in QUANTITIES if getattr(spec, k) is not None}
+    ranges = {k: getattr(uncertainty, k) for k in QUANTITIES if getattr(uncertainty, k) is not None}
     fixed = {**base, **{k: r[0] for k, r in ranges.items() if r[0] == r[1]}}
     wide = [k for k, r in ranges.items() if r[0] < r[1]]
 

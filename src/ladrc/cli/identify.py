@@ -52,14 +52,7 @@ def cmd_identify(args) -> int:
                                        args.amplitude, args.f0, args.f1)
         print(f"wrote {path} and {out / 'excite_reference.csv'}: joints {ex.joints} one after another, "
               f"{ex.duration:g} s each, chirp {ex.f0:g}-{ex.f1:g} Hz, LADRC-FF at {ex.f_ctrl:g} Hz")
-        for j in ex.joints:
-            print(f"  joint {j}: stroke {ex.amplitude[j - 1]:.4g} rad, acceleration <= "
-                  f"{ex.max_acceleration[j - 1]:.4g} rad/s², peak torque {ex.peak_torque[j - 1]:.4g} N·m "
-                  f"(limit {ex.torque_limit[j - 1]:.4g})")
-        high = [j for j in ex.joints if ex.peak_torque[j - 1] > 0.8 * ex.torque_limit[j - 1]]
-        if high:
-            print(f"ladrc: identify: joints {high} peak above 80 % of their torque limit after the amplitude "
-                  f"rounds (see above)", file=sys.stderr)
+        print("\n".join(ex.lines(setup.robot.units)))
         print(f"next: ladrc run {path} --no-plots, then ladrc identify <out>/EXCITE.csv --scenario {args.excite}")
         return EXIT_OK
     if args.log is None or args.scenario is None:

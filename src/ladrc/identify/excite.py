@@ -1,30 +1,45 @@
-"""An excitation scenario whose log identifies well (``ladrc identify --excite``).
+"""An excitation scenario whose log identifies well and stays within the arm's limits (``ladrc identify --excite``).
 
 There is no open-loop torque input in a scenario (a disturbance would not be in the logged
 ``tau``), so the joints are excited through a controller, ``EXCITE``, on a chirp reference: joint
 ``j`` (of the chosen ones, in order) sweeps ``q0_j + A_j sin(φ(t))`` during its own window of
 ``duration`` seconds while the other joints hold their start angles. The chirp's frequency rises
 exponentially from ``f0`` to ``f1`` (Hz), so that every decade gets the same time; its amplitude is
-about ``min(A_j, a_j/(2πf)², v_j/(2πf))`` (a smooth minimum; constant stroke at low frequency, constant acceleration ``a_j``
-and at most 80 % of the URDF velocity limit ``v_j`` above), tapered (raised cosine) over the first
+about ``min(A_j, a_j/(2πf)², v_j/(2πf))`` (a smooth minimum; constant stroke at low frequency,
+constant acceleration ``a_j`` and velocity ``v_j`` above), tapered (raised cosine) over the first
 and last 5 % of the window.
 
-The controller is LADRC with the tracking law (``feedforward = true``, ``b0 = "model"``),
-``wc = 2π f_ctrl`` (default ``f_ctrl = f1/2``), ``wo_ratio = 5``: the reference's acceleration is
-fed forward, so the joint follows the chirp over most of its range (large accelerations against
-the angle's quantization, long strokes at many velocities for the friction). A PID on the same
-chirp was tried first, as the obvious choice: on joint 1 of the paper arm with a 16-bit encoder its
-derivative turns each encoder step into about 90 N·m of torque, and the closed-loop correlation
-biased the viscous friction by 2–180 % depending on the window (``docs/identify.md``).
+**The controller** is LADRC with the inverse-dynamics tracking law (``model = "inverse-dynamics"``,
+``feedforward = true``; ``τ = D̂(q) a + n̂(q, ẑ2)`` with the controller's nominal model, so each joint
+sees ``q̈ ≈ a`` and the joints are decoupled), ``wc = 2π f_ctrl`` (default ``f_ctrl = f1/2``),
+``wo_ratio = 5``: the reference's acceleration is fed forward, so the joint follows the chirp over
+most of its range, and the joints not excited are held at their start angles by feedback. A
+decentralized LADRC is not stable on every arm: on the Panda at its start pose, ``b0_j = 1/D_jj``
+gave a coupled loop with ``Re(s) = +122 1/s`` (joints 1 and 3 nearly aligned, so ``D⁻¹ diag(D)``
+has a large eigenvalue) and ``b0 = [D⁻¹]_jj`` ``+2.5 1/s``. A PID on the same chirp was tried
+first, on the paper arm: with a 16-bit encoder its derivative turns each encoder step into about
+90 N·m of torque on joint 1, and the closed-loop correlation biased the viscous friction by 2–180 %
+depending on the window (``docs/identify.md``).
 
-Limits: ``A_j`` starts at ``amplitude`` (rad), capped to 80 % of the room to the joint's position
-limits; ``a_j = 0.5 (0.8 · torque limit − |G_j(q0)|) / D_jj`` (at least a tenth of the limit's
-worth; ``D_jj`` the inertia diagonal and ``G_j`` the gravity torque at ``q0``; the scenario's limit,
-else the URDF effort; none without either). The scenario is then simulated, and while a joint's peak torque within its own window
-(past the first taper: the start-up transient, while the observer learns gravity, is not the
-excitation's) is above 80 % of its limit, its ``a_j`` and ``A_j`` are divided by the ratio and
-the run repeated (at most :data:`MAX_ROUNDS` times; a joint whose gravity load changes along the
-stroke may end between 80 % and 100 % of its limit: the command says so).
+**Limits**, each with the margin :data:`LIMIT_SHARE` (80 %): ``A_j`` starts at ``amplitude`` (rad),
+capped to 80 % of the room to the joint's position limits; ``v_j`` is 80 % of the URDF velocity
+limit; ``a_j = 0.5 (0.8 · torque limit − |G_j(q0)|) / D_jj`` (at least a tenth of the limit's
+worth; ``G_j`` the gravity torque at ``q0``; the scenario's torque limit, else the URDF effort;
+none without either).
+
+**Checks before the scenario is written back**:
+
+1. the coupled closed loop (:func:`ladrc.analysis.coupled.coupled_stability`: the whole sampled
+   loop on the coupled arm, linearized about the reference's angle, velocity and acceleration) at
+   the start pose and :data:`POSES_PER_JOINT` poses per joint window, evenly spaced in time; an
+   unstable pose is refused (:class:`~ladrc.errors.InputError` naming the time, the joint excited
+   then and the joint the unstable mode is mostly on);
+2. the scenario simulated on the compiled engine: every joint's peak ``|tau|`` and ``|v|`` over the
+   whole run against 80 % of its limits. A window (the joint excited in it) in which some joint
+   goes over gets that joint's ``A_j``, ``a_j`` and ``v_j`` divided by the worst factor (for the
+   torque, its part above the start pose's gravity against the room left by that gravity; for the
+   speed, the ratio; times :data:`SAFETY`), and the run repeats (at most :data:`MAX_ROUNDS` runs). Still over after them: refused, naming the joint, its
+   peak against its limit and the window's joint.
 """
 
 from __future__ import annotations
@@ -38,34 +53,69 @@ import numpy as np
 from ..errors import InputError
 
 EXCITE_NAME = "EXCITE"
-MAX_ROUNDS = 4
+#: Simulated runs of the excitation at most (the first and its amplitude corrections).
+MAX_ROUNDS = 6
+#: The excitation keeps every joint's peak torque and speed below this share of its limit.
 LIMIT_SHARE = 0.8
+#: Poses of the coupled-loop check per joint window.
+POSES_PER_JOINT = 20
+#: A correction overshoots by this factor, so that the next run lands under the limits, not on them.
+SAFETY = 1.05
 
 
 @dataclass(frozen=True)
 class Excitation:
-    """The excitation's design.
+    """The excitation's design and what its simulated run reached.
 
     Attributes
     ----------
     joints : list of int (1-based), excited in this order
     amplitude : ndarray, shape (n,), rad (0 for joints not excited)
     max_acceleration : ndarray, shape (n,), rad/s² (``inf``: none)
+    max_velocity : ndarray, shape (n,), rad/s: the reference's velocity bound (``inf``: none)
     duration : float, s per joint
     f0, f1, f_ctrl : float, Hz
-    peak_torque : ndarray, shape (n,), N·m: each excited joint's peak in its own window (last run)
-    torque_limit : ndarray, shape (n,), N·m
+    peak_torque : ndarray, shape (n,), N·m: each joint's peak ``|tau|`` over the whole run (last run)
+    torque_limit : ndarray, shape (n,), N·m (``inf``: none)
+    peak_velocity : ndarray, shape (n,), rad/s: each joint's peak ``|v|`` over the whole run
+    velocity_limit : ndarray, shape (n,), rad/s (URDF; ``inf``: none)
+    poses : int: poses of the coupled-loop check (the start pose included)
+    max_real_s : float, 1/s: the slowest closed-loop mode over them (< 0: stable)
+    rounds : int: simulated runs made
     """
 
     joints: list
     amplitude: np.ndarray
     max_acceleration: np.ndarray
+    max_velocity: np.ndarray
     duration: float
     f0: float
     f1: float
     f_ctrl: float
     peak_torque: np.ndarray
     torque_limit: np.ndarray
+    peak_velocity: np.ndarray
+    velocity_limit: np.ndarray
+    poses: int
+    max_real_s: float
+    rounds: int
+
+    def lines(self, units=None) -> list[str]:
+        """What ``ladrc identify --excite`` prints: the coupled-loop check, then per joint its stroke and its
+        peaks against its limits (``units(j)``: (position, velocity, torque) unit names of 0-based joint ``j``)."""
+        units = units or (lambda j: ("rad", "rad/s", "N·m"))
+        ratio = lambda peak, lim: f"{100 * peak / lim:.0f} %" if math.isfinite(lim) else "no limit"  # noqa: E731
+        out = [f"  coupled loop of {EXCITE_NAME} stable at all {self.poses} poses along the excitation "
+               f"(slowest mode Re(s) = {self.max_real_s:+.4g} 1/s); simulated on the compiled engine "
+               f"({self.rounds} run(s)): every joint within {100 * LIMIT_SHARE:.0f} % of its velocity and torque limits"]
+        for j in range(self.amplitude.size):
+            p, v, t = units(j)
+            what = f"stroke {self.amplitude[j]:.4g} {p}" if j + 1 in self.joints else "held"
+            out.append(f"  joint {j + 1} ({what}): peak speed {self.peak_velocity[j]:.4g} {v} "
+                       f"({ratio(self.peak_velocity[j], self.velocity_limit[j])} of {self.velocity_limit[j]:.4g}), "
+                       f"peak torque {self.peak_torque[j]:.4g} {t} "
+                       f"({ratio(self.peak_torque[j], self.torque_limit[j])} of {self.torque_limit[j]:.4g})")
+        return out
 
 
 def chirp_table(q0: np.ndarray, joints: list[int], amplitude: np.ndarray, duration: float, f0: float, f1: float,
@@ -98,6 +148,14 @@ def chirp_table(q0: np.ndarray, joints: list[int], amplitude: np.ndarray, durati
     return t, q
 
 
+
+
+def _ratios(peak: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """``peak / (LIMIT_SHARE · limit)`` where the limit is finite, else 0 (shape (..., n))."""
+    lim = np.where(np.isfinite(limit), LIMIT_SHARE * limit, 1.0)
+    return np.where(np.isfinite(limit), peak / lim, 0.0)
+
+
 def excitation_scenario(setup, out: Path, joints: list[int] | None = None, duration: float = 20.0,
                         amplitude: float = 1.0, f0: float = 0.1, f1: float = 8.0, f_ctrl: float | None = None
                         ) -> tuple[Path, Excitation]:
@@ -119,12 +177,20 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     Returns
     -------
     (path of the scenario, Excitation)
+
+    Raises
+    ------
+    InputError
+        Bad arguments; the coupled loop unstable somewhere along the excitation; a run that diverged
+        or still exceeds 80 % of a limit after :data:`MAX_ROUNDS` runs.
     """
     import tomli_w
 
+    from ..analysis.coupled import coupled_stability
     from ..compiled import setup_cases, simulate_batch
     from ..robot.dynamics import gravity_torque, mass_matrix
     from ..scenario import build, load_scenario
+    from ..simulation.simulate import resolve_substeps
 
     n, h = setup.n, setup.scenario.sample_time
     joints = list(range(1, n + 1)) if joints is None else list(joints)
@@ -152,42 +218,84 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     d = np.diag(mass_matrix(setup.robot, q0))
     limit = (np.array(setup.torque_limit, dtype=float) if setup.torque_limit is not None
              else np.array(setup.robot.effort_limit, dtype=float))
+    vlimit = np.array(setup.robot.velocity_limit, dtype=float)
     g0 = np.abs(gravity_torque(setup.robot, q0))  # what holding the start pose already takes
     budget = np.maximum(LIMIT_SHARE * limit - g0, 0.1 * limit)
     a_max = np.where(np.isfinite(limit), 0.5 * budget / d, np.inf)
-    v_max = LIMIT_SHARE * np.array(setup.robot.velocity_limit, dtype=float)
+    v_max = LIMIT_SHARE * vlimit
     out.mkdir(parents=True, exist_ok=True)
     ref_path = out / "excite_reference.csv"
     data = setup.resolved()
     data["name"] = f"{setup.scenario.name}-excite"
     data["description"] = (f"Excitation for ladrc identify: joints {joints} one after another, chirp "
-                           f"{f0:g}-{f1:g} Hz over {duration:g} s each, LADRC-FF at {f_ctrl:g} Hz")
+                           f"{f0:g}-{f1:g} Hz over {duration:g} s each, inverse-dynamics LADRC-FF at {f_ctrl:g} Hz")
     data["duration"] = float(len(joints) * duration)
     data["initial"] = {"q": q0.tolist(), "v": [0.0] * n}
     data["disturbance"] = {"kind": "none"}
     data["reference"] = {"kind": "csv", "file": str(ref_path.resolve())}
     data["controllers"] = {EXCITE_NAME: {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0,
-                                         "feedforward": True, "b0": "model"}}
+                                         "feedforward": True, "model": "inverse-dynamics"}}
+    sim = data.setdefault("simulation", {})
+    if sim.get("substeps", "auto") == "auto":  # resolved once (the free-motion pilot is slow on a 7-joint arm)
+        sim["substeps"] = resolve_substeps(setup.plant, q0, np.zeros(n), h, data["duration"], "auto")
     path = out / "excite.toml"
-    peak = np.zeros(n)
-    for _ in range(MAX_ROUNDS):
+    windows = [(w * duration, (w + 1) * duration) for w in range(len(joints))]
+
+    def write() -> object:
         t, q = chirp_table(q0, joints, amp, duration, f0, f1, h, a_max, v_max)
         header = "t," + ",".join(f"q_{j}" for j in range(1, n + 1))
         np.savetxt(ref_path, np.column_stack([t, q]), delimiter=",", header=header, comments="", fmt="%.17g")
         path.write_text("# ladrc identify --excite: run it, then identify its log\n" + tomli_w.dumps(data))
-        s = build(load_scenario(path))
+        return build(load_scenario(path))
+
+    def check_stability(s) -> float:
+        poses = coupled_stability(s, EXCITE_NAME, POSES_PER_JOINT * len(joints))
+        worst = max(poses, key=lambda p: p.max_real_s)
+        if not worst.stable:
+            w = min(int(worst.t // duration), len(joints) - 1)
+            raise InputError(f"--excite: the coupled loop of {EXCITE_NAME} (inverse-dynamics LADRC, wc = 2π·{f_ctrl:g} Hz) is unstable "
+                             f"at t = {worst.t:g} s while joint {joints[w]} is excited (Re(s) = "
+                             f"{worst.max_real_s:+.3g} 1/s, mostly joint {worst.worst_joint}): lower --f1")
+        return worst.max_real_s, len(poses)
+
+    for rounds in range(1, MAX_ROUNDS + 1):
+        s = write()
+        if rounds == 1:
+            max_real_s, poses = check_stability(s)  # before spending a run on an unstable design
         r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
         if r.diverged:
             raise InputError(f"--excite: the excitation run diverged ({r.diverged}); try a smaller --amplitude")
-        # Each joint's peak within its own window, past its first taper: the start-up transient (the
-        # observer learning gravity) and the other joints' windows are not its excitation's doing.
-        peak = np.zeros(n)
-        for w, j in enumerate(joints):
-            inside = (r.t >= (w + 0.05) * duration) & (r.t <= (w + 1) * duration)
-            peak[j - 1] = np.abs(r.tau[inside, j - 1]).max()
-        over = np.where(np.isfinite(limit) & (peak > 0), peak / (LIMIT_SHARE * limit), 0.0)
-        if np.all(over <= 1.0):
+        peak_tau, peak_v = np.abs(r.tau).max(axis=0), np.abs(r.v).max(axis=0)
+        # Each window's worst ratio to 80 % of a limit, over every joint (the excited joint's stroke is its
+        # cause), and the factor that brings it under: the torque's part above the start pose's gravity
+        # scales with the stroke's acceleration, the speed with the stroke.
+        worst, factor = np.zeros(len(joints)), np.ones(len(joints))
+        for w, (t0, t1) in enumerate(windows):
+            inside = (r.t >= t0) & (r.t <= t1)
+            pt, pv = np.abs(r.tau[inside]).max(axis=0), np.abs(r.v[inside]).max(axis=0)
+            tr, vr = _ratios(pt, limit), _ratios(pv, vlimit)
+            worst[w] = max(tr.max(), vr.max())
+            room = LIMIT_SHARE * limit - g0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ft = np.where(tr > 1.0, np.where(room > 0, (pt - g0) / room, np.inf), 1.0)
+            factor[w] = SAFETY * max(ft.max(), vr.max(), 1.0)
+        if np.all(worst <= 1.0):
             break
-        amp = np.where(over > 1.0, amp / over, amp)
-        a_max = np.where(over > 1.0, a_max / over, a_max)
-    return path, Excitation(joints, amp, a_max, float(duration), f0, f1, f_ctrl, peak, limit)
+        if rounds == MAX_ROUNDS:
+            tr, vr = _ratios(peak_tau, limit), _ratios(peak_v, vlimit)
+            k = int(np.argmax(np.maximum(tr, vr)))
+            w = int(np.argmax(worst))
+            what = (f"torque {peak_tau[k]:.4g} against its limit {limit[k]:.4g}" if tr[k] >= vr[k]
+                    else f"speed {peak_v[k]:.4g} against its limit {vlimit[k]:.4g}")
+            raise InputError(f"--excite: joint {k + 1} still peaks above {100 * LIMIT_SHARE:.0f} % of "
+                             f"its limits ({what}) after {MAX_ROUNDS} runs, while joint {joints[w]} is excited: "
+                             f"lower --amplitude or --f1, or start from a pose that needs less torque (initial.q)")
+        for w, j in enumerate(joints):
+            if worst[w] > 1.0:
+                amp[j - 1] /= factor[w]
+                a_max[j - 1] /= factor[w]
+                v_max[j - 1] /= factor[w]
+    if rounds > 1:
+        max_real_s, poses = check_stability(s)  # the path that is written
+    return path, Excitation(joints, amp, a_max, v_max, float(duration), f0, f1, f_ctrl, peak_tau, limit,
+                            peak_v, vlimit, poses, max_real_s, rounds)

@@ -75,11 +75,13 @@ def cmd_identify(args) -> int:
           f"({log.t.size} samples, h = {log.sample_time:g} s); 95 % block-bootstrap intervals"
           + ("; the log's q_ref is the instrument of the acceleration" if log.q_ref is not None else ""))
     for j, e in est.items():
-        print(f"  joint {j + 1}: b = {e.b:.6g} 1/(kg m²) {_fmt_ci(e.ci95['b'])} (model [D(q0)^-1]_jj "
-              f"{b_model[j]:.6g}), viscous {e.viscous_friction:.5g} N m s/rad {_fmt_ci(e.ci95['viscous_friction'])}, "
+        print(f"  joint {j + 1}: b = {e.b:.6g} 1/(kg m²) {_fmt_ci(e.ci95['b'])} (model 1/D_jj at the log's poses "
+              f"{e.b_model:.6g}, [D(q0)^-1]_jj {b_model[j]:.6g}), viscous {e.viscous_friction:.5g} N m s/rad {_fmt_ci(e.ci95['viscous_friction'])}, "
               f"Coulomb {e.coulomb_friction:.5g} N m {_fmt_ci(e.ci95['coulomb_friction'])}, gravity offset "
               f"{e.gravity_offset:.4g} N m {_fmt_ci(e.ci95['gravity_offset'])}, delay {e.delay_samples} sample(s); "
               f"{e.samples} samples, rms residual {e.rms_residual:.3g} N m")
+        for line in e.outside_method.values():
+            print(f"  outside the method: {line}")
     if h != log.sample_time and not math.isclose(h, log.sample_time, rel_tol=1e-6):
         print(f"  note: the log's sample time {log.sample_time:g} s differs from the scenario's {h:g} s: "
               f"the delay is in the log's samples")
@@ -125,7 +127,8 @@ def cmd_identify(args) -> int:
                                       "ci95_gravity_offset": list(e.ci95["gravity_offset"]), "samples": e.samples,
                                       "rms_residual": e.rms_residual,
                                       "delay_rms_residuals": [float(x) for x in e.delay_residuals],
-                                      "b_model": float(b_model[e.joint - 1])} for e in est.values()}}
+                                      "b_model": e.b_model, "inverse_inertia_diagonal": float(b_model[e.joint - 1]),
+                                      "unconstrained": e.unconstrained} for e in est.values()}}
     (out / "identified.json").write_text(json.dumps(full, indent=2) + "\n")
     print(f"wrote identified.toml (the scenario fragment: [robot] viscous_friction, [robot.joints] "
           f"coulomb_friction, [sensors] delay_samples, b0) and identified.json in {out}/")

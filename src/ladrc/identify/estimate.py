@@ -42,7 +42,9 @@ so the textbook ``σ²(AᵀA)⁻¹`` would be too narrow.
 
 from __future__ import annotations
 
+import dataclasses
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +64,16 @@ MIN_SAMPLES = 200
 #: The regression keeps the samples within a window of those where the joint's smoothed speed exceeds
 #: this share of its peak: where it is excited, not where it is held while others move.
 ACTIVE_SHARE = 0.05
+#: Lower bounds of ``θ = [J, F_v, F_c, g]``: inertia and friction are physical (≥ 0), the offset is free.
+LOWER_BOUNDS = np.array([0.0, 0.0, 0.0, -np.inf])
+#: "Unexcited": the fitted inertial torque's rms is below this multiple of the residual's rms.
+UNEXCITED_SNR = 5.0
+#: "Off the rigid model": ``b`` outside ``[1/B_RATIO, B_RATIO]`` times the model's ``1/D_jj`` at the log's poses.
+B_RATIO = 1.25
+#: "Off the rigid model": the residual holds more than this share of the torque's variation (rms).
+RESIDUAL_SHARE = 0.05
+#: Poses of the log (evenly spaced among the rows used) at which the model's ``1/D_jj`` is averaged.
+MODEL_POSES = 50
 
 
 @dataclass(frozen=True)
@@ -182,6 +194,14 @@ class JointEstimate:
         Samples used.
     rms_residual : float, N·m
     delay_residuals : ndarray, shape (max_delay + 1,), N·m: rms residual of each trial delay
+    b_model : float, 1/(kg·m²), or nan without a model
+        The model's ``1/D_jj(q)`` (CRBA) averaged over the log's poses in the rows used: the gain of
+        joint ``j`` with the other joints held, which is what the estimate is of.
+    unconstrained : dict of str to float
+        The fit without the bounds ``J, F_v, F_c ≥ 0`` (``b``, ``viscous_friction``, ``coulomb_friction``).
+    outside_method : dict of str to str
+        The checks that found the log outside the method, code → one line (:func:`method_checks`):
+        ``"unexcited"``, ``"delay_beyond_search"``, ``"rigid_model"``, ``"friction_at_zero"``; empty when none.
     """
 
     joint: int
@@ -194,12 +214,17 @@ class JointEstimate:
     samples: int
     rms_residual: float
     delay_residuals: np.ndarray
+    b_model: float = float("nan")
+    unconstrained: dict = None
+    outside_method: dict = None
 
     def to_dict(self) -> dict:
-        """The ``--json`` entry: ``b``, ``viscous_friction``, ``coulomb_friction``, ``delay_samples``, ``ci95``."""
+        """The ``--json`` entry: ``b``, ``viscous_friction``, ``coulomb_friction``, ``delay_samples``, ``ci95``,
+        ``outside_method`` (code → line)."""
         keys = ("b", "viscous_friction", "coulomb_friction")
         return {"b": self.b, "viscous_friction": self.viscous_friction, "coulomb_friction": self.coulomb_friction,
-                "delay_samples": self.delay_samples, "ci95": {k: [float(x) for x in self.ci95[k]] for k in keys}}
+                "delay_samples": self.delay_samples, "ci95": {k: [float(x) for x in self.ci95[k]] for k in keys},
+                "outside_method": dict(self.outside_method or {})}
 
 
 def _smooth(x: np.ndarray, window: int, deriv: int = 0, h: float = 1.0) -> np.ndarray:
@@ -248,10 +273,11 @@ def _rows(x: np.ndarray, h: float, window: int, smoothing: float | None) -> np.n
 
 def _regression(q: np.ndarray, tau: np.ndarray, other: np.ndarray | None, j: int, h: float, window: int,
                 smoothing: float | None = None, q_ref: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Rows ``A = S[q̈, q̇, sign q̇, 1]``, right-hand side ``S[tau] − S[other]`` of joint ``j`` and, with
-    ``q_ref``, the instruments ``Z`` (the same rows of the reference): every signal smoothed by the same
-    filter ``S`` (aligned samples, the filter's ends dropped)."""
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+    """Rows ``A = S[q̈, q̇, sign q̇, 1]``, right-hand side ``S[tau] − S[other]`` of joint ``j``, with
+    ``q_ref`` the instruments ``Z`` (the same rows of the reference), and the indices (into ``q``) of
+    the rows kept: every signal smoothed by the same filter ``S`` (aligned samples, the filter's ends
+    dropped)."""
     A = _rows(q[:, j], h, window, smoothing)
     tau_mid = 0.5 * (tau[:-1, j] + tau[1:, j])  # held torque of the intervals before and after sample k
     rhs = _common(tau_mid, window)[:-1] - (0.0 if other is None else other[1:-1])  # other: already S-smoothed
@@ -266,16 +292,25 @@ def _regression(q: np.ndarray, tau: np.ndarray, other: np.ndarray | None, j: int
         Z = A.copy()
         Z[:, 0] = _rows(q_ref[:, j], h, window, smoothing)[:, 0]
         Z = Z[keep]
-    return A[keep], rhs[keep], Z
+    return A[keep], rhs[keep], Z, np.flatnonzero(keep) + 1
 
 
-def _solve(A: np.ndarray, y: np.ndarray, Z: np.ndarray | None) -> np.ndarray:
-    """Least squares ``min |A θ − y|`` or, with instruments, the instrumental-variable ``(ZᵀA) θ = Zᵀy``."""
+def _solve(A: np.ndarray, y: np.ndarray, Z: np.ndarray | None, bounded: bool = True) -> np.ndarray:
+    """Least squares ``min |A θ − y|`` or, with instruments, the instrumental-variable ``(ZᵀA) θ = Zᵀy``;
+    ``bounded``: subject to ``θ ≥`` :data:`LOWER_BOUNDS` (``J, F_v, F_c ≥ 0``), a bounded least squares
+    (``scipy.optimize.lsq_linear``, method ``"bvls"``) on the same system where the plain solution
+    leaves the bounds (for least squares, on its QR triangle: the same minimizer)."""
     from scipy.linalg import lstsq
+    from scipy.optimize import lsq_linear
 
-    if Z is None:
-        return lstsq(A, y)[0]
-    return lstsq(Z.T @ A, Z.T @ y)[0]
+    M, r = (A, y) if Z is None else (Z.T @ A, Z.T @ y)
+    theta = lstsq(M, r)[0]
+    if not bounded or np.all(theta >= LOWER_BOUNDS):
+        return theta
+    if M.shape[0] > M.shape[1]:
+        Q, R = np.linalg.qr(M)
+        M, r = R, Q.T @ r
+    return lsq_linear(M, r, bounds=(LOWER_BOUNDS, np.inf), method="bvls").x
 
 
 def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_delay: int = DEFAULT_MAX_DELAY,
@@ -320,12 +355,13 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     residuals = np.full(max_delay + 1, np.inf)
     for d in range(max_delay + 1):  # q_log(k + d) is the angle the torque tau(k) moved
         other = None if other_all is None else other_all[d:]
-        A, y, _ = _regression(log.q[d:], log.tau[:N - d], other, j, h, window, friction_smoothing)
-        r = y - A @ _solve(A, y, None)
+        A, y, _, _ = _regression(log.q[d:], log.tau[:N - d], other, j, h, window, friction_smoothing)
+        r = y - A @ _solve(A, y, None, bounded=False)
         residuals[d] = float(np.sqrt(np.mean(r**2)))
     d = int(np.argmin(residuals))
-    A, y, Z = _regression(log.q[d:], log.tau[:N - d], None if other_all is None else other_all[d:], j, h, window,
-                          friction_smoothing, None if log.q_ref is None else log.q_ref[:N - d])
+    A, y, Z, rows = _regression(log.q[d:], log.tau[:N - d], None if other_all is None else other_all[d:], j, h,
+                                window, friction_smoothing, None if log.q_ref is None else log.q_ref[:N - d])
+    free = _solve(A, y, Z, bounded=False)
     theta = _solve(A, y, Z)
     rms = float(np.sqrt(np.mean((y - A @ theta) ** 2)))
     m = A.shape[0]
@@ -339,10 +375,81 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     J, fv, fc, g = (float(x) for x in theta)
     with np.errstate(divide="ignore"):
         bb = 1.0 / boots[:, 0]
+        b, b_free = 1.0 / J, 1.0 / float(free[0])
     pct = lambda x: (float(np.percentile(x, 2.5)), float(np.percentile(x, 97.5)))  # noqa: E731
     ci = {"b": pct(bb), "viscous_friction": pct(boots[:, 1]), "coulomb_friction": pct(boots[:, 2]),
           "gravity_offset": pct(boots[:, 3])}
-    return JointEstimate(j + 1, 1.0 / J, fv, fc, g, d, ci, m, rms, residuals)
+    b_model = float("nan")
+    if robot is not None:
+        from ..robot.dynamics import mass_matrix
+
+        pick = rows[np.linspace(0, rows.size - 1, min(MODEL_POSES, rows.size)).astype(int)] + d
+        b_model = float(np.mean([1.0 / mass_matrix(robot, log.q[k])[j, j] for k in pick]))
+    unconstrained = {"b": b_free, "viscous_friction": float(free[1]), "coulomb_friction": float(free[2])}
+    rms_of = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    fit = {"inertial_rms": rms_of(J * A[:, 0]),
+           "unconstrained_rms": {"viscous_friction": rms_of(free[1] * A[:, 1]),
+                                 "coulomb_friction": rms_of(free[2] * A[:, 2])},
+           "torque_rms": float(np.std(y)), "residual": y - A @ theta}
+    est = JointEstimate(j + 1, b, fv, fc, g, d, ci, m, rms, residuals, b_model, unconstrained, {})
+    return dataclasses.replace(est, outside_method=method_checks(est, fit, max_delay, h))
+
+
+def _resonance(residual: np.ndarray, h: float) -> float:
+    """The frequency (Hz) of the largest peak of the residual's spectrum (a Hann-windowed periodogram)."""
+    r = residual - residual.mean()
+    spec = np.abs(np.fft.rfft(r * np.hanning(r.size))) ** 2
+    f = np.fft.rfftfreq(r.size, h)
+    return float(f[1 + int(np.argmax(spec[1:]))]) if spec.size > 1 else 0.0
+
+
+def method_checks(e: JointEstimate, fit: dict, max_delay: int, h: float) -> dict:
+    """Where the log of joint ``e.joint`` is outside the method, code → one line (empty: inside it).
+
+    * ``"unexcited"``: ``J ≤ 0``, or the fitted inertial torque ``J S q̈`` has an rms below
+      :data:`UNEXCITED_SNR` times the residual's: the joint did not move (or accelerate) enough for ``b``;
+    * ``"delay_beyond_search"``: the best delay is the search's largest (``max_delay > 0``): the true
+      one may be longer;
+    * ``"rigid_model"``: ``b`` outside ``[1/B_RATIO, B_RATIO]`` times the model's ``1/D_jj`` at the
+      log's poses, or a residual above :data:`RESIDUAL_SHARE` of the torque's rms: the arm is not the
+      rigid model (flexible joints, a payload or inertias the URDF lacks); the residual's spectral
+      peak is named (a resonance there is a flexible joint's);
+    * ``"friction_at_zero"``: a friction the unconstrained fit gave negative, held at 0, where that
+      negative friction's torque (rms) is above the residual's (not the scatter of a friction that is 0).
+
+    Parameters
+    ----------
+    e : JointEstimate
+    fit : dict with ``inertial_rms`` (N·m), ``unconstrained_rms`` (the unconstrained friction terms' torque
+        rms, N·m, by name), ``torque_rms`` (N·m), ``residual`` (ndarray, N·m)
+    max_delay : int, samples
+    h : float, s
+    """
+    out = {}
+    j = e.joint
+    if not (e.b > 0 and math.isfinite(e.b)) or fit["inertial_rms"] < UNEXCITED_SNR * e.rms_residual:
+        out["unexcited"] = (f"joint {j}: too little excitation (inertial torque rms {fit['inertial_rms']:.3g} N·m "
+                            f"against a residual of {e.rms_residual:.3g} N·m): b and friction are not determined; "
+                            f"excite it (ladrc identify --excite S.toml --joints {j})")
+    if max_delay > 0 and e.delay_samples == max_delay:
+        out["delay_beyond_search"] = (f"joint {j}: the best delay is the search's largest, {max_delay} samples: the "
+                                      f"true delay may be longer (rerun with --max-delay {2 * max_delay})")
+    share = e.rms_residual / fit["torque_rms"] if fit["torque_rms"] > 0 else 0.0
+    ratio = e.b / e.b_model if math.isfinite(e.b_model) and e.b_model > 0 else 1.0
+    if "unexcited" not in out and (not 1.0 / B_RATIO <= ratio <= B_RATIO or share > RESIDUAL_SHARE):
+        out["rigid_model"] = (f"joint {j}: the rigid model does not fit (b is {ratio:.3g}× the model's 1/D_jj, the "
+                              f"residual {100 * share:.3g} % of the torque, its spectrum peaking at "
+                              f"{_resonance(fit['residual'], h):.3g} Hz): a flexible joint (excite below its "
+                              f"resonance: lower --f1), a payload or inertias the model lacks; b is not the "
+                              f"model's rigid-joint gain")
+    clamped = [f"{name} {e.unconstrained[key]:.3g}" for key, name in
+               (("viscous_friction", "viscous"), ("coulomb_friction", "Coulomb"))
+               if e.unconstrained[key] < 0 and fit["unconstrained_rms"][key] > e.rms_residual]
+    if clamped and "unexcited" not in out:
+        out["friction_at_zero"] = (f"joint {j}: friction held at 0 where the unconstrained fit was negative "
+                                   f"({', '.join(clamped)}): the log does not determine it, or the friction is not "
+                                   f"F_v q̇ + F_c s(q̇)")
+    return out
 
 
 def excited_joints(log: Log, window: int = LIGHT_WINDOW, min_samples: int = MIN_SAMPLES) -> list[int]:

@@ -9,23 +9,31 @@ about ``min(A_j, a_j/(2πf)², v_j/(2πf))`` (a smooth minimum; constant stroke 
 constant acceleration ``a_j`` and velocity ``v_j`` above), tapered (raised cosine) over the first
 and last 5 % of the window.
 
-**The controller** is LADRC with the inverse-dynamics tracking law (``model = "inverse-dynamics"``,
-``feedforward = true``; ``τ = D̂(q) a + n̂(q, ẑ2)`` with the controller's nominal model, so each joint
-sees ``q̈ ≈ a`` and the joints are decoupled), ``wc = 2π f_ctrl`` (default ``f_ctrl = f1/2``),
-``wo_ratio = 5``: the reference's acceleration is fed forward, so the joint follows the chirp over
-most of its range, and the joints not excited are held at their start angles by feedback. A
-decentralized LADRC is not stable on every arm: on the Panda at its start pose, ``b0_j = 1/D_jj``
-gave a coupled loop with ``Re(s) = +122 1/s`` (joints 1 and 3 nearly aligned, so ``D⁻¹ diag(D)``
-has a large eigenvalue) and ``b0 = [D⁻¹]_jj`` ``+2.5 1/s``. A PID on the same chirp was tried
-first, on the paper arm: with a 16-bit encoder its derivative turns each encoder step into about
-90 N·m of torque on joint 1, and the closed-loop correlation biased the viscous friction by 2–180 %
-depending on the window (``docs/identify.md``).
+**The controller** is LADRC with the tracking law (``feedforward = true``), ``wc = 2π f_ctrl``
+(default ``f_ctrl = f1/2``), ``wo_ratio = 5``, the first of two laws whose coupled loop is stable
+along the path (check 1 below):
+
+* ``"decentralized"``: ``model = "none"``, ``b0_j = 1/D_jj(q0)`` (CRBA at the start pose): the
+  input gain of joint ``j`` while the other joints are held, which is what the excitation excites
+  and what :func:`~ladrc.identify.identify_joint` estimates; the controller needs no model beyond it;
+* ``"inverse-dynamics"``: ``model = "inverse-dynamics"``, ``τ = D̂(q) a + n̂(q, ẑ2)`` with the
+  controller's nominal model: the joints are decoupled, each sees ``q̈ ≈ a``. Needed where the
+  joints' coupling defeats a decentralized loop: on the Panda at its start pose ``b0_j = 1/D_jj``
+  gives ``Re(s) = +122 1/s`` (joints 1 and 3 nearly aligned, so ``D⁻¹ diag(D)`` has a large
+  eigenvalue) and ``b0 = [D⁻¹]_jj`` ``+2.5 1/s``.
+
+The reference's acceleration is fed forward, so the joint follows the chirp over most of its range,
+and the joints not excited are held at their start angles by feedback. A PID on the same chirp was
+tried first, on the paper arm: with a 16-bit encoder its derivative turns each encoder step into
+about 90 N·m of torque on joint 1, and the closed-loop correlation biased the viscous friction by
+2–180 % depending on the window (``docs/identify.md``).
 
 **Limits**, each with the margin :data:`LIMIT_SHARE` (80 %): ``A_j`` starts at ``amplitude`` (rad),
 capped to 80 % of the room to the joint's position limits; ``v_j`` is 80 % of the URDF velocity
 limit; ``a_j = 0.5 (0.8 · torque limit − |G_j(q0)|) / D_jj`` (at least a tenth of the limit's
 worth; ``G_j`` the gravity torque at ``q0``; the scenario's torque limit, else the URDF effort;
-none without either).
+none without either). A start pose whose gravity already takes 80 % of a joint's torque limit is
+refused.
 
 **Checks before the scenario is written back**:
 
@@ -70,6 +78,7 @@ class Excitation:
     Attributes
     ----------
     joints : list of int (1-based), excited in this order
+    law : {"decentralized", "inverse-dynamics"}: ``EXCITE``'s law (the module docstring)
     amplitude : ndarray, shape (n,), rad (0 for joints not excited)
     max_acceleration : ndarray, shape (n,), rad/s² (``inf``: none)
     max_velocity : ndarray, shape (n,), rad/s: the reference's velocity bound (``inf``: none)
@@ -85,6 +94,7 @@ class Excitation:
     """
 
     joints: list
+    law: str
     amplitude: np.ndarray
     max_acceleration: np.ndarray
     max_velocity: np.ndarray
@@ -105,7 +115,7 @@ class Excitation:
         peaks against its limits (``units(j)``: (position, velocity, torque) unit names of 0-based joint ``j``)."""
         units = units or (lambda j: ("rad", "rad/s", "N·m"))
         ratio = lambda peak, lim: f"{100 * peak / lim:.0f} %" if math.isfinite(lim) else "no limit"  # noqa: E731
-        out = [f"  coupled loop of {EXCITE_NAME} stable at all {self.poses} poses along the excitation "
+        out = [f"  {EXCITE_NAME}: {self.law} LADRC; coupled loop stable at all {self.poses} poses along the excitation "
                f"(slowest mode Re(s) = {self.max_real_s:+.4g} 1/s); simulated on the compiled engine "
                f"({self.rounds} run(s)): every joint within {100 * LIMIT_SHARE:.0f} % of its velocity and torque limits"]
         for j in range(self.amplitude.size):
@@ -227,17 +237,27 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     ref_path = out / "excite_reference.csv"
     data = setup.resolved()
     data["name"] = f"{setup.scenario.name}-excite"
-    data["description"] = (f"Excitation for ladrc identify: joints {joints} one after another, chirp "
-                           f"{f0:g}-{f1:g} Hz over {duration:g} s each, inverse-dynamics LADRC-FF at {f_ctrl:g} Hz")
     data["duration"] = float(len(joints) * duration)
     data["initial"] = {"q": q0.tolist(), "v": [0.0] * n}
     data["disturbance"] = {"kind": "none"}
     data["reference"] = {"kind": "csv", "file": str(ref_path.resolve())}
-    data["controllers"] = {EXCITE_NAME: {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0,
-                                         "feedforward": True, "model": "inverse-dynamics"}}
+    laws = {"decentralized": {"b0": [float(x) for x in 1.0 / d]}, "inverse-dynamics": {"model": "inverse-dynamics"}}
+
+    def use(law: str) -> None:
+        data["controllers"] = {EXCITE_NAME: {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0,
+                                             "feedforward": True, **laws[law]}}
+        data["description"] = (f"Excitation for ladrc identify: joints {joints} one after another, chirp {f0:g}-{f1:g} "
+                               f"Hz over {duration:g} s each, {law} LADRC-FF at {f_ctrl:g} Hz")
+
     sim = data.setdefault("simulation", {})
     if sim.get("substeps", "auto") == "auto":  # resolved once (the free-motion pilot is slow on a 7-joint arm)
         sim["substeps"] = resolve_substeps(setup.plant, q0, np.zeros(n), h, data["duration"], "auto")
+    heavy = np.flatnonzero(np.isfinite(limit) & (g0 >= LIMIT_SHARE * limit))
+    if heavy.size:
+        k = int(heavy[0])
+        raise InputError(f"initial.q: holding the start pose takes {g0[k]:.4g} N·m on joint {k + 1}, above "
+                         f"{100 * LIMIT_SHARE:.0f} % of its torque limit {limit[k]:.4g}: start the excitation from "
+                         f"a pose that needs less torque")
     path = out / "excite.toml"
     windows = [(w * duration, (w + 1) * duration) for w in range(len(joints))]
 
@@ -248,20 +268,29 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
         path.write_text("# ladrc identify --excite: run it, then identify its log\n" + tomli_w.dumps(data))
         return build(load_scenario(path))
 
-    def check_stability(s) -> float:
+    def check_stability(s) -> tuple[float, int]:
         poses = coupled_stability(s, EXCITE_NAME, POSES_PER_JOINT * len(joints))
         worst = max(poses, key=lambda p: p.max_real_s)
         if not worst.stable:
             w = min(int(worst.t // duration), len(joints) - 1)
-            raise InputError(f"--excite: the coupled loop of {EXCITE_NAME} (inverse-dynamics LADRC, wc = 2π·{f_ctrl:g} Hz) is unstable "
-                             f"at t = {worst.t:g} s while joint {joints[w]} is excited (Re(s) = "
+            raise InputError(f"--excite: the coupled loop of {EXCITE_NAME} ({law} LADRC, wc = 2π·{f_ctrl:g} Hz) is "
+                             f"unstable at t = {worst.t:g} s while joint {joints[w]} is excited (Re(s) = "
                              f"{worst.max_real_s:+.3g} 1/s, mostly joint {worst.worst_joint}): lower --f1")
         return worst.max_real_s, len(poses)
 
     for rounds in range(1, MAX_ROUNDS + 1):
-        s = write()
-        if rounds == 1:
-            max_real_s, poses = check_stability(s)  # before spending a run on an unstable design
+        if rounds == 1:  # the first law whose coupled loop is stable, before spending a run on it
+            for law in laws:
+                use(law)
+                s = write()
+                try:
+                    max_real_s, poses = check_stability(s)
+                    break
+                except InputError:
+                    if law == list(laws)[-1]:
+                        raise
+        else:
+            s = write()
         r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
         if r.diverged:
             raise InputError(f"--excite: the excitation run diverged ({r.diverged}); try a smaller --amplitude")
@@ -297,5 +326,5 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
                 v_max[j - 1] /= factor[w]
     if rounds > 1:
         max_real_s, poses = check_stability(s)  # the path that is written
-    return path, Excitation(joints, amp, a_max, v_max, float(duration), f0, f1, f_ctrl, peak_tau, limit,
+    return path, Excitation(joints, law, amp, a_max, v_max, float(duration), f0, f1, f_ctrl, peak_tau, limit,
                             peak_v, vlimit, poses, max_real_s, rounds)

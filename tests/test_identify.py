@@ -149,7 +149,8 @@ def test_identify_command_json_fragment_and_b0_interval(excited, tmp_path, capsy
     data = json.loads(text.strip().splitlines()[-1])
     assert list(data) == ["joints"] and list(data["joints"]) == ["1"]
     j1 = data["joints"]["1"]
-    assert list(j1) == ["b", "viscous_friction", "coulomb_friction", "delay_samples", "ci95"]
+    assert list(j1) == ["b", "viscous_friction", "coulomb_friction", "delay_samples", "ci95", "outside_method"]
+    assert j1["outside_method"] == {}
     assert j1["delay_samples"] == 2 and j1["b"] == pytest.approx(b, rel=0.03)
     assert set(j1["ci95"]) == {"b", "viscous_friction", "coulomb_friction"}
     assert "stable for b/b0 in [" in text and "inside" in text
@@ -222,11 +223,14 @@ def test_a_torque_the_model_does_not_give_comes_out_as_the_gravity_offset(tmp_pa
 
 @pytest.mark.slow
 def test_every_joint_of_the_paper_arm_excited_in_turn_16_bit(tmp_path):
+    # From the upright pose: from ARM's bent one, joint 2's stroke moves the gravity on the held joint 3
+    # to 80 % of its limit within 0.3 rad, too short for the viscous friction at 16 bits.
     p = tmp_path / "arm.toml"
-    p.write_text(ARM)
+    p.write_text(ARM.replace("q = [0.0, 0.5, 0.8, 0.7, 0.0, 0.0]", "q = 0.0"))
     setup = build(load_scenario(p))
     path, ex = excitation_scenario(setup, tmp_path / "excite")
-    assert np.all(ex.peak_torque <= ex.torque_limit)  # the gravity-loaded joints end between 80 and 100 %
+    assert ex.law == "decentralized"
+    assert np.all(ex.peak_torque <= 0.8 * ex.torque_limit) and np.all(ex.peak_velocity <= 0.8 * ex.velocity_limit)
     result = run_setup(build(load_scenario(path)), engine="compiled")["EXCITE"]
     log = measured_log(result, NOISY["arm"])
     D = mass_matrix(setup.robot, setup.q0)
@@ -237,3 +241,4 @@ def test_every_joint_of_the_paper_arm_excited_in_turn_16_bit(tmp_path):
         assert e.b == pytest.approx(1.0 / D[j, j], rel=0.03), j
         assert e.viscous_friction == pytest.approx(viscous[j], rel=0.10), j
         assert e.coulomb_friction == pytest.approx(coulomb[j], rel=0.10), j
+        assert e.outside_method == {}, j

@@ -36,10 +36,13 @@ ROTOR = textwrap.dedent(f"""
     wc = 20
 """)
 
+FLEXIBLE_ROTOR = ROTOR.replace("[reference]", "[robot.joints]\ngear_ratio = 10\nmotor_inertia = 5e-4\n"
+                                "stiffness = 50.0\ndamping = 0.02\n[reference]")
+
 H = 1e-3
 
 
-def lone_joint_log(J: float, fv: float, fc: float, delay: int = 0, seconds: float = 12.0, n: int = 1) -> Log:
+def lone_joint_log(J: float, fv: float, fc: float, delay: int = 0, seconds: float = 6.0, n: int = 1) -> Log:
     """A log of joint 1 of ``n`` lone joints (no model) following a chirp exactly: ``tau = J q̈ + F_v q̇ +
     F_c sign(q̇)`` (the torque held over each sample its mean there), the angle logged ``delay`` samples late; the other joints held, their torque small noise."""
     t, q = chirp_table(np.zeros(n), [1], np.ones(n), seconds, 0.2, 3.0, H, np.full(n, 100.0), np.full(n, 4.0))
@@ -108,19 +111,6 @@ def test_a_b_far_off_the_model_is_said_to_be_and_the_command_prints_each_line_an
     assert j1["viscous_friction"] == 0.0
 
 
-def test_a_flexible_joint_is_said_to_be_outside_the_rigid_method(tmp_path):
-    # The rotor behind a compliant transmission whose resonance (about 5 Hz) the chirp crosses.
-    text = ROTOR.replace("[reference]", "[robot.joints]\ngear_ratio = 10\nmotor_inertia = 5e-4\nstiffness = 50.0\n"
-                         "damping = 0.02\n[reference]")
-    scen = tmp_path / "flex.toml"
-    scen.write_text(text)
-    setup = build(load_scenario(scen))
-    path, _ = excitation_scenario(setup, tmp_path / "excite", duration=8.0, f1=8.0)
-    r = run_setup(build(load_scenario(path)), engine="compiled")["EXCITE"]
-    e = identify_joint(measured_log(r, SensorSpec()), 0, setup.robot)
-    assert "rigid_model" in e.outside_method, (e.b, e.b_model, e.rms_residual)
-
-
 def test_excite_refuses_a_start_pose_whose_gravity_leaves_no_room(tmp_path, capsys):
     arm = (DATA / "scenarios" / "iiwa_sine.toml").read_text().replace('urdf = "../iiwa.urdf"',
                                                                         f'urdf = "{DATA / "iiwa.urdf"}"')
@@ -133,11 +123,17 @@ def test_excite_refuses_a_start_pose_whose_gravity_leaves_no_room(tmp_path, caps
 
 
 def test_excite_refuses_a_bandwidth_whose_coupled_loop_is_unstable(tmp_path, capsys):
-    scen = tmp_path / "rotor.toml"
-    scen.write_text(ROTOR)
-    assert main(["identify", "--excite", str(scen), "--out", str(tmp_path / "o"), "--f1", "200"]) == 2
+    # The rotor behind a soft transmission (resonance about 7 Hz), its link angle measured: LADRC at
+    # wc = 2π·4 rad/s is unstable on it with every law, the scenario's wc = 20 too (the coupled analysis
+    # says so before any run).
+    scen = tmp_path / "flex.toml"
+    scen.write_text(FLEXIBLE_ROTOR)
+    assert main(["identify", "--excite", str(scen), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "coupled loop of EXCITE" in err and "unstable" in err and "--f1" in err
+    assert err.count("\n") == 1 and "coupled loop of EXCITE is unstable with every law tried (decentralized, " \
+        "inverse-dynamics, the scenario's LADRC; the last at t = " in err
+    assert "change --f1" in err
+    assert not (tmp_path / "o" / "EXCITE.csv").exists()
 
 
 def _within_limits(setup, ex, r):

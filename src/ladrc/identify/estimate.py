@@ -375,7 +375,8 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     J, fv, fc, g = (float(x) for x in theta)
     with np.errstate(divide="ignore"):
         bb = 1.0 / boots[:, 0]
-        b, b_free = 1.0 / J, 1.0 / float(free[0])
+    b = 1.0 / J if J > 0 else np.inf
+    b_free = 1.0 / float(free[0]) if free[0] != 0 else np.inf
     pct = lambda x: (float(np.percentile(x, 2.5)), float(np.percentile(x, 97.5)))  # noqa: E731
     ci = {"b": pct(bb), "viscous_friction": pct(boots[:, 1]), "coulomb_friction": pct(boots[:, 2]),
           "gravity_offset": pct(boots[:, 3])}

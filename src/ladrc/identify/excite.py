@@ -10,7 +10,7 @@ constant acceleration ``a_j`` and velocity ``v_j`` above), tapered (raised cosin
 and last 5 % of the window.
 
 **The controller** is LADRC with the tracking law (``feedforward = true``), ``wc = 2π f_ctrl``
-(default ``f_ctrl = f1/2``), ``wo_ratio = 5``, the first of two laws whose coupled loop is stable
+(default ``f_ctrl = f1/2``), ``wo_ratio = 5``: the first of these laws whose coupled loop is stable
 along the path (check 1 below):
 
 * ``"decentralized"``: ``model = "none"``, ``b0_j = 1/D_jj(q0)`` (CRBA at the start pose): the
@@ -20,7 +20,9 @@ along the path (check 1 below):
   controller's nominal model: the joints are decoupled, each sees ``q̈ ≈ a``. Needed where the
   joints' coupling defeats a decentralized loop: on the Panda at its start pose ``b0_j = 1/D_jj``
   gives ``Re(s) = +122 1/s`` (joints 1 and 3 nearly aligned, so ``D⁻¹ diag(D)`` has a large
-  eigenvalue) and ``b0 = [D⁻¹]_jj`` ``+2.5 1/s``.
+  eigenvalue) and ``b0 = [D⁻¹]_jj`` ``+2.5 1/s``;
+* each LADRC of the scenario, as it is, with ``feedforward = true`` (the reference does not change
+  the loop): where the scenario's own tuning is the one that is stable on the arm.
 
 The reference's acceleration is fed forward, so the joint follows the chirp over most of its range,
 and the joints not excited are held at their start angles by feedback. A PID on the same chirp was
@@ -78,7 +80,7 @@ class Excitation:
     Attributes
     ----------
     joints : list of int (1-based), excited in this order
-    law : {"decentralized", "inverse-dynamics"}: ``EXCITE``'s law (the module docstring)
+    law : str: ``EXCITE``'s law, ``"decentralized"``, ``"inverse-dynamics"`` or ``"the scenario's NAME"``
     amplitude : ndarray, shape (n,), rad (0 for joints not excited)
     max_acceleration : ndarray, shape (n,), rad/s² (``inf``: none)
     max_velocity : ndarray, shape (n,), rad/s: the reference's velocity bound (``inf``: none)
@@ -115,7 +117,7 @@ class Excitation:
         peaks against its limits (``units(j)``: (position, velocity, torque) unit names of 0-based joint ``j``)."""
         units = units or (lambda j: ("rad", "rad/s", "N·m"))
         ratio = lambda peak, lim: f"{100 * peak / lim:.0f} %" if math.isfinite(lim) else "no limit"  # noqa: E731
-        out = [f"  {EXCITE_NAME}: {self.law} LADRC; coupled loop stable at all {self.poses} poses along the excitation "
+        out = [f"  {EXCITE_NAME}: {self.law} LADRC with feedforward; coupled loop stable at all {self.poses} poses along the excitation "
                f"(slowest mode Re(s) = {self.max_real_s:+.4g} 1/s); simulated on the compiled engine "
                f"({self.rounds} run(s)): every joint within {100 * LIMIT_SHARE:.0f} % of its velocity and torque limits"]
         for j in range(self.amplitude.size):
@@ -241,13 +243,17 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     data["initial"] = {"q": q0.tolist(), "v": [0.0] * n}
     data["disturbance"] = {"kind": "none"}
     data["reference"] = {"kind": "csv", "file": str(ref_path.resolve())}
-    laws = {"decentralized": {"b0": [float(x) for x in 1.0 / d]}, "inverse-dynamics": {"model": "inverse-dynamics"}}
+    base = {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0, "feedforward": True}
+    laws = {"decentralized": {**base, "b0": [float(x) for x in 1.0 / d]},
+            "inverse-dynamics": {**base, "model": "inverse-dynamics"}}
+    for name, spec in data.get("controllers", {}).items():  # then the scenario's own LADRCs, tracking the chirp
+        if spec.get("type") == "ladrc":
+            laws[f"the scenario's {name}"] = {**spec, "feedforward": True}
 
     def use(law: str) -> None:
-        data["controllers"] = {EXCITE_NAME: {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0,
-                                             "feedforward": True, **laws[law]}}
+        data["controllers"] = {EXCITE_NAME: laws[law]}
         data["description"] = (f"Excitation for ladrc identify: joints {joints} one after another, chirp {f0:g}-{f1:g} "
-                               f"Hz over {duration:g} s each, {law} LADRC-FF at {f_ctrl:g} Hz")
+                               f"Hz over {duration:g} s each, {law} LADRC with feedforward")
 
     sim = data.setdefault("simulation", {})
     if sim.get("substeps", "auto") == "auto":  # resolved once (the free-motion pilot is slow on a 7-joint arm)
@@ -273,9 +279,11 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
         worst = max(poses, key=lambda p: p.max_real_s)
         if not worst.stable:
             w = min(int(worst.t // duration), len(joints) - 1)
-            raise InputError(f"--excite: the coupled loop of {EXCITE_NAME} ({law} LADRC, wc = 2π·{f_ctrl:g} Hz) is "
-                             f"unstable at t = {worst.t:g} s while joint {joints[w]} is excited (Re(s) = "
-                             f"{worst.max_real_s:+.3g} 1/s, mostly joint {worst.worst_joint}): lower --f1")
+            raise InputError(f"--excite: the coupled loop of {EXCITE_NAME} is unstable with every law tried "
+                             f"({', '.join(laws)}; the last at t = {worst.t:g} s while joint {joints[w]} is excited, "
+                             f"Re(s) = {worst.max_real_s:+.3g} 1/s, mostly joint {worst.worst_joint}): change --f1 "
+                             f"(the first two laws' wc is 2π·f1/2) or give the scenario a LADRC that is stable on "
+                             f"this arm (ladrc analyze)")
         return worst.max_real_s, len(poses)
 
     for rounds in range(1, MAX_ROUNDS + 1):

@@ -60,13 +60,13 @@ def lone_joint_log(J: float, fv: float, fc: float, delay: int = 0, seconds: floa
 
 def test_friction_is_held_at_zero_where_the_unconstrained_fit_is_negative():
     # A log whose "friction" pushes (a viscous term of -0.05 N·m·s/rad): not physical.
-    e = identify_joint(lone_joint_log(0.05, -0.05, 0.02), 0)
+    e = identify_joint(lone_joint_log(0.05, -0.05, 0.02), 0, max_delay=0)
     assert e.unconstrained["viscous_friction"] == pytest.approx(-0.05, rel=0.02)
     assert e.viscous_friction == 0.0 and e.coulomb_friction >= 0.0
     assert e.ci95["viscous_friction"][0] >= 0.0   # the bootstrap is bounded too
     assert "friction_at_zero" in e.outside_method and "viscous -0.05" in e.outside_method["friction_at_zero"]
     # A physical log is untouched by the bounds, and says nothing.
-    ok = identify_joint(lone_joint_log(0.05, 0.02, 0.01), 0)
+    ok = identify_joint(lone_joint_log(0.05, 0.02, 0.01), 0, max_delay=0)
     assert ok.viscous_friction == pytest.approx(ok.unconstrained["viscous_friction"], rel=1e-12)
     assert ok.viscous_friction == pytest.approx(0.02, rel=0.01) and ok.b == pytest.approx(20.0, rel=0.01)
     assert ok.outside_method == {}
@@ -74,8 +74,8 @@ def test_friction_is_held_at_zero_where_the_unconstrained_fit_is_negative():
 
 def test_an_unexcited_joint_is_said_to_be():
     log = lone_joint_log(0.05, 0.02, 0.01, n=2)
-    assert identify_joint(log, 0).outside_method == {}
-    held = identify_joint(log, 1)
+    assert identify_joint(log, 0, max_delay=0).outside_method == {}
+    held = identify_joint(log, 1, max_delay=0)
     assert list(held.outside_method) == ["unexcited"]
     assert "joint 2: too little excitation" in held.outside_method["unexcited"]
 
@@ -89,6 +89,7 @@ def test_a_delay_longer_than_searched_is_said_to_be():
     assert "--max-delay 4" in short.outside_method["delay_beyond_search"]
 
 
+@pytest.mark.slow
 def test_a_b_far_off_the_model_is_said_to_be_and_the_command_prints_each_line_and_json(tmp_path, capsys):
     scen = tmp_path / "rotor.toml"
     scen.write_text(ROTOR)
@@ -109,6 +110,34 @@ def test_a_b_far_off_the_model_is_said_to_be_and_the_command_prints_each_line_an
     j1 = json.loads(lines[-1])["joints"]["1"]
     assert set(j1["outside_method"]) == {"delay_beyond_search", "rigid_model", "friction_at_zero"}
     assert j1["viscous_friction"] == 0.0
+
+
+@pytest.mark.slow
+def test_a_flexible_arm_excited_through_its_rigid_model_is_outside_the_method(tmp_path):
+    # The scenario models the rotor rigid (drive inertia as armature); the "hardware" that runs the
+    # excitation has a soft transmission (50 N·m/rad, resonance about 7 Hz, inside the 0.1-8 Hz chirp)
+    # and a motor encoder: the identification must not pass its b off as the rigid gain.
+    import tomli_w
+    import tomllib
+
+    scen = tmp_path / "rigid.toml"
+    scen.write_text(ROTOR.replace("[reference]", "[robot.joints]\ngear_ratio = 10\nmotor_inertia = 5e-4\n[reference]"))
+    setup = build(load_scenario(scen))
+    path, ex = excitation_scenario(setup, tmp_path / "excite", duration=8.0)
+    hardware = tomllib.loads(path.read_text())
+    hardware["robot"]["joints"].update(stiffness=[50.0], damping=[0.3])
+    hardware["sensors"]["measure"] = "motor"
+    hw = tmp_path / "hardware.toml"
+    hw.write_text(tomli_w.dumps(hardware))
+    r = run_setup(build(load_scenario(hw)), engine="compiled")["EXCITE"]
+    assert r.diverged is None
+    e = identify_joint(measured_log(r, SensorSpec(measure="motor")), 0, setup.robot)
+    assert list(e.outside_method) == ["rigid_model"], e.outside_method
+    assert "the rigid model does not fit (b is 0.7" in e.outside_method["rigid_model"]
+    # The same excitation on the rigid rotor is inside the method.
+    rigid = run_setup(build(load_scenario(path)), engine="compiled")["EXCITE"]
+    e = identify_joint(measured_log(rigid, SensorSpec()), 0, setup.robot)
+    assert e.outside_method == {} and e.b == pytest.approx(e.b_model, rel=1e-3)
 
 
 def test_excite_refuses_a_start_pose_whose_gravity_leaves_no_room(tmp_path, capsys):

@@ -66,12 +66,14 @@ MIN_SAMPLES = 200
 ACTIVE_SHARE = 0.05
 #: Lower bounds of ``θ = [J, F_v, F_c, g]``: inertia and friction are physical (≥ 0), the offset is free.
 LOWER_BOUNDS = np.array([0.0, 0.0, 0.0, -np.inf])
-#: "Unexcited": the fitted inertial torque's rms is below this multiple of the residual's rms.
-UNEXCITED_SNR = 5.0
+#: "Unexcited": ``b``'s 95 % interval is wider than ``±`` this share of ``b``.
+UNEXCITED_SPREAD = 0.1
 #: "Off the rigid model": ``b`` outside ``[1/B_RATIO, B_RATIO]`` times the model's ``1/D_jj`` at the log's poses.
 B_RATIO = 1.25
 #: "Off the rigid model": the residual holds more than this share of the torque's variation (rms).
 RESIDUAL_SHARE = 0.05
+#: "Friction at zero": the negative friction's torque (rms) is above this share of the torque's rms.
+FRICTION_SHARE = 0.01
 #: Poses of the log (evenly spaced among the rows used) at which the model's ``1/D_jj`` is averaged.
 MODEL_POSES = 50
 
@@ -397,18 +399,22 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
 
 
 def _resonance(residual: np.ndarray, h: float) -> float:
-    """The frequency (Hz) of the largest peak of the residual's spectrum (a Hann-windowed periodogram)."""
+    """The frequency (Hz) of the largest peak of the residual's spectrum per log-frequency, ``f·P(f)`` (``P`` a
+    Hann-windowed periodogram): a chirp spends the same time in every decade, so its power per hertz falls
+    as ``1/f`` and ``P`` alone would peak at the chirp's start."""
     r = residual - residual.mean()
-    spec = np.abs(np.fft.rfft(r * np.hanning(r.size))) ** 2
     f = np.fft.rfftfreq(r.size, h)
-    return float(f[1 + int(np.argmax(spec[1:]))]) if spec.size > 1 else 0.0
+    spec = f * np.abs(np.fft.rfft(r * np.hanning(r.size))) ** 2
+    return float(f[int(np.argmax(spec))]) if spec.size > 1 else 0.0
 
 
 def method_checks(e: JointEstimate, fit: dict, max_delay: int, h: float) -> dict:
     """Where the log of joint ``e.joint`` is outside the method, code → one line (empty: inside it).
 
-    * ``"unexcited"``: ``J ≤ 0``, or the fitted inertial torque ``J S q̈`` has an rms below
-      :data:`UNEXCITED_SNR` times the residual's: the joint did not move (or accelerate) enough for ``b``;
+    * ``"unexcited"``: ``J ≤ 0``, the fitted inertial torque ``J S q̈`` smaller (rms) than the residual,
+      or a fit that is good (residual within :data:`RESIDUAL_SHARE` of the torque) but leaves ``b``'s
+      95 % interval wider than ``±``:data:`UNEXCITED_SPREAD`: the joint did not move (or accelerate)
+      enough for ``b``;
     * ``"delay_beyond_search"``: the best delay is the search's largest (``max_delay > 0``): the true
       one may be longer;
     * ``"rigid_model"``: ``b`` outside ``[1/B_RATIO, B_RATIO]`` times the model's ``1/D_jj`` at the
@@ -416,7 +422,8 @@ def method_checks(e: JointEstimate, fit: dict, max_delay: int, h: float) -> dict
       rigid model (flexible joints, a payload or inertias the URDF lacks); the residual's spectral
       peak is named (a resonance there is a flexible joint's);
     * ``"friction_at_zero"``: a friction the unconstrained fit gave negative, held at 0, where that
-      negative friction's torque (rms) is above the residual's (not the scatter of a friction that is 0).
+      negative friction's torque (rms) is above the residual's and :data:`FRICTION_SHARE` of the torque's
+      (not the scatter of a friction that is 0).
 
     Parameters
     ----------
@@ -428,14 +435,18 @@ def method_checks(e: JointEstimate, fit: dict, max_delay: int, h: float) -> dict
     """
     out = {}
     j = e.joint
-    if not (e.b > 0 and math.isfinite(e.b)) or fit["inertial_rms"] < UNEXCITED_SNR * e.rms_residual:
-        out["unexcited"] = (f"joint {j}: too little excitation (inertial torque rms {fit['inertial_rms']:.3g} N·m "
-                            f"against a residual of {e.rms_residual:.3g} N·m): b and friction are not determined; "
+    lo, hi = e.ci95["b"]
+    spread = (hi - lo) / (2.0 * e.b) if e.b > 0 and math.isfinite(e.b) else math.inf
+    share = e.rms_residual / fit["torque_rms"] if fit["torque_rms"] > 0 else 0.0
+    if (not e.b > 0 or fit["inertial_rms"] < e.rms_residual
+            or (not spread <= UNEXCITED_SPREAD and share <= RESIDUAL_SHARE)):
+        out["unexcited"] = (f"joint {j}: too little excitation (b's 95 % interval ±{100 * spread:.3g} %, the inertial "
+                            f"torque rms {fit['inertial_rms']:.3g} N·m against a residual of {e.rms_residual:.3g} N·m): "
+                            f"b and friction are not determined; "
                             f"excite it (ladrc identify --excite S.toml --joints {j})")
     if max_delay > 0 and e.delay_samples == max_delay:
         out["delay_beyond_search"] = (f"joint {j}: the best delay is the search's largest, {max_delay} samples: the "
                                       f"true delay may be longer (rerun with --max-delay {2 * max_delay})")
-    share = e.rms_residual / fit["torque_rms"] if fit["torque_rms"] > 0 else 0.0
     ratio = e.b / e.b_model if math.isfinite(e.b_model) and e.b_model > 0 else 1.0
     if "unexcited" not in out and (not 1.0 / B_RATIO <= ratio <= B_RATIO or share > RESIDUAL_SHARE):
         out["rigid_model"] = (f"joint {j}: the rigid model does not fit (b is {ratio:.3g}× the model's 1/D_jj, the "
@@ -445,7 +456,8 @@ def method_checks(e: JointEstimate, fit: dict, max_delay: int, h: float) -> dict
                               f"model's rigid-joint gain")
     clamped = [f"{name} {e.unconstrained[key]:.3g}" for key, name in
                (("viscous_friction", "viscous"), ("coulomb_friction", "Coulomb"))
-               if e.unconstrained[key] < 0 and fit["unconstrained_rms"][key] > e.rms_residual]
+               if e.unconstrained[key] < 0
+               and fit["unconstrained_rms"][key] > max(e.rms_residual, FRICTION_SHARE * fit["torque_rms"])]
     if clamped and "unexcited" not in out:
         out["friction_at_zero"] = (f"joint {j}: friction held at 0 where the unconstrained fit was negative "
                                    f"({', '.join(clamped)}): the log does not determine it, or the friction is not "

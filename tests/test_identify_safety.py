@@ -162,7 +162,7 @@ def test_excite_refuses_a_bandwidth_whose_coupled_loop_is_unstable(tmp_path, cap
     assert err.count("\n") == 1 and "coupled loop of EXCITE is unstable with every law tried (decentralized, " \
         "inverse-dynamics, the scenario's LADRC; the last at t = " in err
     assert "change --f1" in err
-    assert not (tmp_path / "o" / "EXCITE.csv").exists()
+    assert not (tmp_path / "o" / "excite.toml").exists() and not (tmp_path / "o" / "excite_reference.csv").exists()
 
 
 def _within_limits(setup, ex, r):

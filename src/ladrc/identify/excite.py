@@ -13,9 +13,11 @@ and last 5 % of the window.
 (default ``f_ctrl = f1/2``), ``wo_ratio = 5``: the first of these laws whose coupled loop is stable
 along the path (check 1 below):
 
-* ``"decentralized"``: ``model = "none"``, ``b0_j = 1/D_jj(q0)`` (CRBA at the start pose): the
-  input gain of joint ``j`` while the other joints are held, which is what the excitation excites
-  and what :func:`~ladrc.identify.identify_joint` estimates; the controller needs no model beyond it;
+* ``"decentralized"``: ``model = "gravity"`` (the nominal model's gravity and viscous friction
+  added, so the start pose is held from the first sample: without it the observer's start-up
+  transient saturated the paper arm's joint 3 at its bent start pose), ``b0_j = 1/D_jj(q0)`` (CRBA
+  at the start pose): the input gain of joint ``j`` while the other joints are held, which is what
+  the excitation excites and what :func:`~ladrc.identify.identify_joint` estimates;
 * ``"inverse-dynamics"``: ``model = "inverse-dynamics"``, ``τ = D̂(q) a + n̂(q, ẑ2)`` with the
   controller's nominal model: the joints are decoupled, each sees ``q̈ ≈ a``. Needed where the
   joints' coupling defeats a decentralized loop: on the Panda at its start pose ``b0_j = 1/D_jj``
@@ -48,8 +50,9 @@ refused.
    whole run against 80 % of its limits. A window (the joint excited in it) in which some joint
    goes over gets that joint's ``A_j``, ``a_j`` and ``v_j`` divided by the worst factor (for the
    torque, its part above the start pose's gravity against the room left by that gravity; for the
-   speed, the ratio; times :data:`SAFETY`), and the run repeats (at most :data:`MAX_ROUNDS` runs). Still over after them: refused, naming the joint, its
-   peak against its limit and the window's joint.
+   speed, the ratio; times :data:`SAFETY`), and the run repeats (at most :data:`MAX_ROUNDS` runs).
+   Still over after them: refused, naming the joint, its peak against its limit and the window's
+   joint. A refusal removes the files written so far.
 """
 
 from __future__ import annotations
@@ -116,7 +119,8 @@ class Excitation:
         """What ``ladrc identify --excite`` prints: the coupled-loop check, then per joint its stroke and its
         peaks against its limits (``units(j)``: (position, velocity, torque) unit names of 0-based joint ``j``)."""
         units = units or (lambda j: ("rad", "rad/s", "N·m"))
-        ratio = lambda peak, lim: f"{100 * peak / lim:.0f} %" if math.isfinite(lim) else "no limit"  # noqa: E731
+        ratio = lambda peak, lim: (f"{100 * peak / lim:.0f} % of {lim:.4g}" if math.isfinite(lim)  # noqa: E731
+                                   else "no limit")
         out = [f"  {EXCITE_NAME}: {self.law} LADRC with feedforward; coupled loop stable at all {self.poses} poses along the excitation "
                f"(slowest mode Re(s) = {self.max_real_s:+.4g} 1/s); simulated on the compiled engine "
                f"({self.rounds} run(s)): every joint within {100 * LIMIT_SHARE:.0f} % of its velocity and torque limits"]
@@ -124,9 +128,8 @@ class Excitation:
             p, v, t = units(j)
             what = f"stroke {self.amplitude[j]:.4g} {p}" if j + 1 in self.joints else "held"
             out.append(f"  joint {j + 1} ({what}): peak speed {self.peak_velocity[j]:.4g} {v} "
-                       f"({ratio(self.peak_velocity[j], self.velocity_limit[j])} of {self.velocity_limit[j]:.4g}), "
-                       f"peak torque {self.peak_torque[j]:.4g} {t} "
-                       f"({ratio(self.peak_torque[j], self.torque_limit[j])} of {self.torque_limit[j]:.4g})")
+                       f"({ratio(self.peak_velocity[j], self.velocity_limit[j])}), "
+                       f"peak torque {self.peak_torque[j]:.4g} {t} ({ratio(self.peak_torque[j], self.torque_limit[j])})")
         return out
 
 
@@ -244,7 +247,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     data["disturbance"] = {"kind": "none"}
     data["reference"] = {"kind": "csv", "file": str(ref_path.resolve())}
     base = {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": 5.0, "feedforward": True}
-    laws = {"decentralized": {**base, "b0": [float(x) for x in 1.0 / d]},
+    laws = {"decentralized": {**base, "model": "gravity", "b0": [float(x) for x in 1.0 / d]},
             "inverse-dynamics": {**base, "model": "inverse-dynamics"}}
     for name, spec in data.get("controllers", {}).items():  # then the scenario's own LADRCs, tracking the chirp
         if spec.get("type") == "ladrc":
@@ -286,53 +289,58 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
                              f"this arm (ladrc analyze)")
         return worst.max_real_s, len(poses)
 
-    for rounds in range(1, MAX_ROUNDS + 1):
-        if rounds == 1:  # the first law whose coupled loop is stable, before spending a run on it
-            for law in laws:
-                use(law)
+    try:
+        for rounds in range(1, MAX_ROUNDS + 1):
+            if rounds == 1:  # the first law whose coupled loop is stable, before spending a run on it
+                for law in laws:
+                    use(law)
+                    s = write()
+                    try:
+                        max_real_s, poses = check_stability(s)
+                        break
+                    except InputError:
+                        if law == list(laws)[-1]:
+                            raise
+            else:
                 s = write()
-                try:
-                    max_real_s, poses = check_stability(s)
-                    break
-                except InputError:
-                    if law == list(laws)[-1]:
-                        raise
-        else:
-            s = write()
-        r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
-        if r.diverged:
-            raise InputError(f"--excite: the excitation run diverged ({r.diverged}); try a smaller --amplitude")
-        peak_tau, peak_v = np.abs(r.tau).max(axis=0), np.abs(r.v).max(axis=0)
-        # Each window's worst ratio to 80 % of a limit, over every joint (the excited joint's stroke is its
-        # cause), and the factor that brings it under: the torque's part above the start pose's gravity
-        # scales with the stroke's acceleration, the speed with the stroke.
-        worst, factor = np.zeros(len(joints)), np.ones(len(joints))
-        for w, (t0, t1) in enumerate(windows):
-            inside = (r.t >= t0) & (r.t <= t1)
-            pt, pv = np.abs(r.tau[inside]).max(axis=0), np.abs(r.v[inside]).max(axis=0)
-            tr, vr = _ratios(pt, limit), _ratios(pv, vlimit)
-            worst[w] = max(tr.max(), vr.max())
-            room = LIMIT_SHARE * limit - g0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ft = np.where(tr > 1.0, np.where(room > 0, (pt - g0) / room, np.inf), 1.0)
-            factor[w] = SAFETY * max(ft.max(), vr.max(), 1.0)
-        if np.all(worst <= 1.0):
-            break
-        if rounds == MAX_ROUNDS:
-            tr, vr = _ratios(peak_tau, limit), _ratios(peak_v, vlimit)
-            k = int(np.argmax(np.maximum(tr, vr)))
-            w = int(np.argmax(worst))
-            what = (f"torque {peak_tau[k]:.4g} against its limit {limit[k]:.4g}" if tr[k] >= vr[k]
-                    else f"speed {peak_v[k]:.4g} against its limit {vlimit[k]:.4g}")
-            raise InputError(f"--excite: joint {k + 1} still peaks above {100 * LIMIT_SHARE:.0f} % of "
-                             f"its limits ({what}) after {MAX_ROUNDS} runs, while joint {joints[w]} is excited: "
-                             f"lower --amplitude or --f1, or start from a pose that needs less torque (initial.q)")
-        for w, j in enumerate(joints):
-            if worst[w] > 1.0:
-                amp[j - 1] /= factor[w]
-                a_max[j - 1] /= factor[w]
-                v_max[j - 1] /= factor[w]
-    if rounds > 1:
-        max_real_s, poses = check_stability(s)  # the path that is written
+            r = simulate_batch(setup_cases(s, [EXCITE_NAME]))[0]
+            if r.diverged:
+                raise InputError(f"--excite: the excitation run diverged ({r.diverged}); try a smaller --amplitude")
+            peak_tau, peak_v = np.abs(r.tau).max(axis=0), np.abs(r.v).max(axis=0)
+            # Each window's worst ratio to 80 % of a limit, over every joint (the excited joint's stroke is its
+            # cause), and the factor that brings it under: the torque's part above the start pose's gravity
+            # scales with the stroke's acceleration, the speed with the stroke.
+            worst, factor = np.zeros(len(joints)), np.ones(len(joints))
+            for w, (t0, t1) in enumerate(windows):
+                inside = (r.t >= t0) & (r.t <= t1)
+                pt, pv = np.abs(r.tau[inside]).max(axis=0), np.abs(r.v[inside]).max(axis=0)
+                tr, vr = _ratios(pt, limit), _ratios(pv, vlimit)
+                worst[w] = max(tr.max(), vr.max())
+                room = LIMIT_SHARE * limit - g0
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ft = np.where(tr > 1.0, np.where(room > 0, (pt - g0) / room, np.inf), 1.0)
+                factor[w] = SAFETY * max(ft.max(), vr.max(), 1.0)
+            if np.all(worst <= 1.0):
+                break
+            if rounds == MAX_ROUNDS:
+                tr, vr = _ratios(peak_tau, limit), _ratios(peak_v, vlimit)
+                k = int(np.argmax(np.maximum(tr, vr)))
+                w = int(np.argmax(worst))
+                what = (f"torque {peak_tau[k]:.4g} against its limit {limit[k]:.4g}" if tr[k] >= vr[k]
+                        else f"speed {peak_v[k]:.4g} against its limit {vlimit[k]:.4g}")
+                raise InputError(f"--excite: joint {k + 1} still peaks above {100 * LIMIT_SHARE:.0f} % of "
+                                 f"its limits ({what}) after {MAX_ROUNDS} runs, while joint {joints[w]} is excited: "
+                                 f"lower --amplitude or --f1, or start from a pose that needs less torque (initial.q)")
+            for w, j in enumerate(joints):
+                if worst[w] > 1.0:
+                    amp[j - 1] /= factor[w]
+                    a_max[j - 1] /= factor[w]
+                    v_max[j - 1] /= factor[w]
+        if rounds > 1:
+            max_real_s, poses = check_stability(s)  # the path that is written
+    except InputError:  # nothing unsafe is left behind to run
+        path.unlink(missing_ok=True)
+        ref_path.unlink(missing_ok=True)
+        raise
     return path, Excitation(joints, law, amp, a_max, v_max, float(duration), f0, f1, f_ctrl, peak_tau, limit,
                             peak_v, vlimit, poses, max_real_s, rounds)

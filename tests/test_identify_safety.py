@@ -44,7 +44,8 @@ H = 1e-3
 
 def lone_joint_log(J: float, fv: float, fc: float, delay: int = 0, seconds: float = 6.0, n: int = 1) -> Log:
     """A log of joint 1 of ``n`` lone joints (no model) following a chirp exactly: ``tau = J q̈ + F_v q̇ +
-    F_c sign(q̇)`` (the torque held over each sample its mean there), the angle logged ``delay`` samples late; the other joints held, their torque small noise."""
+    F_c sign(q̇)`` (the torque held over each sample its mean there), the angle logged ``delay`` samples
+    late; the other joints held, their torque small noise."""
     t, q = chirp_table(np.zeros(n), [1], np.ones(n), seconds, 0.2, 3.0, H, np.full(n, 100.0), np.full(n, 4.0))
     v = np.gradient(q[:, 0], H)
     tau = np.zeros_like(q)

@@ -76,7 +76,8 @@ def cmd_identify(args) -> int:
           + ("; the log's q_ref is the instrument of the acceleration" if log.q_ref is not None else ""))
     for j, e in est.items():
         print(f"  joint {j + 1}: b = {e.b:.6g} 1/(kg m²) {_fmt_ci(e.ci95['b'])} (model 1/D_jj at the log's poses "
-              f"{e.b_model:.6g}, [D(q0)^-1]_jj {b_model[j]:.6g}), viscous {e.viscous_friction:.5g} N m s/rad {_fmt_ci(e.ci95['viscous_friction'])}, "
+              f"{e.b_model:.6g}, [D(q0)^-1]_jj {b_model[j]:.6g}), "
+              f"viscous {e.viscous_friction:.5g} N m s/rad {_fmt_ci(e.ci95['viscous_friction'])}, "
               f"Coulomb {e.coulomb_friction:.5g} N m {_fmt_ci(e.ci95['coulomb_friction'])}, gravity offset "
               f"{e.gravity_offset:.4g} N m {_fmt_ci(e.ci95['gravity_offset'])}, delay {e.delay_samples} sample(s); "
               f"{e.samples} samples, rms residual {e.rms_residual:.3g} N m")

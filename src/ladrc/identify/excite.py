@@ -121,15 +121,17 @@ class Excitation:
         units = units or (lambda j: ("rad", "rad/s", "N·m"))
         ratio = lambda peak, lim: (f"{100 * peak / lim:.0f} % of {lim:.4g}" if math.isfinite(lim)  # noqa: E731
                                    else "no limit")
-        out = [f"  {EXCITE_NAME}: {self.law} LADRC with feedforward; coupled loop stable at all {self.poses} poses along the excitation "
-               f"(slowest mode Re(s) = {self.max_real_s:+.4g} 1/s); simulated on the compiled engine "
-               f"({self.rounds} run(s)): every joint within {100 * LIMIT_SHARE:.0f} % of its velocity and torque limits"]
+        out = [f"  {EXCITE_NAME}: {self.law} LADRC with feedforward; coupled loop stable at all {self.poses} poses "
+               f"along the excitation (slowest mode Re(s) = {self.max_real_s:+.4g} 1/s); simulated on the compiled "
+               f"engine ({self.rounds} run(s)): every joint within {100 * LIMIT_SHARE:.0f} % of its velocity and "
+               f"torque limits"]
         for j in range(self.amplitude.size):
             p, v, t = units(j)
             what = f"stroke {self.amplitude[j]:.4g} {p}" if j + 1 in self.joints else "held"
             out.append(f"  joint {j + 1} ({what}): peak speed {self.peak_velocity[j]:.4g} {v} "
                        f"({ratio(self.peak_velocity[j], self.velocity_limit[j])}), "
-                       f"peak torque {self.peak_torque[j]:.4g} {t} ({ratio(self.peak_torque[j], self.torque_limit[j])})")
+                       f"peak torque {self.peak_torque[j]:.4g} {t} "
+                       f"({ratio(self.peak_torque[j], self.torque_limit[j])})")
         return out
 
 

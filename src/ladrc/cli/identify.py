@@ -51,7 +51,7 @@ def cmd_identify(args) -> int:
         path, ex = excitation_scenario(setup, out, _joint_list(args.joints, setup.n), args.excite_duration,
                                        args.amplitude, args.f0, args.f1)
         print(f"wrote {path} and {out / 'excite_reference.csv'}: joints {ex.joints} one after another, "
-              f"{ex.duration:g} s each, chirp {ex.f0:g}-{ex.f1:g} Hz, LADRC-FF at {ex.f_ctrl:g} Hz")
+              f"{ex.duration:g} s each, chirp {ex.f0:g}-{ex.f1:g} Hz")
         print("\n".join(ex.lines(setup.robot.units)))
         print(f"next: ladrc run {path} --no-plots, then ladrc identify <out>/EXCITE.csv --scenario {args.excite}")
         return EXIT_OK

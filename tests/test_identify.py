@@ -16,6 +16,7 @@ import pytest
 from ladrc.cli.main import main
 from ladrc.identify import (excitation_scenario, excited_joints, identify_joint, measured_log, read_log,
                             stable_ratio_interval, write_log)
+from ladrc.identify.excite import MAX_ROUNDS
 from ladrc.robot.dynamics import mass_matrix
 from ladrc.scenario import build, load_scenario, run_setup
 from ladrc.simulation import SensorSpec
@@ -200,7 +201,7 @@ def test_identify_command_excite_writes_a_runnable_scenario(excited, tmp_path, c
     monkeypatch.setattr(sys, "stderr", tty)
     assert main(["identify", "--excite", str(scen), "--out", str(out), "--excite-duration", "2"]) == 0
     assert "peak torque" in capsys.readouterr().out
-    assert "identify --excite: run 1 of at most 4" in tty.getvalue()
+    assert f"identify --excite: run 1 of at most {MAX_ROUNDS}" in tty.getvalue()
     s = build(load_scenario(out / "excite.toml"))
     assert list(s.scenario.controllers) == ["EXCITE"] and s.scenario.duration == 2.0
 

@@ -19,6 +19,7 @@ from ladrc import LADRC, PID
 from ladrc.analysis.coupled import (analyze_coupled, closed_loop, controller_ss, joint_margins, ladrc_joint_ss,
                                     linearize_plant, pid_joint_ss, start_pose_stability, zoh)
 from ladrc.cli.main import main
+from ladrc.controllers.registry import controller_types
 from ladrc.scenario import build, load_scenario
 from ladrc.scenario.load import LoadedScenario, parse_scenario
 from ladrc.signals import ConstantDisturbance
@@ -137,9 +138,45 @@ def test_controller_realizations_reproduce_the_controller_classes():
         zero = np.zeros(2)
         got = np.array([ctrl.update(k * h, yk, zero, zero, zero) for k, yk in enumerate(y)])
         for j in range(2):
-            # the PID's first derivative uses v0 = 0 (no kick): as if y(-1) = y(0)
-            w0 = [0.0, y[0, j]] if isinstance(ctrl, PID) else None
+            # the PID's first derivative uses v0 = 0 (no kick): as if y(-1) = y(0); its states are the
+            # step's own rows [INTEGRAL, PREV], PREV the differentiated signal e = -y (or -y)
+            w0 = [0.0, -y[0, j]] if isinstance(ctrl, PID) else None
             np.testing.assert_allclose(_run_ss(fn(ctrl, j), y[:, j], w0), got[:, j], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("entry", controller_types(), ids=lambda t: t.name)
+def test_every_registered_type_is_realized_from_its_own_step(entry):
+    """The probed realization (:func:`controller_ss`) of a controller built from its declaration (example
+    table, every tunable field at 3) reproduces its ``update`` sample for sample, started from the
+    controller's own state after one sample (the realization's states are named rows of it)."""
+    n, h = 2, 1e-3
+    fields = entry.spec.model_fields
+    table = {"type": entry.name, **entry.example, **{t.name: 3.0 for t in entry.tunables if t.name in fields}}
+    ctrl = entry.cls.from_spec(entry.spec.model_validate(table), n, h, b0=np.array([0.5, 2.0]))
+    css = controller_ss(ctrl)
+    assert css.A.shape[0] == len(css.states) > 0
+    rng = np.random.default_rng(7)
+    y = 1e-3 * rng.standard_normal((300, n))
+    zero = np.zeros(n)
+    ctrl.reset(zero, zero)
+    ctrl.update(0.0, y[0], zero, zero, zero)
+    w = np.array([ctrl._state[entry.state_rows.index(r), j] for r, j in css.states])
+    got, want = [], []
+    for k in range(1, len(y)):
+        want.append(css.C @ w + css.D @ y[k])
+        w = css.A @ w + css.B @ y[k]
+        got.append(ctrl.update(k * h, y[k], zero, zero, zero))
+    np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-9, atol=1e-9)
+
+
+def test_a_step_that_is_not_affine_is_refused():
+    """A PID whose integral clamp is reached within the probe (bound below ``h`` rad·s) is not affine
+    there: refused with a message, not linearized wrongly."""
+    from ladrc.errors import InputError
+
+    pid = PID(1e-3, [10.0], [1.0], [1.0], integral_limit=[1e-4])
+    with pytest.raises(InputError, match="not affine"):
+        controller_ss(pid)
 
 
 def _growth_rate(setup, name: str, seconds: float) -> float:
@@ -349,27 +386,35 @@ def test_inverse_dynamics_output_stage_is_the_finite_difference_of_the_model_tor
     eps = 1e-6
     dq = np.column_stack([(tau(q + eps * e, v, a) - tau(q - eps * e, v, a)) / (2 * eps) for e in np.eye(n)])
     dv = np.column_stack([(tau(q, v + eps * e, a) - tau(q, v - eps * e, a)) / (2 * eps) for e in np.eye(n)])
-    # u = C w + D y with ẑ = A w + B y: the y-part of u is (out) B + Qy, the ẑ-part is out = −D̂ K + Qz E2
+    # the law written out with ẑ(k) = A w + B y (state ẑ(k−1)): u = out ẑ(k) + dq δy, out = −D̂ K + dv E2;
+    # the probed realization has other states (the step's own rows), so compare what does not depend on
+    # them: the feedthrough and the Markov parameters C A^i B
     from ladrc.analysis.linear import joint_loop_model
 
+    Aw, Bw = np.zeros((3 * n, 3 * n)), np.zeros((3 * n, n))
     Kb = np.zeros((n, 3 * n))
     E2 = np.zeros((n, 3 * n))
     for j in range(n):
-        Kb[j, 3 * j:3 * j + 3] = joint_loop_model(10.0, 50.0, 1.0, 1.0, h).K
+        m = joint_loop_model(10.0, 50.0, 1.0, 1.0, h)
+        Kb[j, 3 * j:3 * j + 3] = m.K
+        Aw[3 * j:3 * j + 3, 3 * j:3 * j + 3] = m.A_c
+        Bw[3 * j:3 * j + 3, j] = m.B_c[:, 0]
         E2[j, 3 * j + 1] = 1.0
     D = mass_matrix(nominal, q)
     out = -D @ Kb + dv @ E2
-    np.testing.assert_allclose(css.C, out @ css.A, rtol=1e-6, atol=1e-6 * np.abs(css.C).max())
-    np.testing.assert_allclose(css.D, out @ css.B + dq, rtol=1e-6, atol=1e-6 * np.abs(css.D).max())
+    np.testing.assert_allclose(css.D, out @ Bw + dq, rtol=1e-6, atol=1e-6 * np.abs(css.D).max())
+    Cw = out @ Aw
+    for i in range(4):
+        want = Cw @ np.linalg.matrix_power(Aw, i) @ Bw
+        got = css.C @ np.linalg.matrix_power(css.A, i) @ css.B
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
 
 
 def _from_reset(ctrl_ss_block, y0):
-    """The controller state ``w(0) = ẑ(−1)`` for which the first sample's estimate is the reset one,
-    ``ẑ(0) = [y0, 0, 0]`` per joint: ``A_c w + L y0 = ẑ(0)``."""
-    n = y0.size
-    target = np.zeros(3 * n)
-    target[0::3] = y0
-    return np.linalg.solve(ctrl_ss_block.A, target - ctrl_ss_block.B @ y0)
+    """The controller state ``w(0)`` (the step's own rows, :attr:`ControllerSS.states`) for which the first
+    sample's estimate is the reset one, ``ẑ(0) = [y0, 0, 0]`` per joint: the reset state itself
+    (``ẑ1 = y0``, the rest 0; its prediction keeps ``ẑ1`` and the correction has nothing to correct)."""
+    return np.array([y0[j] if row == "Z1" else 0.0 for row, j in ctrl_ss_block.states])
 
 
 def _linear_run(setup, name, dx0, steps):
@@ -512,7 +557,7 @@ def test_a_pid_with_ki_zero_has_no_integrator_state_and_is_not_a_false_alarm(tmp
     y = 1e-3 * rng.standard_normal((200, 2))
     pd.reset(np.zeros(2), np.zeros(2))
     got = np.array([pd.update(k * 1e-3, yk, np.zeros(2), np.zeros(2), np.zeros(2)) for k, yk in enumerate(y)])
-    np.testing.assert_allclose(_run_ss(pid_joint_ss(pd, 0), y[:, 0], [y[0, 0]]), got[:, 0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(_run_ss(pid_joint_ss(pd, 0), y[:, 0], [-y[0, 0]]), got[:, 0], rtol=1e-9, atol=1e-12)
     setup = _setup_from(PD_ON_DRIVES)
     p = start_pose_stability(setup, "PD")
     assert p.stable and p.max_real_s < -1.0  # a damped PD loop, not a pole at Re(s) = 0

@@ -95,8 +95,6 @@ BRANCH = re.compile(r"isinstance\([^)]*\b(LADRC|PID|LadrcSpec|PidSpec)\b|[!=]= *
 _KERNEL = ("the compiled kernels' controller step is written by hand for the two built-in types (to be "
            "generated from the declarations, as the lanes are: issue 19 item 1's kernel part)")
 _REPORT = "report text written for LADRC's laws and the PID baseline (to be read from the declarations' labels and laws)"
-_COUPLED = ("the coupled analysis realizes each type's law by hand (issue 19 item 3: the analysis as a driver of "
-            "the step function)")
 _LESO = "the single-joint analysis is of LADRC's LESO itself (analysis/linear.py; issue 19 item 3)"
 _PROTOCOL = "the reference engine also runs unregistered controllers (the Controller protocol): a probe of it"
 
@@ -109,9 +107,6 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("report/paper.py", 'if r.kind == "pid":'): _REPORT,
     ("report/paper.py", 'pids = [c for c in names if res[c].kind == "pid"]'): _REPORT,
     ("cli/embedded.py", 'is_ladrc = setup.scenario.controllers[name].type == "ladrc"'): _LESO,
-    ("analysis/coupled.py", 'if isinstance(ctrl, LADRC):'): _COUPLED,
-    ("analysis/coupled.py", 'if isinstance(ctrl, PID):'): _COUPLED,
-    ("analysis/coupled.py", 'if isinstance(ctrl, LADRC) and ctrl.model == "inverse-dynamics":'): _COUPLED,
     ("analysis/linear.py", 'return [name for name, spec in setup.scenario.controllers.items() if spec.type == '
                            '"ladrc"]'): _LESO,
     ("simulation/simulate.py", 'own = getattr(controller, "sample_time", None)'): _PROTOCOL,

@@ -78,15 +78,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import expm
 
-from ..controllers import LADRC, PID
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..controllers import LADRC, PID
 
 #: Poses along the reference (besides the start pose) analysed by default.
 DEFAULT_POSES = 8
@@ -125,12 +127,16 @@ class ControllerSS:
     B : ndarray, shape (m, n), from the measured angles (rad)
     C : ndarray, shape (n, m), to the torques (N·m)
     D : ndarray, shape (n, n), N·m/rad
+    states : tuple of (str, int)
+        For a probed controller (:func:`controller_ss`): each state's row name (the type's
+        ``state_rows``) and joint (0-based); empty for other systems.
     """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
+    states: tuple[tuple[str, int], ...] = ()
 
 
 def decentralized(joints: list[JointSS]) -> ControllerSS:
@@ -150,150 +156,110 @@ def decentralized(joints: list[JointSS]) -> ControllerSS:
     return ControllerSS(A, B, C, D)
 
 
-def ladrc_joint_ss(ctrl: LADRC, j: int) -> JointSS:
-    """Joint ``j`` (0-based) of a LADRC's decentralized part (the paper's law, or any law's observer
-    with its own ``b0``) as ``(A_c, B_c, C_c, D_c)`` from the measured angle (rad) to ``u0 − ẑ3`` over
-    ``b0``; state ``ẑ(k−1)``. The matrices are :func:`.linear.joint_loop_model`'s (one definition)."""
-    from .linear import joint_loop_model
-
-    m = joint_loop_model(float(ctrl.wc[j]), float(ctrl.wo[j]), float(ctrl.xi[j]), float(ctrl.b0[j]),
-                         ctrl.sample_time, ctrl.pd_gains)
-    return m.A_c, m.B_c[:, 0], m.C_c[0], float(m.D_c[0, 0])
-
-
-def pid_joint_ss(ctrl: PID, j: int) -> JointSS:
-    """Joint ``j`` (0-based) of a PID as ``(A_c, B_c, C_c, D_c)``; state ``[I(k−1), y(k−1)]``, or
-    ``[y(k−1)]`` when ``K_i = 0``: an integrator the output does not read is no state of the loop (it
-    would be an eigenvalue at ``z = 1``, ``Re(s) = 0``, reported as not stable)."""
-    h = ctrl.sample_time
-    kp, ki, kd = float(ctrl.kp[j]), float(ctrl.ki[j]), float(ctrl.kd[j])
-    if ki == 0.0:
-        return np.zeros((1, 1)), np.array([1.0]), np.array([kd / h]), -(kp + kd / h)
-    return (np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([-h, 1.0]), np.array([ki, kd / h]),
-            -(kp + ki * h + kd / h))
-
-
-def _ladrc_with_output(ctrl: LADRC, P: np.ndarray, Qz: np.ndarray, Qy: np.ndarray) -> ControllerSS:
-    """Every joint's observer and PD law, then the output stage ``δτ = P δa + Qz δẑ2 + Qy δy``.
-
-    ``δa = −K ẑ(k)`` is the commanded acceleration ``u0 − ẑ3`` (``K = [K_p, K_d, 1]`` per joint); in
-    every mode the observer's prediction input is ``b0 u_prev = a`` (limits aside), so the observer
-    and law block is the same; ``ẑ(k) = A_c w + L y``. P, Qz, Qy: shape (n, n)."""
-    from .linear import joint_loop_model
-
-    n, h = ctrl.n, ctrl.sample_time
-    A, B = np.zeros((3 * n, 3 * n)), np.zeros((3 * n, n))
-    K, E2 = np.zeros((n, 3 * n)), np.zeros((n, 3 * n))
-    for j in range(n):
-        m = joint_loop_model(float(ctrl.wc[j]), float(ctrl.wo[j]), float(ctrl.xi[j]), float(ctrl.b0[j]), h,
-                             ctrl.pd_gains)
-        s = slice(3 * j, 3 * j + 3)
-        A[s, s] = m.A_c
-        B[s, j] = m.B_c[:, 0]
-        K[j, s] = m.K
-        E2[j, 3 * j + 1] = 1.0
-    out = -P @ K + Qz @ E2  # δτ = out ẑ(k) + Qy δy
-    return ControllerSS(A, B, out @ A, out @ B + Qy)
-
-
-def _b0_schedule_terms(ctrl: LADRC, op: OperatingPoint, k_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``b0 = "scheduled"``: ``b0(q*)`` and the output's term ``−(τ* − k*)_j/b0_j ∂b0_j/∂q`` (n, n), from
-    ``τ = a/b0(y) + k`` with ``a* = b0 (τ* − k*)``; ``∂b0/∂q`` by central differences (step 1e-6 rad)
-    of ``[D̂(q)⁻¹]_jj`` on the controller's nominal model. Without scheduling: ``(b0, 0)``."""
-    n = ctrl.n
-    if not ctrl.scheduled_b0:
-        return np.asarray(ctrl.b0, dtype=float), np.zeros((n, n))
-    from ..robot.dynamics import inverse_inertia_diagonal
-
-    q = np.asarray(op.q, dtype=float)
-    b0 = inverse_inertia_diagonal(ctrl.nominal, q)
-    eps = 1e-6
-    db = np.column_stack([(inverse_inertia_diagonal(ctrl.nominal, q + eps * e)
-                           - inverse_inertia_diagonal(ctrl.nominal, q - eps * e)) / (2 * eps) for e in np.eye(n)])
-    return b0, -((np.asarray(op.tau) - k_star) / b0)[:, None] * db
-
-
-def ladrc_none_ss(ctrl: LADRC, op: OperatingPoint | None = None) -> ControllerSS:
-    """``model = "none"`` (the paper's law): ``τ = (u0 − ẑ3)/b0``, decentralized; ``b0 = "scheduled"``
-    frozen at ``b0(q*)`` plus its slope (needs ``op``)."""
-    if not ctrl.scheduled_b0:
-        return decentralized([ladrc_joint_ss(ctrl, j) for j in range(ctrl.n)])
+def _op_arrays(ctrl, op: OperatingPoint | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(q*, v*, τ*)`` of ``op``; without one, the origin at rest (allowed only for a controller without a
+    nominal model: its step does not depend on where it is)."""
     if op is None:
-        raise InputError("analyze: b0 = 'scheduled' is linearized at an operating point (none given)")
-    b0, Qy = _b0_schedule_terms(ctrl, op, np.zeros(ctrl.n))
-    n = ctrl.n
-    return _ladrc_with_output(ctrl, np.diag(1.0 / b0), np.zeros((n, n)), Qy)
+        if ctrl.nominal is not None:
+            raise InputError(f"analyze: a controller with model = {ctrl.model!r} (or a scheduled b0) is linearized "
+                             f"at an operating point (none given)")
+        z = np.zeros(ctrl.n)
+        return z, z.copy(), z.copy()
+    return (np.asarray(op.q, dtype=float), np.asarray(op.v, dtype=float), np.asarray(op.tau, dtype=float))
 
 
-def ladrc_gravity_ss(ctrl: LADRC, op: OperatingPoint) -> ControllerSS:
-    """``model = "gravity"``: ``τ = (u0 − ẑ3)/b0 + Ĝ(y) + F̂_v ẑ2``, so ``Qz = F̂_v`` and ``Qy = ∂Ĝ/∂q(q*)``
-    (Pinocchio's ``computeGeneralizedGravityDerivatives`` on the controller's nominal model)."""
-    from ..robot.dynamics import gravity_torque
+def _probed(ctrl, op: OperatingPoint | None, decentralized: bool) -> ControllerSS:
+    from ..controllers.registry import controller_type
+    from .probe import probe_controller
 
-    m = ctrl.nominal
-    q = np.asarray(op.q, dtype=float)
-    dG = np.array(pin.computeGeneralizedGravityDerivatives(m.model, m.model.createData(), q), dtype=float)
-    k_star = gravity_torque(m, q) + m.viscous_friction * np.asarray(op.v, dtype=float)
-    b0, Qb = _b0_schedule_terms(ctrl, op, k_star)
-    return _ladrc_with_output(ctrl, np.diag(1.0 / b0), np.diag(m.viscous_friction), dG + Qb)
-
-
-def ladrc_inverse_dynamics_ss(ctrl: LADRC, op: OperatingPoint) -> ControllerSS:
-    """``model = "inverse-dynamics"``: ``τ = RNEÂ(y, ẑ2, a) + F̂_v ẑ2`` with ``a = u0 − ẑ3``, so
-    ``P = D̂(q*)``, ``Qz = ∂RNEÂ/∂v + F̂_v``, ``Qy = ∂RNEÂ/∂q`` (Pinocchio's ``computeRNEADerivatives``
-    on the controller's nominal model) at ``(q*, v*, a*)``, ``a* = D̂⁻¹(τ* − n̂(q*, v*) − F̂_v v*)`` the
-    commanded acceleration at which the controller gives the plant's operating torque."""
-    m = ctrl.nominal
-    model, data = m.model, m.model.createData()
-    q, v = np.asarray(op.q, dtype=float), np.asarray(op.v, dtype=float)
-    n = ctrl.n
-    D = np.array(pin.crba(model, data, q), dtype=float)
-    D = np.triu(D) + np.triu(D, 1).T
-    nle = np.array(pin.rnea(model, data, q, v, np.zeros(n)), dtype=float)
-    a = np.linalg.solve(D, np.asarray(op.tau, dtype=float) - nle - m.viscous_friction * v)
-    dq, dv, _ = (np.array(x, dtype=float) for x in pin.computeRNEADerivatives(model, data, q, v, a))
-    return _ladrc_with_output(ctrl, D, dv + np.diag(m.viscous_friction), dq)
-
-
-#: The realization of each LADRC ``model`` (one function per law).
-LADRC_MODEL_REALIZATIONS: dict[str, Callable[[LADRC, OperatingPoint], ControllerSS]] = {
-    "none": ladrc_none_ss, "gravity": ladrc_gravity_ss, "inverse-dynamics": ladrc_inverse_dynamics_ss}
-
-
-def ladrc_ss(ctrl: LADRC, op: OperatingPoint | None = None) -> ControllerSS:
-    """A LADRC in any mode (:data:`LADRC_MODEL_REALIZATIONS`), linearized at ``op`` (needed unless
-    ``model = "none"`` with a fixed ``b0``)."""
-    if op is None and (ctrl.model != "none" or ctrl.scheduled_b0):
-        raise InputError(f"analyze: LADRC model = {ctrl.model!r} is linearized at an operating point (none given)")
-    return LADRC_MODEL_REALIZATIONS[ctrl.model](ctrl, op)
-
-
-def pid_ss(ctrl: PID, op: OperatingPoint | None = None) -> ControllerSS:
-    """A PID (decentralized, :func:`pid_joint_ss`); ``op`` is not needed."""
-    return decentralized([pid_joint_ss(ctrl, j) for j in range(ctrl.n)])
-
-
-#: The realization of each controller class; a new law adds one entry.
-CONTROLLER_REALIZATIONS: dict[type, Callable[[object, OperatingPoint | None], ControllerSS]] = {
-    LADRC: ladrc_ss, PID: pid_ss}
+    entry = controller_type(ctrl)
+    if entry is None:
+        raise InputError(f"analyze: no linear model of a {type(ctrl).__name__} controller (not a registered type)")
+    q, v, tau = _op_arrays(ctrl, op)
+    A, B, C, D, _, _, kept = probe_controller(ctrl, q, v, tau, decentralized)
+    rows, n = entry.state_rows, ctrl.n
+    return ControllerSS(A, B, C, D, tuple((rows[i // n], int(i % n)) for i in kept))
 
 
 def controller_ss(ctrl, op: OperatingPoint | None = None) -> ControllerSS:
-    """A controller's :class:`ControllerSS` at ``op`` (see :data:`CONTROLLER_REALIZATIONS`)."""
-    for cls, fn in CONTROLLER_REALIZATIONS.items():
-        if isinstance(ctrl, cls):
-            return fn(ctrl, op)
-    raise InputError(f"analyze: no linear model of a {type(ctrl).__name__} controller")
+    """A controller's :class:`ControllerSS` at ``op``, probed from its own step (:mod:`.probe`: unit
+    perturbations of its state and measurement; model terms through Pinocchio's derivatives).
+
+    Raises
+    ------
+    InputError
+        Not a registered controller type; no ``op`` for a controller with a nominal model; the step is not
+        affine there (a limit active at the operating torque).
+    """
+    from ..controllers.registry import controller_type
+    from .probe import check_limits
+
+    if op is not None and controller_type(ctrl) is not None:
+        check_limits(ctrl, np.asarray(op.tau, dtype=float))
+    return _probed(ctrl, op, decentralized=False)
+
+
+def ladrc_ss(ctrl: LADRC, op: OperatingPoint | None = None) -> ControllerSS:
+    """A LADRC in any mode: :func:`controller_ss`."""
+    return controller_ss(ctrl, op)
+
+
+def ladrc_none_ss(ctrl: LADRC, op: OperatingPoint | None = None) -> ControllerSS:
+    """``model = "none"`` (the paper's law): :func:`controller_ss`."""
+    return controller_ss(ctrl, op)
+
+
+def ladrc_gravity_ss(ctrl: LADRC, op: OperatingPoint) -> ControllerSS:
+    """``model = "gravity"``: :func:`controller_ss`."""
+    return controller_ss(ctrl, op)
+
+
+def ladrc_inverse_dynamics_ss(ctrl: LADRC, op: OperatingPoint) -> ControllerSS:
+    """``model = "inverse-dynamics"``: :func:`controller_ss`."""
+    return controller_ss(ctrl, op)
+
+
+def pid_ss(ctrl: PID, op: OperatingPoint | None = None) -> ControllerSS:
+    """A PID: :func:`controller_ss` (``op`` is not needed)."""
+    return controller_ss(ctrl, op)
 
 
 def joint_ss(ctrl) -> list[JointSS]:
-    """Each joint's own loop ``(A_c, B_c, C_c, D_c)`` for the per-joint margins: a PID's joints; a LADRC's
-    decentralized part (with ``model = "inverse-dynamics"``, ``b0 = 1``: the joint seen through ``D̂``)."""
-    if isinstance(ctrl, LADRC):
-        return [ladrc_joint_ss(ctrl, j) for j in range(ctrl.n)]
-    if isinstance(ctrl, PID):
-        return [pid_joint_ss(ctrl, j) for j in range(ctrl.n)]
-    raise InputError(f"analyze: no linear model of a {type(ctrl).__name__} controller")
+    """Each joint's own loop ``(A_c, B_c, C_c, D_c)`` for the per-joint margins: the controller's
+    decentralized step probed (:mod:`.probe`: model terms ``k = 0, D = I``, so with
+    ``model = "inverse-dynamics"`` the joint is seen through ``D̂``; a scheduled ``b0`` at its initial
+    value), each joint's block (its states, its measurement, its torque).
+
+    Raises
+    ------
+    InputError
+        Not a registered type, or its decentralized step couples the joints.
+    """
+    css = _probed(ctrl, None if ctrl.nominal is None else OperatingPoint(np.zeros(ctrl.n), np.zeros(ctrl.n),
+                                                                          np.zeros(ctrl.n)), decentralized=True)
+    joint = np.array([j for _, j in css.states], dtype=int)
+    n = ctrl.n
+    out = []
+    for j in range(n):
+        s = np.flatnonzero(joint == j)
+        o = np.flatnonzero(joint != j)
+        if (np.abs(css.A[np.ix_(s, o)]).max(initial=0.0) or np.abs(css.C[j, o]).max(initial=0.0)
+                or np.abs(np.delete(css.B[s], j, axis=1)).max(initial=0.0)
+                or np.abs(np.delete(css.D[j], j)).max(initial=0.0)):
+            raise InputError(f"analyze: the controller's decentralized step couples joint {j + 1} to others")
+        out.append((css.A[np.ix_(s, s)], css.B[s, j], css.C[j, s], float(css.D[j, j])))
+    return out
+
+
+def ladrc_joint_ss(ctrl: LADRC, j: int) -> JointSS:
+    """Joint ``j`` (0-based) of a LADRC's decentralized part: :func:`joint_ss`."""
+    return joint_ss(ctrl)[j]
+
+
+def pid_joint_ss(ctrl: PID, j: int) -> JointSS:
+    """Joint ``j`` (0-based) of a PID: :func:`joint_ss` (with ``K_i = 0`` no integrator state: the
+    output does not read it, :func:`.probe.observable_states`)."""
+    return joint_ss(ctrl)[j]
 
 
 def operating_point(plant, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> OperatingPoint:
@@ -721,7 +687,7 @@ def margins_of(setup, name: str) -> list[JointMargins]:
     s = setup.sensor
     sig = measurement_std(s.encoder_counts, s.noise_std)
     h = setup.scenario.sample_time
-    if isinstance(ctrl, LADRC) and ctrl.model == "inverse-dynamics":
+    if ctrl.model == "inverse-dynamics":
         b = np.ones(setup.n)  # q̈ = D⁻¹ D̂ a ≈ a: unit gain with the exact model
     out = [joint_margins(c, float(b[j]), h, s.delay_samples, sig, j + 1) for j, c in enumerate(joint_ss(ctrl))]
     full = controller_ss(ctrl, operating_point(setup.plant, setup.q0))

@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..controllers import LADRC, bandwidth_pd_gains, leso_gains
+from ..controllers import LADRC, bandwidth_pd_gains, leso_gains, leso_matrices
 from ..errors import InputError
 
 #: Search limits and grid of :func:`stable_b_ratio_range`.
@@ -125,8 +125,7 @@ def joint_loop_model(wc: float, wo: float, xi: float, b0: float, sample_time: fl
         if not (value > 0 and math.isfinite(value)):
             raise InputError(f"{name}: must be > 0, got {value!r}")
     L = leso_gains(np.array([wo], dtype=float), h)[:, 0]
-    Phi = np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-    G = np.array([0.5 * h * h, h, 0.0])
+    Phi, G = leso_matrices(1.0, h)  # the LESO's own (Φ, Γ); Γ at unit gain: G, the input of a = b0 u
     kp, kd = bandwidth_pd_gains(np.array([wc], dtype=float), np.array([xi], dtype=float), h, pd_gains)
     K = np.array([kp[0], kd[0], 1.0])
     C = np.array([1.0, 0.0, 0.0])

@@ -34,32 +34,14 @@ are not in the loop (they set the noise gain below).
 to the torques ``u``: ``w(k+1) = A_c w(k) + B_c y(k)``, ``u(k) = C_c w(k) + D_c y(k)``
 (:class:`ControllerSS`; the reference is an exogenous input: it does not change the loop),
 linearized about an :class:`OperatingPoint` ``(q*, v*, τ*)`` (``τ*`` the plant's operating torque,
-:func:`operating_point`). One function per controller law (:data:`CONTROLLER_REALIZATIONS`, and per
-LADRC ``model``, :data:`LADRC_MODEL_REALIZATIONS`), built from :func:`.linear.joint_loop_model` (the
-one definition of a joint's observer and PD law):
-
-* LADRC, every mode: with ``ẑ(k) = (I − L C)(Φ ẑ(k−1) + G a(k−1)) + L y(k)``, ``G = [h²/2, h, 0]``,
-  and the commanded acceleration ``a(k) = u0 − ẑ3 = −K ẑ(k)``, ``K = [K_p, K_d, 1]`` (the observer's
-  prediction input ``b0·u_prev`` is ``a`` in every mode, limits aside), the state ``w(k) = ẑ(k−1)``
-  gives ``A_c = (I − L C)(Φ − G K)``, ``B_c = L`` per joint; the modes differ in the output stage
-  ``δτ = P δa + Q_z δẑ2 + Q_y δy`` (so ``C_c = (−P K + Q_z E_2) A_c``, ``D_c = (−P K + Q_z E_2) L + Q_y``):
-
-  - ``model = "none"``: ``P = diag(1/b0)``, decentralized (the paper's and the tracking law differ
-    only in the reference terms);
-  - ``model = "gravity"``: ``P = diag(1/b0)``, ``Q_z = F̂_v``, ``Q_y = ∂Ĝ/∂q(q*)`` (Pinocchio's
-    ``computeGeneralizedGravityDerivatives``);
-  - ``model = "inverse-dynamics"``: ``τ = RNEÂ(y, ẑ2, a) + F̂_v ẑ2``, so ``P = D̂(q*)``,
-    ``Q_z = ∂RNEÂ/∂v + F̂_v``, ``Q_y = ∂RNEÂ/∂q`` (``computeRNEADerivatives``) at
-    ``(q*, v*, a*)``, ``a* = D̂⁻¹(τ* − n̂(q*, v*) − F̂_v v*)``;
-  - ``b0 = "scheduled"`` (with "none" or "gravity"): ``b0 = [D̂(q*)⁻¹]_jj`` in ``P`` and, from
-    ``τ = a/b0(y) + k``, ``Q_y`` gains ``−(τ* − k*)_j/b0_j · ∂b0_j/∂q`` (central differences,
-    step 1e-6 rad).
-
-  The hats are the controller's own nominal model (``ctrl.nominal``: ``[robot]`` with viscous
-  friction and drive inertia, no payload, ``model_mass_scale``), so model errors are in the loop.
-* PID: with ``e = −y`` and the state ``w(k) = [I(k−1), y(k−1)]``,
-  ``u = K_i I(k−1) + (K_d/h) y(k−1) − (K_p + K_i h + K_d/h) y(k)`` (both derivative forms
-  coincide for a constant reference); with ``K_i = 0`` the state is ``[y(k−1)]`` alone.
+:func:`operating_point`). It is not written here: :func:`controller_ss` reads it from the
+controller's own step (:mod:`.probe`, unit perturbations of its state rows and its measurement, the
+step being affine where no limit is active; the model terms through Pinocchio's derivatives, a
+scheduled ``b0`` frozen with its slope on the output, states the torque never depends on dropped —
+a PID with ``K_i = 0`` has no integrator state). Every registered type is covered the same way
+(:mod:`ladrc.controllers.registry`); the state is the step's own rows (``ControllerSS.states``). The
+hats of the model terms are the controller's own nominal model (``ctrl.nominal``: ``[robot]`` with
+viscous friction and drive inertia, no payload, ``model_mass_scale``), so model errors are in the loop.
 
 The closed-loop transition matrix (plant, delay line, controllers) is assembled by
 :func:`closed_loop`; its eigenvalues ``z_i`` give ``max_real_s = max Re(ln z_i)/h`` (1/s,
@@ -68,7 +50,7 @@ the worst mode's eigenvector. Actuator limits are not in the model.
 
 Per joint, :func:`joint_margins` adds the delay to the single-joint loop of :mod:`.linear`:
 the loop broken at joint ``j``'s input, ``L(z) = −C_j(z) z^{−d} P_j(z)``, ``C_j`` the joint's own
-controller (:func:`joint_ss`), ``P_j`` the ZOH double integrator with the joint's model gain
+controller (:func:`joint_ss`, the decentralized step probed), ``P_j`` the ZOH double integrator with the joint's model gain
 ``b_j = [D(q0)⁻¹]_jj`` (``b_j = 1`` with ``model = "inverse-dynamics"``, the joint seen through ``D̂``); its phase margin, its gain margin at
 the phase crossovers, and the torque noise ``|C_j(−1)|·σ_y`` that the encoder step ``Δ`` and
 the noise ``σ`` put on the torque (``σ_y² = σ² + Δ²/12``).

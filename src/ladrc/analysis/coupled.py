@@ -50,9 +50,9 @@ the worst mode's eigenvector. Actuator limits are not in the model.
 
 Per joint, :func:`joint_margins` adds the delay to the single-joint loop of :mod:`.linear`:
 the loop broken at joint ``j``'s input, ``L(z) = −C_j(z) z^{−d} P_j(z)``, ``C_j`` the joint's own
-controller (:func:`joint_ss`, the decentralized step probed), ``P_j`` the ZOH double integrator with the joint's model gain
-``b_j = [D(q0)⁻¹]_jj`` (``b_j = 1`` with ``model = "inverse-dynamics"``, the joint seen through ``D̂``); its phase margin, its gain margin at
-the phase crossovers, and the torque noise ``|C_j(−1)|·σ_y`` that the encoder step ``Δ`` and
+controller (:func:`joint_ss`, the decentralized step probed), ``P_j`` the ZOH double integrator
+with the joint's model gain ``b_j = [D(q0)⁻¹]_jj`` (``b_j = 1`` with ``model = "inverse-dynamics"``,
+the joint seen through ``D̂``); its phase margin, its gain margin at the phase crossovers, and the torque noise ``|C_j(−1)|·σ_y`` that the encoder step ``Δ`` and
 the noise ``σ`` put on the torque (``σ_y² = σ² + Δ²/12``).
 """
 

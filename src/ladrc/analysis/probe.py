@@ -28,8 +28,8 @@ What the probe copy changes, in a stated way:
   v*) − F̂_v v*)`` the commanded acceleration that gives the operating torque.
 * **scheduled ``b0``** (``b0_j = [D̂(q)⁻¹]_jj`` every sample): frozen at ``b0(q*)`` in the copy's
   parameters; the schedule's slope enters the output only, ``δτ += −(τ* − k*)_j/b0_j ∂b0_j/∂q δy``
-  (central differences, step 1e-6 rad; the observer's prediction input ``b0 τ`` is the commanded
-  acceleration whatever ``b0`` is, so it has no slope term).
+  (``computeABADerivatives``, :func:`b0_schedule`; the observer's prediction input ``b0 τ`` is the
+  commanded acceleration whatever ``b0`` is, so it has no slope term).
 * **states the output never depends on** (no path of nonzero entries of ``A`` from the state to a
   nonzero column of ``C``) are dropped (:func:`observable_states`): a row the step never reads (PID's
   ``V0``, used only at the first sample) and an integrator whose gain is 0 (PID with ``ki = 0``:
@@ -128,14 +128,23 @@ def linear_model_terms(ctrl, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
 
 
 def b0_schedule(ctrl, q: np.ndarray, tau: np.ndarray, k_star: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A scheduled ``b0``'s value ``b0(q*)`` (n,) and its output term ``−(τ* − k*)_j/b0_j ∂b0_j/∂q``
-    (n, n), N·m/rad, on the controller's nominal model (central differences, step 1e-6 rad)."""
-    from ..robot.dynamics import inverse_inertia_diagonal
+    """A scheduled ``b0``'s value ``b0(q*) = diag D̂(q*)⁻¹`` (n,) and its output term
+    ``−(τ* − k*)_j/b0_j ∂b0_j/∂q`` (n, n), N·m/rad, on the controller's nominal model.
 
-    b0 = inverse_inertia_diagonal(ctrl.nominal, q)
-    eps = 1e-6
-    db = np.column_stack([(inverse_inertia_diagonal(ctrl.nominal, q + eps * e)
-                           - inverse_inertia_diagonal(ctrl.nominal, q - eps * e)) / (2 * eps) for e in np.eye(q.size)])
+    ``∂b0_j/∂q`` is row ``j`` of ``∂(D̂⁻¹ e_j)/∂q``, from Pinocchio's ``computeABADerivatives`` at rest
+    with ``τ = Ĝ(q*) + e_j``: ``∂q̈/∂q = ∂D̂⁻¹/∂q e_j − D̂⁻¹ ∂Ĝ/∂q``."""
+    m = ctrl.nominal
+    model, data = m.model, m.model.createData()
+    n = q.size
+    Minv = np.array(pin.computeMinverse(model, data, q), dtype=float)
+    Minv = np.triu(Minv) + np.triu(Minv, 1).T
+    dG = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q), dtype=float)
+    G = np.array(pin.computeGeneralizedGravity(model, data, q), dtype=float)
+    db = np.empty((n, n))
+    for j in range(n):
+        ddq_dq = np.array(pin.computeABADerivatives(model, data, q, np.zeros(n), G + np.eye(n)[j])[0], dtype=float)
+        db[j] = (ddq_dq + Minv @ dG)[j]
+    b0 = np.diag(Minv).copy()
     return b0, -((tau - k_star) / b0)[:, None] * db
 
 
@@ -167,8 +176,7 @@ def _probe_copy(ctrl):
 
 
 def probe_controller(ctrl, q: np.ndarray, v: np.ndarray, tau: np.ndarray, decentralized: bool = False,
-                     references: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                                        np.ndarray | None, np.ndarray | None, np.ndarray]:
+                     references: bool = False) -> tuple:
     """The controller's step as ``(A, B, C, D, B_ref, D_ref, kept)`` about the operating point (module doc).
 
     Parameters

@@ -270,3 +270,21 @@ def test_arm_b_ratio_covers_the_whole_reference_against_a_dense_evaluation():
     assert np.all(a.arm_b_ratio[:, 0] >= lo - 1e-12) and np.all(a.arm_b_ratio[:, 1] <= hi + 1e-12)
     assert np.all(a.arm_b_ratio[:, 0] <= lo + 0.02 * span)
     assert np.all(a.arm_b_ratio[:, 1] >= hi - 0.02 * span)
+
+
+@pytest.mark.parametrize("pd_gains", ["paper", "exact"])
+def test_the_single_joint_model_is_the_controllers_own_step(pd_gains):
+    """``joint_loop_model``'s minimal 3-state controller (state ``ẑ(k−1)``) has the transfer function of the
+    LADRC's step as the coupled analysis probes it (state: the step's rows, one more): the same feedthrough
+    and Markov parameters ``C A^i B`` (coordinate-free), per joint."""
+    from ladrc.analysis.coupled import joint_ss
+
+    h = 1e-3
+    ctrl = LADRC(h, [20.0, 50.0], [0.5, 2.0], wo_ratio=[4.0, 6.0], xi=[1.0, 0.8], pd_gains=pd_gains)
+    for j, (A, B, C, D) in enumerate(joint_ss(ctrl)):
+        m = joint_loop_model(float(ctrl.wc[j]), float(ctrl.wo[j]), float(ctrl.xi[j]), float(ctrl.b0[j]), h, pd_gains)
+        assert D == pytest.approx(float(m.D_c[0, 0]), rel=1e-12)
+        for i in range(6):
+            want = float(m.C_c[0] @ np.linalg.matrix_power(m.A_c, i) @ m.B_c[:, 0])
+            got = float(C @ np.linalg.matrix_power(A, i) @ B)
+            assert got == pytest.approx(want, rel=1e-9, abs=1e-9 * abs(float(m.D_c[0, 0])))

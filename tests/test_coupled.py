@@ -179,6 +179,19 @@ def test_a_step_that_is_not_affine_is_refused():
         controller_ss(pid)
 
 
+def test_an_operating_torque_at_the_torque_limit_is_refused(bare):
+    """The step saturates there: ``analyze`` says so (the field, the joint) instead of a linear model."""
+    from ladrc.errors import InputError
+
+    n = bare.n
+    pid = PID(1e-3, np.full(n, 100.0), 0.0, 10.0, torque_limit=np.full(n, 5.0))
+    op = operating_point(bare.plant, bare.q0)
+    j = int(np.flatnonzero(np.abs(op.tau) >= 5.0)[0])  # the first joint whose gravity torque reaches it
+    with pytest.raises(InputError, match=f"joint {j + 1}'s operating torque .* torque_limit"):
+        controller_ss(pid, op)
+    controller_ss(pid, dataclasses.replace(op, tau=np.zeros(n)))  # inside the limit: linear
+
+
 def _growth_rate(setup, name: str, seconds: float) -> float:
     """Brute force: the real controller object and the real (delaying) sensor on the linearized plant,
     the deviation's growth rate from a least-squares fit of log |x| over the second half (1/s)."""

@@ -29,7 +29,9 @@ What the probe copy changes, in a stated way:
 * **scheduled ``b0``** (``b0_j = [D̂(q)⁻¹]_jj`` every sample): frozen at ``b0(q*)`` in the copy's
   parameters; the schedule's slope enters the output only, ``δτ += −(τ* − k*)_j/b0_j ∂b0_j/∂q δy``
   (``computeABADerivatives``, :func:`b0_schedule`; the observer's prediction input ``b0 τ`` is the
-  commanded acceleration whatever ``b0`` is, so it has no slope term).
+  commanded acceleration whatever ``b0`` is, so it has no slope term). With ``model = "inverse-dynamics"``
+  the torque does not read ``b0`` and the observer's input ``b0 a`` has a slope ``a* ∂b0/∂q`` that is
+  left out (zero at rest with an exact model).
 * **states the output never depends on** (no path of nonzero entries of ``A`` from the state to a
   nonzero column of ``C``) are dropped (:func:`observable_states`): a row the step never reads (PID's
   ``V0``, used only at the first sample) and an integrator whose gain is 0 (PID with ``ki = 0``:
@@ -217,6 +219,8 @@ def probe_controller(ctrl, q: np.ndarray, v: np.ndarray, tau: np.ndarray, decent
         par = np.array(ctrl.params, dtype=float)
         if not decentralized:
             b0, slope = b0_schedule(ctrl, q, tau, k_star)
+            if model == "inverse-dynamics":  # τ does not read b0; its slope on the observer's input is left out
+                slope = np.zeros((n, n))
             h = ctrl.sample_time
             rows = entry.param_rows
             par[rows.index("B0")], par[rows.index("G1")], par[rows.index("G2")] = b0, 0.5 * h * h * b0, h * b0

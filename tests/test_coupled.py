@@ -23,7 +23,7 @@ from ladrc.controllers.registry import controller_types
 from ladrc.scenario import build, load_scenario
 from ladrc.scenario.load import LoadedScenario, parse_scenario
 from ladrc.signals import ConstantDisturbance
-from ladrc.simulation.sensors import Sensor, SensorSpec
+from ladrc.simulation.sensors import Sensor
 from ladrc.simulation.simulate import rk4_interval
 
 if sys.version_info >= (3, 11):

@@ -210,6 +210,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
         or still exceeds 80 % of a limit after :data:`MAX_ROUNDS` runs.
     """
     from ..analysis.coupled import coupled_stability
+    from ..controllers.registry import type_named
     from ..compiled import setup_cases, simulate_batch
     from ..escaping import csv_header, toml_document
     from ..robot.dynamics import gravity_torque, mass_matrix
@@ -258,8 +259,8 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     base = {"type": "ladrc", "wc": 2 * math.pi * f_ctrl, "wo_ratio": DEFAULT_WO_RATIO, "feedforward": True}
     laws = {"decentralized": {**base, "model": "gravity", "b0": [float(x) for x in 1.0 / d]},
             "inverse-dynamics": {**base, "model": "inverse-dynamics"}}
-    for name, spec in data.get("controllers", {}).items():  # then the scenario's own LADRCs, tracking the chirp
-        if spec.get("type") == "ladrc":
+    for name, spec in data.get("controllers", {}).items():  # then the scenario's own controllers that can
+        if "feedforward" in type_named(spec["type"]).spec.model_fields:  # track the chirp with feed-forward
             laws[f"the scenario's {name}"] = {**spec, "feedforward": True}
 
     def use(law: str) -> None:

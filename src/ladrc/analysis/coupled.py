@@ -88,8 +88,13 @@ from scipy.linalg import expm
 from ..controllers import LADRC, PID
 from ..errors import InputError
 
-#: Poses along the reference (besides the start pose) analysed by default.
+#: Poses along the reference (besides the start pose) analysed by default, and at most (``--poses``).
 DEFAULT_POSES = 8
+MAX_POSES = 100
+#: The most states of the linearized closed loop (plant, delay line ``delay_samples × measured
+#: channels``, controllers): its eigenvalues cost ``states³`` per pose (about 0.3 s at 600 states on
+#: one core; 6000 states, a 1000-sample delay on six joints, took minutes and 2 GB).
+MAX_LOOP_STATES = 600
 
 #: ``(A_c, B_c, C_c, D_c)`` of one joint's controller, shapes (m, m), (m,), (m,), scalar.
 JointSS = tuple[np.ndarray, np.ndarray, np.ndarray, float]
@@ -465,6 +470,10 @@ class ClosedLoop:
         return float(re[i]), int(np.argmax(share)) + 1, complex(w[i])
 
 
+class LoopTooLarge(InputError):
+    """The linearized closed loop would have more than :data:`MAX_LOOP_STATES` states."""
+
+
 def closed_loop(Ad: np.ndarray, Bd: np.ndarray, Cm: np.ndarray, ctrl: ControllerSS | list[JointSS], delay: int,
                 h: float, angle_index: np.ndarray | None = None) -> ClosedLoop:
     """Assemble plant ``(A_d, B_d, C_m)``, a ``delay``-sample line and the controller.
@@ -476,6 +485,11 @@ def closed_loop(Ad: np.ndarray, Bd: np.ndarray, Cm: np.ndarray, ctrl: Controller
         :func:`sensed`), or list of JointSS (length n, independent joints)
     delay : int, samples
     h : float, s
+
+    Raises
+    ------
+    LoopTooLarge
+        More than :data:`MAX_LOOP_STATES` states (a long delay line), before anything is allocated.
     """
     nx, n = Bd.shape
     nm = Cm.shape[0]  # measured channels: n, or 2n for a blended sensor (then ctrl takes all of them)
@@ -484,6 +498,10 @@ def closed_loop(Ad: np.ndarray, Bd: np.ndarray, Cm: np.ndarray, ctrl: Controller
     Ac, Bc, Cc, Dc = c.A, c.B, c.C, c.D
     nc = Ac.shape[0]
     N = nx + nd + nc
+    if N > MAX_LOOP_STATES:
+        raise LoopTooLarge(f"sensors.delay_samples: the linearized loop with {delay} sample(s) of delay has {N} "
+                           f"states (plant {nx}, delay line {nd}, controller {nc}), more than the analysis limit "
+                           f"{MAX_LOOP_STATES}: analyze a shorter delay")
     # m(k) = Y z(k): the measured channels, from the plant (no delay) or the line's last stage
     Y = np.zeros((nm, N))
     if delay == 0:
@@ -776,13 +794,22 @@ def analyze_coupled(setup, name: str, poses: int = DEFAULT_POSES) -> CoupledAnal
 
 
 def start_pose_warnings(setup) -> list[str]:
-    """One line per controller of ``setup`` whose coupled loop is unstable at the start pose
-    (``ladrc run`` prints them on stderr before it runs)."""
+    """One line per controller of ``setup`` whose coupled loop is unstable at the start pose, or whose
+    check was skipped (too many states, a numerically unusable linearization): ``ladrc run`` prints
+    them on stderr before it runs."""
     out = []
     for name in setup.scenario.controllers:
         try:
-            p = start_pose_stability(setup, name)
+            with np.errstate(all="ignore"):
+                p = start_pose_stability(setup, name)
+        except LoopTooLarge as exc:
+            out.append(f"{name}: start-pose stability check skipped ({exc})")
+            continue
         except InputError:  # a controller law without a linear model: nothing to say about it
+            continue
+        except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ZeroDivisionError, ValueError) as exc:
+            out.append(f"{name}: start-pose stability check skipped (the linearized loop is not numerically "
+                       f"usable: {type(exc).__name__})")
             continue
         if not p.stable:
             out.append(f"{name}: the coupled loop is unstable at the start pose (linearized: "

@@ -27,15 +27,20 @@ import time
 from ..errors import InputError
 
 ENGINES = ("compiled", "pinocchio")
+#: The most timed runs (``--repeat``).
+MAX_REPEAT = 1000
 
 
 def add_parser(subparsers) -> None:
     """Add the ``bench`` sub-command to ``ladrc``'s sub-parsers."""
+    from .options import count
+
     b = subparsers.add_parser("bench", help="time a scenario's closed loop (no files written), print JSON")
     b.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     b.add_argument("--engine", choices=ENGINES, default="compiled",
                    help="compiled (one Numba kernel, the default) or pinocchio (the Python loop on Pinocchio)")
-    b.add_argument("--repeat", type=int, default=5, metavar="N", help="timed runs after the warm-up (default 5)")
+    b.add_argument("--repeat", type=count(1, MAX_REPEAT), default=5, metavar="N",
+                   help=f"timed runs after the warm-up (default 5, at most {MAX_REPEAT})")
     b.set_defaults(func=cmd_bench)
 
 
@@ -83,8 +88,6 @@ def cmd_bench(args) -> int:
     """Run the benchmark; returns the exit status (0)."""
     from ..scenario import build, load_scenario
 
-    if args.repeat < 1:
-        raise InputError(f"--repeat: must be >= 1, got {args.repeat}")
     from ..scenario.budget import check_budget
 
     setup = build(load_scenario(args.scenario))

@@ -63,8 +63,6 @@ def cmd_analyze(args) -> int:
     from ..errors import InputError
     from ..scenario import build, load_scenario
 
-    if args.poses < 0:
-        raise InputError(f"--poses: must be >= 0, got {args.poses}")
     import numpy as np
 
     from ..files import prepare_output_dir
@@ -107,6 +105,9 @@ def cmd_analyze(args) -> int:
 
 def add_parsers(subparsers) -> None:
     """Add ``export-c`` and ``analyze`` to the ``ladrc`` command's subparsers."""
+    from ..analysis.coupled import DEFAULT_POSES, MAX_POSES
+    from .options import count
+
     e = subparsers.add_parser("export-c", help="write a controller as a C99 module (one header, one source)",
                               description="Write the scenario's controller NAME (LADRC or PID) as C99, its gains, "
                               "sample time and actuator limits baked in: <prefix>.h and <prefix>.c with "
@@ -128,8 +129,9 @@ def add_parsers(subparsers) -> None:
     a.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     a.add_argument("--controller", default=None, metavar="NAME",
                    help="a controller of the scenario, LADRC or PID (default: the first LADRC)")
-    a.add_argument("--poses", type=int, default=8, metavar="N",
-                   help="poses along the reference for the coupled analysis, besides the start pose (default 8)")
+    a.add_argument("--poses", type=count(0, MAX_POSES), default=DEFAULT_POSES, metavar="N",
+                   help=f"poses along the reference for the coupled analysis, besides the start pose (default "
+                   f"{DEFAULT_POSES}, at most {MAX_POSES})")
     a.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="folder for bode.png, stability_range.png, analysis.json (default results/<name>/analysis/)")
     a.add_argument("--no-plots", action="store_true", help="print only, write nothing")

@@ -143,6 +143,10 @@ def cmd_identify(args) -> int:
 
 def add_parser(sub) -> None:
     """Add ``identify`` to the ``ladrc`` sub-command parsers."""
+    from ..identify.estimate import DEFAULT_MAX_DELAY, MAX_DELAY, MAX_WINDOW
+    from ..identify.excite import MAX_AMPLITUDE, MAX_EXCITE_DURATION
+    from .options import count, real
+
     p = sub.add_parser("identify", help="identify b (1/inertia), friction and delay per joint from a log; "
                        "or write an excitation scenario (--excite)",
                        description="From a CSV log with columns t, q_j, tau_j (this toolkit's CSV, or a user's), "
@@ -159,13 +163,15 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the estimates as one JSON object on the last line")
     p.add_argument("--joints", default=None, metavar="1,3",
                    help="joints to identify or excite (default: those that move / every joint)")
-    p.add_argument("--window", type=int, default=None, metavar="N",
+    p.add_argument("--window", type=count(5, MAX_WINDOW), default=None, metavar="N",
                    help="Savitzky–Golay window, odd, in samples (default about 0.3 s)")
-    p.add_argument("--max-delay", type=int, default=10, metavar="D", help="largest delay tried, samples (default 10)")
-    p.add_argument("--excite-duration", type=float, default=20.0, metavar="S",
-                   help="seconds of chirp per joint (default 20)")
-    p.add_argument("--amplitude", type=float, default=1.0, metavar="RAD",
-                   help="largest stroke per joint, capped to the position limits (default 1)")
-    p.add_argument("--f0", type=float, default=0.1, metavar="HZ", help="chirp start frequency (default 0.1)")
-    p.add_argument("--f1", type=float, default=8.0, metavar="HZ", help="chirp end frequency (default 8)")
+    p.add_argument("--max-delay", type=count(0, MAX_DELAY), default=DEFAULT_MAX_DELAY, metavar="D",
+                   help=f"largest delay tried, samples (default {DEFAULT_MAX_DELAY}, at most {MAX_DELAY})")
+    p.add_argument("--excite-duration", type=real(0.0, MAX_EXCITE_DURATION), default=20.0, metavar="S",
+                   help=f"seconds of chirp per joint (default 20, at most {MAX_EXCITE_DURATION:g})")
+    p.add_argument("--amplitude", type=real(0.0, MAX_AMPLITUDE), default=1.0, metavar="RAD",
+                   help=f"largest stroke per joint, capped to the position limits (default 1, at most "
+                   f"{MAX_AMPLITUDE:.4g})")
+    p.add_argument("--f0", type=real(0.0, 1e6), default=0.1, metavar="HZ", help="chirp start frequency (default 0.1)")
+    p.add_argument("--f1", type=real(0.0, 1e6), default=8.0, metavar="HZ", help="chirp end frequency (default 8)")
     p.set_defaults(func=cmd_identify)

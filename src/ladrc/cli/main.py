@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, clip_message
 from . import embedded
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED = 0, 2, 3
@@ -54,7 +54,7 @@ class _Progress:
 
 
 def _error(msg: str) -> int:
-    print(f"ladrc: error: {msg}", file=sys.stderr)
+    print(f"ladrc: error: {clip_message(msg)}", file=sys.stderr)
     return EXIT_INPUT
 
 
@@ -231,26 +231,17 @@ def cmd_show(args) -> int:
     return EXIT_OK
 
 
-def _positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text[:40]!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
 class _Parser(argparse.ArgumentParser):
     """argparse, with its errors on one line (exit status 2, as for every invalid input)."""
 
     def error(self, message: str):
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {clip_message(message)} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
+    from ..scenario.budget import MAX_DECIMATE
+    from .options import count
 
     p = _Parser(prog="ladrc", description="LADRC and PID trajectory tracking for robot arms "
                                 "(Qiao et al.), from URDF and TOML scenarios.")
@@ -262,15 +253,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="write CSV and JSON only")
     r.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
     r.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)
-    r.add_argument("--decimate", type=_positive_int, default=1, metavar="N",
-                   help="log every N-th sample (default 1: every sample); for long runs")
+    r.add_argument("--decimate", type=count(1, MAX_DECIMATE), default=1, metavar="N",
+                   help=f"log every N-th sample (default 1: every sample, at most {MAX_DECIMATE:.0e}); for long runs")
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="reproduce the paper's simulations: figures and report.md")
     pp.add_argument("--out", type=Path, default=Path("results/paper"), metavar="DIR",
                     help="output folder (default results/paper/)")
     pp.add_argument("--engine", choices=ENGINES, default="compiled", help=ENGINE_HELP)
     pp.add_argument("--format", choices=TABLE_FORMATS, default="csv", help=FORMAT_HELP)
-    pp.add_argument("--decimate", type=_positive_int, default=1, metavar="N",
+    pp.add_argument("--decimate", type=count(1, MAX_DECIMATE), default=1, metavar="N",
                     help="log every N-th sample (default 1)")
     pp.set_defaults(func=cmd_paper)
     s = sub.add_parser("scenarios", help="list the built-in scenarios")

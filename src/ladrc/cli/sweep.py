@@ -97,17 +97,10 @@ def _write_report(results_dir: Path, out_dir: Path, plots: bool, table_format: s
 
 
 def cmd_sweep(args) -> int:
-    from ..errors import InputError
     from ..studies.runner import run_sweep, scheduler_address, summary_line
     from ..studies.store import ResultStore
     from ..studies.sweep import load_study
 
-    if args.workers is not None and args.workers < 0:
-        raise InputError(f"--workers: must be >= 0, got {args.workers}")
-    if args.chunk_size is not None and args.chunk_size < 1:
-        raise InputError(f"--chunk-size: must be >= 1, got {args.chunk_size}")
-    if args.samples is not None and args.samples < 1:
-        raise InputError(f"--samples: must be >= 1, got {args.samples}")
     study = load_study(args.study, controllers=_names(args.controllers), samples=args.samples, engine=args.engine)
     if args.workers != 0:
         scheduler_address(args.scheduler)  # a malformed address fails before anything is written
@@ -146,14 +139,17 @@ def cmd_sweep_report(args) -> int:
 
 def add_parsers(sub) -> None:
     """Add ``sweep`` and ``sweep-report`` to the ``ladrc`` sub-command parsers."""
+    from ..studies.runner import MAX_WORKERS
+    from ..studies.sweep import MAX_STUDY_SAMPLES
     from .main import TABLE_FORMATS
+    from .options import count
     s = sub.add_parser("sweep", help="run a Monte Carlo / gain sweep (a study file or a built-in study)",
                        description="Run every sample of a study (a scenario plus a [sweep] table, docs/sweeps.md) "
                        "and record each one as it finishes in DIR/results.sqlite. Run again after an interruption: "
                        "only the missing samples run.")
     s.add_argument("study", metavar="STUDY", help="a study .toml path or a built-in study name")
     s.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (results, table, figures)")
-    s.add_argument("--workers", type=int, default=None, metavar="N",
+    s.add_argument("--workers", type=count(0, MAX_WORKERS), default=None, metavar="N",
                    help="default: no Dask, this process on one thread per core; 0: this process, one thread; "
                    "N >= 1: a local Dask cluster of N worker processes (at most the cores available); with "
                    "--scheduler, the workers to wait for (default 1)")
@@ -162,12 +158,13 @@ def add_parsers(sub) -> None:
                    "else none: this process, or --workers N's local cluster); it has 5 s to answer")
     s.add_argument("--controllers", default=None, metavar="A,B",
                    help="run only these controllers (default: sweep.controllers, else all)")
-    s.add_argument("--samples", type=int, default=None, metavar="N",
-                   help="random draws (overrides sweep.samples; the first draws stay the same)")
+    s.add_argument("--samples", type=count(1, MAX_STUDY_SAMPLES), default=None, metavar="N",
+                   help=f"random draws (overrides sweep.samples; the first draws stay the same; with the grid "
+                   f"points at most {MAX_STUDY_SAMPLES} samples)")
     s.add_argument("--engine", choices=("auto", "compiled", "pinocchio"), default=None,
                    help="simulator path (default: sweep.engine, else auto, the same as compiled: the compiled "
                    "engine, the Pinocchio path for a controller it does not support)")
-    s.add_argument("--chunk-size", type=int, default=None, metavar="N",
+    s.add_argument("--chunk-size", type=count(1, MAX_STUDY_SAMPLES), default=None, metavar="N",
                    help="samples per recorded chunk (one SQLite transaction; a Dask task) (default: auto)")
     s.add_argument("--no-plots", action="store_true", help="table only, no figures")
     s.add_argument("--format", choices=TABLE_FORMATS, default=None,

@@ -54,15 +54,12 @@ def cmd_tune(args) -> int:
 
     from ..compiled.engine import ensure_aot
     from ..controllers.ladrc import MODELS
-    from ..errors import InputError
     from ..files import prepare_output_dir
     from ..scenario import build, load_scenario, run_setup
     from ..studies.tune import check_options, summary, tune, tune_models
     from .main import input_files
     from .outputs import metrics_of
 
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers: must be >= 1, got {args.workers}")
     t0 = time.perf_counter()
     loaded = load_scenario(args.scenario)
     setup = build(loaded)
@@ -102,7 +99,10 @@ def cmd_tune(args) -> int:
 
 def add_parser(sub) -> None:
     """Add ``tune`` to the ``ladrc`` sub-command parsers."""
-    from ..studies.tune import DEFAULT_MAX_WO_H, DEFAULT_NOISE_SHARE, DEFAULT_PASSES, MAX_TUNE_DURATION
+    from ..studies.runner import MAX_WORKERS
+    from ..studies.tune import (DEFAULT_MAX_WO_H, DEFAULT_NOISE_SHARE, DEFAULT_PASSES, MAX_PASSES,
+                                MAX_SEARCH_DURATION, MAX_TUNE_DURATION)
+    from .options import count, real
 
     t = sub.add_parser("tune", help="tune LADRC (wc, wo_ratio, b0 scale) or PID (kp, ki, kd) per joint for the "
                        "scenario's task, within torque, noise and sampling limits",
@@ -117,18 +117,19 @@ def add_parser(sub) -> None:
                    help="the tuned scenario (default results/<name>/tuned.toml)")
     t.add_argument("--check", action="store_true", help="re-run the tuned scenario and print the metrics "
                    "before and after")
-    t.add_argument("--duration", type=float, default=None, metavar="S",
-                   help=f"seconds per search run (default: the scenario's, at most {MAX_TUNE_DURATION:g})")
-    t.add_argument("--passes", type=int, default=DEFAULT_PASSES, metavar="P",
-                   help=f"passes over the joints (default {DEFAULT_PASSES})")
-    t.add_argument("--noise-share", type=float, default=DEFAULT_NOISE_SHARE, metavar="X",
+    t.add_argument("--duration", type=real(0.0, MAX_SEARCH_DURATION), default=None, metavar="S",
+                   help=f"seconds per search run (default: the scenario's, at most {MAX_TUNE_DURATION:g}; "
+                   f"at most {MAX_SEARCH_DURATION:g} when given)")
+    t.add_argument("--passes", type=count(1, MAX_PASSES), default=DEFAULT_PASSES, metavar="P",
+                   help=f"passes over the joints (default {DEFAULT_PASSES}, at most {MAX_PASSES})")
+    t.add_argument("--noise-share", type=real(0.0, 1e6), default=DEFAULT_NOISE_SHARE, metavar="X",
                    help=f"bound on rms(Δtau)/√2 as a share of the torque limit (default {DEFAULT_NOISE_SHARE:g})")
-    t.add_argument("--max-wo-h", type=float, default=DEFAULT_MAX_WO_H, metavar="X",
+    t.add_argument("--max-wo-h", type=real(0.0, 1e6), default=DEFAULT_MAX_WO_H, metavar="X",
                    help=f"sampling bound on wo·h for LADRC (default {DEFAULT_MAX_WO_H:g})")
     t.add_argument("--model", choices=("none", "gravity", "inverse-dynamics", "all"), default=None,
                    help="LADRC: tune with this model (what the controller knows of the arm, docs/controllers.md), "
                    "or 'all': the same search for each, and the best over the whole scenario (default: the "
                    "scenario's model)")
-    t.add_argument("--workers", type=int, default=None, metavar="N",
+    t.add_argument("--workers", type=count(1, MAX_WORKERS), default=None, metavar="N",
                    help="threads of the batch engine (default: every CPU)")
     t.set_defaults(func=cmd_tune)

@@ -50,12 +50,17 @@ import numpy as np
 
 from ..errors import InputError
 from ..files import MAX_CSV_BYTES, read_input_text
+from ..scenario.schema import MAX_DELAY_SAMPLES
 
 #: Savitzky–Golay window of the regression's common filter, in seconds (rounded to an odd sample count).
 DEFAULT_WINDOW_S = 0.3
 #: Window (samples) of the light smoothing behind the velocity's sign and the model's coupling terms.
 LIGHT_WINDOW = 21
 DEFAULT_MAX_DELAY = 10
+#: The largest ``--max-delay``: the scenario's own limit on ``sensors.delay_samples``.
+MAX_DELAY = MAX_DELAY_SAMPLES
+#: The widest ``--window`` (samples); the log must also hold four windows and the delay.
+MAX_WINDOW = 100_001
 BOOTSTRAP_SAMPLES = 400
 #: A joint is "excited" when at least this many samples pass the velocity test.
 MIN_SAMPLES = 200

@@ -36,9 +36,14 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..files import MAX_CSV_BYTES
+from ..scenario.budget import CSV_BYTES_PER_NUMBER
 
 EXCITE_NAME = "EXCITE"
 MAX_ROUNDS = 4
+#: The longest chirp per joint (``--excite-duration``, s), and the largest stroke (``--amplitude``, rad).
+MAX_EXCITE_DURATION = 600.0
+MAX_AMPLITUDE = 2 * math.pi
 LIMIT_SHARE = 0.8
 
 
@@ -140,6 +145,16 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
         raise InputError(f"--f1: must be above --f0 ({f0:g} Hz), got {f1:g}")
     if f1 >= 0.25 / h:
         raise InputError(f"--f1: must be below a quarter of the sampling rate ({0.25 / h:g} Hz), got {f1:g}")
+    if not duration <= MAX_EXCITE_DURATION:
+        raise InputError(f"--excite-duration: must be at most {MAX_EXCITE_DURATION:g} s, got {duration:g}")
+    if not amplitude <= MAX_AMPLITUDE:
+        raise InputError(f"--amplitude: must be at most {MAX_AMPLITUDE:.4g} rad, got {amplitude:g}")
+    table_bytes = len(joints) * duration / h * (n + 1) * CSV_BYTES_PER_NUMBER
+    if table_bytes > MAX_CSV_BYTES:  # the reference table must stay readable by the scenario it is written for
+        raise InputError(f"--excite-duration: {len(joints)} joint(s) × {duration:g} s at sample_time {h:g} s is a "
+                         f"reference table of about {table_bytes / 2**20:.0f} MiB, more than the limit "
+                         f"{MAX_CSV_BYTES / 2**20:.0f} MiB of a CSV input: shorten --excite-duration or excite "
+                         f"fewer --joints")
     q0 = np.array(setup.q0, dtype=float)
     model = setup.robot.urdf_model
     lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)

@@ -32,6 +32,14 @@ from ..files import MAX_URDF_BYTES, read_input_text
 #: Built-in models shipped inside the package, by name.
 BUILTIN_MODELS: dict[str, str] = {"paper-arm": "paper_arm.urdf"}
 
+#: The URDF budget, checked before Pinocchio reads the file (it recurses along the kinematic chain:
+#: 6000 fixed joints in a chain overflowed its stack; its per-joint data grows as n³: 1000 moving joints
+#: took more than 7 GB, 256 took 1.7 GB, 64 take 130 MB).
+MAX_JOINTS = 64  # moving (revolute, continuous) joints
+MAX_URDF_JOINTS = 1000  # <joint> elements of any type
+MAX_URDF_DEPTH = 64  # element nesting
+MAX_URDF_ELEMENTS = 200_000
+
 _MOVING = {"revolute", "continuous"}
 _ACCEPTED = _MOVING | {"fixed"}
 
@@ -260,6 +268,27 @@ def _captured_stderr(sink: list[str]):
             sink.append(tmp.read(4096).decode("utf-8", "replace"))
 
 
+def _check_urdf_budget(root: ET.Element, source: str) -> None:
+    """:data:`MAX_URDF_DEPTH`, :data:`MAX_URDF_ELEMENTS`, :data:`MAX_URDF_JOINTS` and :data:`MAX_JOINTS`,
+    walked without recursion."""
+    elements, deepest = 0, 0
+    stack = [(root, 1)]
+    while stack:
+        elem, depth = stack.pop()
+        elements += 1
+        if depth > MAX_URDF_DEPTH:
+            raise RobotModelError(f"{source}: elements nested more than {MAX_URDF_DEPTH} deep (at <{_short(str(elem.tag))}>)")
+        if elements > MAX_URDF_ELEMENTS:
+            raise RobotModelError(f"{source}: more than {MAX_URDF_ELEMENTS} XML elements")
+        stack.extend((child, depth + 1) for child in elem)
+    joints = root.findall("joint")
+    if len(joints) > MAX_URDF_JOINTS:
+        raise RobotModelError(f"{source}: {len(joints)} <joint> elements, more than the limit {MAX_URDF_JOINTS}")
+    moving = sum(j.get("type", "") in _MOVING for j in joints)
+    if moving > MAX_JOINTS:
+        raise RobotModelError(f"{source}: {moving} revolute or continuous joints, more than the limit {MAX_JOINTS}")
+
+
 def _prepare_urdf(text: str, source: str) -> tuple[str, list[str], np.ndarray, np.ndarray, np.ndarray, str]:
     """Check the joints, turn ``continuous`` into unlimited ``revolute``, read damping/limits."""
     try:
@@ -267,7 +296,8 @@ def _prepare_urdf(text: str, source: str) -> tuple[str, list[str], np.ndarray, n
     except ET.ParseError as exc:
         raise RobotModelError(f"{source}: not valid XML ({exc})") from None
     if root.tag != "robot":
-        raise RobotModelError(f"{source}: root element must be <robot>, got <{root.tag}>")
+        raise RobotModelError(f"{source}: root element must be <robot>, got <{_short(str(root.tag))}>")
+    _check_urdf_budget(root, source)
     names: list[str] = []
     damping: list[float] = []
     effort: list[float] = []

@@ -21,6 +21,8 @@ from .schema import LadrcSpec
 MAX_MEMORY_BYTES = 4 << 30
 #: The most RK4 steps (samples × substeps) one controller's run may take.
 MAX_RK4_STEPS = 200_000_000
+#: The largest ``--decimate`` (log every N-th sample): the most samples a scenario may have.
+MAX_DECIMATE = 10**9
 #: Bytes of CSV text per logged number (the writer's buffer; shortest round-trip text).
 CSV_BYTES_PER_NUMBER = 25
 

@@ -165,13 +165,95 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
         raise ScenarioError(f"{source}: {format_validation_error(exc, source)}") from None
 
 
-def load_scenario_text(text: str, source: str, base_dir: Path) -> LoadedScenario:
-    """Parse and validate TOML text."""
+#: The deepest nesting of arrays and inline tables in a TOML file (Python's parser recurses per level).
+MAX_TOML_DEPTH = 32
+_SMALLEST_NORMAL = sys.float_info.min
+
+
+def _nesting_error(text: str, limit: int = MAX_TOML_DEPTH) -> str | None:
+    """Where ``text`` nests arrays or inline tables deeper than ``limit`` (``"line L (key k)"``), else
+    ``None``. A scan of the brackets outside strings and comments: it never recurses."""
+    depth, line, i, n = 0, 1, 0, len(text)
+    key_start, key = 0, ""
+    while i < n:
+        c = text[i]
+        if c in "\"'":
+            quote = text[i:i + 3] if text[i:i + 3] in ('"""', "'''") else c
+            j = i + len(quote)
+            while j < n and not text.startswith(quote, j):
+                if text[j] == "\\" and quote[0] == '"':
+                    j += 1
+                elif text[j] == "\n":
+                    if len(quote) == 1:
+                        break  # an unterminated string: left to the parser
+                    line += 1
+                j += 1
+            i = j + len(quote)
+            continue
+        if c == "#":
+            while i < n and text[i] != "\n":
+                i += 1
+            continue
+        if c == "\n":
+            line += 1
+            key_start = i + 1
+        elif c == "=" and depth == 0:
+            key = text[key_start:i].strip()
+        elif c in "[{":
+            at_line_start = depth == 0 and not text[key_start:i].strip(" \t[")
+            if not at_line_start:  # a [table] header is not nesting
+                depth += 1
+                if depth > limit:
+                    return f"line {line}" + (f" (key {short_repr(key, 40)})" if key else "")
+        elif c in "]}" and depth > 0:
+            depth -= 1
+        i += 1
+    return None
+
+
+def _subnormal_path(data: object) -> tuple[str, float] | None:
+    """The first float of ``data`` (parsed TOML) that is subnormal (``0 < |x| <`` 2.2e-308), with its key
+    path (``controllers.LADRC.b0``, ``robot.joints.stiffness[2]``), else ``None``."""
+    stack: list[tuple[str, object]] = [("", data)]
+    while stack:
+        path, value = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((f"{path}.{k}" if path else str(k), v) for k, v in reversed(list(value.items())))
+        elif isinstance(value, list):
+            stack.extend((f"{path}[{i}]", v) for i, v in reversed(list(enumerate(value))))
+        elif isinstance(value, float) and 0.0 < abs(value) < _SMALLEST_NORMAL:
+            return path, value
+    return None
+
+
+def parse_toml(text: str, source: str, error: type[InputError] = ScenarioError) -> dict:
+    """TOML text as a dict, checked before anything reads it: nesting at most :data:`MAX_TOML_DEPTH`
+    deep, no subnormal number (their reciprocals and products overflow; write 0 or a normal number).
+
+    Raises
+    ------
+    error (a ScenarioError by default)
+        One line naming ``source`` and the line or key.
+    """
+    where = _nesting_error(text)
+    if where is not None:
+        raise error(f"{source}: {where}: arrays or inline tables nested more than {MAX_TOML_DEPTH} deep")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML ({exc})") from None
-    return LoadedScenario(parse_scenario(data, source), base_dir, source)
+        raise error(f"{source}: not valid TOML ({exc})") from None
+    except RecursionError:  # pragma: no cover - the scan above stops it first
+        raise error(f"{source}: nested too deep for the TOML parser") from None
+    bad = _subnormal_path(data)
+    if bad is not None:
+        raise error(f"{source}: {bad[0]}: {bad[1]!r} is a subnormal number (|x| below {_SMALLEST_NORMAL:.3g}): "
+                    f"its reciprocal and products overflow; use 0 or a normal number")
+    return data
+
+
+def load_scenario_text(text: str, source: str, base_dir: Path) -> LoadedScenario:
+    """Parse and validate TOML text."""
+    return LoadedScenario(parse_scenario(parse_toml(text, source), source), base_dir, source)
 
 
 def load_scenario(spec: str | Path) -> LoadedScenario:

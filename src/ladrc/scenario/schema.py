@@ -54,6 +54,10 @@ NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
 NAME_RULE = "1 to 64 letters, digits, '_', '-' or '.', starting with a letter, digit or '_'"
 #: The most controller samples a scenario may ask for (``duration / sample_time``).
 MAX_SAMPLES = 10**9
+#: The longest measurement delay (``sensors.delay_samples``), samples; it must also be shorter than the run.
+MAX_DELAY_SAMPLES = 1000
+#: The longest ``reference.ramp_time`` (s): its quintic divides by ``ramp_time²``.
+MAX_RAMP_TIME = 1e9
 #: ``duration`` must be a whole number of samples to this relative tolerance.
 SAMPLE_TOLERANCE = 1e-9
 
@@ -135,7 +139,7 @@ class SensorsSpec(_Strict):
 
     encoder_counts: int | None = Field(None, gt=0)  # counts per revolution
     noise_std: float = Field(0.0, ge=0)  # rad
-    delay_samples: int = Field(0, ge=0, le=1000)
+    delay_samples: int = Field(0, ge=0, le=MAX_DELAY_SAMPLES)
     seed: int = Field(0, ge=0)  # numpy.random.default_rng needs a non-negative seed
     # "link", "motor", or the motor encoder blended with the link encoder / the joint torque sensor
     # through a low-pass of bandwidth wf (ladrc.simulation.sensors)
@@ -339,4 +343,11 @@ class Scenario(_Strict):
             raise ValueError(f"duration: {self.duration:g} s is not a whole number of samples of "
                              f"{self.sample_time:g} s ({samples:.6g}); the nearest valid durations are "
                              f"{lo:.12g} s and {hi:.12g} s")
+        if self.sensors.delay_samples >= round(samples):
+            raise ValueError(f"sensors.delay_samples: {self.sensors.delay_samples} samples of delay is not shorter "
+                             f"than the run ({round(samples)} samples): the controller would never see a measurement")
+        ramp = getattr(self.reference, "ramp_time", 0.0)
+        if ramp != 0.0 and not self.sample_time <= ramp <= MAX_RAMP_TIME:
+            raise ValueError(f"reference.ramp_time: {ramp:g} s must be 0 (a step) or from one sample_time "
+                             f"({self.sample_time:g} s) to {MAX_RAMP_TIME:g} s")
         return self

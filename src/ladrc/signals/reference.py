@@ -189,7 +189,16 @@ class CsvReference:
         t, q = read_time_table(path, n, field, "q")
         self.path = str(path)
         self._t0, self._t1 = float(t[0]), float(t[-1])
-        self._spline = CubicSpline(t, q, axis=0)
+        with np.errstate(all="ignore"):
+            try:
+                self._spline = CubicSpline(t, q, axis=0)
+                finite = bool(np.all(np.isfinite(self._spline.c)))
+            except ValueError:  # SciPy refuses slopes that overflow
+                finite = False
+        if not finite:
+            raise InputError(f"{field}: {str(path)!r}: its values (largest |q| {np.abs(q).max():.3g} rad) change too "
+                             f"fast over its time steps (shortest {np.diff(t).min():.3g} s): the spline's velocity or "
+                             f"acceleration overflows")
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
 

@@ -56,6 +56,8 @@ CONNECT_TIMEOUT_S = 5.0
 #: Seconds to wait for the workers of such a scheduler to join.
 WORKER_TIMEOUT_S = 60.0
 #: Address schemes of Dask's communication layer.
+#: The most workers (``--workers``: local processes, the workers of a scheduler to wait for, tune's threads).
+MAX_WORKERS = 1024
 SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 _ADDRESS = re.compile(r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?"
                       r"(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_][A-Za-z0-9_.-]*):(?P<port>[0-9]{1,5})$")

@@ -27,7 +27,6 @@ import hashlib
 import json
 import math
 import re
-import sys
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -42,14 +41,10 @@ from ..analysis import METRIC_NAMES, compute_metrics
 from ..errors import ScenarioError
 from ..scenario import build, builtin_names, builtin_text, parse_scenario, run_setup
 from ..scenario.build import Setup, per_joint
-from ..scenario.load import LoadedScenario, format_validation_error
+from ..scenario.load import LoadedScenario, format_validation_error, parse_toml
 from ..scenario.schema import VecInf, _Strict
 from ..simulation import SimulationResult
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 #: Version of the study semantics (sampling, parameter meaning); part of the fingerprint.
 STUDY_FORMAT = 1
@@ -145,10 +140,15 @@ VarySpec = Union[UniformSpec, NormalSpec, LognormalSpec, GridSpec]
 _DISTS = {"uniform": UniformSpec, "normal": NormalSpec, "lognormal": LognormalSpec}
 
 
+#: The most samples a study may have (``sweep.samples`` or ``--samples``, times the grid points):
+#: the sweep lists the pending samples and their drawn values before it starts (about 1 GB at 10⁷).
+MAX_STUDY_SAMPLES = 1_000_000
+
+
 class SweepSpec(_Strict):
     """``[sweep]`` without its ``vary`` table (parsed by :func:`_parse_vary`)."""
 
-    samples: int = Field(ge=1, le=10_000_000)
+    samples: int = Field(ge=1, le=MAX_STUDY_SAMPLES)
     seed: int = 0
     tolerance: dict[str, VecInf] = Field(min_length=1)
     scenario: str | None = None
@@ -503,19 +503,13 @@ def _base_scenario(ref: str, base_dir: Path) -> tuple[dict, Path, str]:
     else:
         raise StudyError(f"sweep.scenario: no file {str(p)!r} and no built-in scenario {ref!r} "
                          f"(built-in: {', '.join(builtin_names())})")
-    try:
-        return tomllib.loads(text), folder, source
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{source}: not valid TOML ({exc})") from None
+    return parse_toml(text, source, StudyError), folder, source
 
 
 def study_from_text(text: str, source: str, base_dir: Path, *, controllers: Sequence[str] | None = None,
                     samples: int | None = None, engine: Engine | None = None) -> Study:
     """Parse and validate a study given as TOML text (see :func:`load_study`)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{source}: not valid TOML ({exc})") from None
+    data = parse_toml(text, source, StudyError)
     return study_from_data(data, text, source, base_dir, controllers=controllers, samples=samples, engine=engine)
 
 
@@ -565,8 +559,12 @@ def study_from_data(data: dict, text: str, source: str, base_dir: Path, *, contr
                   parameters=params, samples=spec.samples if samples is None else int(samples), seed=spec.seed,
                   controllers=tuple(dict.fromkeys(chosen)), tolerance=tolerance,
                   engine=spec.engine if engine is None else engine, link_mass=link_mass)
-    if study.samples < 1:
-        raise StudyError(f"{source}: sweep.samples: must be >= 1, got {study.samples}")
+    key = "sweep.samples" if samples is None else "--samples"
+    if not 1 <= study.samples <= MAX_STUDY_SAMPLES:
+        raise StudyError(f"{source}: {key}: expected an integer from 1 to {MAX_STUDY_SAMPLES}, got {study.samples}")
+    if study.total > MAX_STUDY_SAMPLES:
+        raise StudyError(f"{source}: {key}: {study.samples} draws × {study.grid_points} grid points = {study.total} "
+                         f"samples, more than the limit {MAX_STUDY_SAMPLES}")
     try:  # a sample that cannot even be built is an input error, not 1000 recorded failures
         build_sample(study, sample_table(study, [0])[0])
     except ScenarioError as exc:

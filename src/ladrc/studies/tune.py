@@ -75,6 +75,9 @@ DIVERGED_VIOLATION = 1e9
 #: ``ki = kp ω / 10``; LADRC ``wc = ω``, ``wo_ratio = 5``, ``b0`` the model's ``[D(q0)⁻¹]_jj``.
 SEED_OMEGA = 10.0
 DEFAULT_PASSES = 2
+#: The most passes over the joints (``--passes``), and the longest search run (``--duration``, s).
+MAX_PASSES = 20
+MAX_SEARCH_DURATION = 60.0
 #: Poses along the reference (besides the start pose) at which the coupled loop must be stable.
 LINEAR_POSES = 8
 

@@ -61,6 +61,11 @@ DEFAULT_MAX_DELAY = 10
 MAX_DELAY = MAX_DELAY_SAMPLES
 #: The widest ``--window`` (samples); the log must also hold four windows and the delay.
 MAX_WINDOW = 100_001
+#: What a log may hold: angles within ±MAX_LOG_ANGLE rad, torques within ±MAX_LOG_TORQUE N·m, a sample
+#: time within LOG_SAMPLE_TIME_RANGE s (the regression divides by h² and squares the torques).
+MAX_LOG_ANGLE = 1e6
+MAX_LOG_TORQUE = 1e9
+LOG_SAMPLE_TIME_RANGE = (1e-7, 10.0)
 BOOTSTRAP_SAMPLES = 400
 #: A joint is "excited" when at least this many samples pass the velocity test.
 MIN_SAMPLES = 200
@@ -135,6 +140,18 @@ def read_log(path: str | Path) -> Log:
              if all(f"q_ref_{j}" in header for j in range(1, n + 1)) else None)
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(tau))):
         raise InputError(f"LOG: {str(p)!r} holds non-finite q or tau values")
+    lo, hi = LOG_SAMPLE_TIME_RANGE
+    if not lo <= float(np.median(dt)) <= hi:
+        raise InputError(f"LOG: {str(p)!r}: its sample time {float(np.median(dt)):.3g} s is outside [{lo:g}, {hi:g}] s")
+    for prefix, values, limit, unit in (("q", q, MAX_LOG_ANGLE, "rad"), ("tau", tau, MAX_LOG_TORQUE, "N·m"),
+                                        ("q_ref", q_ref, MAX_LOG_ANGLE, "rad")):
+        if values is None:
+            continue
+        bad = ~(np.abs(values) <= limit)  # non-finite too
+        if bad.any():
+            row, j = (int(x) for x in np.argwhere(bad)[0])
+            raise InputError(f"LOG: {str(p)!r}: {prefix}_{j + 1} = {float(values[row, j])!r} on data row {row + 1} is not a "
+                             f"number within ±{limit:g} {unit}")
     return Log(t, q, tau, str(p), q_ref)
 
 
@@ -342,6 +359,9 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
         idx = (rng.integers(0, m - block + 1, nblocks)[:, None] + np.arange(block)).reshape(-1)
         boots[i] = _solve(A[idx], y[idx], None if Z is None else Z[idx])
     J, fv, fc, g = (float(x) for x in theta)
+    if not (J > 0 and np.all(np.isfinite(theta))):
+        raise InputError(f"LOG: joint {j + 1} of {log.source!r}: the regression gives no usable inertia (J = {J:.3g} "
+                         f"kg·m²): the log does not excite the joint's acceleration")
     with np.errstate(divide="ignore"):
         bb = 1.0 / boots[:, 0]
     pct = lambda x: (float(np.percentile(x, 2.5)), float(np.percentile(x, 97.5)))  # noqa: E731
@@ -354,6 +374,9 @@ def excited_joints(log: Log, window: int = LIGHT_WINDOW, min_samples: int = MIN_
     """Joints (0-based) that move: at least ``min_samples`` samples faster than 20 % of the fastest joint's
     peak velocity (the others are taken as held)."""
     h = log.sample_time
+    if log.t.size < window + min_samples:
+        raise InputError(f"LOG: {log.source!r} has {log.t.size} rows, too few to identify a joint (at least "
+                         f"{window + min_samples})")
     vel = np.abs(np.diff(_smooth(log.q, window), axis=0)) / h
     peak = float(vel.max()) if vel.size else 0.0
     if peak == 0.0:

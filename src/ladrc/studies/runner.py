@@ -55,9 +55,11 @@ ProgressFn = Callable[[int, int, int, int], None]
 CONNECT_TIMEOUT_S = 5.0
 #: Seconds to wait for the workers of such a scheduler to join.
 WORKER_TIMEOUT_S = 60.0
-#: Address schemes of Dask's communication layer.
+#: How long a scheduler that accepted the TCP connection has to send its handshake (s).
+ANSWER_TIMEOUT_S = 10.0
 #: The most workers (``--workers``: local processes, the workers of a scheduler to wait for, tune's threads).
 MAX_WORKERS = 1024
+#: Address schemes of Dask's communication layer.
 SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 _ADDRESS = re.compile(r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?"
                       r"(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_][A-Za-z0-9_.-]*):(?P<port>[0-9]{1,5})$")
@@ -165,6 +167,33 @@ def scheduler_address(scheduler: str | None) -> str | None:
     return None if configured is None else check_scheduler_address(configured, "dask config scheduler-address")
 
 
+def _check_answers(address: str, timeout_s: float = ANSWER_TIMEOUT_S) -> None:
+    """For a ``tcp://`` address: a scheduler sends its handshake as soon as it accepts a connection;
+    ``StudyError`` when one accepts and sends nothing within ``timeout_s`` (Dask's own connect then
+    waits without a limit). Refused or unreachable addresses are left to Dask's message."""
+    import socket
+
+    m = _ADDRESS.match(address)
+    if m is None or (m.group("scheme") or "tcp").lower() != "tcp":
+        return
+    host = m.group("host").strip("[]")
+    deadline = time.monotonic() + timeout_s
+    try:
+        sock = socket.create_connection((host, int(m.group("port"))), timeout=timeout_s)
+    except OSError:
+        return
+    try:
+        sock.settimeout(max(0.1, deadline - time.monotonic()))
+        sock.recv(1)
+    except socket.timeout:
+        raise StudyError(f"scheduler {address!r}: accepted the connection but did not answer within "
+                         f"{timeout_s:g} s (not a Dask scheduler, or a stuck one)") from None
+    except OSError:
+        return
+    finally:
+        sock.close()
+
+
 def open_client(workers: int | None = None, scheduler: str | None = None, *,
                 timeout_s: float = WORKER_TIMEOUT_S, notify: Callable[[str], None] | None = None):
     """A Dask client and, for the default local cluster, the cluster it owns.
@@ -195,6 +224,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None, *,
     from distributed import Client, LocalCluster
 
     if address:
+        _check_answers(address)
         try:
             client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
         except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, or ValueError from the comm layer

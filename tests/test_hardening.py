@@ -132,7 +132,7 @@ BUDGET_CASES = {
     "coulomb-overflow": ("motor_inertia = 2e-4", "motor_inertia = 2e-4\ncoulomb_friction = 1e300\n"
                          "friction_smoothing = 1e-300", "\"auto\" needs inf RK4 steps"),
     "stribeck-overflow": ("motor_inertia = 2e-4", "motor_inertia = 2e-4\nstribeck_friction = 1e308\n"
-                          "friction_smoothing = 1e-308", "\"auto\" needs inf RK4 steps"),
+                          "friction_smoothing = 1e-308", "friction_smoothing: 1e-308 is a subnormal number"),
     "transmission-overflow": ("motor_inertia = 2e-4", "motor_inertia = 2e-4\nstiffness = 1e308\ndamping = 1e308",
                               "\"auto\" needs inf RK4 steps"),
     "rotor-inertia-overflow": ("gear_ratio = 160", "gear_ratio = 1e200",
@@ -245,14 +245,14 @@ OUT_CASES = {
     # (PID is analyzed since the coupled analysis; an unknown controller is the bad input)
     "analyze-unknown-controller": Case(("analyze", "{s}", "--controller", "NOPE", "--no-plots"), "no controller named 'NOPE'",
                               (("s.toml", SHORT),)),
-    "decimate-zero": Case(("run", "{s}", "--decimate", "0"), "--decimate: expected a positive integer, got 0",
+    "decimate-zero": Case(("run", "{s}", "--decimate", "0"), "--decimate: expected an integer from 1 to 1000000000, got '0'",
                           (("s.toml", SHORT),)),
-    "decimate-word": Case(("run", "{s}", "--decimate", "ten"), "--decimate: expected a positive integer",
+    "decimate-word": Case(("run", "{s}", "--decimate", "ten"), "--decimate: expected an integer from 1",
                           (("s.toml", SHORT),)),
     "paper-decimate-negative": Case(("paper", "--decimate", "-3"), "--decimate"),
     "bench-log-memory": Case(("bench", "{s}", "--repeat", "1"), "GiB of memory",
                              (("s.toml", SHORT.replace("duration = 0.2", "duration = 2e5")),)),
-    "bench-repeat-zero": Case(("bench", "{s}", "--repeat", "0"), "--repeat: must be >= 1", (("s.toml", SHORT),)),
+    "bench-repeat-zero": Case(("bench", "{s}", "--repeat", "0"), "--repeat: expected an integer from 1 to 1000, got '0'", (("s.toml", SHORT),)),
     "unknown-engine": Case(("run", "{s}", "--engine", "fast"), "--engine: invalid choice", (("s.toml", SHORT),)),
 }
 

@@ -142,11 +142,14 @@ def _expect_exit_2(work: Path, capsys, argv: list[str], culprit: str, out: Path 
     before = _tree(work, out)
     db = out / RESULTS_FILE
     db_before = db.read_bytes() if db.is_file() else None
-    code = main(argv)
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # an option refused by argparse (its limits, ladrc.cli.options)
+        code = exc.code
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert code == 2, captured
-    assert len(lines) == 1 and lines[0].startswith("ladrc: error: "), captured.err
+    assert len(lines) == 1 and lines[0].startswith(("ladrc: error: ", "ladrc sweep: error: ")), captured.err
     assert culprit in lines[0], lines[0]
     assert "Traceback" not in captured.err + captured.out
     assert _tree(work, out) == before                      # nothing written outside the output folder
@@ -214,9 +217,9 @@ def _directory_study(work: Path) -> str:
 
 
 OPTIONS = {
-    "workers-negative": (["--workers", "-1"], "--workers: must be >= 0, got -1"),
-    "chunk-size-zero": (["--chunk-size", "0"], "--chunk-size: must be >= 1, got 0"),
-    "samples-zero": (["--samples", "0"], "--samples: must be >= 1, got 0"),
+    "workers-negative": (["--workers", "-1"], "--workers: expected an integer from 0 to 1024, got '-1'"),
+    "chunk-size-zero": (["--chunk-size", "0"], "--chunk-size: expected an integer from 1 to 1000000, got '0'"),
+    "samples-zero": (["--samples", "0"], "--samples: expected an integer from 1 to 1000000, got '0'"),
     "controllers-empty": (["--controllers", ","], "--controllers: expected names"),
     "controllers-unknown": (["--controllers", "LADRC,LQR"], "no controller 'LQR'"),
 }

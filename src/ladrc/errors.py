@@ -3,36 +3,43 @@
 Every error subclasses a builtin so that callers can catch what they expect
 (``ValueError`` for bad input, ``RuntimeError`` for a run that went wrong).
 Messages name the field and the offending value, e.g.
-``controllers.LADRC.wc: expected 6 values, got 5``. A message quotes at most
-:data:`MAX_QUOTED_CHARS` characters of the user's input: :func:`clip_message` (applied to every
-:class:`InputError`, and by the CLI to every line it prints) keeps the head that names the field
-and the tail that says what to change, and cuts the middle.
+``controllers.LADRC.wc: expected 6 values, got 5``. A message quotes at most about
+:data:`MAX_QUOTED_CHARS` characters of the user's input at a time: :func:`clip_message` (applied
+to every :class:`InputError`, and by the CLI to every line it prints) cuts the middle of a longer
+quoted segment and of a message longer than :data:`MAX_MESSAGE_CHARS`.
 """
 
 from __future__ import annotations
 
+import re
 
-#: The most characters of an error line taken from the user's input (the head and tail of a longer
-#: message are kept, :func:`clip_message`).
+
+#: The most characters of the user's input one error message quotes: a longer quoted segment
+#: (``'...'``, ``"..."``, ``[...]``) keeps its head and tail (:func:`clip_message`).
 MAX_QUOTED_CHARS = 200
-#: Characters kept at the end of a clipped message (its advice).
-_TAIL_CHARS = 60
+#: The longest message kept whole; a longer one keeps its head and its last 100 characters (its advice).
+MAX_MESSAGE_CHARS = 400
+_TAIL_CHARS = 100
+_QUOTED = re.compile(r"'[^']{%d,}'|\"[^\"]{%d,}\"|\[[^\[\]]{%d,}\]" % ((MAX_QUOTED_CHARS,) * 3))
 
 
-def clip_message(message: str, limit: int = MAX_QUOTED_CHARS + _TAIL_CHARS) -> str:
-    """``message`` on one line, at most about ``limit`` characters: a longer one keeps its first
-    ``limit - 60`` and last 60 characters, with the number of characters cut between them.
+def _cut(segment: str) -> str:
+    keep = MAX_QUOTED_CHARS // 2
+    return f"{segment[:keep]}...[{len(segment) - keep - 30} characters]...{segment[-30:]}"
 
-    Parameters
-    ----------
-    message : str
-    limit : int
-        Longest message returned unchanged (characters).
+
+def clip_message(message: str) -> str:
+    """``message`` on one line, with every quoted segment of more than :data:`MAX_QUOTED_CHARS`
+    characters cut to its first 100 and last 30 (the count of those cut between them), and the
+    whole at most about :data:`MAX_MESSAGE_CHARS` characters (head and tail kept).
+
+    This is the one place error messages are bounded: :class:`InputError` applies it to its
+    message, the command line to every error line it prints.
     """
-    text = " ".join(str(message).split())
-    if len(text) <= limit:
+    text = _QUOTED.sub(lambda m: _cut(m.group(0)), " ".join(str(message).split()))
+    if len(text) <= MAX_MESSAGE_CHARS:
         return text
-    head, tail = text[:limit - _TAIL_CHARS], text[-_TAIL_CHARS:]
+    head, tail = text[:MAX_MESSAGE_CHARS - _TAIL_CHARS], text[-_TAIL_CHARS:]
     return f"{head} ...[{len(text) - len(head) - len(tail)} characters cut]... {tail}"
 
 
@@ -43,7 +50,7 @@ class LadrcError(Exception):
 class InputError(LadrcError, ValueError):
     """Invalid user input (scenario, URDF, arguments). The CLI exits with status 2.
 
-    The message is stored clipped (:func:`clip_message`): one line, at most about 260 characters."""
+    The message is stored clipped (:func:`clip_message`): one line, at most about 430 characters."""
 
     def __init__(self, message: str = "", *args: object) -> None:
         super().__init__(clip_message(message), *args)

@@ -14,23 +14,23 @@ from __future__ import annotations
 import re
 
 
-#: The most characters of the user's input one error message quotes: a longer quoted segment
-#: (``'...'``, ``"..."``, ``[...]``) keeps its head and tail (:func:`clip_message`).
-MAX_QUOTED_CHARS = 200
+#: The most characters of the user's input one error message quotes at a time: a longer quoted
+#: segment (``'...'``, ``"..."``, ``[...]``) or word keeps its first 60 and last 20 (:func:`clip_message`).
+MAX_QUOTED_CHARS = 120
 #: The longest message kept whole; a longer one keeps its head and its last 100 characters (its advice).
 MAX_MESSAGE_CHARS = 400
 _TAIL_CHARS = 100
-_QUOTED = re.compile(r"'[^']{%d,}'|\"[^\"]{%d,}\"|\[[^\[\]]{%d,}\]" % ((MAX_QUOTED_CHARS,) * 3))
+_QUOTED = re.compile(r"'[^']{%d,}'|\"[^\"]{%d,}\"|\[[^\[\]]{%d,}\]|\S{%d,}" % ((MAX_QUOTED_CHARS,) * 4))
+_HEAD, _TAIL = 60, 20
 
 
 def _cut(segment: str) -> str:
-    keep = MAX_QUOTED_CHARS // 2
-    return f"{segment[:keep]}...[{len(segment) - keep - 30} characters]...{segment[-30:]}"
+    return f"{segment[:_HEAD]}...[{len(segment) - _HEAD - _TAIL} characters]...{segment[-_TAIL:]}"
 
 
 def clip_message(message: str) -> str:
-    """``message`` on one line, with every quoted segment of more than :data:`MAX_QUOTED_CHARS`
-    characters cut to its first 100 and last 30 (the count of those cut between them), and the
+    """``message`` on one line, with every quoted segment or word of more than :data:`MAX_QUOTED_CHARS`
+    characters cut to its first 60 and last 20 (the count of those cut between them), and the
     whole at most about :data:`MAX_MESSAGE_CHARS` characters (head and tail kept).
 
     This is the one place error messages are bounded: :class:`InputError` applies it to its

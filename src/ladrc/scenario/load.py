@@ -267,7 +267,11 @@ def load_scenario(spec: str | Path) -> LoadedScenario:
     if "\0" in str(spec):
         raise ScenarioError(f"scenario: a NUL character in {short_repr(str(spec))}")
     p = Path(spec)
-    if p.suffix == ".toml" or p.exists():
+    try:
+        is_file = p.suffix == ".toml" or p.exists()
+    except OSError:  # e.g. a name too long for a path: not a file, so a built-in name (refused below)
+        is_file = False
+    if is_file:
         try:
             text = read_input_text(p, "scenario", MAX_SCENARIO_BYTES)
         except InputError as exc:

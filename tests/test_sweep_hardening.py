@@ -142,10 +142,7 @@ def _expect_exit_2(work: Path, capsys, argv: list[str], culprit: str, out: Path 
     before = _tree(work, out)
     db = out / RESULTS_FILE
     db_before = db.read_bytes() if db.is_file() else None
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # an option refused by argparse (its limits, ladrc.cli.options)
-        code = exc.code
+    code = main(argv)
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert code == 2, captured

@@ -127,10 +127,10 @@ def test_tune_command_writes_the_scenario_shows_stages_and_checks(undamped, tmp_
     assert out.read_text().startswith("# ladrc tune: PID (PID)")
 
 
-@pytest.mark.parametrize("argv,message", [(["--passes", "0"], "--passes: must be >= 1"),
+@pytest.mark.parametrize("argv,message", [(["--passes", "0"], "--passes: expected an integer from 1 to 20"),
                                           (["--controller", "nope"], "no controller named 'nope'"),
-                                          (["--max-wo-h", "-1"], "--max-wo-h: must be > 0"),
-                                          (["--workers", "0"], "--workers: must be >= 1")])
+                                          (["--max-wo-h", "-1"], "--max-wo-h: expected a number in (0"),
+                                          (["--workers", "0"], "--workers: expected an integer from 1 to 1024")])
 def test_tune_bad_options_are_one_line_errors(undamped, tmp_path, capsys, argv, message):
     assert main(["tune", str(undamped), "--out", str(tmp_path / "x.toml"), *argv]) == 2
     err = capsys.readouterr().err

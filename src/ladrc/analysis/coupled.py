@@ -87,14 +87,12 @@ from scipy.linalg import expm
 
 from ..controllers import LADRC, PID
 from ..errors import InputError
+from ..limits import MAX_LOOP_STATES, MAX_POSES
 
-#: Poses along the reference (besides the start pose) analysed by default, and at most (``--poses``).
+#: Poses along the reference (besides the start pose) analysed by default. At most :data:`MAX_POSES`
+#: (``--poses``); the linearized closed loop (plant, delay line ``delay_samples × measured channels``,
+#: controllers) has at most :data:`MAX_LOOP_STATES` states (:mod:`ladrc.limits`).
 DEFAULT_POSES = 8
-MAX_POSES = 100
-#: The most states of the linearized closed loop (plant, delay line ``delay_samples × measured
-#: channels``, controllers): its eigenvalues cost ``states³`` per pose (about 0.3 s at 600 states on
-#: one core; 6000 states, a 1000-sample delay on six joints, took minutes and 2 GB).
-MAX_LOOP_STATES = 600
 
 #: ``(A_c, B_c, C_c, D_c)`` of one joint's controller, shapes (m, m), (m,), (m,), scalar.
 JointSS = tuple[np.ndarray, np.ndarray, np.ndarray, float]
@@ -621,7 +619,10 @@ def start_pose_stability(setup, name: str) -> PoseStability:
 
 def coupled_stability(setup, name: str, poses: int = DEFAULT_POSES) -> list[PoseStability]:
     """The start pose, then ``poses`` poses of the reference at ``t = k·duration/poses`` (k = 0..poses−1),
-    each linearized about the reference's angle, velocity and acceleration (frozen time)."""
+    each linearized about the reference's angle, velocity and acceleration (frozen time); ``poses`` at
+    most :data:`MAX_POSES` (``InputError``)."""
+    if not 0 <= poses <= MAX_POSES:
+        raise InputError(f"--poses: expected an integer from 0 to {MAX_POSES}, got {poses}")
     ctrl = setup.make_controller(name)
     out = [start_pose_stability(setup, name)]
     for t in np.arange(poses) * setup.scenario.duration / max(poses, 1):

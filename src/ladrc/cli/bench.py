@@ -25,10 +25,9 @@ import sys
 import time
 
 from ..errors import InputError
+from ..limits import MAX_REPEAT
 
 ENGINES = ("compiled", "pinocchio")
-#: The most timed runs (``--repeat``).
-MAX_REPEAT = 1000
 
 
 def add_parser(subparsers) -> None:

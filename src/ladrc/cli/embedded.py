@@ -105,7 +105,7 @@ def cmd_analyze(args) -> int:
 
 def add_parsers(subparsers) -> None:
     """Add ``export-c`` and ``analyze`` to the ``ladrc`` command's subparsers."""
-    from ..analysis.coupled import DEFAULT_POSES, MAX_POSES
+    from ..limits import MAX_POSES
     from .options import count
 
     e = subparsers.add_parser("export-c", help="write a controller as a C99 module (one header, one source)",
@@ -129,9 +129,9 @@ def add_parsers(subparsers) -> None:
     a.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     a.add_argument("--controller", default=None, metavar="NAME",
                    help="a controller of the scenario, LADRC or PID (default: the first LADRC)")
-    a.add_argument("--poses", type=count(0, MAX_POSES), default=DEFAULT_POSES, metavar="N",
-                   help=f"poses along the reference for the coupled analysis, besides the start pose (default "
-                   f"{DEFAULT_POSES}, at most {MAX_POSES})")
+    a.add_argument("--poses", type=count(0, MAX_POSES), default=8, metavar="N",
+                   help=f"poses along the reference for the coupled analysis, besides the start pose (default 8, "
+                   f"at most {MAX_POSES})")
     a.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="folder for bode.png, stability_range.png, analysis.json (default results/<name>/analysis/)")
     a.add_argument("--no-plots", action="store_true", help="print only, write nothing")

@@ -143,8 +143,7 @@ def cmd_identify(args) -> int:
 
 def add_parser(sub) -> None:
     """Add ``identify`` to the ``ladrc`` sub-command parsers."""
-    from ..identify.estimate import DEFAULT_MAX_DELAY, MAX_DELAY, MAX_WINDOW
-    from ..identify.excite import MAX_AMPLITUDE, MAX_EXCITE_DURATION
+    from ..limits import MAX_AMPLITUDE, MAX_DELAY_SAMPLES, MAX_EXCITE_DURATION, MAX_WINDOW
     from .options import count, real
 
     p = sub.add_parser("identify", help="identify b (1/inertia), friction and delay per joint from a log; "
@@ -165,8 +164,8 @@ def add_parser(sub) -> None:
                    help="joints to identify or excite (default: those that move / every joint)")
     p.add_argument("--window", type=count(5, MAX_WINDOW), default=None, metavar="N",
                    help="Savitzky–Golay window, odd, in samples (default about 0.3 s)")
-    p.add_argument("--max-delay", type=count(0, MAX_DELAY), default=DEFAULT_MAX_DELAY, metavar="D",
-                   help=f"largest delay tried, samples (default {DEFAULT_MAX_DELAY}, at most {MAX_DELAY})")
+    p.add_argument("--max-delay", type=count(0, MAX_DELAY_SAMPLES), default=10, metavar="D",
+                   help=f"largest delay tried, samples (default 10, at most {MAX_DELAY_SAMPLES})")
     p.add_argument("--excite-duration", type=real(0.0, MAX_EXCITE_DURATION), default=20.0, metavar="S",
                    help=f"seconds of chirp per joint (default 20, at most {MAX_EXCITE_DURATION:g})")
     p.add_argument("--amplitude", type=real(0.0, MAX_AMPLITUDE), default=1.0, metavar="RAD",

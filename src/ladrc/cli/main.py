@@ -240,7 +240,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
-    from ..scenario.budget import MAX_DECIMATE
+    from ..limits import MAX_DECIMATE
     from .options import count
 
     p = _Parser(prog="ladrc", description="LADRC and PID trajectory tracking for robot arms "
@@ -288,7 +288,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ladrc`` console script; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a refused option (one line printed), --help or --version: the status
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_INPUT)
     from ..errors import DivergenceError
 
     import warnings

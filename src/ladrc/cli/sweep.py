@@ -139,8 +139,7 @@ def cmd_sweep_report(args) -> int:
 
 def add_parsers(sub) -> None:
     """Add ``sweep`` and ``sweep-report`` to the ``ladrc`` sub-command parsers."""
-    from ..studies.runner import MAX_WORKERS
-    from ..studies.sweep import MAX_STUDY_SAMPLES
+    from ..limits import MAX_STUDY_SAMPLES, MAX_WORKERS
     from .main import TABLE_FORMATS
     from .options import count
     s = sub.add_parser("sweep", help="run a Monte Carlo / gain sweep (a study file or a built-in study)",

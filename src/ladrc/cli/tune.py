@@ -99,9 +99,8 @@ def cmd_tune(args) -> int:
 
 def add_parser(sub) -> None:
     """Add ``tune`` to the ``ladrc`` sub-command parsers."""
-    from ..studies.runner import MAX_WORKERS
-    from ..studies.tune import (DEFAULT_MAX_WO_H, DEFAULT_NOISE_SHARE, DEFAULT_PASSES, MAX_PASSES,
-                                MAX_SEARCH_DURATION, MAX_TUNE_DURATION)
+    from ..limits import MAX_PASSES, MAX_SEARCH_DURATION, MAX_WORKERS
+    from ..studies.tune import DEFAULT_MAX_WO_H, DEFAULT_NOISE_SHARE, DEFAULT_PASSES, MAX_TUNE_DURATION
     from .options import count, real
 
     t = sub.add_parser("tune", help="tune LADRC (wc, wo_ratio, b0 scale) or PID (kp, ki, kd) per joint for the "

@@ -50,17 +50,16 @@ import numpy as np
 
 from ..errors import InputError
 from ..files import MAX_CSV_BYTES, read_input_text
-from ..scenario.schema import MAX_DELAY_SAMPLES
+from ..limits import MAX_DELAY_SAMPLES, MAX_WINDOW
 
 #: Savitzky–Golay window of the regression's common filter, in seconds (rounded to an odd sample count).
 DEFAULT_WINDOW_S = 0.3
 #: Window (samples) of the light smoothing behind the velocity's sign and the model's coupling terms.
 LIGHT_WINDOW = 21
 DEFAULT_MAX_DELAY = 10
-#: The largest ``--max-delay``: the scenario's own limit on ``sensors.delay_samples``.
+#: The largest ``--max-delay``: the scenario's own limit on ``sensors.delay_samples``. The widest
+#: ``--window`` is :data:`MAX_WINDOW` (:mod:`ladrc.limits`; the log must also hold four windows and the delay).
 MAX_DELAY = MAX_DELAY_SAMPLES
-#: The widest ``--window`` (samples); the log must also hold four windows and the delay.
-MAX_WINDOW = 100_001
 #: What a log may hold: angles within ±MAX_LOG_ANGLE rad, torques within ±MAX_LOG_TORQUE N·m, a sample
 #: time within LOG_SAMPLE_TIME_RANGE s (the regression divides by h² and squares the torques).
 MAX_LOG_ANGLE = 1e6
@@ -329,10 +328,10 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
     h = log.sample_time
     if window is None:
         window = max(5, int(round(DEFAULT_WINDOW_S / h)) | 1)
-    if window < 5 or window % 2 == 0:
-        raise InputError(f"--window: must be odd and >= 5, got {window}")
-    if max_delay < 0:
-        raise InputError(f"--max-delay: must be >= 0, got {max_delay}")
+    if not 5 <= window <= MAX_WINDOW or window % 2 == 0:
+        raise InputError(f"--window: must be odd, from 5 to {MAX_WINDOW}, got {window}")
+    if not 0 <= max_delay <= MAX_DELAY:
+        raise InputError(f"--max-delay: expected an integer from 0 to {MAX_DELAY}, got {max_delay}")
     N = log.t.size
     if N - max_delay < 4 * window + MIN_SAMPLES:
         raise InputError(f"LOG: {N} samples are too few for a {window}-sample window and {max_delay} samples of delay")

@@ -37,13 +37,11 @@ import numpy as np
 
 from ..errors import InputError
 from ..files import MAX_CSV_BYTES
+from ..limits import MAX_AMPLITUDE, MAX_EXCITE_DURATION
 from ..scenario.budget import CSV_BYTES_PER_NUMBER
 
 EXCITE_NAME = "EXCITE"
 MAX_ROUNDS = 4
-#: The longest chirp per joint (``--excite-duration``, s), and the largest stroke (``--amplitude``, rad).
-MAX_EXCITE_DURATION = 600.0
-MAX_AMPLITUDE = 2 * math.pi
 LIMIT_SHARE = 0.8
 
 

@@ -28,17 +28,10 @@ import pinocchio as pin
 
 from ..errors import InputError, RobotModelError
 from ..files import MAX_URDF_BYTES, read_input_text
+from ..limits import MAX_JOINTS, MAX_URDF_DEPTH, MAX_URDF_ELEMENTS, MAX_URDF_JOINTS
 
 #: Built-in models shipped inside the package, by name.
 BUILTIN_MODELS: dict[str, str] = {"paper-arm": "paper_arm.urdf"}
-
-#: The URDF budget, checked before Pinocchio reads the file (it recurses along the kinematic chain:
-#: 6000 fixed joints in a chain overflowed its stack; its per-joint data grows as n³: 1000 moving joints
-#: took more than 7 GB, 256 took 1.7 GB, 64 take 130 MB).
-MAX_JOINTS = 64  # moving (revolute, continuous) joints
-MAX_URDF_JOINTS = 1000  # <joint> elements of any type
-MAX_URDF_DEPTH = 64  # element nesting
-MAX_URDF_ELEMENTS = 200_000
 
 _MOVING = {"revolute", "continuous"}
 _ACCEPTED = _MOVING | {"fixed"}
@@ -269,9 +262,11 @@ def _captured_stderr(sink: list[str]):
 
 
 def _check_urdf_budget(root: ET.Element, source: str) -> None:
-    """:data:`MAX_URDF_DEPTH`, :data:`MAX_URDF_ELEMENTS`, :data:`MAX_URDF_JOINTS` and :data:`MAX_JOINTS`,
-    walked without recursion."""
-    elements, deepest = 0, 0
+    """:data:`MAX_URDF_DEPTH`, :data:`MAX_URDF_ELEMENTS`, :data:`MAX_URDF_JOINTS` and :data:`MAX_JOINTS`
+    (:mod:`ladrc.limits`), walked without recursion, before Pinocchio reads the file: it recurses along
+    the kinematic chain (6000 fixed joints in a chain overflowed its stack) and its per-joint data
+    grows as n³ (1000 moving joints took more than 7 GB, 256 took 1.7 GB, 64 take 130 MB)."""
+    elements = 0
     stack = [(root, 1)]
     while stack:
         elem, depth = stack.pop()

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import ScenarioError
+from ..limits import MAX_DECIMATE
 from .build import Setup
 from .schema import LadrcSpec
 
@@ -21,8 +22,6 @@ from .schema import LadrcSpec
 MAX_MEMORY_BYTES = 4 << 30
 #: The most RK4 steps (samples × substeps) one controller's run may take.
 MAX_RK4_STEPS = 200_000_000
-#: The largest ``--decimate`` (log every N-th sample): the most samples a scenario may have.
-MAX_DECIMATE = 10**9
 #: Bytes of CSV text per logged number (the writer's buffer; shortest round-trip text).
 CSV_BYTES_PER_NUMBER = 25
 
@@ -115,6 +114,8 @@ def check_budget(setup: Setup, decimate: int = 1) -> RunBudget:
         One line with the estimate, the limit and what to change.
     """
     sc = setup.scenario
+    if not 1 <= decimate <= MAX_DECIMATE:
+        raise ScenarioError(f"--decimate: expected an integer from 1 to {MAX_DECIMATE}, got {decimate}")
     for b in (run_budget(setup, decimate, substeps=1), run_budget(setup, decimate)):  # cheap bound first
         _refuse_past_limits(b, sc)
     return b

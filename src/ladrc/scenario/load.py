@@ -19,6 +19,7 @@ from pydantic import BaseModel
 
 from ..errors import InputError, ScenarioError
 from ..files import MAX_SCENARIO_BYTES, read_input_text
+from ..limits import MAX_TOML_DEPTH  # arrays and inline tables (Python's TOML parser recurses per level)
 from .schema import Scenario, short_repr
 
 if sys.version_info >= (3, 11):
@@ -165,8 +166,6 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
         raise ScenarioError(f"{source}: {format_validation_error(exc, source)}") from None
 
 
-#: The deepest nesting of arrays and inline tables in a TOML file (Python's parser recurses per level).
-MAX_TOML_DEPTH = 32
 _SMALLEST_NORMAL = sys.float_info.min
 
 

@@ -15,6 +15,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, model_validator
 
+from ..limits import MAX_DELAY_SAMPLES, MAX_RAMP_TIME, MAX_SAMPLES  # noqa: F401
 from ..simulation.plant import MAX_SUBSTEPS  # the cap of "auto" too
 from ..simulation.sensors import BLENDED, Measure
 
@@ -52,12 +53,6 @@ def _keyword_or_vec(keyword: str, allow_inf: bool):
 #: ``.``, starting with a letter, digit or ``_`` (so never ``.``, ``..`` or an option), at most 64.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
 NAME_RULE = "1 to 64 letters, digits, '_', '-' or '.', starting with a letter, digit or '_'"
-#: The most controller samples a scenario may ask for (``duration / sample_time``).
-MAX_SAMPLES = 10**9
-#: The longest measurement delay (``sensors.delay_samples``), samples; it must also be shorter than the run.
-MAX_DELAY_SAMPLES = 1000
-#: The longest ``reference.ramp_time`` (s): its quintic divides by ``ramp_time²``.
-MAX_RAMP_TIME = 1e9
 #: ``duration`` must be a whole number of samples to this relative tolerance.
 SAMPLE_TOLERANCE = 1e-9
 

@@ -57,8 +57,6 @@ CONNECT_TIMEOUT_S = 5.0
 WORKER_TIMEOUT_S = 60.0
 #: How long a scheduler that accepted the TCP connection has to send its handshake (s).
 ANSWER_TIMEOUT_S = 10.0
-#: The most workers (``--workers``: local processes, the workers of a scheduler to wait for, tune's threads).
-MAX_WORKERS = 1024
 #: Address schemes of Dask's communication layer.
 SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 _ADDRESS = re.compile(r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?"

@@ -39,6 +39,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from ..analysis import METRIC_NAMES, compute_metrics
 from ..errors import ScenarioError
+from ..limits import MAX_STUDY_SAMPLES  # the sweep lists the pending samples and their values first (1 GB at 10⁷)
 from ..scenario import build, builtin_names, builtin_text, parse_scenario, run_setup
 from ..scenario.build import Setup, per_joint
 from ..scenario.load import LoadedScenario, format_validation_error, parse_toml
@@ -138,11 +139,6 @@ class GridSpec(_Strict):
 
 VarySpec = Union[UniformSpec, NormalSpec, LognormalSpec, GridSpec]
 _DISTS = {"uniform": UniformSpec, "normal": NormalSpec, "lognormal": LognormalSpec}
-
-
-#: The most samples a study may have (``sweep.samples`` or ``--samples``, times the grid points):
-#: the sweep lists the pending samples and their drawn values before it starts (about 1 GB at 10⁷).
-MAX_STUDY_SAMPLES = 1_000_000
 
 
 class SweepSpec(_Strict):

@@ -52,6 +52,7 @@ import numpy as np
 
 from ..analysis import rms_error
 from ..errors import InputError
+from ..limits import MAX_PASSES, MAX_SEARCH_DURATION
 from ..scenario.build import Setup
 from ..scenario.schema import LadrcSpec
 from ..simulation import SensorSpec
@@ -75,9 +76,6 @@ DIVERGED_VIOLATION = 1e9
 #: ``ki = kp ω / 10``; LADRC ``wc = ω``, ``wo_ratio = 5``, ``b0`` the model's ``[D(q0)⁻¹]_jj``.
 SEED_OMEGA = 10.0
 DEFAULT_PASSES = 2
-#: The most passes over the joints (``--passes``), and the longest search run (``--duration``, s).
-MAX_PASSES = 20
-MAX_SEARCH_DURATION = 60.0
 #: Poses along the reference (besides the start pose) at which the coupled loop must be stable.
 LINEAR_POSES = 8
 
@@ -607,15 +605,16 @@ def check_options(setup: Setup, name: str | None, *, duration: float | None = No
     if name not in sc.controllers:
         raise InputError(f"--controller: no controller named {name!r} in scenario {sc.name!r} "
                          f"(available: {', '.join(sc.controllers)})")
-    if passes < 1:
-        raise InputError(f"--passes: must be >= 1, got {passes}")
+    if not 1 <= passes <= MAX_PASSES:
+        raise InputError(f"--passes: expected an integer from 1 to {MAX_PASSES}, got {passes}")
     if not (noise_share > 0 and math.isfinite(noise_share)):
         raise InputError(f"--noise-share: must be > 0, got {noise_share}")
     if not (max_wo_h > 0 and math.isfinite(max_wo_h)):
         raise InputError(f"--max-wo-h: must be > 0, got {max_wo_h}")
     duration = float(min(sc.duration, MAX_TUNE_DURATION) if duration is None else duration)
-    if not (duration >= sc.sample_time and math.isfinite(duration)):
-        raise InputError(f"--duration: must be at least the sample time {sc.sample_time:g} s, got {duration}")
+    if not (duration >= sc.sample_time and duration <= MAX_SEARCH_DURATION):
+        raise InputError(f"--duration: must be from the sample time {sc.sample_time:g} s to {MAX_SEARCH_DURATION:g} s, "
+                         f"got {duration}")
     return name, duration
 
 

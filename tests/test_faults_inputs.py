@@ -550,6 +550,7 @@ def silent_server():
     srv.close()
 
 
+@pytest.mark.slow  # it waits the 10 s out
 def test_a_scheduler_that_accepts_and_never_answers_fails_with_one_line(silent_server, tmp_path):
     """Dask's own connect waited for it without a limit (> 90 s): the handshake probe gives up after 10 s."""
     (tmp_path / "study.toml").write_text(SHORT + SWEEP)

@@ -167,6 +167,7 @@ class _Bar:
 def add_parser(sub) -> None:
     """Add ``certify`` to the ``ladrc`` sub-commands."""
     from ..studies.certify import Criteria
+    from ..files import output_path
     from .main import ENGINE_HELP, ENGINES
 
     d = Criteria()
@@ -175,8 +176,8 @@ def add_parser(sub) -> None:
     c.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     c.add_argument("--controller", metavar="NAME", help="certify only this controller")
     c.add_argument("--json", action="store_true", help="print the certificate's JSON object as the last line")
-    c.add_argument("--out", type=Path, metavar="DIR", help="write certificate.json and certificate.md there")
-    c.add_argument("--write-worst", type=Path, metavar="DIR",
+    c.add_argument("--out", type=output_path, metavar="DIR", help="write certificate.json and certificate.md there")
+    c.add_argument("--write-worst", type=output_path, metavar="DIR",
                    help="write each controller's worst member (largest summed rms) as worst_NAME.toml")
     c.add_argument("--samples", type=_int_in(0, MAX_SAMPLES), default=16, metavar="N",
                    help=f"interior members of the set (0 to {MAX_SAMPLES}, default 16)")

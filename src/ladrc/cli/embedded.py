@@ -11,7 +11,6 @@ import json
 import sys
 from pathlib import Path
 
-from ..errors import InputError
 
 EXIT_OK, EXIT_INPUT = 0, 2
 
@@ -64,8 +63,6 @@ def cmd_analyze(args) -> int:
     from ..errors import InputError
     from ..scenario import build, load_scenario
 
-    if args.poses < 0:
-        raise InputError(f"--poses: must be >= 0, got {args.poses}")
     import numpy as np
 
     from ..files import prepare_output_dir, write_output
@@ -109,6 +106,8 @@ def cmd_analyze(args) -> int:
 def add_parsers(subparsers) -> None:
     """Add ``export-c`` and ``analyze`` to the ``ladrc`` command's subparsers."""
     from ..files import output_path
+    from ..limits import MAX_POSES
+    from .options import count
 
     e = subparsers.add_parser("export-c", help="write a controller as a C99 module (one header, one source)",
                               description="Write the scenario's controller NAME (of any registered type) as C99 generated "
@@ -132,8 +131,9 @@ def add_parsers(subparsers) -> None:
     a.add_argument("scenario", metavar="SCENARIO", help="a .toml path or a built-in name")
     a.add_argument("--controller", default=None, metavar="NAME",
                    help="a controller of the scenario, LADRC or PID (default: the first LADRC)")
-    a.add_argument("--poses", type=int, default=8, metavar="N",
-                   help="poses along the reference for the coupled analysis, besides the start pose (default 8)")
+    a.add_argument("--poses", type=count(0, MAX_POSES), default=8, metavar="N",
+                   help=f"poses along the reference for the coupled analysis, besides the start pose (default 8, "
+                   f"at most {MAX_POSES})")
     a.add_argument("--out", type=output_path, default=None, metavar="DIR",
                    help="folder for bode.png, stability_range.png, analysis.json (default results/<name>/analysis/)")
     a.add_argument("--no-plots", action="store_true", help="print only, write nothing")

@@ -51,6 +51,7 @@ import pinocchio as pin
 
 from ..errors import InputError, RobotModelError
 from ..files import MAX_URDF_BYTES, read_input_text
+from ..limits import MAX_JOINTS, MAX_URDF_DEPTH, MAX_URDF_ELEMENTS, MAX_URDF_JOINTS
 
 #: Built-in models shipped inside the package, by name.
 BUILTIN_MODELS: dict[str, str] = {"paper-arm": "paper_arm.urdf"}
@@ -605,6 +606,29 @@ def _choose_locks(joints: dict[str, _Joint], source: str, controlled: Sequence[s
     return values, by_default
 
 
+def _check_urdf_budget(root: ET.Element, source: str) -> None:
+    """:data:`MAX_URDF_DEPTH`, :data:`MAX_URDF_ELEMENTS`, :data:`MAX_URDF_JOINTS` and :data:`MAX_JOINTS`
+    (:mod:`ladrc.limits`), walked without recursion, before Pinocchio reads the file: it recurses along
+    the kinematic chain (6000 fixed joints in a chain overflowed its stack) and its per-joint data
+    grows as n³ (1000 moving joints took more than 7 GB, 256 took 1.7 GB, 64 take 130 MB)."""
+    elements = 0
+    stack = [(root, 1)]
+    while stack:
+        elem, depth = stack.pop()
+        elements += 1
+        if depth > MAX_URDF_DEPTH:
+            raise RobotModelError(f"{source}: elements nested more than {MAX_URDF_DEPTH} deep (at <{_short(str(elem.tag))}>)")
+        if elements > MAX_URDF_ELEMENTS:
+            raise RobotModelError(f"{source}: more than {MAX_URDF_ELEMENTS} XML elements")
+        stack.extend((child, depth + 1) for child in elem)
+    joints = root.findall("joint")
+    if len(joints) > MAX_URDF_JOINTS:
+        raise RobotModelError(f"{source}: {len(joints)} <joint> elements, more than the limit {MAX_URDF_JOINTS}")
+    moving = sum(j.get("type", "") in _MOVING for j in joints)
+    if moving > MAX_JOINTS:
+        raise RobotModelError(f"{source}: {moving} moving (revolute, continuous or prismatic) joints, more than the limit {MAX_JOINTS}")
+
+
 def _prepare_urdf(text: str, source: str, controlled: Sequence[str] | None = None,
                   locked: Mapping[str, float] | None = None):
     """Check the links and joints, choose the locked joints, turn ``continuous`` into unlimited
@@ -614,7 +638,8 @@ def _prepare_urdf(text: str, source: str, controlled: Sequence[str] | None = Non
     except ET.ParseError as exc:
         raise RobotModelError(f"{source}: not valid XML ({exc})") from None
     if root.tag != "robot":
-        raise RobotModelError(f"{source}: root element must be <robot>, got <{root.tag}>")
+        raise RobotModelError(f"{source}: root element must be <robot>, got <{_short(str(root.tag))}>")
+    _check_urdf_budget(root, source)
     notes: list[str] = []
     base = _base_links(root)
     for link in root.findall("link"):

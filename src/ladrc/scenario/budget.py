@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from ..errors import ScenarioError
 from ..controllers import type_of_spec
+from ..limits import MAX_DECIMATE
 from .build import Setup
 
 #: The largest estimated peak memory of a run's logs, tables and CSV text, bytes (4 GiB).
@@ -113,6 +114,8 @@ def check_budget(setup: Setup, decimate: int = 1) -> RunBudget:
         One line with the estimate, the limit and what to change.
     """
     sc = setup.scenario
+    if not 1 <= decimate <= MAX_DECIMATE:
+        raise ScenarioError(f"--decimate: expected an integer from 1 to {MAX_DECIMATE}, got {decimate}")
     for b in (run_budget(setup, decimate, substeps=1), run_budget(setup, decimate)):  # cheap bound first
         _refuse_past_limits(b, sc)
     return b

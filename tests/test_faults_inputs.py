@@ -233,8 +233,8 @@ URDFS = {
     "elements-200001": (_chain(1, extra="<c/>" * 200_001), "more than 200000 XML elements"),
     "fixed-1001": (_chain(1, 1000), "1001 <joint> elements, more than the limit 1000"),
     "fixed-6000": (_chain(1, 5999), "6000 <joint> elements, more than the limit 1000"),
-    "moving-65": (_chain(65), "65 revolute or continuous joints, more than the limit 64"),
-    "moving-1000": (_chain(1000), "1000 revolute or continuous joints, more than the limit 64"),
+    "moving-65": (_chain(65), "65 moving (revolute, continuous or prismatic) joints, more than the limit 64"),
+    "moving-1000": (_chain(1000), "1000 moving (revolute, continuous or prismatic) joints, more than the limit 64"),
     "root-tag-long": ("<" + "r" * 5000 + "/>", "root element must be <robot>, got <'rrrr"),
 }
 for key, (text, fragment) in URDFS.items():
@@ -502,7 +502,7 @@ def _one_line(p: subprocess.CompletedProcess, fragment: str) -> None:
 
 @pytest.mark.parametrize("moving, fixed, fragment", [
     (1, 5999, "6000 <joint> elements"),  # Pinocchio's recursion along the chain: a segfault
-    (1000, 0, "1000 revolute or continuous joints"),  # its per-joint data: more than 7 GB
+    (1000, 0, "1000 moving (revolute, continuous or prismatic) joints"),  # its per-joint data: more than 7 GB
 ])
 def test_urdf_chains_that_crashed_pinocchio_are_refused_in_a_bounded_process(tmp_path, moving, fixed, fragment):
     (tmp_path / "arm.urdf").write_text(_chain(moving, fixed))
@@ -511,11 +511,12 @@ def test_urdf_chains_that_crashed_pinocchio_are_refused_in_a_bounded_process(tmp
 
 
 def test_analyze_with_a_1000_sample_delay_is_refused_in_a_bounded_process(tmp_path):
-    """It assembled a 6030-state matrix (> 600 s, 2.1 GB): now one line, under 1 GB and a minute."""
+    """It assembled a 6000-odd-state matrix (> 600 s, 2.1 GB): now one line, under 1 GB and a minute."""
     (tmp_path / "s.toml").write_text(_edit("kd = 20", "kd = 20\n[sensors]\ndelay_samples = 1000")
                                      .replace("duration = 0.2", "duration = 2.0"))
     _one_line(_ladrc(["analyze", "s.toml", "--no-plots"], tmp_path, timeout=60, memory=1 << 30),
-              "sensors.delay_samples: the linearized loop with 1000 sample(s) of delay has 6030 states")
+              "sensors.delay_samples: the linearized loop with 1000 sample(s) of delay has 6036 states "
+              "(plant 12, delay line 6000, controller 24)")
 
 
 def test_a_delay_longer_than_the_run_is_refused_in_a_bounded_process(tmp_path):

@@ -402,9 +402,8 @@ EMPTY_OUT = {
 @pytest.mark.parametrize("case", list(EMPTY_OUT))
 def test_an_empty_output_path_is_exit_2(work, capsys, case):
     before = _tree(work, work / "__none__")
-    with pytest.raises(SystemExit) as exc:
-        main(list(EMPTY_OUT[case]))
-    _one_line(capsys, exc.value.code, 2, "expected a path, got '")
+    code = main(list(EMPTY_OUT[case]))  # a refused option is returned as the exit status, not raised
+    _one_line(capsys, code, 2, "expected a path, got '")
     assert _tree(work, work / "__none__") == before and sorted(os.listdir(work / "out")) == []
 
 

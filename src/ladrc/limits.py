@@ -13,7 +13,7 @@ MAX_DELAY_SAMPLES = 1000
 #: ``reference.ramp_time``, s (0, or from one sample_time to this).
 MAX_RAMP_TIME = 1e9
 #: ``analyze --poses``; the coupled loop's states (its eigenvalues cost ``states³`` per pose: about 0.3 s
-#: at 600 states on one core; 6030 states, a 1000-sample delay on six joints, took minutes and 2 GB).
+#: at 600 states on one core; about 6000 states, a 1000-sample delay on six joints, took minutes and 2 GB).
 MAX_POSES = 100
 MAX_LOOP_STATES = 600
 #: ``tune --passes`` and ``tune --duration`` (s).

@@ -112,17 +112,10 @@ def cmd_bench(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m ladrc.cli.bench SCENARIO ...`` (until ``ladrc bench`` is wired in ``ladrc.cli.main``)."""
-    import argparse
+    """``python -m ladrc.cli.bench SCENARIO ...``: ``ladrc bench SCENARIO ...``."""
+    from .main import main as ladrc_main
 
-    parser = argparse.ArgumentParser(prog="ladrc")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["bench", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except InputError as exc:
-        print(f"ladrc: error: {exc}", file=sys.stderr)
-        return 2
+    return ladrc_main(["bench", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,7 +11,6 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 EXIT_HOLDS, EXIT_FAILS = 0, 1
 #: Bounds of the command's counts and steps.

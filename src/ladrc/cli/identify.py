@@ -88,8 +88,8 @@ def cmd_identify(args) -> int:
         loaded = load_scenario(args.excite)
         setup = build(loaded)
         out: Path = args.out if args.out is not None else Path("results") / setup.scenario.name / "excite"
-        prepare_output_dir(out, protect=input_files(loaded), writes=EXCITE_FILES)  # before the excitation runs
         joints = _joint_list(args.joints, setup.n)
+        prepare_output_dir(out, protect=input_files(loaded), writes=EXCITE_FILES)  # before the excitation runs
         from ..compiled.engine import jit_is_cached, load_aot
 
         if load_aot() is None and not jit_is_cached():  # what the excitation's runs load (engine.kernels)
@@ -116,10 +116,10 @@ def cmd_identify(args) -> int:
         log = read_log(args.log)
         if log.n != setup.n:
             raise InputError(f"LOG: {args.log} has {log.n} joints, the scenario's robot {setup.n}")
+        joints = _joint_list(args.joints, setup.n)
         out = args.out if args.out is not None else Path("results") / setup.scenario.name / "identify"
         prepare_output_dir(out, protect=[Path(args.log), *input_files(loaded)],  # before the identification runs
                            writes=["identified.toml", "identified.json"])
-        joints = _joint_list(args.joints, setup.n)
         joints = [j - 1 for j in joints] if joints is not None else excited_joints(log)
         if not joints:
             raise InputError(f"LOG: no joint of {args.log} moves enough to be identified")
@@ -129,6 +129,9 @@ def cmd_identify(args) -> int:
         for k, j in enumerate(joints):
             est[j] = identify_joint(log, j, setup.robot, args.window, args.max_delay, friction_smoothing=eps,
                                     progress=lambda stage, frac, k=k, j=j: bar.at(1 + k + frac, f"joint {j + 1}, {stage}"))
+            if not math.isfinite(est[j].b):  # J = 0 (flagged "unexcited"): no b to print or write back
+                raise InputError(f"LOG: joint {j + 1} of {args.log}: the regression gives no usable inertia (J = 0 "
+                                 f"kg·m²): the log does not excite the joint's acceleration")
         intervals = {}  # (controller, joint): (b0, stable b/b0 interval or None)
         for c, (name, spec) in enumerate(controllers.items()):
             ctrl = setup.make_controller(name)

@@ -409,7 +409,7 @@ def identify_joint(log: Log, j: int, robot=None, window: int | None = None, max_
         idx = (rng.integers(0, m - block + 1, nblocks)[:, None] + np.arange(block)).reshape(-1)
         boots[i] = _solve(A[idx], y[idx], None if Z is None else Z[idx])
     J, fv, fc, g = (float(x) for x in theta)
-    if not (J > 0 and np.all(np.isfinite(theta))):
+    if not np.all(np.isfinite(theta)):
         raise InputError(f"LOG: joint {j + 1} of {log.source!r}: the regression gives no usable inertia (J = {J:.3g} "
                          f"kg·m²): the log does not excite the joint's acceleration")
     with np.errstate(divide="ignore"):

@@ -310,8 +310,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
             raise InputError(f"--excite: the coupled loop of {EXCITE_NAME} is unstable with every law tried "
                              f"({', '.join(laws)}; the last at t = {worst.t:g} s while joint {joints[w]} is excited, "
                              f"Re(s) = {worst.max_real_s:+.3g} 1/s, mostly joint {worst.worst_joint}): change --f1 "
-                             f"(the first two laws' wc is 2π·f1/2) or give the scenario a LADRC that is stable on "
-                             f"this arm (ladrc analyze)")
+                             f"(wc = 2π·f1/2) or give the scenario a stable LADRC (ladrc analyze)")
         return worst.max_real_s, len(poses)
 
     try:

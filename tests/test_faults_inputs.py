@@ -87,7 +87,7 @@ def _edit(old: str, new: str, base: str = SHORT) -> str:
 OPTIONS = {
     "run-decimate": (("run", "{s}", "--out", "{out}"), "--decimate", "from 1 to 1000000000", _s()),
     "paper-decimate": (("paper", "--out", "{out}"), "--decimate", "from 1 to 1000000000", ()),
-    "analyze-poses": (("analyze", "{s}", "--no-plots"), "--poses", "from 0 to 100", _s()),
+    "analyze-poses": (("analyze", "{s}", "--no-plots"), "--poses", "from 0 to 1000", _s()),
     "tune-passes": (("tune", "{s}", "--out", "{out}/t.toml"), "--passes", "from 1 to 20", _s()),
     "tune-workers": (("tune", "{s}", "--out", "{out}/t.toml"), "--workers", "from 1 to 1024", _s()),
     "sweep-samples": (("sweep", "{dir}/study.toml", "--out", "{out}"), "--samples", "from 1 to 1000000",
@@ -402,7 +402,7 @@ def test_the_largest_accepted_counts_parse(tmp_path):
     p = build_parser()
     s = str(tmp_path / "s.toml")
     assert p.parse_args(["run", s, "--decimate", "1000000000"]).decimate == 10**9
-    assert p.parse_args(["analyze", s, "--poses", "100"]).poses == 100
+    assert p.parse_args(["analyze", s, "--poses", "1000"]).poses == 1000
     assert p.parse_args(["analyze", s, "--poses", "0"]).poses == 0
     assert p.parse_args(["tune", s, "--passes", "20"]).passes == 20
     assert p.parse_args(["bench", s, "--repeat", "1000"]).repeat == 1000

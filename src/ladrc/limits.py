@@ -12,9 +12,10 @@ MAX_DECIMATE = MAX_SAMPLES
 MAX_DELAY_SAMPLES = 1000
 #: ``reference.ramp_time``, s (0, or from one sample_time to this).
 MAX_RAMP_TIME = 1e9
-#: ``analyze --poses``; the coupled loop's states (its eigenvalues cost ``states³`` per pose: about 0.3 s
+#: ``analyze --poses`` and any coupled analysis along a reference (the safe excitation checks 20 poses per
+#: joint window); the coupled loop's states (its eigenvalues cost ``states³`` per pose: about 0.3 s
 #: at 600 states on one core; about 6000 states, a 1000-sample delay on six joints, took minutes and 2 GB).
-MAX_POSES = 100
+MAX_POSES = 1000
 MAX_LOOP_STATES = 600
 #: ``tune --passes`` and ``tune --duration`` (s).
 MAX_PASSES = 20

@@ -324,8 +324,8 @@ def certify(setup: Setup, *, controllers: Sequence[str] | None = None, interior:
         Interior members and their seed (:func:`.uncertainty.members`).
     engine : {"compiled", "pinocchio"}
     lanes : bool, optional
-        Use the batch kernel (default: when it is compiled already, or the runs are at least
-        :data:`.batch.LANES_COMPILE_RUNS`).
+        Use the batch kernel (default: as a study does, :func:`.batch.use_lanes`: when the runs fill
+        at least half of its lanes; it compiles on first use).
     coarse_step, min_step, threshold
         The refinement (:func:`ladrc.analysis.along.refine`).
     progress : callable, optional
@@ -348,10 +348,9 @@ def certify(setup: Setup, *, controllers: Sequence[str] | None = None, interior:
     arms: dict = {}
     setups = [member_setup(resolved, m, arm, setup.base_dir, source, arms) for m in mem]
     if lanes is None:
-        from ..compiled.engine import jit_is_cached
-        from .batch import LANES_COMPILE_RUNS
+        from ..compiled.layout import LANES
 
-        lanes = jit_is_cached("lanes_kernel", "closed_loop_lanes") or len(mem) * len(names) >= LANES_COMPILE_RUNS
+        lanes = 2 * len(mem) * len(names) >= LANES  # as a study: when the runs fill half the lanes
     lanes = bool(lanes) and engine == "compiled"
     say = progress or (lambda what: None)
     corners = [i for i, m in enumerate(mem) if m.kind in ("nominal", "corner")]

@@ -18,7 +18,12 @@ def pytest_configure(config) -> None:
     source the kernels depend on (``ladrc.compiled.engine.cache_key``), so an edit compiles afresh;
     the keys of other versions are removed. ``LADRC_CACHE_DIR`` overrides the folder; without
     pytest's cache (``-p no:cacheprovider``) it is a temporary one. Set here, before any test module
-    imports the compiled engine (its cache folder is fixed then)."""
+    imports the compiled engine (its cache folder is fixed then).
+
+    The tests run the JIT kernels (``LADRC_AOT=0``, unless set): building the ahead-of-time module
+    costs as much again as the JIT compile, and the one test of that module
+    (``test_compiled.py: test_ahead_of_time_module_gives_the_jit_results_bit_for_bit``) builds it."""
+    os.environ.setdefault("LADRC_AOT", "0")
     if os.environ.get("LADRC_CACHE_DIR"):
         return
     cache = getattr(config, "cache", None)

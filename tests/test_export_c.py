@@ -346,8 +346,9 @@ def _errors(tau_c: np.ndarray, tau_py: np.ndarray, precision: str) -> tuple[floa
 
 
 @needs_cc
-@pytest.mark.parametrize("precision", ["double", "float"])
-@pytest.mark.parametrize("key,name", CASES)
+@pytest.mark.parametrize("precision", ["double", pytest.param("float", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("key,name", [c if c in (CASES[0], CASES[7], CASES[-1]) else pytest.param(*c, marks=pytest.mark.slow)
+                                      for c in CASES])  # the quick run: a free LADRC, a limited PID, a modeled law
 def test_exported_c_reproduces_the_python_torques(key, name, precision, workdir):
     setup = _setup(key, workdir)
     rec = _log(key, name, workdir)

@@ -171,7 +171,8 @@ def workdir(tmp_path_factory) -> Path:
 
 @needs_cc
 @pytest.mark.parametrize("precision", ["double", "float"])
-@pytest.mark.parametrize("arm", list(ARMS))
+@pytest.mark.parametrize("arm", [a if a in ("paper-arm", "slider") else pytest.param(a, marks=pytest.mark.slow)
+                                 for a in ARMS])  # the quick run: the paper arm and a prismatic chain
 def test_generated_dynamics_match_pinocchio_and_the_compiled_engine(arm, precision, workdir):
     model, viscous = ARMS[arm]()
     n = model.nv

@@ -570,6 +570,7 @@ def _read_only_mount_works(path: Path) -> bool:
     return subprocess.run(["unshare", "-m", "sh", "-c", cmd], capture_output=True).returncode == 0
 
 
+@pytest.mark.slow  # its subprocess compiles the kernel afresh (~20 s)
 def test_a_read_only_cache_folder_is_used_without_a_traceback(tmp_path, short_scenario):
     """LADRC_CACHE_DIR on a read-only mount holding this session's warm cache: the run loads it and writes
     nothing there (no traceback; the kernel is not compiled again)."""

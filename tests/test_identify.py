@@ -231,6 +231,7 @@ def test_identify_rejects_a_log_without_the_columns_or_of_another_arm(tmp_path, 
     assert "has 1 joints, the scenario's robot 6" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_torque_the_model_does_not_give_comes_out_as_the_gravity_offset(tmp_path):
     # The rotor with a constant 0.1 N·m external torque the identification's model knows nothing of:
     # J q̈ + F = tau + tau_d, so the offset is g = -tau_d.

@@ -69,7 +69,8 @@ def _lane_call(fn, *arrays):
     return flat
 
 
-@pytest.mark.parametrize("arm", ["paper-arm", "ur10.urdf", "xarm7.urdf", "chain12.urdf", "z1.urdf", "slider.urdf"])
+@pytest.mark.parametrize("arm", ["paper-arm", *(pytest.param(a, marks=pytest.mark.slow) for a in
+                                                ("ur10.urdf", "xarm7.urdf", "chain12.urdf", "z1.urdf", "slider.urdf"))])
 def test_lane_dynamics_equal_the_scalar_functions_bit_for_bit(arm):
     """On the paper arm and on test arms of 6, 7 and 12 joints with other axes (published UR10, xArm7
     and Z1; a 12-joint chain) and one with two prismatic joints."""
@@ -126,6 +127,7 @@ def _prepared(study, samples):
 FIELDS = ("q", "v", "tau", "q_ref", "theta", "z", "f", "tau_sensor", "tau_cmd")
 
 
+@pytest.mark.slow  # compiles the batch kernel (~15 s)
 def test_every_lane_equals_its_single_run_bit_for_bit_up_to_its_divergence(study):
     from ladrc.compiled.engine import jit_kernels
 

@@ -426,6 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .certify import add_parser as add_certify_parser
 
     add_certify_parser(sub)
+    from .init import add_parser as add_init_parser
+
+    add_init_parser(sub)
     return p
 
 

@@ -1,0 +1,298 @@
+"""A working scenario for a URDF arm (``ladrc init``): start pose, reference, limits, sensor,
+uncertainty set and two tuned controllers.
+
+Each function computes one part: :func:`start_pose` (inside the limits, away from singular
+Jacobians), :func:`sine_reference` (within half the velocity and effort limits, checked with
+Pinocchio's RNEA along the path), :func:`scenario_dict` (the untuned scenario) and
+:func:`init_scenario` (tuning both controllers with :func:`ladrc.studies.tune.tune`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from ..robot.model import Robot, load_urdf
+
+#: Shares of the URDF limits the reference may use (peak speed, peak inverse-dynamics torque).
+SPEED_SHARE, TORQUE_SHARE = 0.5, 0.5
+#: Start amplitude (rad or m, capped by the range) and frequency (rad/s) of the reference.
+START_AMPLITUDE, START_OMEGA = 0.3, 2.0
+#: Position margin: the reference keeps this share of each finite range free at both ends.
+RANGE_MARGIN = 0.1
+#: Smallest singular value of the flange Jacobian (share of its largest) accepted at q0.
+MIN_JACOBIAN_RATIO = 0.05
+#: Points of the reference period at which the RNEA torque is checked.
+PATH_SAMPLES = 200
+DURATION, SAMPLE_TIME = 10.0, 0.001
+ENCODER_BITS, DELAY_SAMPLES = 16, 1
+UNCERTAINTY = {"payload_mass": [0.0, 1.0], "mass_scale": [0.77, 1.3], "delay_samples": [0, 1],
+               "encoder_bits": ENCODER_BITS}
+#: Search-run length of the tuning (s): shorter than the 10 s scenario to keep a 7-joint arm quick.
+TUNE_DURATION = 2.0
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A sine reference ``q_ref = q0 + amplitude · sin(omega t + π/2)``.
+
+    Attributes
+    ----------
+    amplitude : ndarray, shape (n,), rad (m on a prismatic joint)
+    omega : float, rad/s
+    peak_speed_ratio : ndarray, shape (n,): ``amplitude·omega`` over the velocity limit (0 where none)
+    peak_torque_ratio : ndarray, shape (n,): the largest ``|RNEA|`` along the path over the effort limit
+    notes : list of str
+        How the amplitude and frequency were reduced.
+    """
+
+    amplitude: np.ndarray
+    omega: float
+    peak_speed_ratio: np.ndarray
+    peak_torque_ratio: np.ndarray
+    notes: list[str] = field(default_factory=list)
+
+
+def _finite(x: np.ndarray) -> np.ndarray:
+    return np.isfinite(x) & (x > 0)
+
+
+def _singular_ratios(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """The flange Jacobian's (6×n, world-aligned) singular values at ``q`` over the largest, shape (min(6, n),)."""
+    model = robot.urdf_model
+    data = model.createData()
+    fid = model.getFrameId(robot.flange)
+    J = pin.computeFrameJacobian(model, data, np.asarray(q, float), fid, pin.LOCAL_WORLD_ALIGNED)
+    s = np.linalg.svd(J, compute_uv=False)[: min(J.shape)]
+    return s / s[0] if s[0] > 0 else np.zeros_like(s)
+
+
+def jacobian_ratio(robot: Robot, q: np.ndarray) -> float:
+    """Smallest over largest singular value of the flange's 6×n Jacobian at ``q`` (rad); 0 = singular."""
+    return float(_singular_ratios(robot, q)[-1])
+
+
+def _regularity(robot: Robot, q: np.ndarray) -> float:
+    """Σ log(max(σ_i/σ_1, 1e-9)): rises with each singular direction a nudge removes."""
+    return float(np.sum(np.log(np.maximum(_singular_ratios(robot, q), 1e-9))))
+
+
+def start_pose(robot: Robot) -> tuple[np.ndarray, list[str]]:
+    """A start pose, shape (n,), rad: the middle of each finite range (0 on a continuous joint),
+    nudged by a fifth of the range (0.3 rad where unlimited) on each joint in turn while the flange
+    Jacobian's singular-value ratio is below :data:`MIN_JACOBIAN_RATIO`. Returns it with notes."""
+    lo, hi = robot.lower_limit, robot.upper_limit
+    bounded = np.isfinite(lo) & np.isfinite(hi)
+    q0 = np.where(bounded, 0.5 * (lo + hi), 0.0)
+    notes: list[str] = []
+    ratio, score = jacobian_ratio(robot, q0), _regularity(robot, q0)
+    step = np.where(bounded, np.minimum(0.5, 0.2 * (hi - lo)), 0.5)
+    for _ in range(2 * robot.n):
+        if ratio >= MIN_JACOBIAN_RATIO:
+            break
+        best = None
+        for j in range(robot.n):
+            for sign in (1.0, -1.0):
+                trial = q0.copy()
+                trial[j] += sign * step[j]
+                if bounded[j] and abs(trial[j] - 0.5 * (lo[j] + hi[j])) > 0.3 * (hi[j] - lo[j]):
+                    continue  # stays in the middle 60 % of the range, room for the reference
+                r = _regularity(robot, trial)
+                if r > score and (best is None or r > best[0]):
+                    best = (r, j, sign * step[j], trial)
+        if best is None:
+            break
+        score, j, dq, trial = best
+        r = jacobian_ratio(robot, trial)
+        notes.append(f"joint {j + 1} moved {dq:+.3g} off the middle of its range "
+                     f"(flange Jacobian singular-value ratio {ratio:.3g} -> {r:.3g})")
+        q0, ratio = trial, r
+    if ratio < MIN_JACOBIAN_RATIO:
+        notes.append(f"the flange Jacobian stays near singular at the start pose (ratio {ratio:.3g})")
+    notes.append(f"start pose: flange Jacobian singular-value ratio {ratio:.3g}, "
+                 f"mass-matrix condition number {np.linalg.cond(pin.crba(robot.model, robot.model.createData(), q0)):.3g}")
+    return q0, notes
+
+
+def path_torque(robot: Robot, q0: np.ndarray, amplitude: np.ndarray, omega: float,
+                samples: int = PATH_SAMPLES) -> np.ndarray:
+    """The largest ``|RNEA(q, v, a)|`` per joint, shape (n,), N·m, over one period of the
+    reference ``q0 + amplitude·cos(omega t)`` at ``samples`` points (the nominal model, no payload)."""
+    model = robot.model
+    data = model.createData()
+    peak = np.zeros(robot.n)
+    for t in np.linspace(0.0, 2 * np.pi / omega, samples, endpoint=False):
+        c, s = np.cos(omega * t), np.sin(omega * t)
+        tau = pin.rnea(model, data, q0 + amplitude * c, -amplitude * omega * s, -amplitude * omega ** 2 * c)
+        peak = np.maximum(peak, np.abs(np.asarray(tau)))
+    return peak
+
+
+def sine_reference(robot: Robot, q0: np.ndarray) -> Reference:
+    """Amplitude and frequency of a reference around ``q0`` (rad) within :data:`RANGE_MARGIN` of the
+    position limits, :data:`SPEED_SHARE` of the velocity limits and :data:`TORQUE_SHARE` of the effort
+    limits (RNEA along the path); the frequency, then the amplitude, is cut by 0.8 until it holds.
+
+    Raises
+    ------
+    ValueError
+        The gravity torque at ``q0`` alone is above the torque share of an effort limit.
+    """
+    lo, hi = robot.lower_limit, robot.upper_limit
+    room = np.minimum(q0 - lo, hi - q0) - RANGE_MARGIN * np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+    amp = np.minimum(START_AMPLITUDE, np.maximum(room, 0.0))
+    vlim, elim = robot.velocity_limit, robot.effort_limit
+    vmax = np.where(_finite(vlim), SPEED_SHARE * vlim, np.inf)
+    omega = float(min(START_OMEGA, np.min(np.where(amp > 0, vmax / np.where(amp > 0, amp, 1.0), np.inf))))
+    notes = []
+    if omega < START_OMEGA:
+        notes.append(f"omega {omega:.3g} rad/s (not {START_OMEGA:g}): peak speed ≤ {SPEED_SHARE:.0%} of the velocity limits")
+    tmax = np.where(_finite(elim), TORQUE_SHARE * elim, np.inf)
+    for k in range(60):
+        peak = path_torque(robot, q0, amp, omega)
+        if np.all(peak <= tmax):
+            break
+        if k == 0:
+            grav = np.abs(path_torque(robot, q0, np.zeros_like(amp), 1.0, samples=1))
+            if np.any(grav > tmax):
+                j = int(np.argmax(grav / tmax))
+                raise ValueError(f"joint {j + 1}: gravity torque {grav[j]:.3g} at the start pose is above "
+                                 f"{TORQUE_SHARE:.0%} of its effort limit {elim[j]:.3g}")
+        if omega > 0.5:
+            omega *= 0.8
+        else:
+            amp = amp * 0.8
+    else:
+        raise ValueError("no reference within the effort limits")
+    if k:
+        notes.append(f"reduced to omega {omega:.3g} rad/s, amplitude ≤ {amp.max():.3g}: inverse-dynamics torque "
+                     f"along the path ≤ {TORQUE_SHARE:.0%} of the effort limits ({k} cuts)")
+    speed_ratio = np.where(_finite(vlim), amp * omega / np.where(_finite(vlim), vlim, 1.0), 0.0)
+    torque_ratio = np.where(_finite(elim), peak / np.where(_finite(elim), elim, 1.0), 0.0)
+    return Reference(amp, omega, speed_ratio, torque_ratio, notes)
+
+
+def _floats(x: np.ndarray) -> list[float]:
+    return [float(round(v, 6)) for v in x]
+
+
+#: Natural frequency (rad/s) of the PID's start gains.
+PID_START_WN = 20.0
+
+
+def pid_start(robot: Robot, q0: np.ndarray, wn: float = PID_START_WN) -> dict:
+    """PID start gains from the diagonal of the mass matrix at ``q0``: ``kp = D_jj wn²``,
+    ``kd = 2 D_jj wn``, ``ki = kp wn / 10`` (N·m/rad, N·m·s/rad, N·m/(rad·s)); the search starts there."""
+    d = np.diag(pin.crba(robot.model, robot.model.createData(), np.asarray(q0, float)))
+    return {"type": "pid", "kp": _floats(d * wn ** 2), "ki": _floats(d * wn ** 3 / 10), "kd": _floats(2 * d * wn)}
+
+
+def scenario_dict(robot: Robot, urdf: str, q0: np.ndarray, ref: Reference, name: str,
+                  controlled: Sequence[str] | None = None) -> dict:
+    """The untuned scenario (a TOML-ready dict) for ``robot`` loaded from ``urdf`` (the path as
+    written in the file, relative to it): start at the reference's start ``q0 + amplitude`` at rest."""
+    amp = np.array(_floats(ref.amplitude))
+    offset = np.array(_floats(q0))
+    robot_t: dict = {"urdf": urdf}
+    if controlled:
+        robot_t["controlled"] = list(controlled)
+    robot_t["joints"] = {"torque_limit": "urdf"}
+    return {
+        "name": name,
+        "description": f"{robot.name}: a sine around a mid-range pose, tuned by ladrc init",
+        "duration": DURATION,
+        "sample_time": SAMPLE_TIME,
+        "robot": robot_t,
+        "sensors": {"measure": "link", "encoder_counts": 2 ** ENCODER_BITS, "delay_samples": DELAY_SAMPLES},
+        "initial": {"q": _floats(offset + amp), "v": [0.0] * robot.n},
+        "reference": {"kind": "sine", "offset": _floats(offset), "amplitude": _floats(amp),
+                      "omega": float(round(ref.omega, 6)), "phase": float(np.pi / 2)},
+        "uncertainty": dict(UNCERTAINTY),
+        "controllers": {
+            "LADRC": {"type": "ladrc", "model": "inverse-dynamics", "feedforward": True, "wc": 20.0, "wo_ratio": 5.0},
+            "PID": pid_start(robot, q0),
+        },
+    }
+
+
+@dataclass(frozen=True)
+class InitResult:
+    """What :func:`init_scenario` made.
+
+    Attributes
+    ----------
+    scenario : dict
+        The tuned scenario (TOML-ready, the URDF path relative to the output file).
+    header : list of str
+        The comment lines for the top of the file (commands, how the reference was chosen, the tuning).
+    """
+
+    scenario: dict
+    header: list[str]
+
+
+def init_scenario(urdf: Path, out: Path, controlled: Sequence[str] | None = None, *,
+                  tune_duration: float = TUNE_DURATION, progress=None) -> InitResult:
+    """The scenario for the arm in ``urdf``, written for the file ``out``: start pose, reference,
+    limits, sensor, uncertainty set, and an inverse-dynamics LADRC and a PID tuned by
+    :func:`ladrc.studies.tune.tune` on search runs of ``tune_duration`` s.
+
+    Raises
+    ------
+    InputError
+        The URDF does not load, or ``controlled`` names a joint it does not have.
+    """
+    from ..errors import InputError
+    from ..studies.tune import tune
+    from .build import build
+    from .load import load_scenario_text
+
+    robot = load_urdf(urdf, controlled=controlled)
+    q0, pose_notes = start_pose(robot)
+    try:
+        ref = sine_reference(robot, q0)
+    except ValueError as exc:
+        raise InputError(f"init: {urdf}: {exc}") from None
+    rel = os.path.relpath(Path(urdf).resolve(), Path(out).resolve().parent)
+    data = scenario_dict(robot, Path(rel).as_posix(), q0, ref, Path(out).stem, controlled)
+    from ..escaping import toml_document
+
+    base = Path(out).resolve().parent
+    tuned_lines = []
+    for name in ("LADRC", "PID"):
+        setup = build(load_scenario_text(toml_document(data), str(out), base))
+        res = tune(setup, name, duration=tune_duration, progress=progress)
+        data["controllers"][name] = _gains(res.tuned["controllers"][name], data["controllers"][name])
+        b = res.best_full
+        tuned_lines.append(f"{name}: tuned on {res.duration:g} s search runs ({res.evaluations} runs), "
+                           f"summed rms {b.cost:.3g} rad over {DURATION:g} s, "
+                           f"{'within' if b.feasible else 'NOT within'} the torque and noise limits")
+    header = [
+        f"Scenario for {robot.name} ({robot.n} joints), written by ladrc init from {Path(urdf).name}.",
+        f"Run it:      ladrc run {out.name}",
+        f"Certify it:  ladrc certify {out.name}",
+        f"Export it:   ladrc export-c {out.name} --controller LADRC",
+        *pose_notes,
+        f"reference: q0 + amplitude·cos(omega t), omega {ref.omega:.3g} rad/s; peak speed "
+        f"≤ {ref.peak_speed_ratio.max():.0%} of the velocity limits, inverse-dynamics torque along the path "
+        f"≤ {ref.peak_torque_ratio.max():.0%} of the effort limits (RNEA at {PATH_SAMPLES} points)",
+        *ref.notes,
+        *tuned_lines,
+    ]
+    return InitResult(data, header)
+
+
+def _gains(tuned: dict, start: dict) -> dict:
+    """The tuned controller table restricted to the keys a user sets (the start table's, plus the
+    tuned ones), so that ``b0 = "model"`` stays symbolic."""
+    keys = list(start) + [k for k in ("wo", "xi") if k in tuned and k in start]
+    out = {k: tuned.get(k, start[k]) for k in keys}
+    for k, v in out.items():
+        if isinstance(v, list):
+            out[k] = [float(x) for x in v]
+    return out

@@ -1,0 +1,94 @@
+"""``ladrc init``: a scenario written for a URDF arm loads, keeps its reference inside the limits and runs
+clean; bad input is one line with exit status 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ladrc.cli.main import main
+from ladrc.robot.model import load_urdf
+from ladrc.scenario import build, load_scenario
+from ladrc.scenario.init import SPEED_SHARE, TORQUE_SHARE, path_torque, sine_reference, start_pose
+
+DATA = Path(__file__).parent / "data"
+ARMS = ["ur5_like", "panda", "iiwa"]
+
+
+@pytest.mark.parametrize("arm", ARMS)
+def test_reference_within_limits(arm):
+    """The start pose and the sine stay inside the position limits, under half the velocity limits and
+    (RNEA along the path, checked again here at other points) under half the effort limits."""
+    robot = load_urdf(DATA / f"{arm}.urdf")
+    q0, _ = start_pose(robot)
+    ref = sine_reference(robot, q0)
+    lo, hi = robot.lower_limit, robot.upper_limit
+    assert np.all(q0 - ref.amplitude >= lo) and np.all(q0 + ref.amplitude <= hi)
+    assert np.all(ref.amplitude > 0)
+    v = robot.velocity_limit
+    assert np.all(ref.amplitude * ref.omega <= SPEED_SHARE * v + 1e-12)
+    tau = path_torque(robot, q0, ref.amplitude, ref.omega, samples=333)
+    assert np.all(tau <= 1.02 * TORQUE_SHARE * robot.effort_limit)
+
+
+def _init(tmp_path, arm, *extra) -> Path:
+    out = tmp_path / f"{arm}.toml"
+    assert main(["init", str(DATA / f"{arm}.urdf"), "--out", str(out), *extra]) == 0
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ARMS)
+def test_init_writes_a_scenario_that_runs_clean(tmp_path, arm):
+    out = _init(tmp_path, arm)
+    text = out.read_text()
+    for command in (f"ladrc run {out.name}", f"ladrc certify {out.name}",
+                    f"ladrc export-c {out.name} --controller LADRC"):
+        assert command in text
+    loaded = load_scenario(out)
+    sc = loaded.scenario
+    assert sc.duration == 10 and sc.sample_time == 0.001
+    assert sc.sensors.encoder_counts == 2 ** 16 and sc.sensors.delay_samples == 1
+    assert sc.uncertainty.encoder_bits == 16
+    setup = build(loaded)
+    robot = setup.robot if hasattr(setup, "robot") else None
+    ref = sc.reference
+    amp, off = np.broadcast_to(ref.amplitude, (setup.n,)), np.broadcast_to(ref.offset, (setup.n,))
+    arm_robot = load_urdf(DATA / f"{arm}.urdf")
+    assert np.all(off - amp >= arm_robot.lower_limit) and np.all(off + amp <= arm_robot.upper_limit)
+    assert np.all(amp * ref.omega <= 0.5 * arm_robot.velocity_limit + 1e-9)
+    assert set(setup.controller_specs) == {"LADRC", "PID"}
+    del robot
+    proc = subprocess.run([sys.executable, "-m", "ladrc", "run", str(out), "--out", str(tmp_path / "run"),
+                           "--no-plots"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    warnings = [line for line in proc.stderr.splitlines() if "warning" in line and
+                ("at its limit" in line or "velocity limit" in line)]
+    assert warnings == []
+
+
+def test_init_never_writes_over_the_urdf(tmp_path):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text((DATA / "ur5_like.urdf").read_text())
+    assert main(["init", str(urdf), "--out", str(urdf)]) == 2
+    assert urdf.read_text() == (DATA / "ur5_like.urdf").read_text()
+
+
+def test_bad_urdf_path_is_one_line(tmp_path, capsys):
+    assert main(["init", str(tmp_path / "missing.urdf"), "--out", str(tmp_path / "x.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.urdf" in err[0]
+    assert not (tmp_path / "x.toml").exists()
+
+
+def test_unknown_controlled_joint_is_one_line(tmp_path, capsys):
+    rc = main(["init", str(DATA / "ur5_like.urdf"), "--out", str(tmp_path / "x.toml"),
+               "--controlled", "shoulder_pan_joint,no_such_joint"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no_such_joint" in err[0] and "robot.controlled" in err[0]
+    assert not (tmp_path / "x.toml").exists()

@@ -27,6 +27,8 @@ START_AMPLITUDE, START_OMEGA = 0.3, 2.0
 RANGE_MARGIN = 0.1
 #: Smallest singular value of the flange Jacobian (share of its largest) accepted at q0.
 MIN_JACOBIAN_RATIO = 0.05
+#: Largest :func:`coupling` accepted at q0 (decentralized gains ∝ D_jj stay within 2× their bandwidth).
+MAX_COUPLING = 4.0
 #: Points of the reference period at which the RNEA torque is checked.
 PATH_SAMPLES = 200
 DURATION, SAMPLE_TIME = 10.0, 0.001
@@ -77,9 +79,19 @@ def jacobian_ratio(robot: Robot, q: np.ndarray) -> float:
     return float(_singular_ratios(robot, q)[-1])
 
 
+def coupling(robot: Robot, q: np.ndarray) -> float:
+    """``λ_max(D(q)⁻¹ diag(D(q)))``: how much faster than each joint alone the stiffest joint-space
+    direction of a decentralized loop (gains ∝ ``D_jj``) is, squared; 1 for a decoupled arm. Joints
+    whose axes line up (the Panda's 1 and 3 at ``q2 = 0``) make it large."""
+    D = pin.crba(robot.model, robot.model.createData(), np.asarray(q, float))
+    D = 0.5 * (D + D.T)
+    return float(np.max(np.linalg.eigvals(np.linalg.solve(D, np.diag(np.diag(D)))).real))
+
+
 def _regularity(robot: Robot, q: np.ndarray) -> float:
-    """Σ log(max(σ_i/σ_1, 1e-9)): rises with each singular direction a nudge removes."""
-    return float(np.sum(np.log(np.maximum(_singular_ratios(robot, q), 1e-9))))
+    """Σ log(max(σ_i/σ_1, 1e-9)) − log(coupling): rises with each singular direction a nudge removes
+    and as the joints' inertias decouple."""
+    return float(np.sum(np.log(np.maximum(_singular_ratios(robot, q), 1e-9))) - np.log(coupling(robot, q)))
 
 
 def start_pose(robot: Robot) -> tuple[np.ndarray, list[str]]:
@@ -93,7 +105,7 @@ def start_pose(robot: Robot) -> tuple[np.ndarray, list[str]]:
     ratio, score = jacobian_ratio(robot, q0), _regularity(robot, q0)
     step = np.where(bounded, np.minimum(0.5, 0.2 * (hi - lo)), 0.5)
     for _ in range(2 * robot.n):
-        if ratio >= MIN_JACOBIAN_RATIO:
+        if ratio >= MIN_JACOBIAN_RATIO and coupling(robot, q0) <= MAX_COUPLING:
             break
         best = None
         for j in range(robot.n):
@@ -110,12 +122,14 @@ def start_pose(robot: Robot) -> tuple[np.ndarray, list[str]]:
         score, j, dq, trial = best
         r = jacobian_ratio(robot, trial)
         notes.append(f"joint {j + 1} moved {dq:+.3g} off the middle of its range "
-                     f"(flange Jacobian singular-value ratio {ratio:.3g} -> {r:.3g})")
+                     f"(flange Jacobian singular-value ratio {ratio:.3g} -> {r:.3g}, inertia coupling "
+                     f"{coupling(robot, trial):.3g})")
         q0, ratio = trial, r
     if ratio < MIN_JACOBIAN_RATIO:
         notes.append(f"the flange Jacobian stays near singular at the start pose (ratio {ratio:.3g})")
     notes.append(f"start pose: flange Jacobian singular-value ratio {ratio:.3g}, "
-                 f"mass-matrix condition number {np.linalg.cond(pin.crba(robot.model, robot.model.createData(), q0)):.3g}")
+                 f"mass-matrix condition number {np.linalg.cond(pin.crba(robot.model, robot.model.createData(), q0)):.3g}, "
+                 f"inertia coupling λmax(D⁻¹ diag D) {coupling(robot, q0):.3g}")
     return q0, notes
 
 
@@ -185,11 +199,19 @@ def _floats(x: np.ndarray) -> list[float]:
 PID_START_WN = 20.0
 
 
-def pid_start(robot: Robot, q0: np.ndarray, wn: float = PID_START_WN) -> dict:
-    """PID start gains from the diagonal of the mass matrix at ``q0``: ``kp = D_jj wn²``,
-    ``kd = 2 D_jj wn``, ``ki = kp wn / 10`` (N·m/rad, N·m·s/rad, N·m/(rad·s)); the search starts there."""
+def pid_start(robot: Robot, q0: np.ndarray, wn: float = PID_START_WN, h: float = SAMPLE_TIME,
+              encoder_bits: int = ENCODER_BITS) -> dict:
+    """PID start gains from the diagonal of the mass matrix at ``q0``: ``kp = D_jj w²``, ``kd = 2 D_jj w``,
+    ``ki = kp w / 10`` (N·m/rad, N·m·s/rad, N·m/(rad·s)), ``w = min(wn, w_noise)`` per joint, where
+    ``w_noise`` keeps one encoder count's derivative step ``kd · q_step / h`` at
+    ``tune.DEFAULT_NOISE_SHARE / 2`` of the effort limit (the search's torque-noise bound); the search starts there."""
+    from ..studies.tune import DEFAULT_NOISE_SHARE
+
     d = np.diag(pin.crba(robot.model, robot.model.createData(), np.asarray(q0, float)))
-    return {"type": "pid", "kp": _floats(d * wn ** 2), "ki": _floats(d * wn ** 3 / 10), "kd": _floats(2 * d * wn)}
+    q_step = 2 * np.pi / 2 ** encoder_bits
+    elim = np.where(_finite(robot.effort_limit), robot.effort_limit, np.inf)
+    w = np.minimum(wn, 0.5 * DEFAULT_NOISE_SHARE * elim * h / (q_step * 2 * d))
+    return {"type": "pid", "kp": _floats(d * w ** 2), "ki": _floats(d * w ** 3 / 10), "kd": _floats(2 * d * w)}
 
 
 def scenario_dict(robot: Robot, urdf: str, q0: np.ndarray, ref: Reference, name: str,

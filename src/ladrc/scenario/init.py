@@ -22,7 +22,10 @@ from ..robot.model import Robot, load_urdf
 #: Shares of the URDF limits the reference may use (peak speed, peak inverse-dynamics torque).
 SPEED_SHARE, TORQUE_SHARE = 0.5, 0.5
 #: Start amplitude (rad or m, capped by the range) and frequency (rad/s) of the reference.
-START_AMPLITUDE, START_OMEGA = 0.3, 2.0
+START_AMPLITUDE, START_OMEGA = 0.3, 1.0
+#: Budget (rad) of the summed rms lag that the sensor's delay alone gives on the reference,
+#: ``Σ_j A_j ω d h / √2``: 40 % of ``ladrc certify``'s nominal bound (summed rms ≤ 1e-3 rad).
+LAG_BUDGET = 4e-4
 #: Position margin: the reference keeps this share of each finite range free at both ends.
 RANGE_MARGIN = 0.1
 #: Smallest singular value of the flange Jacobian (share of its largest) accepted at q0.
@@ -35,8 +38,9 @@ DURATION, SAMPLE_TIME = 10.0, 0.001
 ENCODER_BITS, DELAY_SAMPLES = 16, 1
 UNCERTAINTY = {"payload_mass": [0.0, 1.0], "mass_scale": [0.77, 1.3], "delay_samples": [0, 1],
                "encoder_bits": ENCODER_BITS}
-#: Search-run length of the tuning (s): shorter than the 10 s scenario to keep a 7-joint arm quick.
-TUNE_DURATION = 2.0
+#: Search-run length of the tuning (s): ``ladrc tune``'s default cap, half the 10 s scenario (2 s
+#: runs left the Panda's PID at 0.096 rad summed rms over 10 s, 5 s runs at 6.7e-4 rad).
+TUNE_DURATION = 5.0
 
 
 @dataclass(frozen=True)
@@ -166,6 +170,12 @@ def sine_reference(robot: Robot, q0: np.ndarray) -> Reference:
     notes = []
     if omega < START_OMEGA:
         notes.append(f"omega {omega:.3g} rad/s (not {START_OMEGA:g}): peak speed ≤ {SPEED_SHARE:.0%} of the velocity limits")
+    lag = float(np.sum(amp) * omega * DELAY_SAMPLES * SAMPLE_TIME / np.sqrt(2))
+    if lag > LAG_BUDGET:
+        amp = amp * (LAG_BUDGET / lag)
+        notes.append(f"amplitudes cut by {LAG_BUDGET / lag:.3g}: the {DELAY_SAMPLES}-sample delay's lag on the reference "
+                     f"(summed rms Σ A ω h / √2) ≤ {LAG_BUDGET:g} rad, {LAG_BUDGET / 1e-3:.0%} of ladrc certify's "
+                     f"nominal bound 1e-3 rad")
     tmax = np.where(_finite(elim), TORQUE_SHARE * elim, np.inf)
     for k in range(60):
         peak = path_torque(robot, q0, amp, omega)

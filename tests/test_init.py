@@ -55,14 +55,12 @@ def test_init_writes_a_scenario_that_runs_clean(tmp_path, arm):
     assert sc.sensors.encoder_counts == 2 ** 16 and sc.sensors.delay_samples == 1
     assert sc.uncertainty.encoder_bits == 16
     setup = build(loaded)
-    robot = setup.robot if hasattr(setup, "robot") else None
     ref = sc.reference
     amp, off = np.broadcast_to(ref.amplitude, (setup.n,)), np.broadcast_to(ref.offset, (setup.n,))
     arm_robot = load_urdf(DATA / f"{arm}.urdf")
     assert np.all(off - amp >= arm_robot.lower_limit) and np.all(off + amp <= arm_robot.upper_limit)
     assert np.all(amp * ref.omega <= 0.5 * arm_robot.velocity_limit + 1e-9)
     assert set(setup.controller_specs) == {"LADRC", "PID"}
-    del robot
     proc = subprocess.run([sys.executable, "-m", "ladrc", "run", str(out), "--out", str(tmp_path / "run"),
                            "--no-plots"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
@@ -92,3 +90,13 @@ def test_unknown_controlled_joint_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no_such_joint" in err[0] and "robot.controlled" in err[0]
     assert not (tmp_path / "x.toml").exists()
+
+
+@pytest.mark.slow
+def test_init_controlled_joints(tmp_path):
+    """--controlled is written as [robot] controlled and the scenario loads with only those joints."""
+    names = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"]
+    out = _init(tmp_path, "ur5_like", "--controlled", ",".join(names))
+    loaded = load_scenario(out)
+    assert list(loaded.scenario.robot.controlled) == names
+    assert build(loaded).n == 3

@@ -126,7 +126,7 @@ def start_pose(robot: Robot) -> tuple[np.ndarray, list[str]]:
         score, j, dq, trial = best
         r = jacobian_ratio(robot, trial)
         notes.append(f"joint {j + 1} moved {dq:+.3g} off the middle of its range "
-                     f"(flange Jacobian singular-value ratio {ratio:.3g} -> {r:.3g}, inertia coupling "
+                     f"(flange Jacobian singular-value ratio {ratio:.3g} -> {r:.3g}, inertia coupling now "
                      f"{coupling(robot, trial):.3g})")
         q0, ratio = trial, r
     if ratio < MIN_JACOBIAN_RATIO:

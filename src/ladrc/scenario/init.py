@@ -300,10 +300,16 @@ def init_scenario(urdf: Path, out: Path, controlled: Sequence[str] | None = None
         setup = build(load_scenario_text(toml_document(data), str(out), base))
         res = tune(setup, name, duration=tune_duration, progress=progress)
         data["controllers"][name] = _gains(res.tuned["controllers"][name], data["controllers"][name])
-        b = res.best_full
-        tuned_lines.append(f"{name}: tuned on {res.duration:g} s search runs ({res.evaluations} runs), "
-                           f"summed rms {b.cost:.3g} rad over {DURATION:g} s, "
-                           f"{'within' if b.feasible else 'NOT within'} the torque and noise limits")
+        tuned_lines.append(f"{name}: tuned by ladrc tune's search on {res.duration:g} s search runs "
+                           f"({res.evaluations} runs), {'within' if res.best_full.feasible else 'NOT within'} "
+                           f"its torque and torque-noise limits")
+    from .run import run_setup
+
+    final = run_setup(build(load_scenario_text(toml_document(data), str(out), base)), engine="compiled")
+    for name, result in final.items():
+        rms = _rms_sum(result)
+        tuned_lines.append(f"{name}: ladrc run of this file: summed rms error {rms:.4g} rad over {DURATION:g} s"
+                           if np.isfinite(rms) else f"{name}: ladrc run of this file diverged")
     header = [
         f"Scenario for {robot.name} ({robot.n} joints), written by ladrc init from {Path(urdf).name}.",
         f"Run it:      ladrc run {out.name}",
@@ -320,11 +326,16 @@ def init_scenario(urdf: Path, out: Path, controlled: Sequence[str] | None = None
 
 
 def _gains(tuned: dict, start: dict) -> dict:
-    """The tuned controller table restricted to the keys a user sets (the start table's, plus the
-    tuned ones), so that ``b0 = "model"`` stays symbolic."""
-    keys = list(start) + [k for k in ("wo", "xi") if k in tuned and k in start]
-    out = {k: tuned.get(k, start[k]) for k in keys}
-    for k, v in out.items():
-        if isinstance(v, list):
-            out[k] = [float(x) for x in v]
-    return out
+    """The tuned controller table restricted to the start table's keys (an inverse-dynamics LADRC
+    tunes ``wc`` and ``wo_ratio``, a PID ``kp``, ``ki``, ``kd``): the resolved defaults stay out."""
+    out = {k: tuned.get(k, v) for k, v in start.items()}
+    return {k: [float(x) for x in v] if isinstance(v, list) else v for k, v in out.items()}
+
+
+def _rms_sum(result) -> float:
+    """Summed rms tracking error (rad) of a run, ``inf`` when it diverged."""
+    from ..analysis.metrics import compute_metrics
+
+    if result.diverged:
+        return float("inf")
+    return float(np.sum(compute_metrics(result).rms_error))

@@ -13,7 +13,7 @@ import pytest
 from ladrc.cli.main import main
 from ladrc.robot.model import load_urdf
 from ladrc.scenario import build, load_scenario
-from ladrc.scenario.init import SPEED_SHARE, TORQUE_SHARE, path_torque, sine_reference, start_pose
+from ladrc.studies.init import SPEED_SHARE, TORQUE_SHARE, path_torque, sine_reference, start_pose
 
 DATA = Path(__file__).parent / "data"
 ARMS = ["ur5_like", "panda", "iiwa"]

@@ -1,6 +1,6 @@
 """``ladrc init URDF [--out FILE] [--controlled J1,J2,...]``: a working, tuned scenario for an arm.
 
-The scenario is :func:`ladrc.scenario.init.init_scenario`'s; this module checks the paths and writes it.
+The scenario is :func:`ladrc.studies.init.init_scenario`'s; this module checks the paths and writes it.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ def cmd_init(args) -> int:
     from ..errors import InputError
     from ..escaping import toml_comment, toml_document
     from ..files import prepare_output_dir, write_output
-    from ..scenario.init import init_scenario
+    from ..studies.init import init_scenario
 
     t0 = time.perf_counter()
     urdf = Path(args.urdf)

@@ -215,7 +215,7 @@ def pid_start(robot: Robot, q0: np.ndarray, wn: float = PID_START_WN, h: float =
     ``ki = kp w / 10`` (N·m/rad, N·m·s/rad, N·m/(rad·s)), ``w = min(wn, w_noise)`` per joint, where
     ``w_noise`` keeps one encoder count's derivative step ``kd · q_step / h`` at
     ``tune.DEFAULT_NOISE_SHARE / 2`` of the effort limit (the search's torque-noise bound); the search starts there."""
-    from ..studies.tune import DEFAULT_NOISE_SHARE
+    from .tune import DEFAULT_NOISE_SHARE
 
     d = np.diag(pin.crba(robot.model, robot.model.createData(), np.asarray(q0, float)))
     q_step = 2 * np.pi / 2 ** encoder_bits
@@ -280,9 +280,9 @@ def init_scenario(urdf: Path, out: Path, controlled: Sequence[str] | None = None
         The URDF does not load, or ``controlled`` names a joint it does not have.
     """
     from ..errors import InputError
-    from ..studies.tune import tune
-    from .build import build
-    from .load import load_scenario_text
+    from .tune import tune
+    from ..scenario.build import build
+    from ..scenario.load import load_scenario_text
 
     robot = load_urdf(urdf, controlled=controlled)
     q0, pose_notes = start_pose(robot)
@@ -303,7 +303,7 @@ def init_scenario(urdf: Path, out: Path, controlled: Sequence[str] | None = None
         tuned_lines.append(f"{name}: tuned by ladrc tune's search on {res.duration:g} s search runs "
                            f"({res.evaluations} runs), {'within' if res.best_full.feasible else 'NOT within'} "
                            f"its torque and torque-noise limits")
-    from .run import run_setup
+    from ..scenario.run import run_setup
 
     final = run_setup(build(load_scenario_text(toml_document(data), str(out), base)), engine="compiled")
     for name, result in final.items():

@@ -17,6 +17,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from ..controllers.ladrc import DEFAULT_WO_RATIO
 from ..robot.model import Robot, load_urdf
 
 #: Shares of the URDF limits the reference may use (peak speed, peak inverse-dynamics torque).
@@ -246,7 +247,8 @@ def scenario_dict(robot: Robot, urdf: str, q0: np.ndarray, ref: Reference, name:
                       "omega": float(round(ref.omega, 6)), "phase": float(np.pi / 2)},
         "uncertainty": dict(UNCERTAINTY),
         "controllers": {
-            "LADRC": {"type": "ladrc", "model": "inverse-dynamics", "feedforward": True, "wc": 20.0, "wo_ratio": 5.0},
+            "LADRC": {"type": "ladrc", "model": "inverse-dynamics", "feedforward": True, "wc": 20.0,
+                      "wo_ratio": DEFAULT_WO_RATIO},
             "PID": pid_start(robot, q0),
         },
     }

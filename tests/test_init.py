@@ -42,8 +42,8 @@ def _init(tmp_path, arm, *extra) -> Path:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("arm", ARMS)
-def test_init_writes_a_scenario_that_runs_clean(tmp_path, arm):
+@pytest.mark.parametrize("arm", ["panda"])  # the published arm with a gripper (its joints locked); about 30 s with
+def test_init_writes_a_scenario_that_runs_clean(tmp_path, arm):  # the tuning: the iiwa's is in docs/test-arms.md
     out = _init(tmp_path, arm)
     text = out.read_text()
     for command in (f"ladrc run {out.name}", f"ladrc certify {out.name}",

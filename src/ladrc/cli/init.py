@@ -5,7 +5,6 @@ The scenario is :func:`ladrc.studies.init.init_scenario`'s; this module checks t
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 

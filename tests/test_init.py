@@ -42,8 +42,8 @@ def _init(tmp_path, arm, *extra) -> Path:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("arm", ["panda"])  # the published arm with a gripper (its joints locked); about 30 s with
-def test_init_writes_a_scenario_that_runs_clean(tmp_path, arm):  # the tuning: the iiwa's is in docs/test-arms.md
+@pytest.mark.parametrize("arm", ["iiwa"])  # a published 7-joint arm, about 15 s with the tuning (the Panda's,
+def test_init_writes_a_scenario_that_runs_clean(tmp_path, arm):  # 30 s, is measured in docs/test-arms.md)
     out = _init(tmp_path, arm)
     text = out.read_text()
     for command in (f"ladrc run {out.name}", f"ladrc certify {out.name}",
@@ -92,11 +92,18 @@ def test_unknown_controlled_joint_is_one_line(tmp_path, capsys):
     assert not (tmp_path / "x.toml").exists()
 
 
-@pytest.mark.slow
 def test_init_controlled_joints(tmp_path):
-    """--controlled is written as [robot] controlled and the scenario loads with only those joints."""
+    """--controlled is written as [robot] controlled and the scenario loads with only those joints (the
+    untuned scenario init_scenario starts from: the tuning is the end-to-end test's)."""
+    from ladrc.escaping import toml_document
+    from ladrc.studies.init import scenario_dict
+
     names = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"]
-    out = _init(tmp_path, "ur5_like", "--controlled", ",".join(names))
+    urdf = DATA / "ur5_like.urdf"
+    robot = load_urdf(urdf, controlled=names)
+    q0, _ = start_pose(robot)
+    out = tmp_path / "ur5.toml"
+    out.write_text(toml_document(scenario_dict(robot, str(urdf), q0, sine_reference(robot, q0), "ur5", names)))
     loaded = load_scenario(out)
     assert list(loaded.scenario.robot.controlled) == names
     assert build(loaded).n == 3

@@ -37,6 +37,7 @@ from ladrc import build, simulate
 from ladrc.controllers import controller_types, type_named
 from ladrc.errors import InputError
 from ladrc.export import c_module, c_module_for
+from ladrc.export.verify import Recorder
 from ladrc.scenario import load_scenario
 
 CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
@@ -251,27 +252,18 @@ int main(int argc, char **argv)
 """
 
 
-class _Recorder:
-    """Wraps a controller and records exactly what the simulator fed it, and what it returned."""
+class _Recorder(Recorder):
+    """:class:`ladrc.export.verify.Recorder` (what the simulator fed the controller, and its torque),
+    plus the command before the limits and the PID's integral after each sample."""
 
     def __init__(self, inner) -> None:
-        self.inner = inner
-        self.inputs: list[np.ndarray] = []  # (q, q_ref, v_ref, a_ref) per sample
-        self.log_tau: list[np.ndarray] = []
+        super().__init__(inner)
+        self.log_tau = self.tau
         self.log_cmd: list[np.ndarray] = []
         self.log_integral: list[np.ndarray] = []
 
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    def reset(self, q0, v0) -> None:
-        self.q0, self.v0 = np.array(q0, dtype=float), np.array(v0, dtype=float)
-        self.inner.reset(q0, v0)
-
     def update(self, t, q, q_ref, v_ref, a_ref):
-        tau = self.inner.update(t, q, q_ref, v_ref, a_ref)
-        self.inputs.append(np.concatenate([q, q_ref, v_ref, a_ref]).astype(float))
-        self.log_tau.append(np.array(tau, dtype=float))
+        tau = super().update(t, q, q_ref, v_ref, a_ref)
         self.log_cmd.append(self.inner.tau_cmd)
         if hasattr(self.inner, "integral"):
             self.log_integral.append(self.inner.integral)

@@ -142,7 +142,7 @@ def cpu_frequency() -> tuple[float, str]:
     return math.nan, "none"
 
 
-class _Recorder:
+class Recorder:
     """A controller wrapper recording what the simulator fed it and what it returned."""
 
     def __init__(self, inner) -> None:
@@ -195,7 +195,7 @@ def verify_c(setup, name: str, *, seconds: float = VERIFY_SECONDS, passes: int =
     sc = setup.scenario
     h = sc.sample_time
     duration = min(sc.duration, max(h, round(seconds / h) * h))
-    rec = _Recorder(setup.make_controller(name))
+    rec = Recorder(setup.make_controller(name))
     res = simulate(setup.plant, rec, setup.reference, setup.disturbance, setup.q0, setup.v0, duration, h,
                    name=name, sensor=setup.sensor, substeps=sc.simulation.substeps, engine="pinocchio",
                    on_divergence="return", reference_kind=sc.reference.kind, max_speed=sc.simulation.max_speed)

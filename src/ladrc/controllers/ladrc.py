@@ -70,17 +70,27 @@ MODELS: tuple[str, ...] = MODEL_TERMS
 
 
 @numba_subset
-def ladrc_observe(par, h, state, started, y):
-    """The LESO's sample on every joint: predict from the last input (unless ``started`` is False),
-    then correct with the measurement ``y`` (shape (n,), rad). ``state`` (LADRC_STATE, n) in place."""
+def leso_predict(par, h, state, j, r1, r2, r3):
+    """Joint ``j``'s LESO prediction ``z̄ = Φ ẑ(k-1) + Γ u(k-1)`` (module doc), in place: the estimates in
+    the state rows ``r1, r2, r3`` (position rad, velocity rad/s, extended state rad/s²) advance one sample
+    ``h`` (s) with the input in row :data:`U_PREV` through the gains in rows :data:`G1`, :data:`G2`
+    (``Γ = [h² b0 / 2, h b0, 0]``). ``par``: shape (LADRC_PARAMS or more, n); ``state``: (rows, n)."""
     hh = 0.5 * h * h
+    z0 = state[r1, j]
+    z1 = state[r2, j]
+    z2 = state[r3, j]
+    state[r1, j] = ((z0 + h * z1) + hh * z2) + par[G1, j] * state[U_PREV, j]
+    state[r2, j] = (z1 + h * z2) + par[G2, j] * state[U_PREV, j]
+
+
+@numba_subset
+def ladrc_observe(par, h, state, started, y):
+    """The LESO's sample on every joint: predict from the last input (:func:`leso_predict`, unless
+    ``started`` is False), then correct with the measurement ``y`` (shape (n,), rad). ``state``
+    (LADRC_STATE, n) in place."""
     for j in range(y.shape[0]):
         if started:
-            z0 = state[Z1, j]
-            z1 = state[Z2, j]
-            z2 = state[Z3, j]
-            state[Z1, j] = ((z0 + h * z1) + hh * z2) + par[G1, j] * state[U_PREV, j]
-            state[Z2, j] = (z1 + h * z2) + par[G2, j] * state[U_PREV, j]
+            leso_predict(par, h, state, j, Z1, Z2, Z3)
         innov = y[j] - state[Z1, j]
         state[Z1, j] = state[Z1, j] + par[L1, j] * innov
         state[Z2, j] = state[Z2, j] + par[L2, j] * innov
@@ -253,10 +263,16 @@ def leso_gains(wo: np.ndarray, sample_time: float) -> np.ndarray:
         Corrector gains; the error-dynamics poles are ``exp(-ω_o h)`` (triple).
     """
     h = float(sample_time)
-    beta = np.exp(-np.asarray(wo, dtype=float) * h)
+    beta = leso_pole(wo, h)
     return np.array([1.0 - beta**3,
                      1.5 * (1.0 - beta) ** 2 * (1.0 + beta) / h,
                      (1.0 - beta) ** 3 / h**2])
+
+
+def leso_pole(wo: np.ndarray, sample_time: float) -> np.ndarray:
+    """The discrete observer pole ``β = exp(−ω_o h)`` of bandwidths ``wo`` (rad/s, shape (n,)) sampled at
+    ``sample_time`` (s), shape (n,): where :func:`leso_gains` puts the error dynamics' poles."""
+    return np.exp(-np.asarray(wo, dtype=float) * float(sample_time))
 
 
 def leso_matrices(b0: float, sample_time: float) -> tuple[np.ndarray, np.ndarray]:

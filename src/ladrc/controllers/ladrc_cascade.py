@@ -48,7 +48,8 @@ from ._arrays import joint_vector, named_vector, sample_inputs
 from .declaration import ControllerType, SweepKey, Tunable, TuneHooks
 from .ladrc import (ANTI_WINDUP, B0, DEFAULT_WO_RATIO, FEEDFORWARD, G1, G2, KD, KP, L1, L2, L3, LADRC,  # noqa: F401
                     LADRC_PARAMS, LADRC_STATE, LADRC_TYPE, MODEL, SCHEDULED, U_PREV, Z1, Z2, Z3, LadrcSpec, PdGains,
-                    ladrc_law, ladrc_total_disturbance, leso_gains)  # (LADRC's rows: the declaration names them)
+                    ladrc_law, ladrc_total_disturbance, leso_gains,
+                    leso_predict)  # (LADRC's rows: the declaration names them)
 
 #: Rows of the parameter array (shape (CASCADE_PARAMS, n)): LADRC's, then the first LESO's gains.
 F1, F2, F3, CASCADE_PARAMS = LADRC_PARAMS, LADRC_PARAMS + 1, LADRC_PARAMS + 2, LADRC_PARAMS + 3
@@ -63,22 +64,13 @@ DEFAULTS = {"wo_ratio": DEFAULT_WO_RATIO, "cascade_ratio": 10.0, "xi": 1.0, "b0"
 
 @numba_subset
 def cascade_observe(par, h, state, started, y):
-    """Both LESOs' sample on every joint (module doc): predict from the last input (unless ``started`` is
-    False), correct the first with ``y`` (shape (n,), rad), the second with the first's ``ŵ1``.
-    ``state`` (CASCADE_STATE, n) in place."""
-    hh = 0.5 * h * h
+    """Both LESOs' sample on every joint (module doc): predict from the last input
+    (:func:`~.ladrc.leso_predict`, unless ``started`` is False), correct the first with ``y`` (shape (n,),
+    rad), the second with the first's ``ŵ1``. ``state`` (CASCADE_STATE, n) in place."""
     for j in range(y.shape[0]):
-        if started:
-            w0 = state[W1, j]
-            w1 = state[W2, j]
-            w2 = state[W3, j]
-            state[W1, j] = ((w0 + h * w1) + hh * w2) + par[G1, j] * state[U_PREV, j]
-            state[W2, j] = (w1 + h * w2) + par[G2, j] * state[U_PREV, j]
-            z0 = state[Z1, j]
-            z1 = state[Z2, j]
-            z2 = state[Z3, j]
-            state[Z1, j] = ((z0 + h * z1) + hh * z2) + par[G1, j] * state[U_PREV, j]
-            state[Z2, j] = (z1 + h * z2) + par[G2, j] * state[U_PREV, j]
+        if started:  # both from the same input (LADRC's rows G1, G2, U_PREV)
+            leso_predict(par, h, state, j, W1, W2, W3)
+            leso_predict(par, h, state, j, Z1, Z2, Z3)
         innov = y[j] - state[W1, j]
         state[W1, j] = state[W1, j] + par[F1, j] * innov
         state[W2, j] = state[W2, j] + par[F2, j] * innov

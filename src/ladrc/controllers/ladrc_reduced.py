@@ -34,7 +34,7 @@ import numpy as np
 from .declaration import ControllerType, TuneHooks
 from .ladrc import (ANTI_WINDUP, B0, FEEDFORWARD, G1, G2, KD, KP, L1, L2, L3, LADRC, LADRC_TYPE, MODEL,  # noqa: F401
                     SCHEDULED, U_PREV, Z1, Z2, Z3, PdGains, ladrc_sample,
-                    ladrc_total_disturbance)  # (LADRC's rows: the declaration names them)
+                    ladrc_total_disturbance, leso_pole)  # (LADRC's rows: the declaration names them)
 from .ladrc_cascade import (DEFAULTS as _CASCADE_DEFAULTS, PlainLadrcSpec, plain_ladrc_arguments, plain_tune_apply,
                             plain_tune_seed, plain_tune_start)
 
@@ -43,22 +43,12 @@ DEFAULTS = {k: v for k, v in _CASCADE_DEFAULTS.items() if k != "cascade_ratio"}
 
 
 def reduced_leso_gains(wo: np.ndarray, sample_time: float) -> np.ndarray:
-    """The reduced-order LESO's gains in LADRC's rows (module doc).
-
-    Parameters
-    ----------
-    wo : ndarray, shape (n,), rad/s
-        Observer bandwidths ``ω_o``.
-    sample_time : float, s
-
-    Returns
-    -------
-    L : ndarray, shape (3, n)
-        ``[1, (1 − β)(3 + β)/(2h), (1 − β)²/h²]`` with ``β = exp(−ω_o h)``: the velocity and disturbance
-        estimates' error poles both at ``β``, the position's at 0.
-    """
+    """The reduced-order LESO's gains in LADRC's rows (module doc), for the bandwidths ``wo`` (rad/s, shape
+    (n,)) at ``sample_time`` (s), as :func:`~.ladrc.leso_gains` gives the full LESO's: shape (3, n),
+    ``[1, (1 − β)(3 + β)/(2h), (1 − β)²/h²]`` with ``β`` :func:`~.ladrc.leso_pole`, so that the velocity and
+    disturbance estimates' error poles are both at ``β`` and the position's at 0."""
     h = float(sample_time)
-    beta = np.exp(-np.asarray(wo, dtype=float) * h)
+    beta = leso_pole(wo, h)
     return np.array([np.ones_like(beta), (1.0 - beta) * (3.0 + beta) / (2.0 * h), (1.0 - beta) ** 2 / h**2])
 
 

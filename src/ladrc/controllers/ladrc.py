@@ -399,12 +399,9 @@ class LADRC:
         """The controller of a scenario's ``[controllers.NAME] type = "ladrc"`` table (its fields:
         ``wc, wo | wo_ratio, xi, feedforward, anti_windup, pd_gains``), ``b0`` resolved by the caller;
         errors name ``where.field``."""
-        vec = lambda key, value: _named_vector(value, n, f"{where}.{key}", positive=True)  # noqa: E731
-        return cls(sample_time, vec("wc", spec.wc), b0, wo=None if spec.wo is None else vec("wo", spec.wo),
-                   wo_ratio=None if spec.wo_ratio is None else vec("wo_ratio", spec.wo_ratio),
-                   xi=vec("xi", spec.xi), feedforward=spec.feedforward, torque_limit=torque_limit,
-                   torque_rate_limit=torque_rate_limit, anti_windup=spec.anti_windup, pd_gains=spec.pd_gains,
-                   model=spec.model, nominal=nominal, scheduled_b0=spec.b0 == "scheduled")
+        return cls(sample_time, b0=b0, torque_limit=torque_limit, torque_rate_limit=torque_rate_limit,
+                   model=spec.model, nominal=nominal, scheduled_b0=spec.b0 == "scheduled",
+                   **plain_ladrc_arguments(spec, n, where))
 
     @property
     def n(self) -> int:
@@ -572,6 +569,71 @@ class LadrcSpec(_Strict):
                     what = "wo = wo_ratio·wc = " if key == "wo_ratio" else ""
                     raise ValueError(f"{where}.{key}: {what}{x:g} rad/s is too large: the gains (wc², 2·xi·wc, "
                                      f"wo²) overflow")
+
+
+# LADRC without a model of the arm: the table and tuning hooks of its variants (the cascade,
+# controllers/ladrc_cascade.py, and the reduced-order observer, controllers/ladrc_reduced.py)
+
+#: Every optional key of a :class:`PlainLadrcSpec` table: :data:`DEFAULTS` but the model's.
+PLAIN_DEFAULTS = {k: v for k, v in DEFAULTS.items() if k not in ("model", "model_mass_scale")}
+
+#: A model-free table's ``b0``: ``"model"`` (``[D(q0)⁻¹]_jj``) or numbers (1/(kg·m²)).
+PlainB0 = Annotated[object, PlainValidator(_keyword_or_vec("model", False)), PlainSerializer(lambda v: v)]
+
+
+class PlainLadrcSpec(_Strict):
+    """The keys of a decentralized LADRC table without a model of the arm (``model = "none"``, constant
+    ``b0``), as :class:`LadrcSpec`'s (defaults: :data:`PLAIN_DEFAULTS`): the table of a LADRC variant
+    (``controllers/ladrc_cascade.py``, ``controllers/ladrc_reduced.py``), which adds ``type`` and its own keys."""
+
+    wc: Vec
+    wo: Vec | None = None
+    wo_ratio: Vec | None = None  # PLAIN_DEFAULTS["wo_ratio"] when wo is not given either
+    xi: Vec = PLAIN_DEFAULTS["xi"]
+    b0: PlainB0 = PLAIN_DEFAULTS["b0"]
+    feedforward: bool = PLAIN_DEFAULTS["feedforward"]
+    anti_windup: bool = PLAIN_DEFAULTS["anti_windup"]
+    pd_gains: PdGains = PLAIN_DEFAULTS["pd_gains"]
+
+    @model_validator(mode="after")
+    def _one_wo(self) -> "PlainLadrcSpec":
+        if self.wo is not None and self.wo_ratio is not None:
+            raise ValueError("give either wo or wo_ratio, not both")
+        return self
+
+    def check(self, where: str) -> None:
+        """:meth:`LadrcSpec.check` (the gains stay finite)."""
+        LadrcSpec.check(self, where)
+
+
+def plain_ladrc_arguments(spec: PlainLadrcSpec | LadrcSpec, n: int, where: str) -> dict:
+    """The :class:`LADRC` keyword arguments of the keys every LADRC table has (``wc, wo | wo_ratio, xi,
+    feedforward, anti_windup, pd_gains``; :class:`PlainLadrcSpec`'s) for ``n`` joints; errors name
+    ``where.key``."""
+    vec = lambda key, value: _named_vector(value, n, f"{where}.{key}", positive=True)  # noqa: E731
+    return {"wc": vec("wc", spec.wc), "wo": None if spec.wo is None else vec("wo", spec.wo),
+            "wo_ratio": None if spec.wo_ratio is None else vec("wo_ratio", spec.wo_ratio), "xi": vec("xi", spec.xi),
+            "feedforward": spec.feedforward, "anti_windup": spec.anti_windup, "pd_gains": spec.pd_gains}
+
+
+def plain_tune_start(ctrl: LADRC) -> dict[str, np.ndarray]:
+    """``wc``, ``wo_ratio = ω_o/ω_c`` and ``b0_scale = 1`` of a built controller, shape (n,) each."""
+    return {"wc": np.array(ctrl.wc), "wo_ratio": np.array(ctrl.wo) / np.array(ctrl.wc), "b0_scale": np.ones(ctrl.n)}
+
+
+def plain_tune_apply(spec: PlainLadrcSpec, params: dict) -> tuple[dict, np.ndarray | None]:
+    """Tuned values back into the table (every key of ``params`` but ``b0_scale``, with ``wo`` cleared) and the
+    factor on the resolved ``b0``."""
+    update = {k: [float(x) for x in v] for k, v in params.items() if k != "b0_scale"}
+    factor = np.asarray(params["b0_scale"], dtype=float) if "b0_scale" in params else None
+    return {**update, "wo": None}, factor
+
+
+def plain_tune_seed(spec: PlainLadrcSpec, d: np.ndarray, b0_ratio: np.ndarray | None, w: float) -> dict:
+    """``wc = ω`` (``w``, rad/s), ``wo_ratio`` the default, ``b0`` back to the model's ``[D(q0)⁻¹]_jj``."""
+    n = d.size
+    return {"wc": np.full(n, w), "wo_ratio": np.full(n, DEFAULT_WO_RATIO),
+            "b0_scale": np.asarray(b0_ratio, dtype=float)}
 
 
 def _wo_ratio_of(table: dict, n: int) -> list[float]:

@@ -36,20 +36,19 @@ Arrays: the parameter and state arrays are LADRC's (rows :data:`~.ladrc.L1` .. :
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Literal
 
 import numpy as np
-from pydantic import PlainSerializer, PlainValidator, model_validator
 
-from .._fields import Vec, _keyword_or_vec, _Strict, _values
+from .._fields import Vec, _values
 from .._subset import numba_subset
 from ..errors import InputError
 from ._arrays import joint_vector, named_vector, sample_inputs
 from .declaration import ControllerType, SweepKey, Tunable, TuneHooks
-from .ladrc import (ANTI_WINDUP, B0, DEFAULT_WO_RATIO, FEEDFORWARD, G1, G2, KD, KP, L1, L2, L3, LADRC,  # noqa: F401
-                    LADRC_PARAMS, LADRC_STATE, LADRC_TYPE, MODEL, SCHEDULED, U_PREV, Z1, Z2, Z3, LadrcSpec, PdGains,
-                    ladrc_law, ladrc_total_disturbance, leso_gains,
-                    leso_predict)  # (LADRC's rows: the declaration names them)
+from .ladrc import (ANTI_WINDUP, B0, FEEDFORWARD, G1, G2, KD, KP, L1, L2, L3, LADRC, LADRC_PARAMS,  # noqa: F401
+                    LADRC_STATE, LADRC_TYPE, MODEL, PLAIN_DEFAULTS, SCHEDULED, U_PREV, Z1, Z2, Z3, PdGains,
+                    PlainLadrcSpec, ladrc_law, ladrc_total_disturbance, leso_gains, leso_predict, plain_ladrc_arguments,
+                    plain_tune_apply, plain_tune_seed, plain_tune_start)  # (LADRC's rows: the declaration names them)
 
 #: Rows of the parameter array (shape (CASCADE_PARAMS, n)): LADRC's, then the first LESO's gains.
 F1, F2, F3, CASCADE_PARAMS = LADRC_PARAMS, LADRC_PARAMS + 1, LADRC_PARAMS + 2, LADRC_PARAMS + 3
@@ -58,8 +57,7 @@ F1, F2, F3, CASCADE_PARAMS = LADRC_PARAMS, LADRC_PARAMS + 1, LADRC_PARAMS + 2, L
 W1, W2, W3, CASCADE_STATE = LADRC_STATE, LADRC_STATE + 1, LADRC_STATE + 2, LADRC_STATE + 3
 
 #: Every optional key of a ``type = "ladrc-cascade"`` table (``wo_ratio`` when ``wo`` is not given).
-DEFAULTS = {"wo_ratio": DEFAULT_WO_RATIO, "cascade_ratio": 10.0, "xi": 1.0, "b0": "model", "feedforward": False,
-            "anti_windup": True, "pd_gains": "paper"}
+DEFAULTS = {**PLAIN_DEFAULTS, "cascade_ratio": 10.0}
 
 
 @numba_subset
@@ -87,24 +85,10 @@ def cascade_sample(par, limits, limited, h, state, started, y, q_ref, v_ref, a_r
     """One sample of the cascade LADRC on every joint: :func:`cascade_observe`, then LADRC's law
     (:func:`~.ladrc.ladrc_law`, ``model = "none"``). The registered sample function.
 
-    Parameters
-    ----------
-    par : ndarray, shape (CASCADE_PARAMS, n)
-        Rows :data:`~.ladrc.L1` .. :data:`~.ladrc.SCHEDULED` (LADRC's, the second LESO's gains), :data:`F1` ..
-        :data:`F3` (the first's).
-    limits : ndarray, shape (2, n)
-        :func:`~.limits.limit_torque`'s array; used when ``limited``.
-    h : float, s
-    state : ndarray, shape (CASCADE_STATE, n)
-        Updated in place (rows :data:`Z1` .. :data:`U_PREV`, :data:`W1` .. :data:`W3`).
-    started : bool
-        False at the first sample after a reset (no prediction).
-    y, q_ref, v_ref, a_ref : ndarray, shape (n,)
-        Measured angle (rad), reference angle, velocity and acceleration.
-    tau : ndarray, shape (n,), N·m
-        In: the torque applied at the previous sample; out: this sample's.
-    tau_cmd : ndarray, shape (n,), N·m
-        Out: the law's command before the limits.
+    Arguments as :func:`~.ladrc.ladrc_sample`'s, but ``par``, shape (CASCADE_PARAMS, n): rows
+    :data:`~.ladrc.L1` .. :data:`~.ladrc.SCHEDULED` (LADRC's, the second LESO's gains), :data:`F1` ..
+    :data:`F3` (the first's); ``state``, shape (CASCADE_STATE, n), updated in place: rows :data:`Z1` ..
+    :data:`U_PREV`, :data:`W1` .. :data:`W3`.
     """
     cascade_observe(par, h, state, started, y)
     ladrc_law(par, limits, limited, h, state, q_ref, v_ref, a_ref, y, limits, tau, tau_cmd)
@@ -193,34 +177,6 @@ class LadrcCascade(LADRC):
 # The declaration: the scenario table, and what every tool reads (ladrc.controllers.declaration)
 # ----------------------------------------------------------------------------------------------
 
-#: A model-free table's ``b0``: ``"model"`` (``[D(q0)⁻¹]_jj``) or numbers (1/(kg·m²)).
-PlainB0 = Annotated[object, PlainValidator(_keyword_or_vec("model", False)), PlainSerializer(lambda v: v)]
-
-
-class PlainLadrcSpec(_Strict):
-    """The keys of a decentralized LADRC table without a model of the arm (``model = "none"``, constant
-    ``b0``), as :class:`~.ladrc.LadrcSpec`'s; a type's table adds ``type`` and its own keys."""
-
-    wc: Vec
-    wo: Vec | None = None
-    wo_ratio: Vec | None = None  # DEFAULTS["wo_ratio"] when wo is not given either
-    xi: Vec = DEFAULTS["xi"]
-    b0: PlainB0 = DEFAULTS["b0"]
-    feedforward: bool = DEFAULTS["feedforward"]
-    anti_windup: bool = DEFAULTS["anti_windup"]
-    pd_gains: PdGains = DEFAULTS["pd_gains"]
-
-    @model_validator(mode="after")
-    def _one_wo(self) -> "PlainLadrcSpec":
-        if self.wo is not None and self.wo_ratio is not None:
-            raise ValueError("give either wo or wo_ratio, not both")
-        return self
-
-    def check(self, where: str) -> None:
-        """:meth:`LadrcSpec.check <ladrc.controllers.ladrc.LadrcSpec.check>` (the gains stay finite)."""
-        LadrcSpec.check(self, where)
-
-
 class LadrcCascadeSpec(PlainLadrcSpec):
     """``[controllers.NAME]`` with ``type = "ladrc-cascade"`` (defaults: :data:`DEFAULTS`)."""
 
@@ -239,35 +195,6 @@ class LadrcCascadeSpec(PlainLadrcSpec):
             if not (1.0 <= x and math.isfinite(x)):
                 raise ValueError(f"{where}.cascade_ratio: expected a number >= 1 (ω_o1 = ω_o / cascade_ratio, the "
                                  f"first LESO the slower), got {x:g}")
-
-
-def plain_ladrc_arguments(spec: PlainLadrcSpec, n: int, where: str) -> dict:
-    """The :class:`~.ladrc.LADRC` keyword arguments of a :class:`PlainLadrcSpec` table (``wc, wo | wo_ratio,
-    xi, feedforward, anti_windup, pd_gains``) for ``n`` joints; errors name ``where.key``."""
-    vec = lambda key, value: named_vector(value, n, f"{where}.{key}", positive=True)  # noqa: E731
-    return {"wc": vec("wc", spec.wc), "wo": None if spec.wo is None else vec("wo", spec.wo),
-            "wo_ratio": None if spec.wo_ratio is None else vec("wo_ratio", spec.wo_ratio), "xi": vec("xi", spec.xi),
-            "feedforward": spec.feedforward, "anti_windup": spec.anti_windup, "pd_gains": spec.pd_gains}
-
-
-def plain_tune_start(ctrl: LADRC) -> dict[str, np.ndarray]:
-    """``wc``, ``wo_ratio = ω_o/ω_c`` and ``b0_scale = 1`` of a built controller, shape (n,) each."""
-    return {"wc": np.array(ctrl.wc), "wo_ratio": np.array(ctrl.wo) / np.array(ctrl.wc), "b0_scale": np.ones(ctrl.n)}
-
-
-def plain_tune_apply(spec: PlainLadrcSpec, params: dict) -> tuple[dict, np.ndarray | None]:
-    """Tuned values back into the table (every key of ``params`` but ``b0_scale``, with ``wo`` cleared) and the
-    factor on the resolved ``b0``."""
-    update = {k: [float(x) for x in v] for k, v in params.items() if k != "b0_scale"}
-    factor = np.asarray(params["b0_scale"], dtype=float) if "b0_scale" in params else None
-    return {**update, "wo": None}, factor
-
-
-def plain_tune_seed(spec: PlainLadrcSpec, d: np.ndarray, b0_ratio: np.ndarray | None, w: float) -> dict:
-    """``wc = ω`` (``w``, rad/s), ``wo_ratio`` the default, ``b0`` back to the model's ``[D(q0)⁻¹]_jj``."""
-    n = d.size
-    return {"wc": np.full(n, w), "wo_ratio": np.full(n, DEFAULT_WO_RATIO),
-            "b0_scale": np.asarray(b0_ratio, dtype=float)}
 
 
 def _tune_start(ctrl: LadrcCascade) -> dict[str, np.ndarray]:

@@ -33,13 +33,12 @@ import numpy as np
 
 from .declaration import ControllerType, TuneHooks
 from .ladrc import (ANTI_WINDUP, B0, FEEDFORWARD, G1, G2, KD, KP, L1, L2, L3, LADRC, LADRC_TYPE, MODEL,  # noqa: F401
-                    SCHEDULED, U_PREV, Z1, Z2, Z3, PdGains, ladrc_sample,
-                    ladrc_total_disturbance, leso_pole)  # (LADRC's rows: the declaration names them)
-from .ladrc_cascade import (DEFAULTS as _CASCADE_DEFAULTS, PlainLadrcSpec, plain_ladrc_arguments, plain_tune_apply,
-                            plain_tune_seed, plain_tune_start)
+                    PLAIN_DEFAULTS, SCHEDULED, U_PREV, Z1, Z2, Z3, PdGains, PlainLadrcSpec, ladrc_sample,
+                    ladrc_total_disturbance, leso_pole, plain_ladrc_arguments, plain_tune_apply, plain_tune_seed,
+                    plain_tune_start)  # (LADRC's rows: the declaration names them)
 
 #: Every optional key of a ``type = "ladrc-reduced"`` table (``wo_ratio`` when ``wo`` is not given).
-DEFAULTS = {k: v for k, v in _CASCADE_DEFAULTS.items() if k != "cascade_ratio"}
+DEFAULTS = dict(PLAIN_DEFAULTS)
 
 
 def reduced_leso_gains(wo: np.ndarray, sample_time: float) -> np.ndarray:

@@ -100,10 +100,14 @@ def test_the_default_wo_ratio_is_written_once():
 # --------------------------------------------------------------------------- no branch on the type
 
 #: What counts as a branch on a controller type: a class test, a string compare with a type's name,
-#: the observer flag standing for "is LADRC", attribute probes of a controller or its table (``getattr`` /
-#: ``hasattr`` on any other object is not a type test), the kernel codes.
+#: the observer flag standing for "is LADRC", attribute probes of a controller or its table (``getattr``,
+#: ``hasattr``, ``vars(ctrl).get`` / ``vars(ctrl)[...]``; on any other object they are not type tests), a
+#: type's row looked up by a literal name (``rows.index("B0")``: the rows a tool needs are declared), the
+#: kernel codes.
 BRANCH = re.compile(r"isinstance\([^)]*\b(LADRC|PID|LadrcSpec|PidSpec)\b|[!=]= *[\"'](ladrc|pid)[\"']|\.observer\b"
-                    r"|\b(getattr|hasattr)\((controller|ctrl|spec|self\.controller)\b|\b(LADRC|PID)_CODE\b")
+                    r"|\b(getattr|hasattr)\((controller|ctrl|spec|self\.controller)\b|\b(LADRC|PID)_CODE\b"
+                    r"|\bvars\((controller|ctrl|spec|self\.controller)\)(\.get\(|\[)"
+                    r"|\.index\([\"'][A-Z][A-Z0-9_]*[\"']\)")
 
 _PROTOCOL = "the reference engine also runs unregistered controllers (the Controller protocol): a probe of it"
 
@@ -132,6 +136,19 @@ def branch_sites() -> Counter:
     return sites
 
 
+@pytest.mark.parametrize("line", [
+    'scheduled = bool(vars(ctrl).get("scheduled_b0", False))',
+    'par[rows.index("B0")], par[rows.index("G1")] = b0, 0.5 * h * h * b0',
+    'if hasattr(ctrl, "scheduled_b0"):',
+    'if isinstance(controller, LADRC):',
+    'if spec.type == "pid":',
+])
+def test_the_grep_sees_a_branch_on_a_type(line):
+    """:data:`BRANCH` matches each way a tool has named a type (the probe's scheduled ``b0`` read by LADRC's
+    attribute and rows among them), so the search below can fail for them."""
+    assert BRANCH.search(line), line
+
+
 def test_no_branch_on_a_controller_type_outside_the_declarations():
     sites = branch_sites()
     new = sorted(f"{f}: {line}" for (f, line) in sites if (f, line) not in ALLOWED)
@@ -154,3 +171,22 @@ def test_the_budget_counts_the_columns_each_type_logs():
     for s in (short, dc.replace(short, torque_limit=np.full(short.n, 1e3))):
         for name, res in run_setup(s, engine="pinocchio").items():
             assert log_columns(s, name) == len(res.columns()[0]), name
+
+
+@pytest.mark.parametrize("ctype", [t for t in controller_types() if t.has_b0], ids=lambda t: t.name)
+def test_a_negative_b0_names_the_controller_s_field(ctype: ControllerType):
+    """A resolved ``b0`` the class refuses (``b0_scale = -1`` from ``tune``, a sweep or the studio) is one
+    line naming ``controllers.NAME.b0`` and the values, whatever the type."""
+    import dataclasses as dc
+
+    from ladrc.errors import ScenarioError
+    from ladrc.scenario import build
+    from ladrc.scenario.load import load_scenario_text
+
+    table = "".join(f"{k} = {v!r}\n" for k, v in {"type": ctype.name, **ctype.example}.items()).replace("'", '"')
+    text = ('name = "b0"\nduration = 0.01\nsample_time = 0.001\n[robot]\nmodel = "paper-arm"\n'
+            '[reference]\nkind = "step"\nvalue = 0.1\n[controllers.C]\n' + table)
+    setup = build(load_scenario_text(text, "<test>", Path.cwd()))
+    bad = dc.replace(setup, b0={"C": -np.asarray(setup.b0["C"])})
+    with pytest.raises(ScenarioError, match=r"^controllers\.C\.b0: values must be > 0, got \[-"):
+        bad.make_controller("C")

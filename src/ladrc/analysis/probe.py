@@ -26,8 +26,10 @@ What the probe copy changes, in a stated way:
   ``τ = k + D a`` with ``D = D̂(q*)`` frozen and ``∂k/∂q = ∂RNEÂ/∂q``, ``∂k/∂v = ∂RNEÂ/∂v + F̂_v`` at
   ``(q*, v*, a*)`` (``computeRNEADerivatives``; ``∂RNEÂ/∂q`` holds ``∂D̂/∂q a*``), ``a* = D̂⁻¹(τ* − n̂(q*,
   v*) − F̂_v v*)`` the commanded acceleration that gives the operating torque.
-* **scheduled ``b0``** (``b0_j = [D̂(q)⁻¹]_jj`` every sample): frozen at ``b0(q*)`` in the copy's
-  parameters; the schedule's slope enters the output only, ``δτ += −(τ* − k*)_j/b0_j ∂b0_j/∂q δy``
+* **scheduled ``b0``** (``b0_j = [D̂(q)⁻¹]_jj`` every sample: the type's declared
+  :attr:`~ladrc.controllers.declaration.ModelStages.schedule`, flagged in its parameter row
+  :attr:`~ladrc.controllers.declaration.ModelStages.scheduled`): frozen at ``b0(q*)`` in the copy's
+  parameters (the declared schedule run once on ``D̂(q*)``, the flag cleared); the schedule's slope enters the output only, ``δτ += −(τ* − k*)_j/b0_j ∂b0_j/∂q δy``
   (``computeABADerivatives``, :func:`b0_schedule`; the observer's prediction input ``b0 τ`` is the
   commanded acceleration whatever ``b0`` is, so it has no slope term). With ``model = "inverse-dynamics"``
   the torque does not read ``b0`` and the observer's input ``b0 a`` has a slope ``a* ∂b0/∂q`` that is
@@ -206,7 +208,9 @@ def probe_controller(ctrl, q: np.ndarray, v: np.ndarray, tau: np.ndarray, decent
     n = ctrl.n
     c = _probe_copy(ctrl)
     model = ctrl.model
-    scheduled = bool(vars(ctrl).get("scheduled_b0", False))  # LADRC's b0 = "scheduled" (module doc)
+    stages = entry.model_stages  # a scheduled gain: the declared schedule, its flag row set (module doc)
+    flag = entry.param_rows.index(stages.scheduled) if stages is not None else None
+    scheduled = flag is not None and ctrl.params[flag, 0] != 0.0
     k_star = np.zeros(n)
     if model != "none":
         if decentralized:
@@ -217,14 +221,15 @@ def probe_controller(ctrl, q: np.ndarray, v: np.ndarray, tau: np.ndarray, decent
     slope = np.zeros((n, n))
     if scheduled:
         par = np.array(ctrl.params, dtype=float)
+        par[flag] = 0.0  # the copy keeps the gain it is given
         if not decentralized:
-            b0, slope = b0_schedule(ctrl, q, tau, k_star)
+            from ..robot.dynamics import mass_matrix
+
+            _, slope = b0_schedule(ctrl, q, tau, k_star)
             if model == "inverse-dynamics":  # τ does not read b0; its slope on the observer's input is left out
                 slope = np.zeros((n, n))
-            h = ctrl.sample_time
-            rows = entry.param_rows
-            par[rows.index("B0")], par[rows.index("G1")], par[rows.index("G2")] = b0, 0.5 * h * h * b0, h * b0
-        c.params, c.scheduled_b0 = par, False
+            stages.schedule(par, ctrl.sample_time, mass_matrix(ctrl.nominal, q), np.empty((n + 1, n)))
+        c.params = par
     c.reset(q, v)
     shape = c._state.shape
     u0 = np.concatenate([q, q, v, np.zeros(n)] if references else [q])

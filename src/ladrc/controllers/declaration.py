@@ -158,13 +158,17 @@ class ModelStages:
         ``law(par, limits, limited, h, state, q_ref, v_ref, a_ref, k, D, tau, tau_cmd)``: the law with the
         model torque ``k`` (n,), N·m, and ``D̂(q)`` (n, n), kg·m².
     schedule : callable
-        ``schedule(par, h, D, scratch)``: the gains from ``D̂(q)`` into ``par`` (``scratch``: (n + 1, n)).
+        ``schedule(par, h, D, scratch)``: the gains from ``D̂(q)`` into ``par`` (``scratch``: (n + 1, n)): an
+        input gain ``b0_j = [D̂(q)⁻¹]_jj`` that divides the law's command (what ``analyze`` linearizes,
+        ``analysis/probe.py``: the schedule run once at the operating point, and its slope).
     velocity : str
         The state row the model terms take as the velocity (LADRC: ``"Z2"``).
     mode : str
         The parameter row holding the model terms' code (:data:`MODEL_NONE` ...; row 0's column is read).
     scheduled : str
-        The parameter row of the schedule flag (1.0: scheduled).
+        The parameter row of the schedule flag (1.0: scheduled). The class's ``update`` schedules exactly
+        when this row of its ``params`` is not 0, as the kernels do, so a copy with the row cleared keeps the
+        gains it is given (the analysis freezes them so).
     """
 
     observe: Callable

@@ -355,9 +355,6 @@ class LADRC:
             raise InputError(f"{what} needs the nominal model of the arm (a Robot with {n} joints)")
         if scheduled_b0 and model == "inverse-dynamics":
             raise InputError("b0: 'scheduled' is for model = 'none' or 'gravity' (inverse dynamics has unit gain)")
-        #: ``b0 = "scheduled"``: ``b0_j = [D̂(q)⁻¹]_jj`` at the measured ``q`` every sample (``b0`` is then
-        #: the initial gain; the current one is ``params[B0]`` of a working copy, see :attr:`b0_now`).
-        self.scheduled_b0 = bool(scheduled_b0)
         #: The law: "none" (the paper's), "gravity" or "inverse-dynamics" (module doc).
         self.model: Model = model
         #: The controller's nominal model (a :class:`~ladrc.robot.Robot`), or None with ``model = "none"``.
@@ -380,7 +377,7 @@ class LADRC:
         par[FEEDFORWARD] = float(self.feedforward)
         par[ANTI_WINDUP] = float(self.anti_windup)
         par[MODEL] = float(MODELS.index(model))
-        par[SCHEDULED] = float(self.scheduled_b0)
+        par[SCHEDULED] = float(bool(scheduled_b0))
         par.setflags(write=False)
         self._par = par.copy()  # the working copy the scheduled gain is written into
         #: Parameter array of :func:`ladrc_sample`, shape (LADRC_PARAMS, n) (read-only).
@@ -498,6 +495,13 @@ class LADRC:
         if self.model == "gravity":
             return gravity_torque(m, q) + m.viscous_friction * v, np.zeros((self.n, self.n))
         return nonlinear_effects(m, q, v) + m.viscous_friction * v, mass_matrix(m, q)
+
+    @property
+    def scheduled_b0(self) -> bool:
+        """``b0 = "scheduled"``: ``b0_j = [D̂(q)⁻¹]_jj`` at the measured ``q`` every sample (``b0`` is then the
+        initial gain; the current one is ``params[B0]`` of a working copy, see :attr:`b0_now`). Read from
+        :attr:`params`' row :data:`SCHEDULED`, as the kernels read it (declared as the model stages' flag)."""
+        return bool(self.params[SCHEDULED, 0] != 0.0)
 
     @property
     def working_params(self) -> np.ndarray:

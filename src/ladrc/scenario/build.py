@@ -84,8 +84,8 @@ class Setup:
                                                        b0=self.b0.get(name), torque_limit=self.torque_limit,
                                                        torque_rate_limit=self.torque_rate_limit,
                                                        where=f"controllers.{name}", **extra)
-        except InputError as exc:
-            raise ScenarioError(str(exc)) from None
+        except InputError as exc:  # (the class's own messages name the key alone: a b0 · b0_scale <= 0)
+            raise ScenarioError(str(exc) if str(exc).startswith("controllers.") else f"controllers.{name}.{exc}") from None
 
     def nominal_model(self, name: str) -> Robot:
         """The model controller ``name`` knows (its type's ``needs_nominal``, e.g. ``model = "gravity"``): the

@@ -1,7 +1,8 @@
 """``ladrc identify`` on a real arm: ``--excite`` keeps a published 7-joint arm within its velocity and
 torque limits and refuses what it cannot make safe; the estimate keeps friction physical (>= 0) and says
 when a log is outside its method (unexcited joint, delay beyond the search, not the rigid model); on the
-iiwa it recovers ``b = 1/D_jj(q)`` (Pinocchio's CRBA, the other joints held) on every joint."""
+iiwa and on the Kinova Gen3 (published as is: ``identify --excite`` then ``identify``, the commands) it
+recovers ``b = 1/D_jj(q)`` (Pinocchio's CRBA, the other joints held) on every joint."""
 
 from __future__ import annotations
 
@@ -206,6 +207,73 @@ def test_iiwa_excitation_within_limits_and_b_is_one_over_the_crba_diagonal_on_ev
         assert e.outside_method == {}, (j, e.outside_method)
         far_from_minv += abs(e.b / minv[j] - 1.0) > 0.03
     assert far_from_minv >= 3   # [D⁻¹]_jj (the others free) is another number on this arm
+
+
+#: The Kinova Gen3 (tests/data/gen3.urdf, ros2_kortex's GEN3_URDF_V12_vision.urdf) at ``ladrc init``'s pose:
+#: a 16-bit encoder with one sample of delay, the URDF's torque limits, init's inverse-dynamics LADRC.
+GEN3 = textwrap.dedent(f"""
+    name = "gen3"
+    duration = 1.0
+    sample_time = 0.001
+    [robot]
+    urdf = "{DATA / 'gen3.urdf'}"
+    [robot.joints]
+    torque_limit = "urdf"
+    [sensors]
+    measure = "link"
+    encoder_counts = 65536
+    delay_samples = 1
+    [initial]
+    q = [1.705812, -0.919188, 0.205812, 1.580812, -0.919188, 1.330812, -0.169188]
+    [reference]
+    kind = "step"
+    value = [1.705812, -0.919188, 0.205812, 1.580812, -0.919188, 1.330812, -0.169188]
+    [controllers.LADRC]
+    type = "ladrc"
+    model = "inverse-dynamics"
+    feedforward = true
+    wc = 20.0
+""")
+
+
+@pytest.mark.slow
+def test_gen3_excitation_within_limits_and_identify_recovers_one_over_the_crba_diagonal_on_every_joint(tmp_path,
+                                                                                                        capsys):
+    """Issue 20's done-when on a published 7-joint arm as published: ``ladrc identify --excite`` keeps every
+    joint within 80 % of the URDF's velocity and torque limits, and ``ladrc identify`` on the run's measured
+    log (16-bit encoder, noise, one sample of delay) gives ``b`` within 3 % of ``1/D_jj`` (Pinocchio's CRBA
+    along the joint's own excitation, the other joints held; the value docs/identify.md defines) on every
+    joint, the delay, nothing outside the method; ``[D⁻¹]_jj`` (the others free) is another number here."""
+    scen = tmp_path / "gen3.toml"
+    scen.write_text(GEN3)
+    seconds = 1.5
+    assert main(["identify", "--excite", str(scen), "--out", str(tmp_path / "ex"), "--excite-duration", str(seconds),
+                 "--f0", "0.3"]) == 0
+    said = capsys.readouterr().out
+    assert "every joint within 80 % of its velocity and torque limits" in said
+    setup = build(load_scenario(scen))
+    r = run_setup(build(load_scenario(tmp_path / "ex" / "excite.toml")), engine="compiled")["EXCITE"]
+    vlim, tlim = np.array(setup.robot.velocity_limit), np.array(setup.robot.effort_limit)
+    assert np.all(np.abs(r.v).max(axis=0) <= LIMIT_SHARE * vlim)
+    assert np.all(np.abs(r.tau).max(axis=0) <= LIMIT_SHARE * tlim)
+    assert np.all(np.abs(r.v).max(axis=0) >= 0.5 * vlim)  # still a long, fast stroke on every joint
+    log = tmp_path / "log.csv"
+    write_log(log, measured_log(r, SensorSpec(2**16, 1e-5, 1, 5)))  # the "hardware"
+    assert main(["identify", str(log), "--scenario", str(scen), "--out", str(tmp_path / "id"), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["joints"]
+    model, data = setup.robot.model, setup.robot.model.createData()
+    minv = inverse_inertia_diagonal(setup.robot, setup.q0)
+    far_from_minv = 0
+    for j in range(7):
+        e = got[str(j + 1)]
+        inside = (r.t >= j * seconds) & (r.t <= (j + 1) * seconds)
+        crba = np.array([1.0 / pin.crba(model, data, q)[j, j] for q in r.q[inside][::50]])  # along the path
+        assert np.ptp(crba) < 0.01 * crba.mean(), j  # D_jj hardly moves: the other joints are held
+        assert e["b"] == pytest.approx(crba.mean(), rel=0.03), j
+        assert e["delay_samples"] == 1, j
+        assert e["outside_method"] == {}, (j, e["outside_method"])
+        far_from_minv += abs(e["b"] / minv[j] - 1.0) > 0.03
+    assert far_from_minv >= 3
 
 
 def test_an_inverse_dynamics_ladrc_sees_b_through_its_model_and_keeps_its_b0(tmp_path, capsys):

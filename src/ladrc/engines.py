@@ -18,8 +18,9 @@ from .robot import Robot
 from .simulation.plant import Plant
 from .simulation.result import SimulationResult
 from .simulation.sensors import SensorSpec
-from .simulation.simulate import (DEFAULT_MAX_SPEED, Controller, Disturbance, Reference, as_plant, check_decimate,
-                                  initial_state, resolve_sample_time, simulate_reference)
+from .simulation.simulate import (DEFAULT_MAX_SPEED, Controller, Disturbance, Reference, as_plant, initial_state,
+                                  simulate_reference)
+from .simulation.timing import Timing, run_timing
 from .errors import InputError
 
 #: Which engine runs a closed loop: ``"compiled"`` (:mod:`ladrc.compiled`, one compiled kernel, the
@@ -34,7 +35,8 @@ def simulate(plant: Plant | Robot, controller: Controller, reference: Reference,
              engine: Engine = "compiled", name: str = "controller", reference_kind: str = "step",
              sensor: SensorSpec | None = None, substeps: int | Literal["auto"] = "auto",
              max_speed: float = DEFAULT_MAX_SPEED, on_divergence: Literal["raise", "return"] = "raise",
-             progress: Callable[[float], None] | None = None, decimate: int = 1) -> SimulationResult:
+             progress: Callable[[float], None] | None = None, decimate: int | None = None,
+             timing: Timing | None = None) -> SimulationResult:
     """Simulate one controller on a plant.
 
     Parameters
@@ -67,9 +69,15 @@ def simulate(plant: Plant | Robot, controller: Controller, reference: Reference,
         ``.result``; ``"return"``: return the partial result with ``diverged`` set.
     progress : callable, optional
         Called with the completed fraction (0..1).
-    decimate : int
+    decimate : int, optional
         Log every ``decimate``-th sample (``t = 0, N h, 2N h, ...``; default 1: every sample). The
         simulation itself is unchanged; only the rows kept are fewer.
+    timing : Timing, optional
+        The run's resolved timing (:class:`ladrc.simulation.timing.Timing`: ``h``, samples, substeps,
+        decimation, delay; a scenario's is ``Setup.timing``). Default: the record
+        :meth:`Timing.resolve <ladrc.simulation.timing.Timing.resolve>` makes of ``sample_time``,
+        ``substeps``, ``decimate`` and the sensor's delay, once, for the engine that runs. Given, those
+        arguments may be left out; any passed must agree with it.
 
     Returns
     -------
@@ -78,21 +86,22 @@ def simulate(plant: Plant | Robot, controller: Controller, reference: Reference,
     Raises
     ------
     ValueError
-        ``sample_time`` differs from the controller's, ``q0``/``v0`` of the wrong length, bad options.
+        ``sample_time`` differs from the controller's, ``q0``/``v0`` of the wrong length, bad options
+        (one line naming the argument or scenario field, :class:`~ladrc.errors.InputError`).
     """
     plant = as_plant(plant)
-    h = resolve_sample_time(controller, sample_time)
     q0, v0 = initial_state(plant.n, q0, v0)
-    decimate = check_decimate(decimate)
     if engine not in ENGINES:
         raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    kw = dict(name=name, reference_kind=reference_kind, sensor=sensor, substeps=substeps, max_speed=max_speed,
-              on_divergence=on_divergence, progress=progress, decimate=decimate)
+    timing = run_timing(timing, plant, controller, q0, v0, duration, sample_time=sample_time, substeps=substeps,
+                        decimate=decimate, sensor=sensor)
+    kw = dict(name=name, reference_kind=reference_kind, sensor=sensor, max_speed=max_speed,
+              on_divergence=on_divergence, progress=progress, timing=timing)
     if engine == "compiled":
         from .compiled.simulate import simulate_compiled, unsupported_reason  # (loads the compiled engine)
 
         reason = unsupported_reason(plant, controller, reference, disturbance)
         if reason is None:
-            return simulate_compiled(plant, controller, reference, disturbance, q0, v0, duration, h, **kw)
+            return simulate_compiled(plant, controller, reference, disturbance, q0, v0, duration, **kw)
         warnings.warn(f"{name}: runs on the Pinocchio engine ({reason})", RuntimeWarning, stacklevel=2)
-    return simulate_reference(plant, controller, reference, disturbance, q0, v0, duration, h, **kw)
+    return simulate_reference(plant, controller, reference, disturbance, q0, v0, duration, **kw)

@@ -480,13 +480,15 @@ def analyze_setup(setup, name: str | None = None) -> LoopAnalysis:
     notes = []
     if ctrl.limits is not None:
         notes.append("Actuator limits are not in the linear model: the figures hold while no limit is active.")
-    delay = sc.sensors.delay_samples
+    timing = setup.timing  # the run's h and delay
+    timing.check_controller(ctrl, f"controllers.{name}")
+    delay, h = timing.delay_samples, timing.sample_time
     if delay:
-        lost = ", ".join(f"{math.degrees(j.crossover_rad_s * delay * ctrl.sample_time):.1f}" for j in joints)
+        lost = ", ".join(f"{math.degrees(j.crossover_rad_s * delay * h):.1f}" for j in joints)
         notes.append(f"The scenario's sensor delay ({delay} sample{'s' if delay > 1 else ''}) is not in the model; "
                      f"at each joint's "
                      f"crossover it costs [{lost}] deg of phase margin.")
-    return LoopAnalysis(sc.name, name, ctrl.sample_time, joints, _arm_b_ratio(setup, ctrl.b0),
+    return LoopAnalysis(sc.name, name, h, joints, _arm_b_ratio(setup, ctrl.b0),
                         ctrl.limits is not None, tuple(notes))
 
 

@@ -77,8 +77,7 @@ def _pinocchio_runner(setup):
         for name, ctrl in controllers:  # simulate() resets each controller first
             simulate_reference(setup.plant, ctrl, setup.reference, setup.disturbance, setup.q0, setup.v0,
                                sc.duration, name=name, reference_kind=sc.reference.kind, sensor=setup.sensor,
-                               substeps=sc.simulation.substeps, max_speed=sc.simulation.max_speed,
-                               on_divergence="return")
+                               timing=setup.timing, max_speed=sc.simulation.max_speed, on_divergence="return")
 
     return run, 0.0
 

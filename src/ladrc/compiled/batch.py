@@ -69,18 +69,20 @@ def available_cores() -> int:
 
 
 def setup_cases(setup, controllers: Sequence[str] | None = None, *, decimate: int = 1) -> list[BatchCase]:
-    """The runs :func:`ladrc.scenario.run_setup` makes for ``setup``, as cases (scenario order)."""
+    """The runs :func:`ladrc.scenario.run_setup` makes for ``setup``, as cases (scenario order), their
+    timing the setup's (:attr:`~ladrc.scenario.Setup.timing`: ``substeps`` resolved)."""
     sc = setup.scenario
+    timing = setup.timing.with_decimate(decimate)
     names = list(sc.controllers) if controllers is None else list(controllers)
     cases = []
     for name in names:
         if name not in sc.controllers:
             raise KeyError(f"no controller named {name!r} in scenario {sc.name!r}")
         cases.append(BatchCase(setup.plant, setup.make_controller(name), setup.reference, setup.disturbance,
-                               setup.q0, setup.v0, sc.duration, sc.sample_time, name=name,
+                               setup.q0, setup.v0, sc.duration, timing.sample_time, name=name,
                                reference_kind=sc.reference.kind, sensor=setup.sensor,
-                               substeps=sc.simulation.substeps, max_speed=sc.simulation.max_speed,
-                               decimate=decimate))
+                               substeps=timing.substeps, max_speed=sc.simulation.max_speed,
+                               decimate=timing.decimate))
     return cases
 
 

@@ -24,8 +24,8 @@ from ..simulation.integrate import Q, STATE_ROWS, THETA, V, W
 from ..simulation.plant import Plant
 from ..simulation.result import SimulationResult
 from ..simulation.sensors import SensorSpec, initial_deflection, initial_measurement, sensor_noise
-from ..simulation.simulate import (DEFAULT_MAX_SPEED, as_plant, check_decimate, initial_state, logged_rows,
-                                   resolve_sample_time, resolve_substeps)
+from ..simulation.simulate import DEFAULT_MAX_SPEED, as_plant, initial_state
+from ..simulation.timing import Timing, logged_rows, run_timing
 from .dispatch import frozen_types
 from .layout import DIVERGED, ControllerArrays, Inputs, Logs, Outcome, PlantArrays, RunSpec, SensorArrays
 from .model import CHAIN_COLS, ChainModel, chain_array, chain_from_pinocchio, unsupported_model_reason
@@ -148,10 +148,16 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
             sample_time: float | None = None, *, name: str = "controller", reference_kind: str = "step",
             sensor: SensorSpec | None = None, substeps: int | Literal["auto"] = "auto",
             max_speed: float = DEFAULT_MAX_SPEED, chain: ChainModel | None = None,
-            decimate: int = 1, tables: tuple[Inputs, np.ndarray] | None = None) -> tuple[tuple, SimulationResult]:
+            decimate: int | None = None, tables: tuple[Inputs, np.ndarray] | None = None,
+            timing: Timing | None = None) -> tuple[tuple, SimulationResult]:
     """Everything one kernel call needs: ``(args, result)``, where ``args`` are the kernel's six
     structures (:mod:`.layout`) and ``result`` the :class:`SimulationResult` whose arrays it fills.
     Resets ``controller`` to the measured initial state.
+
+    The run's timing (``h``, samples, substeps, decimation, delay) is ``timing``, or the record
+    :meth:`~ladrc.simulation.timing.Timing.resolve` makes of the other arguments (as
+    :func:`ladrc.engines.simulate`); the kernel's :class:`~.layout.RunSpec` and the sensor's delay are
+    read from it.
 
     ``tables``: ``(args[3], args[2].noise)`` of an earlier ``prepare`` with the same reference,
     disturbance, sensor seed, duration, sample time and substeps (the caller vouches for that; a
@@ -162,18 +168,17 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
         raise UnsupportedByCompiled(f"{name}: the compiled engine cannot run this: {reason}")
     plant = as_plant(plant)
     n = plant.n
-    h = resolve_sample_time(controller, sample_time)
     q0, v0 = initial_state(n, q0, v0)
-    decimate = check_decimate(decimate)
-    steps = int(round(duration / h))
-    rows = steps + 1
-    substeps = resolve_substeps(plant, q0, v0, h, duration, substeps)
+    timing = run_timing(timing, plant, controller, q0, v0, duration, sample_time=sample_time, substeps=substeps,
+                        decimate=decimate, sensor=sensor)
+    h, steps, rows, substeps, decimate = (timing.sample_time, timing.steps, timing.samples, timing.substeps,
+                                          timing.decimate)
     spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
     x0 = np.zeros((STATE_ROWS, n))
     x0[Q], x0[V], x0[THETA], x0[W] = q0, v0, q0, v0
     controller.reset(initial_measurement(spec, plant.drive_array, x0), v0.copy())
     ctrl = controller_arrays(controller, n)
-    times = np.arange(rows) * h
+    times = timing.sample_times()
     if tables is not None:
         (ref, dist_const, dist), noise = tables
         want_noise = (rows if spec.noisy else 0, spec.channels, n)
@@ -196,7 +201,7 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
     flex = plant.any_flexible
     observer = "z" in ctype.logs  # what the type declares it logs
     modeled = "tau_model" in ctype.logs and controller.model != "none"
-    res = SimulationResult.allocate(name, ctype.name, np.arange(0, rows, decimate) * h, n, observer=observer,
+    res = SimulationResult.allocate(name, ctype.name, timing.logged_times(), n, observer=observer,
                                     limited=limited, flexible=flex,
                                     b0=controller.b0 if "b0" in ctype.logs else None, reference_kind=reference_kind,
                                     substeps=substeps, decimate=decimate, modeled=modeled)
@@ -206,12 +211,12 @@ def prepare(plant: Plant | Robot, controller, reference, disturbance, q0, v0, du
                 res.theta if flex else none2, res.tau_sensor if flex else none2,
                 res.tau_model if modeled else none2)
     args = (plant_arrays(plant, chain), ctrl,
-            SensorArrays(float(q_step), float(spec.noise_std), int(spec.delay_samples), noise,
+            SensorArrays(float(q_step), float(spec.noise_std), timing.delay_samples, noise,
                          int(spec.code), float(spec.second_step), float(spec.second_noise_std),
                          float(spec.filter_coefficient(h)),
                          np.ascontiguousarray(initial_deflection(spec, plant.drive_array, x0))),
             Inputs(ref, dist_const, dist),
-            RunSpec(x0, float(h), int(steps), substeps, float(max_speed), int(decimate)), logs)
+            RunSpec(x0, h, steps, substeps, float(max_speed), decimate), logs)
     return args, res
 
 
@@ -254,7 +259,8 @@ def simulate_compiled(plant: Plant | Robot, controller, reference, disturbance, 
                       reference_kind: str = "step", sensor: SensorSpec | None = None,
                       substeps: int | Literal["auto"] = "auto", max_speed: float = DEFAULT_MAX_SPEED,
                       on_divergence: Literal["raise", "return"] = "raise",
-                      progress: Callable[[float], None] | None = None, decimate: int = 1) -> SimulationResult:
+                      progress: Callable[[float], None] | None = None, decimate: int | None = None,
+                      timing: Timing | None = None) -> SimulationResult:
     """:func:`ladrc.engines.simulate` with ``engine="compiled"``: same arguments, same
     :class:`SimulationResult`.
 
@@ -279,7 +285,7 @@ def simulate_compiled(plant: Plant | Robot, controller, reference, disturbance, 
 
     args, res = prepare(plant, controller, reference, disturbance, q0, v0, duration, sample_time, name=name,
                         reference_kind=reference_kind, sensor=sensor, substeps=substeps, max_speed=max_speed,
-                        decimate=decimate)
+                        decimate=decimate, timing=timing)
     if progress is not None:
         progress(0.0)
     outcome = kernels().closed_loop(*args)

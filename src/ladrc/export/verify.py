@@ -193,11 +193,11 @@ def verify_c(setup, name: str, *, seconds: float = VERIFY_SECONDS, passes: int =
     except Exception as exc:  # noqa: BLE001 - the emitter's refusal is the finding
         return failed(f"not exported: {' '.join(str(exc).split())}")
     sc = setup.scenario
-    h = sc.sample_time
+    h = setup.timing.sample_time
     duration = min(sc.duration, max(h, round(seconds / h) * h))
     rec = Recorder(setup.make_controller(name))
     res = simulate(setup.plant, rec, setup.reference, setup.disturbance, setup.q0, setup.v0, duration, h,
-                   name=name, sensor=setup.sensor, substeps=sc.simulation.substeps, engine="pinocchio",
+                   name=name, sensor=setup.sensor, substeps=setup.timing.substeps, engine="pinocchio",
                    on_divergence="return", reference_kind=sc.reference.kind, max_speed=sc.simulation.max_speed)
     rows = len(rec.inputs)
     if rows == 0:

@@ -218,7 +218,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
     from ..escaping import csv_header, toml_document
     from ..robot.dynamics import gravity_torque, mass_matrix
     from ..scenario import build, load_scenario
-    from ..simulation.simulate import resolve_substeps
+    from ..simulation.timing import Timing
 
     n, h = setup.n, setup.scenario.sample_time
     joints = list(range(1, n + 1)) if joints is None else list(joints)
@@ -283,7 +283,7 @@ def excitation_scenario(setup, out: Path, joints: list[int] | None = None, durat
 
     sim = data.setdefault("simulation", {})
     if sim.get("substeps", "auto") == "auto":  # resolved once (the free-motion pilot is slow on a 7-joint arm)
-        sim["substeps"] = resolve_substeps(setup.plant, q0, np.zeros(n), h, data["duration"], "auto")
+        sim["substeps"] = Timing.resolve(setup.plant, q0, np.zeros(n), data["duration"], sample_time=h).substeps
     heavy = np.flatnonzero(np.isfinite(limit) & (g0 >= LIMIT_SHARE * limit))
     if heavy.size:
         k = int(heavy[0])

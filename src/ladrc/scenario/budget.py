@@ -73,23 +73,16 @@ def run_budget(setup: Setup, decimate: int = 1, substeps: int | None = None) -> 
     decimate : int
         Log every ``decimate``-th sample (>= 1).
     substeps : int, optional
-        RK4 steps per sample (default: the scenario's, ``"auto"`` evaluated).
+        RK4 steps per sample (default: the run's, :attr:`Setup.timing <ladrc.scenario.Setup.timing>`).
 
     Raises
     ------
     ScenarioError
         ``substeps = "auto"`` asks for more than the cap (see :func:`ladrc.simulation.auto_substeps`).
     """
-    from ..simulation import auto_substeps
-
     sc = setup.scenario
-    h = sc.sample_time
-    samples = int(round(sc.duration / h))
-    if substeps is None:
-        substeps = sc.simulation.substeps
-    if substeps == "auto":
-        substeps = auto_substeps(setup.plant, setup.q0, h)
-    rows = samples // decimate + 1
+    timing = (setup.timing if substeps is None else setup.timing_for(substeps)).with_decimate(decimate)
+    samples, substeps, rows = timing.steps, timing.substeps, timing.logged_rows()
     n = setup.n
     logs = [rows * log_columns(setup, name) * 8 for name in sc.controllers]
     tables = (samples + 1) * n * 3  # reference q, v, a

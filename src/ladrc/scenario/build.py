@@ -7,6 +7,7 @@ is evaluated.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from ..robot import Robot, load_builtin, load_urdf
 from ..signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDisturbance, SineReference,
                        StepDisturbance, StepReference)
 from ..simulation import Drives, Plant, SensorSpec
+from ..simulation.timing import Timing
 from .load import LoadedScenario
 from .schema import ControllerSpec, Scenario
 
@@ -74,6 +76,31 @@ class Setup:
     def n(self) -> int:
         """Number of joints."""
         return self.robot.n
+
+    @functools.cached_property
+    def timing(self) -> Timing:
+        """The resolved timing of this setup's runs (:class:`~ladrc.simulation.timing.Timing`): the
+        scenario's ``sample_time`` (every controller is built for it), ``duration``, ``simulation.substeps``
+        (``"auto"`` evaluated once, here, at ``q0``, ``v0`` on the plant) and the sensor's delay; logging
+        every sample (a run's ``decimate`` is :meth:`Timing.with_decimate`). Worked out on first use
+        and kept (a setup with another scenario, plant or sensor, ``dataclasses.replace``, has its own).
+
+        Raises
+        ------
+        ScenarioError
+            One line naming the field (e.g. ``simulation.substeps: "auto" needs ...``)."""
+        return self.timing_for()
+
+    def timing_for(self, substeps: int | str | None = None) -> Timing:
+        """:attr:`timing` with ``substeps`` instead of the scenario's (``None``: the scenario's), made anew
+        (:meth:`Timing.resolve <ladrc.simulation.timing.Timing.resolve>`; a budget's cheap bound)."""
+        sc = self.scenario
+        try:
+            return Timing.resolve(self.plant, self.q0, self.v0, sc.duration, sample_time=sc.sample_time,
+                                  substeps=sc.simulation.substeps if substeps is None else substeps,
+                                  sensor=self.sensor)
+        except InputError as exc:
+            raise ScenarioError(str(exc)) from None
 
     def make_controller(self, name: str):
         """A fresh controller of the table's type (its state is reset by the simulator)."""

@@ -7,7 +7,6 @@ from collections.abc import Callable
 from ..errors import InputError
 from ..engines import ENGINES, Engine
 from ..simulation import SimulationResult, simulate_reference
-from ..simulation.simulate import check_decimate
 from .build import Setup
 
 __all__ = ["run_setup", "Engine"]
@@ -43,7 +42,7 @@ def run_setup(setup: Setup, *, controllers: list[str] | None = None, on_divergen
     """
     if engine not in ENGINES:
         raise InputError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    decimate = check_decimate(decimate)
+    timing = setup.timing.with_decimate(decimate)  # the run's resolved timing (checks decimate)
     if engine == "compiled":
         from ..compiled import run_setup_compiled
 
@@ -57,7 +56,7 @@ def run_setup(setup: Setup, *, controllers: list[str] | None = None, on_divergen
         cb = None if progress is None else (lambda frac, _n=name: progress(_n, frac))
         out[name] = simulate_reference(setup.plant, setup.make_controller(name), setup.reference,
                                        setup.disturbance, setup.q0, setup.v0, sc.duration, name=name,
-                                       reference_kind=sc.reference.kind, sensor=setup.sensor,
-                                       substeps=sc.simulation.substeps, max_speed=sc.simulation.max_speed,
-                                       on_divergence=on_divergence, progress=cb, decimate=decimate)
+                                       reference_kind=sc.reference.kind, sensor=setup.sensor, timing=timing,
+                                       max_speed=sc.simulation.max_speed, on_divergence=on_divergence,
+                                       progress=cb)
     return out

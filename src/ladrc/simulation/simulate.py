@@ -13,6 +13,7 @@ for a rigid arm without stiff friction.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Literal, Protocol
 
 import numpy as np
@@ -22,9 +23,10 @@ from ..errors import DivergenceError, InputError
 from ..robot import Robot
 from .integrate import (Q, RK4_STAGES, STAGE_MID, STAGE_START, STATE_ROWS, THETA, V, W, first_diverged,
                         rigid_motor_rows, rk4_steps)
-from .plant import FLEXIBLE, Drives, Plant, auto_substeps
+from .plant import FLEXIBLE, Drives, Plant
 from .result import SimulationResult
 from .sensors import CHANNELS, Sensor, SensorSpec, initial_deflection, initial_measurement, true_channels
+from .timing import Timing, run_timing
 
 class Controller(Protocol):
     """What the simulator needs of a controller."""
@@ -54,31 +56,6 @@ def as_plant(system: Robot | Plant) -> Plant:
     return Plant(system, Drives.rigid(system))
 
 
-def resolve_sample_time(controller: object, sample_time: float | None) -> float:
-    """The sample time of a run: the controller's ``sample_time`` (it owns it).
-
-    Raises
-    ------
-    InputError (a ValueError)
-        ``sample_time`` was passed and differs from the controller's (both values named), or the
-        controller has none and none was passed, or it is not finite and > 0.
-    """
-    own = getattr(controller, "sample_time", None)
-    if own is None:
-        if sample_time is None:
-            raise InputError("sample_time: the controller has no sample_time; pass one")
-        h = sample_time
-    else:
-        if sample_time is not None and float(sample_time) != float(own):
-            raise InputError(f"sample_time: {sample_time!r} s was passed but the controller was built for "
-                             f"{float(own)!r} s (the controller owns the sample time; leave sample_time out)")
-        h = own
-    h = float(h)
-    if not (np.isfinite(h) and h > 0):
-        raise InputError(f"sample_time: must be > 0, got {h!r}")
-    return h
-
-
 def initial_state(n: int, q0, v0) -> tuple[np.ndarray, np.ndarray]:
     """``q0``, ``v0`` as float vectors of exactly ``n`` values (rad, rad/s).
 
@@ -97,30 +74,6 @@ def initial_state(n: int, q0, v0) -> tuple[np.ndarray, np.ndarray]:
             raise InputError(f"{label}: values must be finite, got {arr.tolist()}")
         out.append(arr.copy())
     return out[0], out[1]
-
-
-def resolve_substeps(plant: Plant, q0: np.ndarray, v0: np.ndarray, h: float, duration: float,
-                     substeps: int | Literal["auto"]) -> int:
-    """The RK4 substeps per sample a run uses: ``"auto"`` resolved by :func:`~.plant.auto_substeps` at
-    ``q0`` (rad), ``v0`` (rad/s) for a run of ``duration`` s at ``h`` s, else ``substeps`` checked.
-
-    Raises
-    ------
-    InputError
-        Neither a positive integer nor ``"auto"``.
-    """
-    if substeps == "auto":
-        substeps = auto_substeps(plant, q0, h, v0, duration)
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise InputError(f"simulation.substeps: expected a positive integer or 'auto', got {substeps!r}")
-    return int(substeps)
-
-
-def check_decimate(decimate: int) -> int:
-    """``decimate`` as a positive int (log every ``decimate``-th sample)."""
-    if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) or decimate < 1:
-        raise InputError(f"decimate: expected a positive integer, got {decimate!r}")
-    return int(decimate)
 
 
 def _reference_accel(ctx, xs, s, stage, out):
@@ -191,32 +144,31 @@ def rk4_interval(plant: Plant | Robot, q: np.ndarray, v: np.ndarray, tau: np.nda
     return x[Q].copy(), x[V].copy(), x[THETA].copy(), x[W].copy()
 
 
-def logged_rows(steps: int, decimate: int) -> int:
-    """Rows a run of ``steps`` intervals logs: samples ``0, N, 2N, ... <= steps``."""
-    return steps // decimate + 1
-
-
 def simulate_reference(plant: Plant | Robot, controller: Controller, reference: Reference,
                        disturbance: Disturbance, q0: np.ndarray, v0: np.ndarray, duration: float,
                        sample_time: float | None = None, *, name: str = "controller", reference_kind: str = "step",
                        sensor: SensorSpec | None = None, substeps: int | Literal["auto"] = "auto",
                        max_speed: float = DEFAULT_MAX_SPEED, on_divergence: Literal["raise", "return"] = "raise",
-                       progress: Callable[[float], None] | None = None, decimate: int = 1) -> SimulationResult:
+                       progress: Callable[[float], None] | None = None, decimate: int | None = None,
+                       timing: Timing | None = None) -> SimulationResult:
     """:func:`simulate` with ``engine="pinocchio"``: the Python loop around Pinocchio's dynamics, running
     the same per-sample functions (controller, sensor, plant right-hand side, RK4) as the compiled engine.
+
+    The run's timing is ``timing`` (a :class:`~.timing.Timing`, e.g. a scenario's ``Setup.timing``) or,
+    without one, the record :meth:`~.timing.Timing.resolve` makes of ``sample_time``, ``substeps``,
+    ``decimate`` (default 1) and the sensor's delay; those given beside ``timing`` must agree with it.
 
     What it logs besides ``q_ref, q, v, tau`` is what the controller's registered type declares (its
     ``logs``; ``tau_cmd`` when its ``limits`` are set); a controller of no registered type (only the
     :class:`Controller` protocol) logs nothing else."""
     plant = as_plant(plant)
     n = plant.n
-    h = resolve_sample_time(controller, sample_time)
     q0, v0 = initial_state(n, q0, v0)
-    decimate = check_decimate(decimate)
-    steps = int(round(duration / h))
-    rows = steps + 1
-    substeps = resolve_substeps(plant, q0, v0, h, duration, substeps)
-    spec = (sensor or SensorSpec()).for_plant(plant.any_flexible)
+    timing = run_timing(timing, plant, controller, q0, v0, duration, sample_time=sample_time, substeps=substeps,
+                        decimate=decimate, sensor=sensor)
+    h, steps, rows, substeps, decimate = (timing.sample_time, timing.steps, timing.samples, timing.substeps,
+                                          timing.decimate)
+    spec = replace(sensor or SensorSpec(), delay_samples=timing.delay_samples).for_plant(plant.any_flexible)
     reader = Sensor(spec, n, plant.drive_array, h, reads=rows)
     flex = plant.any_flexible
     meas = Q if spec.measure == "link" else THETA  # the coordinate whose acceleration the logged f uses
@@ -228,7 +180,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
     limited = ctype is not None and controller.limits is not None  # (the class contract: limits, tau_cmd)
     modeled = "tau_model" in logs and controller.model != "none"
     res = SimulationResult.allocate(name, ctype.name if ctype is not None else type(controller).__name__,
-                                    np.arange(0, rows, decimate) * h, n, observer=observer, limited=limited,
+                                    timing.logged_times(), n, observer=observer, limited=limited,
                                     flexible=flex, b0=np.array(controller.b0) if "b0" in logs else None,
                                     reference_kind=reference_kind, substeps=substeps, decimate=decimate,
                                     modeled=modeled)
@@ -277,7 +229,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
             rigid_motor_rows(flexible, x)
         j, speed, finite = first_diverged(x, flex, max_speed)
         if j >= 0:
-            part = res.diverge(logged_rows(k, decimate), name, (k + 1) * h, j + 1, speed, finite, max_speed)
+            part = res.diverge(timing.logged_rows(k), name, (k + 1) * h, j + 1, speed, finite, max_speed)
             if on_divergence == "return":
                 return part
             raise DivergenceError(part.diverged, part.diverged_time, part.diverged_joint, part)

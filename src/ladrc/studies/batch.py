@@ -105,22 +105,21 @@ def _prepare_one(setup: Setup, name: str, tmpl: Template, chain: list):
     runs on the same plant)."""
     from ..compiled.batch import setup_cases
     from ..compiled.simulate import prepare, unsupported_reason
-    from ..simulation.simulate import as_plant, initial_state, resolve_substeps
+    from ..simulation.simulate import as_plant
 
     c = setup_cases(setup, [name])[0]
     if unsupported_reason(c.plant, c.controller, c.reference, c.disturbance) is not None:
         return None
-    q0, v0 = initial_state(setup.n, c.q0, c.v0)  # substeps resolved as prepare() does: they key the tables
-    substeps = resolve_substeps(as_plant(c.plant), q0, v0, c.sample_time, c.duration, c.substeps)
+    timing = setup.timing  # the run's (its substeps key the tables)
     if not chain:
         from ..compiled.model import chain_from_pinocchio
 
         chain.append(chain_from_pinocchio(as_plant(c.plant).robot.model))
-    key = (name, substeps)
+    key = (name, timing.substeps)
     shared = tmpl.tables.get(key) if tmpl.share_tables else None
-    args, res = prepare(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, c.sample_time,
-                        name=name, reference_kind=c.reference_kind, sensor=c.sensor, substeps=substeps,
-                        max_speed=c.max_speed, chain=chain[0], tables=shared)
+    args, res = prepare(c.plant, c.controller, c.reference, c.disturbance, c.q0, c.v0, c.duration, name=name,
+                        reference_kind=c.reference_kind, sensor=c.sensor, max_speed=c.max_speed, chain=chain[0],
+                        tables=shared, timing=timing)
     if tmpl.share_tables and shared is None:
         with tmpl.lock:
             tmpl.tables.setdefault(key, (args[3], args[2].noise))

@@ -270,13 +270,10 @@ def search_setup(setup: Setup, sensor: SensorSpec, duration: float) -> Setup:
 def with_substeps(setup: Setup) -> Setup:
     """``setup`` with ``simulation.substeps = "auto"`` resolved as a run of it resolves it (the same count,
     worked out once instead of per run)."""
-    from ..simulation.simulate import as_plant, initial_state, resolve_substeps
-
     sim = setup.scenario.simulation
     if sim.substeps != "auto":
         return setup
-    q0, v0 = initial_state(setup.n, setup.q0, setup.v0)
-    k = resolve_substeps(as_plant(setup.plant), q0, v0, setup.scenario.sample_time, setup.scenario.duration, "auto")
+    k = setup.timing.substeps
     scenario = setup.scenario.model_copy(update={"simulation": sim.model_copy(update={"substeps": int(k)})})
     return dataclasses.replace(setup, scenario=scenario)
 

@@ -188,8 +188,6 @@ def member_substeps(members: list[Member], setups: list[Setup]) -> list[Setup]:
     a set count keeps it."""
     import dataclasses
 
-    from ..simulation.simulate import as_plant, initial_state, resolve_substeps
-
     counts: dict = {}
     ks: list = []
     for m, s in zip(members, setups):
@@ -202,9 +200,7 @@ def member_substeps(members: list[Member], setups: list[Setup]) -> list[Setup]:
             continue
         key = (m.payload_mass, m.mass_scale, m.friction_scale)
         if key not in counts:
-            q0, v0 = initial_state(s.n, s.q0, s.v0)
-            counts[key] = resolve_substeps(as_plant(s.plant), q0, v0, s.scenario.sample_time, s.scenario.duration,
-                                           "auto")
+            counts[key] = s.timing.substeps
         ks.append(counts[key])
     top = max(counts.values()) if counts else None
     out = []

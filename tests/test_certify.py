@@ -307,7 +307,7 @@ def test_member_substeps_resolve_once_per_plant_and_give_the_interior_the_larges
     d["simulation"] = {"substeps": "auto"}
     setup = build(parse_and_load(d))
     from ladrc.studies.uncertainty import member_substeps
-    from ladrc.simulation.simulate import as_plant, initial_state, resolve_substeps
+    from ladrc.simulation.timing import Timing
 
     resolved = setup.resolved()
     mem = members(resolved, setup.scenario.uncertainty, interior=3, seed=0)
@@ -315,9 +315,8 @@ def test_member_substeps_resolve_once_per_plant_and_give_the_interior_the_larges
     setups = [member_setup(resolved, m, arm, setup.base_dir, "t") for m in mem]
     got = [int(s.scenario.simulation.substeps) for s in member_substeps(mem, setups)]
     own = []
-    for s in setups:
-        q0, v0 = initial_state(s.n, s.q0, s.v0)
-        own.append(resolve_substeps(as_plant(s.plant), q0, v0, s.scenario.sample_time, s.scenario.duration, "auto"))
+    for s in setups:  # each plant's own count, resolved afresh
+        own.append(Timing.resolve(s.plant, s.q0, s.v0, s.scenario.duration, sample_time=s.scenario.sample_time).substeps)
     kinds = [m.kind for m in mem]
     assert [g for g, k in zip(got, kinds) if k != "interior"] == [o for o, k in zip(own, kinds) if k != "interior"]
     top = max(o for o, k in zip(own, kinds) if k != "interior")

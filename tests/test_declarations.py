@@ -110,7 +110,7 @@ _PROTOCOL = "the reference engine also runs unregistered controllers (the Contro
 #: (file under src/ladrc, the line stripped) -> why it is still there. Every entry must still match a
 #: line (a stale one fails the test), so the list only shrinks.
 ALLOWED: dict[tuple[str, str], str] = {
-    ("simulation/simulate.py", 'own = getattr(controller, "sample_time", None)'): _PROTOCOL,
+    ("simulation/timing.py", 'return getattr(controller, "sample_time", None)'): _PROTOCOL,
     ("export/c.py", 'cur = getattr(controller, k, None)'): "restores any controller's own fields after probing its reset, not a type test",
     ("export/c.py", 'data = spec.model_dump(exclude_none=True) if hasattr(spec, "model_dump") else dict(vars(spec))'):
         "any table as a dict (pydantic or plain), not a type test",

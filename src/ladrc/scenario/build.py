@@ -56,6 +56,8 @@ class Setup:
     sensor : SensorSpec
     torque_limit, torque_rate_limit : ndarray, shape (n,) or None
         Actuator limits given to every controller (N·m, N·m/s; ``inf`` = none).
+    timing : Timing (a property)
+        The runs' resolved timing (:attr:`timing`): what every engine, the analysis and the export read.
     """
 
     scenario: Scenario

@@ -26,7 +26,7 @@ from .integrate import (Q, RK4_STAGES, STAGE_MID, STAGE_START, STATE_ROWS, THETA
 from .plant import FLEXIBLE, Drives, Plant
 from .result import SimulationResult
 from .sensors import CHANNELS, Sensor, SensorSpec, initial_deflection, initial_measurement, true_channels
-from .timing import Timing, run_timing
+from .timing import Timing, logged_rows, run_timing
 
 class Controller(Protocol):
     """What the simulator needs of a controller."""
@@ -229,7 +229,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
             rigid_motor_rows(flexible, x)
         j, speed, finite = first_diverged(x, flex, max_speed)
         if j >= 0:
-            part = res.diverge(timing.logged_rows(k), name, (k + 1) * h, j + 1, speed, finite, max_speed)
+            part = res.diverge(logged_rows(k, decimate), name, (k + 1) * h, j + 1, speed, finite, max_speed)
             if on_divergence == "return":
                 return part
             raise DivergenceError(part.diverged, part.diverged_time, part.diverged_joint, part)

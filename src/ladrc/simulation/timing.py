@@ -51,6 +51,12 @@ def _substeps(value: object) -> int:
     return _count(value, "simulation.substeps", 1, "a positive integer or 'auto'")
 
 
+def _own_sample_time(controller: object) -> float | None:
+    """The controller's own ``sample_time`` (s), ``None`` without one (any object with ``reset``/``update``
+    runs on the reference engine: the :class:`~ladrc.simulation.simulate.Controller` protocol)."""
+    return getattr(controller, "sample_time", None)
+
+
 def controller_sample_time(controller: object, sample_time: float | None = None) -> float:
     """The sample time of a run of ``controller``: its ``sample_time`` (it owns it), s.
 
@@ -60,7 +66,7 @@ def controller_sample_time(controller: object, sample_time: float | None = None)
         ``sample_time`` was passed and differs from the controller's (both values named), or the
         controller has none and none was passed, or it is not finite and > 0.
     """
-    own = getattr(controller, "sample_time", None)
+    own = _own_sample_time(controller)
     if own is None:
         if sample_time is None:
             raise InputError("sample_time: the controller has no sample_time; pass one")
@@ -185,7 +191,7 @@ class Timing:
 
     def check_controller(self, controller: object, where: str = "controller") -> None:
         """Raise :class:`InputError` unless ``controller`` (if it has a ``sample_time``) runs at this record's ``h``."""
-        own = getattr(controller, "sample_time", None)
+        own = _own_sample_time(controller)
         if own is not None and float(own) != self.sample_time:
             raise InputError(f"{where}.sample_time: {float(own)!r} s, but the run's timing is for "
                              f"{self.sample_time!r} s")

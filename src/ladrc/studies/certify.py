@@ -385,7 +385,7 @@ def certify(setup: Setup, *, controllers: Sequence[str] | None = None, interior:
         out[name] = cert
     settings = {"interior": interior, "seed": seed, "coarse_step": coarse_step, "min_step": min_step,
                 "threshold": threshold, "lanes": lanes,
-                "substeps": [int(s.scenario.simulation.substeps) for s in setups],
+                "substeps": [s.timing.substeps for s in setups],
                 "uncertainty": None if setup.scenario.uncertainty is None
                 else setup.scenario.uncertainty.model_dump(exclude_none=True)}
     return Certificate(setup.scenario.name, mem, criteria, out, engine, settings)

@@ -188,6 +188,29 @@ def test_the_analysis_and_the_c_header_read_the_same_record(timed):
     assert "sensor delay in the scenario: 2 samples" in header
 
 
+def test_the_analysis_and_the_export_need_no_substeps(timed, monkeypatch):
+    """They read ``Setup.sampling`` (h and the delay): the ``"auto"`` pilot is not run for them."""
+    from ladrc.analysis.coupled import loop_at
+    from ladrc.export import c_module_for
+    from ladrc.simulation import plant as plant_module
+
+    sc = timed.scenario
+    fresh = build(LoadedScenario(sc.model_copy(update={"simulation": sc.simulation.model_copy(
+        update={"substeps": "auto"})}), Path("."), "timed.toml"))  # substeps "auto", not worked out yet
+
+    def no_pilot(*args, **kwargs):
+        raise AssertionError("substeps resolved for the analysis or the export")
+
+    monkeypatch.setattr(plant_module, "auto_substeps", no_pilot)
+    loop = loop_at(fresh, fresh.make_controller("LADRC"), fresh.q0)
+    module = c_module_for(fresh, "LADRC")
+    assert loop.sample_time == fresh.sampling.sample_time and loop.delay == fresh.sampling.delay_samples == 2
+    assert "LADRC_SAMPLE_TIME" in module.files[module.header_name]
+    assert fresh.sampling == timed.timing.sampling
+    monkeypatch.undo()
+    assert fresh.timing.sampling == fresh.sampling  # the run's record agrees once it is worked out
+
+
 # --------------------------------------------------------------------------- nobody else resolves it
 
 #: What resolving the timing looks like: evaluating ``substeps = "auto"``, probing a controller's

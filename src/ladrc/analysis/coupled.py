@@ -557,8 +557,8 @@ def loop_at(setup, ctrl, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarr
     ``ctrl``'s :func:`pose_free_ss`, used at every pose (the operating torque is still checked against
     the controller's torque limit, as :func:`controller_ss` does)."""
     sens = setup.sensor.for_plant(setup.plant.any_flexible)
-    timing = setup.timing  # the run's h and delay
-    h = timing.sample_time
+    sampling = setup.sampling  # the run's h and delay
+    h = sampling.sample_time
 
     def plant_part():
         lin = linearize_plant(setup.plant, q, v, a, sens.measure)
@@ -581,7 +581,7 @@ def loop_at(setup, ctrl, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarr
 
         check_limits(ctrl, np.asarray(op.tau, dtype=float))
         css = fixed
-    return closed_loop(Ad, Bd, C, sensed(css, sens, setup.plant, h), timing.delay_samples, h)
+    return closed_loop(Ad, Bd, C, sensed(css, sens, setup.plant, h), sampling.delay_samples, h)
 
 
 def sensor_ss(spec, plant, h: float) -> ControllerSS | None:
@@ -788,10 +788,10 @@ def margins_of(setup, name: str) -> list[JointMargins]:
     b = inverse_inertia_diagonal(setup.robot, setup.q0)
     s = setup.sensor
     sig = measurement_std(s.encoder_counts, s.noise_std)
-    timing = setup.timing
+    sampling = setup.sampling
     if ctrl.model == "inverse-dynamics":
         b = np.ones(setup.n)  # q̈ = D⁻¹ D̂ a ≈ a: unit gain with the exact model
-    out = [joint_margins(c, float(b[j]), timing.sample_time, timing.delay_samples, sig, j + 1)
+    out = [joint_margins(c, float(b[j]), sampling.sample_time, sampling.delay_samples, sig, j + 1)
            for j, c in enumerate(joint_ss(ctrl))]
     full = controller_ss(ctrl, operating_point(setup.plant, setup.q0))
     m = full.A.shape[0]

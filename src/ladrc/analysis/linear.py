@@ -480,9 +480,9 @@ def analyze_setup(setup, name: str | None = None) -> LoopAnalysis:
     notes = []
     if ctrl.limits is not None:
         notes.append("Actuator limits are not in the linear model: the figures hold while no limit is active.")
-    timing = setup.timing  # the run's h and delay
-    timing.check_controller(ctrl, f"controllers.{name}")
-    delay, h = timing.delay_samples, timing.sample_time
+    sampling = setup.sampling  # the run's h and delay
+    sampling.check_controller(ctrl, f"controllers.{name}")
+    delay, h = sampling.delay_samples, sampling.sample_time
     if delay:
         lost = ", ".join(f"{math.degrees(j.crossover_rad_s * delay * h):.1f}" for j in joints)
         notes.append(f"The scenario's sensor delay ({delay} sample{'s' if delay > 1 else ''}) is not in the model; "

@@ -33,7 +33,7 @@ def cmd_export_c(args) -> int:
         write_output(out / fname, text)
     p = module.header_name.removesuffix(".h")  # the type's name as a C identifier
     print(f"{setup.scenario.name}: controller {args.controller!r} ({module.kind}, {setup.n} joints, "
-          f"h = {setup.timing.sample_time:g} s, {precision}) -> {out / module.header_name}, "
+          f"h = {setup.sampling.sample_time:g} s, {precision}) -> {out / module.header_name}, "
           f"{out / module.source_name}")
     print(f"  API: {p}_reset(&s, q0, v0) once, then {p}_step(&s, q, q_ref, v_ref, a_ref, tau) every "
           f"{p.upper()}_SAMPLE_TIME s; compile with e.g. cc -std=c99 -O2 -c {module.source_name}")
@@ -87,7 +87,7 @@ def cmd_analyze(args) -> int:
     if analysis is not None:
         print(analysis.table())
     s = setup.sensor
-    print(coupled.text(setup.timing.delay_samples, measurement_std(s.encoder_counts, s.noise_std)))
+    print(coupled.text(setup.sampling.delay_samples, measurement_std(s.encoder_counts, s.noise_std)))
     data = analysis.to_dict() if analysis is not None else {"joints": []}
     data.update(coupled.to_dict())
     if not args.no_plots:

@@ -40,7 +40,7 @@ import numpy as np
 
 from ..controllers.registry import ControllerType, controller_type
 from ..errors import InputError
-from ..simulation.timing import Timing, controller_sample_time
+from ..simulation.timing import Sampling, controller_sample_time
 from .cmodule import PRECISIONS, CModule, Precision, check_precision, comment, literal, table
 from .emit_c import INT, REAL, Arr, CEmitter, EmitError
 from .escape import c_identifier
@@ -160,7 +160,7 @@ def _short(v: object) -> str:
 
 
 def c_module(controller: object, *, precision: Precision = "double", origin: list[str] | None = None,
-             joint_names: list[str] | None = None, timing: Timing | None = None) -> CModule:
+             joint_names: list[str] | None = None, sampling: Sampling | None = None) -> CModule:
     """Generate the C99 module of a controller of a registered type, its tables baked in.
 
     Parameters
@@ -174,9 +174,9 @@ def c_module(controller: object, *, precision: Precision = "double", origin: lis
         Lines for the header comment saying where the gains came from (escaped).
     joint_names : list of str, optional
         The joints' names, for the comments (escaped).
-    timing : Timing, optional
-        The run's resolved timing (:class:`~ladrc.simulation.timing.Timing`, a scenario's
-        ``Setup.timing``): ``{P}_SAMPLE_TIME`` is its ``h`` (the controller must be built for it).
+    sampling : Sampling, optional
+        The run's sample time and delay (:class:`~ladrc.simulation.timing.Sampling`, a scenario's
+        ``Setup.sampling``): ``{P}_SAMPLE_TIME`` is its ``h`` (the controller must be built for it).
         Default: the controller's own ``sample_time``.
 
     Returns
@@ -198,9 +198,9 @@ def c_module(controller: object, *, precision: Precision = "double", origin: lis
         raise InputError(f"export: expected a controller of a registered type, got {type(controller).__name__}")
     p = c_identifier(entry.name)
     P, real = p.upper(), precision
-    if timing is not None:
-        timing.check_controller(controller)
-    n, h = controller.n, (controller_sample_time(controller) if timing is None else timing.sample_time)
+    if sampling is not None:
+        sampling.check_controller(controller)
+    n, h = controller.n, (controller_sample_time(controller) if sampling is None else sampling.sample_time)
     nj = f"{P}_NJ"
     step, nominal = step_function(controller, entry)
     params = np.asarray(controller.params, dtype=float)
@@ -399,9 +399,9 @@ def c_module_for(setup, name: str, *, precision: Precision = "double") -> CModul
     origin += textwrap.wrap(", ".join(_spec_lines(spec)) + ".", 96, initial_indent="  ", subsequent_indent="  ")
     origin += textwrap.wrap(f"Robot {setup.robot.name!r}; initial q0 = [" + ", ".join(f"{x:.6g}" for x in setup.q0)
                             + "] rad (b0 = \"model\" is taken there); actuator limits from [robot.joints].", 96)
-    timing = setup.timing
-    delay = timing.delay_samples
-    origin += textwrap.wrap(f"Sample time h = {timing.sample_time:.6g} s; sensor delay in the scenario: {delay} "
+    sampling = setup.sampling
+    delay = sampling.delay_samples
+    origin += textwrap.wrap(f"Sample time h = {sampling.sample_time:.6g} s; sensor delay in the scenario: {delay} "
                             f"sample{'' if delay == 1 else 's'} (the plant's; this module adds none).", 96)
     return c_module(setup.make_controller(name), precision=precision, origin=origin,
-                    joint_names=list(setup.robot.joint_names), timing=timing)
+                    joint_names=list(setup.robot.joint_names), sampling=sampling)

@@ -20,7 +20,7 @@ from ..robot import Robot, load_builtin, load_urdf
 from ..signals import (ConstantDisturbance, CsvDisturbance, CsvReference, SineDisturbance, SineReference,
                        StepDisturbance, StepReference)
 from ..simulation import Drives, Plant, SensorSpec
-from ..simulation.timing import Timing
+from ..simulation.timing import Sampling, Timing
 from .load import LoadedScenario
 from .schema import ControllerSpec, Scenario
 
@@ -57,7 +57,9 @@ class Setup:
     torque_limit, torque_rate_limit : ndarray, shape (n,) or None
         Actuator limits given to every controller (N·m, N·m/s; ``inf`` = none).
     timing : Timing (a property)
-        The runs' resolved timing (:attr:`timing`): what every engine, the analysis and the export read.
+        The runs' resolved timing (:attr:`timing`): what every engine reads.
+    sampling : Sampling (a property)
+        Its sample time and sensor delay (:attr:`sampling`): what the analysis and the export read.
     """
 
     scenario: Scenario
@@ -92,6 +94,17 @@ class Setup:
         ScenarioError
             One line naming the field (e.g. ``simulation.substeps: "auto" needs ...``)."""
         return self.timing_for()
+
+    @functools.cached_property
+    def sampling(self) -> Sampling:
+        """The sample time and sensor delay of this setup's runs (:class:`~ladrc.simulation.timing.Sampling`,
+        what the analysis and the C export read): :attr:`timing`'s, without working out its substeps."""
+        if "timing" in self.__dict__:
+            return self.timing.sampling
+        try:
+            return Sampling.resolve(sample_time=self.scenario.sample_time, sensor=self.sensor)
+        except InputError as exc:
+            raise ScenarioError(str(exc)) from None
 
     def timing_for(self, substeps: int | str | None = None) -> Timing:
         """:attr:`timing` with ``substeps`` instead of the scenario's (``None``: the scenario's), made anew

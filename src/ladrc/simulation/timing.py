@@ -83,6 +83,43 @@ def logged_rows(steps: int, decimate: int) -> int:
 
 
 @dataclass(frozen=True)
+class Sampling:
+    """What a controller's sampled loop needs of a run's timing, without the integration: its sample
+    time and the sensor's delay (the analysis and the C export read this; :attr:`Timing.sampling` is
+    a run's). :meth:`resolve` makes it; the fields are checked when it is made.
+
+    Attributes
+    ----------
+    sample_time : float, s
+        ``h``: the controller's sample period.
+    delay_samples : int
+        The sensor's delay: the controller reads the measurement of ``delay_samples`` samples before.
+    """
+
+    sample_time: float
+    delay_samples: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sample_time", _sample_time(self.sample_time))
+        object.__setattr__(self, "delay_samples", _count(self.delay_samples, "sensors.delay_samples", 0,
+                                                         "an integer >= 0"))
+
+    @classmethod
+    def resolve(cls, *, controller: object = None, sample_time: float | None = None, sensor=None) -> "Sampling":
+        """The sample time (the controller's, :func:`controller_sample_time`, or ``sample_time`` without one)
+        and the delay of ``sensor`` (default none), checked (one line naming the field and the value)."""
+        h = controller_sample_time(controller, sample_time) if controller is not None else _sample_time(sample_time)
+        return cls(h, 0 if sensor is None else sensor.delay_samples)
+
+    def check_controller(self, controller: object, where: str = "controller") -> None:
+        """Raise :class:`InputError` unless ``controller`` (if it has a ``sample_time``) runs at this record's ``h``."""
+        own = _own_sample_time(controller)
+        if own is not None and float(own) != self.sample_time:
+            raise InputError(f"{where}.sample_time: {float(own)!r} s, but the run's timing is for "
+                             f"{self.sample_time!r} s")
+
+
+@dataclass(frozen=True)
 class Timing:
     """The timing of one run, resolved (:meth:`resolve` makes it; the fields are checked when it is made).
 
@@ -145,16 +182,16 @@ class Timing:
         """
         from .plant import auto_substeps
 
-        h = controller_sample_time(controller, sample_time) if controller is not None else _sample_time(sample_time)
+        sampling = Sampling.resolve(controller=controller, sample_time=sample_time, sensor=sensor)
+        h = sampling.sample_time
         d = float(duration)
         if not (math.isfinite(d) and d >= 0):
             raise InputError(f"duration: must be >= 0 (s), got {duration!r}")
         steps = int(round(d / h))
         decimate = _decimate(decimate)  # before the "auto" pilot, which may take a while
-        delay = 0 if sensor is None else sensor.delay_samples
         if substeps == "auto":
             substeps = auto_substeps(plant, q0, h, v0, d)
-        return cls(h, steps, _substeps(substeps), decimate, delay)
+        return cls(h, steps, _substeps(substeps), decimate, sampling.delay_samples)
 
     # ------------------------------------------------------------------ derived
 
@@ -189,12 +226,14 @@ class Timing:
         """The same run logging every ``decimate``-th sample (checked)."""
         return replace(self, decimate=decimate)
 
+    @property
+    def sampling(self) -> Sampling:
+        """This run's sample time and delay (:class:`Sampling`)."""
+        return Sampling(self.sample_time, self.delay_samples)
+
     def check_controller(self, controller: object, where: str = "controller") -> None:
         """Raise :class:`InputError` unless ``controller`` (if it has a ``sample_time``) runs at this record's ``h``."""
-        own = _own_sample_time(controller)
-        if own is not None and float(own) != self.sample_time:
-            raise InputError(f"{where}.sample_time: {float(own)!r} s, but the run's timing is for "
-                             f"{self.sample_time!r} s")
+        self.sampling.check_controller(controller, where)
 
     def check_run(self, *, controller: object, duration: float, sample_time: float | None = None,
                   substeps: Substeps = "auto", decimate: int | None = None, sensor=None) -> None:
@@ -230,4 +269,4 @@ def run_timing(timing: Timing | None, plant, controller: object, q0: np.ndarray,
                           substeps=substeps, decimate=1 if decimate is None else decimate, sensor=sensor)
 
 
-__all__ = ["Timing", "run_timing", "controller_sample_time", "logged_rows"]
+__all__ = ["Timing", "Sampling", "run_timing", "controller_sample_time", "logged_rows"]

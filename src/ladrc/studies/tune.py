@@ -598,6 +598,11 @@ SET_INTERIOR = 2
 #: The seeds' natural frequencies (rad/s) over an uncertainty set: a 1 kg payload's gravity stiffness
 #: makes the 10 rad/s seed of a PID unstable at the heavy corners of a 7-joint arm (iiwa), 20 and 40 not.
 SET_SEED_OMEGAS = (SEED_OMEGA, 2 * SEED_OMEGA, 4 * SEED_OMEGA)
+#: Over an uncertainty set, with gains the sensor caps (:func:`sensor_caps`): further seeds (rad/s), every
+#: seed's capped gains clipped to their caps. Under a ``kd`` cap the best PID of a heavy joint is underdamped
+#: with a large ``ki`` (the Gen3's shoulder: ``kp`` 5.1e3, ``ki`` 2.9e4, ``kd`` at its cap 20.3), which the
+#: clipped seed at 80 rad/s starts next to; the seeds' own family (``kd = 2 D ω``) caps it at 13 rad/s.
+CAPPED_SEED_OMEGAS = (8 * SEED_OMEGA, 16 * SEED_OMEGA)
 
 
 def search_members(setup: Setup) -> tuple[list, list[Setup]]:
@@ -652,18 +657,51 @@ def judge(result, params: dict, limit: np.ndarray, noise_bound: np.ndarray, dura
 def linear_poses(setup: Setup, poses: int) -> list[tuple]:
     """The ZOH plant ``(A_d, B_d, C_m)``, the sensor spec (as simulated), sample time and operating point linearized at the start pose and at ``poses`` poses along the
     reference (:func:`ladrc.analysis.coupled.coupled_stability`'s poses), computed once per tuning."""
+    points = [(setup.q0, None, None)]
+    for t in np.arange(poses) * setup.scenario.duration / max(poses, 1):
+        points.append(setup.reference.evaluate(float(t)))
+    return _linearized(setup, points)
+
+
+def reference_poses(setup: Setup, times: Sequence[float]) -> list[tuple]:
+    """:func:`linear_poses`' linearizations at the reference's angle, velocity and acceleration at each of
+    ``times`` (s, frozen time)."""
+    return _linearized(setup, [setup.reference.evaluate(float(t)) for t in times])
+
+
+def _linearized(setup: Setup, points: Sequence[tuple]) -> list[tuple]:
     from ..analysis.coupled import linearize_plant, operating_point, zoh
 
     sens = setup.sensor.for_plant(setup.plant.any_flexible)
     h = setup.scenario.sample_time
-    points = [(setup.q0, None, None)]
-    for t in np.arange(poses) * setup.scenario.duration / max(poses, 1):
-        points.append(setup.reference.evaluate(float(t)))
     out = []
     for q, v, a in points:
         lin = linearize_plant(setup.plant, q, v, a, sens.measure)
         Ad, Bd = zoh(lin.A, lin.B, h)
         out.append((Ad, Bd, lin.C, sens, h, operating_point(setup.plant, q, v, a)))
+    return out
+
+
+#: Passes the search adds when ``ladrc certify``'s check along the whole reference (:func:`along_unstable`)
+#: finds the tuned gains unstable, each after adding the poses where it did (over an uncertainty set).
+ALONG_ROUNDS = 2
+
+
+def along_unstable(task: Task, params: dict) -> list:
+    """``ladrc certify``'s coupled-loop check (:func:`.certify.stability_check`: the start pose and the poses
+    along the whole reference, refined where the eigenvalues move) of the gains ``params`` on the nominal
+    plant and every corner of ``task`` (:attr:`Task.plants`): the :class:`~.certify.StabilityCheck` of each
+    plant where the slowest mode has ``Re(s) >= 0`` (empty: stable wherever certify looks). The search's own
+    check (:func:`linear_growth`) sees :data:`LINEAR_POSES` poses, between which an unstable stretch can fall
+    (the SO-101's PID: 0.9 s of each 6.3 s period, between two of them)."""
+    from .certify import stability_check
+
+    setups = [task.setup, *(s for s, _ in task.stability)]
+    out = []
+    for member, s in zip(task.plants, setups):
+        c = stability_check(with_parameters(s, task.name, params), member, task.name)
+        if c.max_real_s >= 0:
+            out.append(c)
     return out
 
 
@@ -774,6 +812,11 @@ class Task:
     seed_omegas : tuple of float, rad/s
         The natural frequencies of the model-based seeds tried beside the scenario's gains
         (:func:`model_seed`; with ``[uncertainty]``: :data:`SET_SEED_OMEGAS`).
+    plants : tuple of Member
+        With ``[uncertainty]``: the :class:`~.uncertainty.Member` of the nominal plant (``setup``) and of each
+        corner of ``stability``, in that order (:func:`along_unstable` names them).
+    clip_seeds : bool
+        The seeds' capped gains clipped to their :attr:`caps` (over an uncertainty set).
     """
 
     setup: Setup
@@ -788,6 +831,8 @@ class Task:
     caps: dict = field(default_factory=dict)
     stability: tuple = ()
     seed_omegas: tuple = (SEED_OMEGA,)
+    plants: tuple = ()
+    clip_seeds: bool = False
 
     def params_key(self, params: dict) -> tuple[float, ...]:
         """The candidate's values, parameter by parameter, joint by joint."""
@@ -848,6 +893,16 @@ class Candidates:
         self._partial.clear()
         return True
 
+    def add_poses(self, times: Sequence[float]) -> None:
+        """Judge the coupled loop also at the reference's poses at ``times`` (s) on the nominal plant and every
+        corner (:func:`reference_poses`); the growths and complete evaluations made so far are forgotten (the
+        runs are kept)."""
+        t = self.task
+        self.task = dataclasses.replace(t, poses=t.poses + reference_poses(t.setup, times),
+                                        stability=tuple((s, p + reference_poses(s, times)) for s, p in t.stability))
+        self._growth.clear()
+        self._full.clear()
+
     def bound(self, key: tuple) -> tuple[float, float]:
         """A lower bound of :meth:`full`'s :meth:`Evaluation.key` (without the coupled loop's growth)."""
         e = self._run[key]
@@ -894,9 +949,9 @@ class Candidates:
         return best
 
 
-def model_seed(setup: Setup, name: str, omega: float = SEED_OMEGA) -> dict[str, np.ndarray]:
+def model_seed(setup: Setup, name: str, omega: float = SEED_OMEGA, caps: dict | None = None) -> dict[str, np.ndarray]:
     """The model-based starting gains (see :data:`SEED_OMEGA`; natural frequency ``omega``, rad/s), from the
-    inertia diagonal at ``q0``."""
+    inertia diagonal at ``q0``; with ``caps`` (:func:`sensor_caps`) each capped gain is at most its cap."""
     from ..robot.dynamics import mass_matrix
 
     from ..controllers import model_b0
@@ -905,7 +960,11 @@ def model_seed(setup: Setup, name: str, omega: float = SEED_OMEGA) -> dict[str, 
     ctype = type_of_spec(spec)
     ratio = (np.asarray(model_b0(setup.robot, setup.q0)) / np.asarray(setup.b0[name])
              if ctype.has_b0 and name in setup.b0 else None)
-    return ctype.tuning.seed(spec, np.diag(mass_matrix(setup.robot, setup.q0)), ratio, omega)
+    seed = ctype.tuning.seed(spec, np.diag(mass_matrix(setup.robot, setup.q0)), ratio, omega)
+    for k, (cap, _) in (caps or {}).items():
+        if k in seed:
+            seed[k] = np.minimum(np.asarray(seed[k], dtype=float), cap)
+    return seed
 
 
 def _bounds(kind: str, pname: str, j: int, params: dict, start: dict, h: float, max_wo_h: float,
@@ -1033,36 +1092,40 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         for j in np.flatnonzero(wo_h > max_wo_h):
             notes.append(f"joint {j + 1}: the scenario's wo·h = {wo_h[j]:.3g} is above the sampling bound "
                          f"{max_wo_h:g}; the search starts there and moves inside it")
-    stability, set_note = (), ""
+    stability, set_note, plants = (), "", ()
     if sc.uncertainty is not None:
         mem, msetups = search_members(setup)
         corners = [(m, s) for m, s in zip(mem, msetups) if m.kind == "corner"]
         stability = tuple((s, linear_poses(s, LINEAR_POSES)) for _, s in corners)
+        plants = (mem[0], *(m for m, _ in corners))
         runs = SetRuns(name, mem, msetups, workers)
     else:
         runs = (_StraightRuns if exhaustive else CandidateRuns)(setup, name, sensor, workers)
+    seed_omegas = (SEED_OMEGA,) if sc.uncertainty is None else SET_SEED_OMEGAS + (CAPPED_SEED_OMEGAS if caps else ())
     task = Task(setup, name, kind, names, duration, limit, noise_bound, max_wo_h,
                 linear_poses(setup, LINEAR_POSES), caps, stability,
-                SET_SEED_OMEGAS if sc.uncertainty is not None else (SEED_OMEGA,))
+                seed_omegas, plants, clip_seeds=sc.uncertainty is not None)
     with runs:
         cands = Candidates(task, runs, exhaustive=exhaustive)
-        start, best = _coordinate_search(cands, start_p, passes, notes, progress)
-        params = [start.params, best.params]
-        start_full, best_full = (cands.complete(e) for e in runs.judged(params, sc.duration, limit, noise_bound,
-                                                                         every=True))
-        if sc.uncertainty is not None and best_full.key() > start_full.key() and cands.milestones:
-            # over a set, the search runs may miss what the whole run meets (a reference longer than them):
-            # the incumbents of the earlier passes are the fallbacks before the scenario's gains
-            steps = [(label_, e) for label_, e in cands.milestones if e.params not in (best.params, start.params)]
-            steps = list({task.params_key(e.params): (label_, e) for label_, e in reversed(steps)}.values())
-            fulls = [cands.complete(e) for e in runs.judged([e.params for _, e in steps], sc.duration, limit,
-                                                             noise_bound, every=True)]
-            pick = min(range(len(steps)), key=lambda i: fulls[i].key(), default=None)
-            if pick is not None and fulls[pick].key() <= start_full.key():
-                notes.append(f"over the whole {sc.duration:g} s the tuned gains did worse than {steps[pick][0]} "
-                             f"(violation {best_full.violation:.3g}, cost {best_full.cost:.4g} rad against "
-                             f"{fulls[pick].violation:.3g}, {fulls[pick].cost:.4g} rad): kept those")
-                best, best_full = steps[pick][1], fulls[pick]
+        start, best, seed = _coordinate_search(cands, start_p, passes, notes, progress)
+        best, start_full, best_full = _final_choice(cands, start, best, notes)
+        for round_ in range(ALONG_ROUNDS + 1 if sc.uncertainty is not None else 0):
+            bad = along_unstable(cands.task, best.params)
+            if not bad:
+                break
+            where = "; ".join(f"Re(s) {c.max_real_s:+.3g} 1/s at "
+                              + ("the start pose" if math.isnan(c.t) else f"t = {c.t:.4g} s")
+                              + f" (joint {c.joint}) on {c.member.kind} {c.member.index}" for c in bad)
+            times = sorted({c.t for c in bad if not math.isnan(c.t)})
+            if round_ == ALONG_ROUNDS or not times:
+                notes.append(f"along the whole reference (ladrc certify's check) the tuned gains stay unstable after "
+                             f"{round_} more pass(es): {where}")
+                break
+            notes.append(f"along the whole reference (ladrc certify's check) the tuned gains are unstable: {where}; "
+                         f"those poses join the search's and it runs one more pass")
+            cands.add_poses(times)
+            best = _extra_pass(cands, best, start_p, seed, 2.0 ** (0.5 ** (passes - 1)), round_ + 1, notes, progress)
+            best, start_full, best_full = _final_choice(cands, start, best, notes)
     made = cands.made + 2
     if sc.uncertainty is not None:
         made = runs.made
@@ -1072,11 +1135,6 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                     f"({len(runs.active)}: {', '.join(f'{mem[i].kind} {i}' for i in runs.active)}; the worst "
                     f"first, the others for a candidate that could still win), the final comparison on all; the "
                     f"coupled loop on the nominal plant and every corner; the peak |v| within the velocity limits")
-    if best_full.key() > start_full.key():
-        notes.append(f"over the whole {sc.duration:g} s the tuned gains did worse than the scenario's "
-                     f"(violation {best_full.violation:.3g}, cost {best_full.cost:.4g} rad against "
-                     f"{start_full.violation:.3g}, {start_full.cost:.4g} rad): kept the scenario's")
-        best, best_full = start, start_full
     tuned = with_parameters(setup, name, {k: list(v) for k, v in best.params.items()}).resolved()
     return TuneResult(name, kind, start, best, start_full, best_full, limit, noise_bound, sensor, sensor_note,
                       duration, made, notes, tuned, tuned_model, set_note=set_note)
@@ -1110,26 +1168,26 @@ def _steps(ctype: ControllerType, pname: str, j: int, params: dict, x0: float, f
 
 
 def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: list[str],
-                       progress: Progress | None) -> tuple[Evaluation, Evaluation]:
-    """The search of the module docstring from the scenario's gains ``start_p``: ``(start, best)``, both
-    complete; the edges it meets are appended to ``notes``."""
+                       progress: Progress | None) -> tuple[Evaluation, Evaluation, dict]:
+    """The search of the module docstring from the scenario's gains ``start_p``: ``(start, best, seed)``, the
+    first two complete, ``seed`` the model-based seed the bounds are taken around; the edges it meets are
+    appended to ``notes``."""
     t = cands.task
-    setup, name, kind, names = t.setup, t.name, t.kind, t.names
-    ctype = type_named(kind)
-    n, h = setup.n, setup.scenario.sample_time
-    steps = passes * n * len(names)
+    setup, name = t.setup, t.name
+    steps = passes * setup.n * len(t.names)
     stage_no = 0
 
     def evaluate(plist: list[dict], stage: str) -> list[tuple]:
+        nonlocal stage_no, last_stage
+        if stage != last_stage and ", joint " in stage:  # (a new joint and parameter of a pass)
+            stage_no, last_stage = stage_no + 1, stage
         keys = cands.evaluate(plist)
         if progress is not None:
             progress(stage, stage_no, steps)
         return keys
 
-    def copy_params(p: dict) -> dict:
-        return {k: np.array(v, dtype=float) for k, v in p.items()}
-
-    seeds = {w: model_seed(setup, name, w) for w in t.seed_omegas}
+    last_stage = ""
+    seeds = {w: model_seed(setup, name, w, t.caps if t.clip_seeds else None) for w in t.seed_omegas}
     widened = cands.widen_set(start_p)  # (an uncertainty set: the members worst for the scenario's gains)
     start = cands.full(evaluate([start_p], "scenario gains")[0])
     best = cands.better(start, evaluate(list(seeds.values()), "model-based seed"))
@@ -1146,54 +1204,128 @@ def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: lis
                                 evaluate([best.params], "model-based seed"))
     for pas in range(passes):
         f = 2.0 ** (0.5 ** pas)
-        for j in range(n):
-            for pname in names:
-                stage_no += 1
-                stage = f"pass {pas + 1}/{passes}, joint {j + 1}/{n}, {pname}"
-                cur = copy_params(best.params)
-                lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, t.max_wo_h, seed, t.caps)
-                x0 = cur[pname][j]
-                values = sorted({float(np.clip(v, lo, hi)) for v in _steps(ctype, pname, j, cur, x0, f)} | {float(x0)})
-                trials = []
-                for v in values:
-                    p = copy_params(cur)
-                    p[pname][j] = v
-                    trials.append(p)
-                best = cands.better(best, evaluate(trials, stage))
-                widened = 0
-                while True:
-                    bv = best.params[pname][j]
-                    tried = sorted(values)
-                    if bv == tried[-1] and bv < hi * (1 - 1e-12):
-                        nv = float(min(_widen(ctype, pname, bv, f, True), hi))
-                    elif bv == tried[0] and bv > lo * (1 + 1e-12) and bv > 0:
-                        nv = float(max(_widen(ctype, pname, bv, f, False), lo))
-                    else:
-                        break
-                    p = copy_params(best.params)
-                    p[pname][j] = nv
-                    values.append(nv)
-                    widened += 1
-                    e = cands.better(best, evaluate([p], stage))
-                    if e is best:
-                        break
-                    best = e
-                bv = best.params[pname][j]
-                if widened and bv not in (lo, hi):
-                    notes.append(f"pass {pas + 1}, joint {j + 1} {pname}: optimum on the edge of its first range; "
-                                 f"widened {widened} step(s) to {bv:.4g}")
-                if pas == passes - 1:
-                    if math.isclose(bv, hi, rel_tol=1e-9):
-                        notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_hi}); stopped there")
-                    elif math.isclose(bv, lo, rel_tol=1e-9):
-                        notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_lo}); stopped there")
+        best, widened = _pass(cands, best, start_p, seed, f, f"pass {pas + 1}/{passes}", pas == passes - 1, notes,
+                              evaluate)
         cands.milestones.append((f"the incumbent after pass {pas + 1}", best))
         if cands.widen_set(best.params):  # a member worse than those searched on: searched on from now
             widened = True
             best = cands.full(evaluate([best.params], f"pass {pas + 1}/{passes}: the set's worst member")[0])
     if widened:  # the scenario's gains judged on the same members as the tuned ones
         start = cands.full(evaluate([start_p], "scenario gains")[0])
-    return start, best
+    return start, best, seed
+
+
+def _final_choice(cands: Candidates, start: Evaluation, best: Evaluation,
+                  notes: list[str]) -> tuple[Evaluation, Evaluation, Evaluation]:
+    """The scenario's gains (``start``) and the search's (``best``) over the whole scenario on every search
+    member; over a set, when the search's do worse there, the best of the milestones (the incumbents after
+    the seed and each pass) no worse than the scenario's; and the scenario's gains when the chosen ones
+    still do worse (a ``# note:`` says which was kept). Returns ``(best, start_full, best_full)``."""
+    t, runs = cands.task, cands.runs
+    sc = t.setup.scenario
+    limit, noise_bound = t.limit, t.noise_bound
+    params = [start.params, best.params]
+    start_full, best_full = (cands.complete(e) for e in runs.judged(params, sc.duration, limit, noise_bound,
+                                                                     every=True))
+    if sc.uncertainty is not None and best_full.key() > start_full.key() and cands.milestones:
+        # over a set, the search runs may miss what the whole run meets (a reference longer than them):
+        # the incumbents of the earlier passes are the fallbacks before the scenario's gains
+        steps = [(label_, e) for label_, e in cands.milestones if e.params not in (best.params, start.params)]
+        steps = list({t.params_key(e.params): (label_, e) for label_, e in reversed(steps)}.values())
+        fulls = [cands.complete(e) for e in runs.judged([e.params for _, e in steps], sc.duration, limit,
+                                                         noise_bound, every=True)]
+        pick = min(range(len(steps)), key=lambda i: fulls[i].key(), default=None)
+        if pick is not None and fulls[pick].key() <= start_full.key():
+            notes.append(f"over the whole {sc.duration:g} s the tuned gains did worse than {steps[pick][0]} "
+                         f"(violation {best_full.violation:.3g}, cost {best_full.cost:.4g} rad against "
+                         f"{fulls[pick].violation:.3g}, {fulls[pick].cost:.4g} rad): kept those")
+            best, best_full = steps[pick][1], fulls[pick]
+    if best_full.key() > start_full.key():
+        notes.append(f"over the whole {sc.duration:g} s the tuned gains did worse than the scenario's "
+                     f"(violation {best_full.violation:.3g}, cost {best_full.cost:.4g} rad against "
+                     f"{start_full.violation:.3g}, {start_full.cost:.4g} rad): kept the scenario's")
+        best, best_full = start, start_full
+    return best, start_full, best_full
+
+
+def _extra_pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, f: float, round_: int,
+                notes: list[str], progress: Progress | None) -> Evaluation:
+    """One more pass of the search (step factor ``f``) from ``best``, judged with the poses
+    :meth:`Candidates.add_poses` added; a milestone, and the set widened on its result, as after every pass."""
+    label = f"pass along the reference {round_}/{ALONG_ROUNDS}"
+    steps = cands.task.setup.n * len(cands.task.names)
+    count = {"stage": "", "no": 0}
+
+    def evaluate(plist: list[dict], stage: str) -> list[tuple]:
+        if stage != count["stage"]:
+            count["stage"], count["no"] = stage, count["no"] + 1
+        keys = cands.evaluate(plist)
+        if progress is not None:
+            progress(stage, count["no"], steps)
+        return keys
+
+    best = cands.full(evaluate([best.params], label)[0])
+    best, _ = _pass(cands, best, start_p, seed, f, label, False, notes, evaluate)
+    cands.milestones.append((f"the incumbent after the {label}", best))
+    if cands.widen_set(best.params):
+        best = cands.full(evaluate([best.params], f"{label}: the set's worst member")[0])
+    return best
+
+
+def _copy_params(p: dict) -> dict:
+    return {k: np.array(v, dtype=float) for k, v in p.items()}
+
+
+def _pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, f: float, label: str, last: bool,
+          notes: list[str], evaluate: Callable[[list[dict], str], list[tuple]]) -> tuple[Evaluation, int]:
+    """One pass of the coordinate search (the module docstring) with step factor ``f`` from ``best``: every
+    joint, every parameter; ``last``: note the parameters that end on a hard bound. Returns the new best and
+    the widening steps of the last parameter searched."""
+    t = cands.task
+    kind, names, h = t.kind, t.names, t.setup.scenario.sample_time
+    ctype = type_named(kind)
+    widened = 0
+    for j in range(t.setup.n):
+        for pname in names:
+            stage = f"{label}, joint {j + 1}/{t.setup.n}, {pname}"
+            cur = _copy_params(best.params)
+            lo, hi, why_lo, why_hi = _bounds(kind, pname, j, cur, start_p, h, t.max_wo_h, seed, t.caps)
+            x0 = cur[pname][j]
+            values = sorted({float(np.clip(v, lo, hi)) for v in _steps(ctype, pname, j, cur, x0, f)} | {float(x0)})
+            trials = []
+            for v in values:
+                p = _copy_params(cur)
+                p[pname][j] = v
+                trials.append(p)
+            best = cands.better(best, evaluate(trials, stage))
+            widened = 0
+            while True:
+                bv = best.params[pname][j]
+                tried = sorted(values)
+                if bv == tried[-1] and bv < hi * (1 - 1e-12):
+                    nv = float(min(_widen(ctype, pname, bv, f, True), hi))
+                elif bv == tried[0] and bv > lo * (1 + 1e-12) and bv > 0:
+                    nv = float(max(_widen(ctype, pname, bv, f, False), lo))
+                else:
+                    break
+                p = _copy_params(best.params)
+                p[pname][j] = nv
+                values.append(nv)
+                widened += 1
+                e = cands.better(best, evaluate([p], stage))
+                if e is best:
+                    break
+                best = e
+            bv = best.params[pname][j]
+            if widened and bv not in (lo, hi):
+                notes.append(f"{label.split('/')[0]}, joint {j + 1} {pname}: optimum on the edge of its first range; "
+                             f"widened {widened} step(s) to {bv:.4g}")
+            if last:
+                if math.isclose(bv, hi, rel_tol=1e-9):
+                    notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_hi}); stopped there")
+                elif math.isclose(bv, lo, rel_tol=1e-9):
+                    notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_lo}); stopped there")
+    return best, widened
 
 
 def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs) -> TuneResult:

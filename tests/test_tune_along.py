@@ -1,0 +1,132 @@
+"""``ladrc tune`` over a set holds its tuned gains to ``ladrc certify``'s coupled-loop check along the whole
+reference (:func:`ladrc.studies.tune.along_unstable`): a pose where certify finds them unstable joins the
+search's poses and the search runs one more pass; and the seeds of sensor-capped gains are clipped to the caps.
+
+The arm is the two-joint one of ``tests/test_certify.py`` (0.2 s runs). The pose identities use no
+simulation; the cases that tune run on the batch kernel's lanes (compiled on first use), so they are slow.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import importlib
+from ladrc.analysis.coupled import loop_at
+from ladrc.scenario import build, load_scenario
+from ladrc.simulation import SensorSpec
+from ladrc.studies.certify import StabilityCheck, stability_check
+from ladrc.studies.tune import (along_unstable, linear_growth, model_seed, reference_poses, search_members,
+                                sensor_caps, start_parameters, torque_bound, tune, with_parameters)
+
+from test_certify import DATA, TWO
+
+tune_mod = importlib.import_module("ladrc.studies.tune")  # (``ladrc.studies.tune`` is also the function)
+
+
+@pytest.fixture(scope="module")
+def two(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("tune_along")
+    (d / "two.toml").write_text(TWO.format(urdf=DATA / "prismatic.urdf"))
+    return d / "two.toml"
+
+
+def test_a_pose_added_to_the_search_is_judged_as_certify_judges_it(two):
+    """tune's growth at a pose of the reference (reference_poses + linear_growth) is certify's Re(s) there
+    (loop_at's slowest mode), on the nominal plant and on a corner with its own delay."""
+    setup = build(load_scenario(two))
+    mem, setups = search_members(setup)
+    params = start_parameters(setup, "PID-HOT")
+    for s in (setup, setups[[m.kind for m in mem].index("corner")]):
+        for t in (0.037, 0.1, 0.163):
+            ctrl = with_parameters(s, "PID-HOT", params).make_controller("PID-HOT")
+            certify_re = loop_at(s, ctrl, *s.reference.evaluate(t)).worst_mode()[0]
+            grown = linear_growth(s, "PID-HOT", params, reference_poses(s, [t]))
+            assert grown == pytest.approx(certify_re, rel=1e-9, abs=1e-9)
+
+
+def test_along_unstable_is_certifys_check_on_the_nominal_plant_and_the_corners(two):
+    """along_unstable reports exactly the plants where certify's stability_check has Re(s) >= 0."""
+    setup = build(load_scenario(two))
+    mem, setups = search_members(setup)
+    plants = [(m, s) for m, s in zip(mem, setups) if m.kind in ("nominal", "corner")]
+    task = tune_mod.Task(setup, "PID-HOT", "pid", ("kp", "ki", "kd"), 0.2, torque_bound(setup),
+                         0.05 * torque_bound(setup), 0.5, [], {},
+                         tuple((s, []) for m, s in plants if m.kind == "corner"), plants=tuple(m for m, _ in plants))
+    found = []
+    for params in (start_parameters(setup, "PID-HOT"),  # kp 1e5, kd 1e3: unstable everywhere
+                   {"kp": np.array([5.0, 5.0]), "ki": np.array([0.0, 0.0]), "kd": np.array([0.05, 0.05])}):
+        expected = [m.index for m, s in plants
+                    if stability_check(with_parameters(s, "PID-HOT", params), m, "PID-HOT").max_real_s >= 0]
+        found.append([c.member.index for c in along_unstable(task, params)])
+        assert found[-1] == expected
+    assert found == [[m.index for m, _ in plants], []]  # both outcomes met
+
+
+def test_capped_seeds_are_clipped_to_the_caps(two):
+    """model_seed with caps: kp = min(D ω², cap), kd = min(2 D ω, cap), ki = D ω³/10 (no cap)."""
+    setup = build(load_scenario(two))
+    caps = sensor_caps("pid", SensorSpec(encoder_counts=2**16), 0.001, torque_bound(setup), 0.05)
+    free = model_seed(setup, "PID-HOT", 160.0)
+    clipped = model_seed(setup, "PID-HOT", 160.0, caps)
+    np.testing.assert_array_equal(clipped["kp"], np.minimum(free["kp"], caps["kp"][0]))
+    np.testing.assert_array_equal(clipped["kd"], np.minimum(free["kd"], caps["kd"][0]))
+    np.testing.assert_array_equal(clipped["ki"], free["ki"])
+    assert np.any(free["kd"] > caps["kd"][0])  # the case clips something
+
+
+def _fake_check(setup, t: float) -> StabilityCheck:
+    mem, _ = search_members(setup)
+    return StabilityCheck(mem[0], 0.5, t, 1, 21, 0.01)
+
+
+@pytest.mark.slow
+def test_an_unstable_pose_along_the_reference_joins_the_search_and_one_more_pass_runs(two, monkeypatch):
+    """When certify's check (here stubbed: unstable at t = 0.1 s once) fails on the tuned gains, that pose
+    is added to the search's on every plant, one more pass runs, and the output says so."""
+    setup = build(load_scenario(two))
+    plain = tune(setup, "PID-HOT", workers=2)
+    calls, added = [], []
+    real_add = tune_mod.Candidates.add_poses
+
+    def fake(task, params):
+        calls.append(len(task.poses))
+        return [_fake_check(setup, 0.1)] if len(calls) == 1 else []
+
+    def spy(self, times):
+        added.append(list(times))
+        before = (len(self.task.poses), [len(p) for _, p in self.task.stability])
+        real_add(self, times)
+        assert len(self.task.poses) == before[0] + 1
+        assert [len(p) for _, p in self.task.stability] == [k + 1 for k in before[1]]
+
+    monkeypatch.setattr(tune_mod, "along_unstable", fake)
+    monkeypatch.setattr(tune_mod.Candidates, "add_poses", spy)
+    r = tune(setup, "PID-HOT", workers=2)
+    assert added == [[0.1]] and calls == [tune_mod.LINEAR_POSES + 1, tune_mod.LINEAR_POSES + 2]
+    assert any("unstable: Re(s) +0.5 1/s at t = 0.1 s (joint 1) on nominal 0" in n for n in r.notes)
+    assert r.evaluations > plain.evaluations  # the extra pass ran more candidates
+    assert r.best_full.key() <= r.start_full.key()
+
+
+@pytest.mark.slow
+def test_gains_that_stay_unstable_along_the_reference_are_said_so(two, monkeypatch):
+    setup = build(load_scenario(two))
+    monkeypatch.setattr(tune_mod, "along_unstable", lambda task, params: [_fake_check(setup, 0.05)])
+    r = tune(setup, "PID-HOT", workers=2)
+    assert any(f"stay unstable after {tune_mod.ALONG_ROUNDS} more pass(es)" in n for n in r.notes)
+
+
+@pytest.mark.slow
+def test_the_tuned_pid_holds_certifys_check_along_the_reference(two):
+    """The end-to-end invariant: what tune writes over a set is stable where certify looks."""
+    setup = build(load_scenario(two))
+    r = tune(setup, "PID-HOT", workers=2)
+    mem, setups = search_members(setup)
+    for m, s in zip(mem, setups):
+        if m.kind in ("nominal", "corner"):
+            c = stability_check(with_parameters(s, "PID-HOT", r.best_full.params), m, "PID-HOT")
+            assert c.max_real_s < 0 and math.isfinite(c.max_real_s)

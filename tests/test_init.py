@@ -184,8 +184,10 @@ def test_init_scenario_heads_the_file_with_the_loaders_notes(tmp_path, monkeypat
 
     def fake_tune(setup, name, **kw):
         table = setup.scenario.controllers[name].model_dump(exclude_none=True)
+        along = ["along the whole reference (ladrc certify's check) the tuned gains are unstable: ...",
+                 "pass 1, joint 1 kp: optimum on the edge of its first range"] if name == "PID" else []
         return SimpleNamespace(tuned={"controllers": {name: table}}, duration=kw["duration"], evaluations=0,
-                               best_full=SimpleNamespace(feasible=True))
+                               best_full=SimpleNamespace(feasible=True), notes=along)
 
     monkeypatch.setattr(tune_mod, "tune", fake_tune)
     monkeypatch.setattr(run, "run_setup", lambda setup, engine=None: {})
@@ -193,6 +195,9 @@ def test_init_scenario_heads_the_file_with_the_loaders_notes(tmp_path, monkeypat
     robot = load_urdf(DATA / "hand_linkage.urdf")
     assert res.header[4] == robot.notes[0] and res.header[5].startswith(("joint ", "start pose"))
     assert any(line.startswith("LADRC: tuned by ladrc tune's search on 1 s") for line in res.header)
+    # tune's notes on the check along the whole reference reach the head (its other notes do not)
+    assert "PID: along the whole reference (ladrc certify's check) the tuned gains are unstable: ..." in res.header
+    assert not any("optimum on the edge" in line for line in res.header)
 
 
 def test_the_tuned_observer_bandwidth_reaches_the_written_table():

@@ -330,6 +330,7 @@ def init_scenario(urdf: Path, out: Path, controlled: Sequence[str] | None = None
         tuned_lines.append(f"{name}: tuned by ladrc tune's search on {res.duration:g} s search runs "
                            f"({res.evaluations} runs), {'within' if res.best_full.feasible else 'NOT within'} "
                            f"its torque and torque-noise limits")
+        tuned_lines += [f"{name}: {note}" for note in res.notes if note.startswith("along the whole reference")]
     from ..scenario.run import run_setup
 
     final = run_setup(build(load_scenario_text(toml_document(data), str(out), base)), engine="compiled")

@@ -683,8 +683,9 @@ def _linearized(setup: Setup, points: Sequence[tuple]) -> list[tuple]:
 
 
 #: Passes the search adds when ``ladrc certify``'s check along the whole reference (:func:`along_unstable`)
-#: finds the tuned gains unstable, each after adding the poses where it did (over an uncertainty set).
-ALONG_ROUNDS = 2
+#: finds the tuned gains unstable, each after adding the poses where it did, over the joints its unstable
+#: modes mostly move (over an uncertainty set).
+ALONG_ROUNDS = 3
 
 
 def along_unstable(task: Task, params: dict) -> list:
@@ -1121,10 +1122,13 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
                 notes.append(f"along the whole reference (ladrc certify's check) the tuned gains stay unstable after "
                              f"{round_} more pass(es): {where}")
                 break
+            joints = sorted({c.joint - 1 for c in bad})
             notes.append(f"along the whole reference (ladrc certify's check) the tuned gains are unstable: {where}; "
-                         f"those poses join the search's and it runs one more pass")
+                         f"those poses join the search's and it runs one more pass over joint(s) "
+                         f"{', '.join(str(j + 1) for j in joints)}")
             cands.add_poses(times)
-            best = _extra_pass(cands, best, start_p, seed, 2.0 ** (0.5 ** (passes - 1)), round_ + 1, notes, progress)
+            best = _extra_pass(cands, best, start_p, seed, 2.0 ** (0.5 ** (passes - 1)), round_ + 1, notes, progress,
+                               joints)
             best, start_full, best_full = _final_choice(cands, start, best, notes)
     made = cands.made + 2
     if sc.uncertainty is not None:
@@ -1249,11 +1253,12 @@ def _final_choice(cands: Candidates, start: Evaluation, best: Evaluation,
 
 
 def _extra_pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, f: float, round_: int,
-                notes: list[str], progress: Progress | None) -> Evaluation:
-    """One more pass of the search (step factor ``f``) from ``best``, judged with the poses
-    :meth:`Candidates.add_poses` added; a milestone, and the set widened on its result, as after every pass."""
+                notes: list[str], progress: Progress | None, joints: Sequence[int]) -> Evaluation:
+    """One more pass of the search (step factor ``f``) from ``best`` over ``joints`` (0-based), judged with
+    the poses :meth:`Candidates.add_poses` added; a milestone, and the set widened on its result, as after
+    every pass."""
     label = f"pass along the reference {round_}/{ALONG_ROUNDS}"
-    steps = cands.task.setup.n * len(cands.task.names)
+    steps = len(joints) * len(cands.task.names)
     count = {"stage": "", "no": 0}
 
     def evaluate(plist: list[dict], stage: str) -> list[tuple]:
@@ -1265,7 +1270,7 @@ def _extra_pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, 
         return keys
 
     best = cands.full(evaluate([best.params], label)[0])
-    best, _ = _pass(cands, best, start_p, seed, f, label, False, notes, evaluate)
+    best, _ = _pass(cands, best, start_p, seed, f, label, False, notes, evaluate, joints)
     cands.milestones.append((f"the incumbent after the {label}", best))
     if cands.widen_set(best.params):
         best = cands.full(evaluate([best.params], f"{label}: the set's worst member")[0])
@@ -1277,15 +1282,16 @@ def _copy_params(p: dict) -> dict:
 
 
 def _pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, f: float, label: str, last: bool,
-          notes: list[str], evaluate: Callable[[list[dict], str], list[tuple]]) -> tuple[Evaluation, int]:
+          notes: list[str], evaluate: Callable[[list[dict], str], list[tuple]],
+          joints: Sequence[int] | None = None) -> tuple[Evaluation, int]:
     """One pass of the coordinate search (the module docstring) with step factor ``f`` from ``best``: every
-    joint, every parameter; ``last``: note the parameters that end on a hard bound. Returns the new best and
-    the widening steps of the last parameter searched."""
+    joint (or those of ``joints``, 0-based), every parameter; ``last``: note the parameters that end on a hard
+    bound. Returns the new best and the widening steps of the last parameter searched."""
     t = cands.task
     kind, names, h = t.kind, t.names, t.setup.scenario.sample_time
     ctype = type_named(kind)
     widened = 0
-    for j in range(t.setup.n):
+    for j in (range(t.setup.n) if joints is None else joints):
         for pname in names:
             stage = f"{label}, joint {j + 1}/{t.setup.n}, {pname}"
             cur = _copy_params(best.params)

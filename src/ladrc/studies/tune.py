@@ -30,8 +30,13 @@ members it ran on (:func:`worst_case`), the peak ``|v|`` against the velocity li
 violation; the coupled loop must be stable on the nominal plant and every corner (:attr:`Task.stability`).
 The members it runs on are the active ones of :class:`SetRuns` (nominal, then the worst member of each
 gain set run on the whole set: the scenario's, the best seed, the incumbent after each pass); the seeds
-are tried at :data:`SET_SEED_OMEGAS`; the final comparison runs on every search member. The runs go to
-the batch kernel's lanes where the controller can run there (:func:`run_prepared`). The result's
+are tried at :data:`SET_SEED_OMEGAS` (and, for gains the sensor caps, :data:`CAPPED_SEED_OMEGAS`, every
+seed's capped gains clipped to their caps); the final comparison runs on every search member. The gains
+it ends with are then checked as ``ladrc certify`` checks them (:func:`along_unstable`: along the whole
+reference, on the nominal plant and every corner); where they are unstable, the worst poses join the
+search's (:meth:`Candidates.add_poses`) and one more pass runs over the joints those modes move, at most
+:data:`ALONG_ROUNDS` times. The runs go to the batch kernel's lanes where the controller can run there
+(:func:`run_prepared`). The result's
 :class:`Evaluation` s carry the nominal member's cost and the worst member's name.
 
 **What the sensor and the actuator allow** (:func:`sensor_caps`): a tunable with a ``sensor_step``

@@ -605,7 +605,7 @@ SET_INTERIOR = 2
 SET_SEED_OMEGAS = (SEED_OMEGA, 2 * SEED_OMEGA, 4 * SEED_OMEGA)
 #: Over an uncertainty set, with gains the sensor caps (:func:`sensor_caps`): further seeds (rad/s), every
 #: seed's capped gains clipped to their caps. Under a ``kd`` cap the best PID of a heavy joint is underdamped
-#: with a large ``ki`` (the Gen3's shoulder: ``kp`` 5.1e3, ``ki`` 2.9e4, ``kd`` at its cap 20.3), which the
+#: with a large ``ki`` (the Gen3's shoulder: ``kp`` 7.3e3, ``ki`` 4.1e4, ``kd`` at its cap 20.3), which the
 #: clipped seed at 80 rad/s starts next to; the seeds' own family (``kd = 2 D ω``) caps it at 13 rad/s.
 CAPPED_SEED_OMEGAS = (8 * SEED_OMEGA, 16 * SEED_OMEGA)
 

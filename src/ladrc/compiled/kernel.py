@@ -7,21 +7,24 @@ sensor (:func:`~ladrc.simulation.sensors.read_sensor` per channel and
 declared step, through the dispatch generated from the registry, :mod:`.dispatch`:
 its ``sample``, or :func:`.model_step.model_step` over its declared stages for a
 controller that carries its nominal model), the plant's right-hand side (:mod:`ladrc.simulation.plant`), the
-RK4 stages and the divergence test (:mod:`ladrc.simulation.integrate`). What is its
-own: the loop, the logging into preallocated arrays, the tables that replace Python
-objects (reference, disturbance, noise) and the rigid-body dynamics, its
-serial-chain ABA (:mod:`.dynamics`) with the stage angles of RK4 taken from the
-interval's start by the addition theorem. Its interface is the named structures of
-:mod:`.layout`.
+RK4 loop of an interval and the divergence test (:mod:`ladrc.simulation.integrate`: the
+reference engine's :func:`~ladrc.simulation.integrate.rk4_steps`, given this kernel's
+derivative at a stage, :func:`_stage_derivative`). What is its own: the loop, the
+logging into preallocated arrays, the tables that replace Python objects (reference,
+disturbance, noise) and the rigid-body dynamics, its serial-chain ABA (:mod:`.dynamics`)
+with the stage angles of RK4 taken from the interval's start by the addition theorem.
+Its interface is the named structures of :mod:`.layout`.
 
 Speed: every array the loop touches is a borrowed view (:mod:`._unmanaged`), of an
 argument or of the one scratch allocation; every row it passes on is such a view made
 once before the loop, and the rows it needs from the tables (reference, disturbance,
 noise) are copied into some, element by element (a row sliced inside the loop costs
-two reference-count calls each time). The right-hand side is inlined at its four
-sites (Numba passes an array as its separate fields, so a call with many arrays costs
-more than the work it does); the stage angles are a call (inlined at three sites they
-took 2 s more to compile and ran no faster).
+two reference-count calls each time). The stage derivative, with the right-hand side,
+is inlined at its three sites (the sample's, and the step's start and the stage loop
+of :func:`~ladrc.simulation.integrate.rk4_steps`, itself inlined): Numba passes an
+array as its separate fields, so a call with many arrays costs more than the work it
+does. The stage angles are a call (inlined at three sites they took 2 s more to compile
+and ran no faster).
 """
 
 from __future__ import annotations
@@ -29,12 +32,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..simulation.integrate import (Q, RK4_STAGES, STAGE_END, STAGE_MID, STATE_ROWS, THETA, V, W, first_diverged,
-                                    rigid_motor_rows, rk4_combine, rk4_stage)
+from ..simulation.integrate import (Q, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W, first_diverged,
+                                    rigid_motor_rows, rk4_steps)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
 from ..simulation.sensors import (CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor,
                                   true_channels)
-from ._jit import JIT, register_marked
+from ._jit import INLINE, JIT, register_marked
 from ._unmanaged import unmanaged
 from .dispatch import dispatch_module
 from .dynamics import WS_COLS, aba_at_angles, set_angles
@@ -42,6 +45,11 @@ from .layout import DIVERGED, OK
 from .model import WS_COS, WS_Q, WS_SIN
 
 register_marked()
+#: The RK4 loop of a control interval (:func:`~ladrc.simulation.integrate.rk4_steps`, the reference
+#: engine's), compiled inlined where a kernel calls it (Numba's untyped-IR inlining): the ``deriv`` a kernel
+#: passes it is then a call of that global function, inlined in turn if it is marked so. (Passed as a value
+#: into a compiled function, an ``njit`` function would make the kernel uncacheable: a dynamic global.)
+rk4_steps_inlined = njit(**INLINE)(rk4_steps)
 #: The controller step, generated from the registry (:mod:`.dispatch`): the type's declared ``sample``, its
 #: model-aware step, ``total_disturbance`` and the rows it logs as ``z``, each chosen by the type's code.
 _DISPATCH = dispatch_module()
@@ -89,6 +97,30 @@ def _rhs(options, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, kq, kv, k
         motor_acceleration(drives, eps, viscous_only, motor_side, xq, xv, xth, xw, tau, kv, kw)
         for j in range(xq.shape[0]):
             kth[j] = xw[j]
+
+
+@njit(inline="always", **JIT)
+def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
+    """The single-run kernel's ``deriv`` of :func:`~ladrc.simulation.integrate.rk4_steps`: the derivative
+    at stage ``stage`` of RK4 step ``s`` of interval ``k`` into ``out``: the stage's angles (those of
+    ``xs[Q]`` at the step's start, kept in ``cb``, ``sb``; after them by the addition theorem from the
+    previous stage's ``kprev[Q]`` and ``c``, :func:`_stage_angles`), its row of the disturbance table into
+    ``tau_d``, and the plant's right-hand side (:func:`_rhs`). ``ctx``: ``(opts, chain, drives, tau, tau_d,
+    dist, dist_const, samples, substeps, ws, lin, cb, sb, k)``."""
+    opts, chain, drives, tau, tau_d, dist, dist_const, samples, substeps, ws, lin, cb, sb, k = ctx
+    xq = xs[Q]
+    if stage == STAGE_START:
+        set_angles(xq, ws)
+        for j in range(xq.shape[0]):
+            cb[j] = ws[j, WS_COS]
+            sb[j] = ws[j, WS_SIN]
+    else:
+        _stage_angles(cb, sb, c, kprev[Q], xq, ws)
+    if not dist_const:
+        row = k if s == 0 and stage == STAGE_START else samples + 3 * (k * substeps + s) + stage
+        for j in range(xq.shape[0]):
+            tau_d[j] = dist[row, j]
+    _rhs(opts, chain, drives, tau, tau_d, xq, xs[V], xs[THETA], xs[W], ws, lin, out[Q], out[V], out[THETA], out[W])
 
 
 @njit(**JIT)
@@ -140,11 +172,8 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
     chan, m, noise = w[o:o + CHANNELS], w[o + CHANNELS:o + 2 * CHANNELS], w[o + 2 * CHANNELS:o + 3 * CHANNELS]
     buf = w[o + 3 * CHANNELS:o + CHANNELS * (slots + 3)].reshape((CHANNELS, slots, n))
     xq, xv, xth, xw = x[Q], x[V], x[THETA], x[W]
-    sq, sv, sth, sw = xs[Q], xs[V], xs[THETA], xs[W]
-    k1q, k1v, k1th, k1w = ks[0, Q], ks[0, V], ks[0, THETA], ks[0, W]
-    k2q, k2v, k2th, k2w = ks[1, Q], ks[1, V], ks[1, THETA], ks[1, W]
-    k3q, k3v, k3th, k3w = ks[2, Q], ks[2, V], ks[2, THETA], ks[2, W]
-    k4q, k4v, k4th, k4w = ks[3, Q], ks[3, V], ks[3, THETA], ks[3, W]
+    k1 = ks[0]
+    k1v, k1w = k1[V], k1[W]
     acc_meas = k1v if sensor.measure == LINK else k1w  # the measured coordinate's acceleration
     buf_fast, buf_second, chan_fast, chan_second, m_fast, m_second = buf[FAST], buf[SECOND], chan[FAST], \
         chan[SECOND], m[FAST], m[SECOND]
@@ -191,60 +220,38 @@ def closed_loop(plant, ctrl, sensor, inputs, run, logs):
         else:
             controller_sample(code, par, limits, ctrl.limited, h, state, started, y, q_ref, v_ref, a_ref, tau, tau_cmd)
         started = True
-        # --- the plant: the derivative at the sample (s = 0), the log, then RK4 over the interval with the
-        # torque held (ladrc.simulation.integrate's loop, its stages unrolled)
-        for s in range(run.substeps):
-            row = samples + 3 * (k * run.substeps + s)  # of the disturbance table: t_k + s h_s
-            set_angles(xq, ws)
+        # --- the plant: the derivative at the sample, the log, then RK4 over the interval with the torque held
+        deriv_ctx = (opts, chain, drives, tau, tau_d, dist, inputs.dist_const, samples, run.substeps, ws, lin, cb, sb,
+                     k)
+        _stage_derivative(deriv_ctx, x, 0.0, k1, 0, STAGE_START, k1)
+        if k % run.decimate == 0:
+            i = k // run.decimate
+            if plant.any_flex:
+                joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw, tau,
+                                    k1v, tau_j)
+            if log_dist:
+                total_disturbance(code, par, acc_meas, tau, state, f)
             for j in range(n):
-                cb[j] = ws[j, WS_COS]
-                sb[j] = ws[j, WS_SIN]
-            for j in range(n if not inputs.dist_const else 0):
-                tau_d[j] = dist[k if s == 0 else row, j]
-            _rhs(opts, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, k1q, k1v, k1th, k1w)
-            if s == 0 and k % run.decimate == 0:
-                i = k // run.decimate
+                log_qref[i, j] = q_ref[j]
+                log_q[i, j] = xq[j]
+                log_v[i, j] = xv[j]
+                log_tau[i, j] = tau[j]
+                if ctrl.limited:
+                    log_cmd[i, j] = tau_cmd[j]
                 if plant.any_flex:
-                    joint_sensor_torque(drives, plant.eps, plant.viscous_only, plant.motor_side, xq, xv, xth, xw,
-                                        tau, k1v, tau_j)
+                    log_th[i, j] = xth[j]
+                    log_ts[i, j] = tau_j[j]
+                if log_obs:
+                    log_z[i, 0, j] = state[z1, j]
+                    log_z[i, 1, j] = state[z2, j]
+                    log_z[i, 2, j] = state[z3, j]
                 if log_dist:
-                    total_disturbance(code, par, acc_meas, tau, state, f)
-                for j in range(n):
-                    log_qref[i, j] = q_ref[j]
-                    log_q[i, j] = xq[j]
-                    log_v[i, j] = xv[j]
-                    log_tau[i, j] = tau[j]
-                    if ctrl.limited:
-                        log_cmd[i, j] = tau_cmd[j]
-                    if plant.any_flex:
-                        log_th[i, j] = xth[j]
-                        log_ts[i, j] = tau_j[j]
-                    if log_obs:
-                        log_z[i, 0, j] = state[z1, j]
-                        log_z[i, 1, j] = state[z2, j]
-                        log_z[i, 2, j] = state[z3, j]
-                    if log_dist:
-                        log_f[i, j] = f[j]
-                    if log_mod:
-                        log_model[i, j] = kmod[j]
-            if k == run.steps:
-                break
-            for j in range(n if not inputs.dist_const else 0):
-                tau_d[j] = dist[row + STAGE_MID, j]
-            c = rk4_stage(x, ks, 1, hs, rows, xs)
-            _stage_angles(cb, sb, c, k1q, sq, ws)
-            _rhs(opts, chain, drives, tau, tau_d, sq, sv, sth, sw, ws, lin, k2q, k2v, k2th, k2w)
-            c = rk4_stage(x, ks, 2, hs, rows, xs)
-            _stage_angles(cb, sb, c, k2q, sq, ws)
-            _rhs(opts, chain, drives, tau, tau_d, sq, sv, sth, sw, ws, lin, k3q, k3v, k3th, k3w)
-            for j in range(n if not inputs.dist_const else 0):
-                tau_d[j] = dist[row + STAGE_END, j]
-            c = rk4_stage(x, ks, 3, hs, rows, xs)
-            _stage_angles(cb, sb, c, k3q, sq, ws)
-            _rhs(opts, chain, drives, tau, tau_d, sq, sv, sth, sw, ws, lin, k4q, k4v, k4th, k4w)
-            rk4_combine(x, ks, hs, rows)
+                    log_f[i, j] = f[j]
+                if log_mod:
+                    log_model[i, j] = kmod[j]
         if k == run.steps:
             break
+        rk4_steps_inlined(_stage_derivative, deriv_ctx, x, ks, xs, run.substeps, hs, rows)
         if plant.any_flex:
             rigid_motor_rows(drives[FLEXIBLE], x)
         jd, sp, fin = first_diverged(x, plant.any_flex, run.max_speed)

@@ -33,11 +33,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
-                                    first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
+from ..simulation.integrate import (Q, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W, first_diverged,
+                                    rigid_motor_rows)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque
 from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor, true_channels
 from ._jit import JIT, register_marked
+from .kernel import rk4_steps_inlined
 from .dispatch import dispatch_module
 from ._lanes_generated import RHS_REGS, _rhs_lanes, _stage_angles_lanes, set_angles_lanes
 from .layout import DIVERGED, LANES, OK
@@ -102,12 +103,14 @@ def _lane_row(table, row, out):
 
 
 @njit(**JIT)
-def _stage_derivative(plant, tau, dist, dist_const, samples, substeps, ws, regs, lin, dist_row, cb, sb, xs, c,
-                      kprev, k, s, stage, out):
-    """The derivative at stage ``stage`` of RK4 step ``s`` of interval ``k`` into ``out``: the stage's angles
-    (those of ``xs[Q]`` at the step's start, kept in ``cb``, ``sb``; after them by the addition theorem
-    from the previous stage's ``kprev[Q]``, :func:`.kernel._stage_angles`), its row of the disturbance
-    table, and the plant's right-hand side (:func:`.kernel._rhs`, its generated lane version)."""
+def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
+    """The batch kernel's ``deriv`` of :func:`~ladrc.simulation.integrate.rk4_steps`: the derivative at
+    stage ``stage`` of RK4 step ``s`` of interval ``k`` into ``out``: the stage's angles (those of
+    ``xs[Q]`` at the step's start, kept in ``cb``, ``sb``; after them by the addition theorem from the
+    previous stage's ``kprev[Q]`` and ``c``, :func:`.kernel._stage_angles`), its row of the disturbance
+    table, and the plant's right-hand side (:func:`.kernel._rhs`, its generated lane version). ``ctx``:
+    ``(plant, tau, dist, dist_const, samples, substeps, ws, regs, lin, dist_row, cb, sb, k)``."""
+    plant, tau, dist, dist_const, samples, substeps, ws, regs, lin, dist_row, cb, sb, k = ctx
     if stage == STAGE_START:
         set_angles_lanes(xs[Q], ws, regs)
         nj = xs.shape[1] // LANES
@@ -230,8 +233,9 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail
         controller_sample(code, par, ctrl.limits, ctrl.limited, h, state, started, y, refb[0], refb[1], refb[2], tau,
                           tau_cmd)
         started = True
-        _stage_derivative(plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws, regs, lin, dist_row,
-                          cb, sb, x, 0.0, k1, k, 0, STAGE_START, k1)
+        deriv_ctx = (plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws, regs, lin, dist_row, cb, sb,
+                     k)
+        _stage_derivative(deriv_ctx, x, 0.0, k1, 0, STAGE_START, k1)
         if k % dec == 0:  # every field with rows (one with none is not logged)
             i = k // dec
             if sums.shape[0] > 0:
@@ -264,17 +268,7 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail
                 total_disturbance(code, par, k1[W] if meas == THETA else k1[V], tau, state, logs.f[i])
         if k == run.steps:
             break
-        for s in range(run.substeps):
-            for st in range(RK4_STAGES):
-                if st == 0:
-                    if s > 0:
-                        _stage_derivative(plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws,
-                                          regs, lin, dist_row, cb, sb, x, 0.0, ks[0], k, s, STAGE_START, ks[0])
-                else:
-                    c = rk4_stage(x, ks, st, hs, rows, xs)
-                    _stage_derivative(plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws, regs,
-                                      lin, dist_row, cb, sb, xs, c, ks[st - 1], k, s, RK4_STAGE_TIME[st], ks[st])
-            rk4_combine(x, ks, hs, rows)
+        rk4_steps_inlined(_stage_derivative, deriv_ctx, x, ks, xs, run.substeps, hs, rows)
         if plant.any_flex:
             rigid_motor_rows(plant.drives[FLEXIBLE], x)
         for lane in range(LANES):

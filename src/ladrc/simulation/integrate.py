@@ -17,19 +17,25 @@ first step reuses the sample's derivative)::
     for s in range(substeps):
         for i in range(RK4_STAGES):
             if i == 0:
-                if s > 0: rhs(x)                      -> ks[0]
+                if s > 0: deriv(ctx, x, 0, ks[0], s, STAGE_START, ks[0])
             else:
-                c = rk4_stage(x, ks, i, hs, rows, xs)
-                rhs(xs = x + c ks[i-1])               -> ks[i]
+                c = rk4_stage(x, ks, i, hs, rows, xs)       # xs = x + c ks[i-1]
+                deriv(ctx, xs, c, ks[i-1], s, RK4_STAGE_TIME[i], ks[i])
         rk4_combine(x, ks, hs, rows)
 
-a generator that yields each evaluation the driver must make (``rhs`` above).
-The reference engine and the batch kernel iterate it (the kernel compiled by
-Numba) and differ only in the right-hand side: the reference engine evaluates
-the disturbance at the stage time (:data:`RK4_STAGE_TIME`) and calls Pinocchio;
-the batch kernel reads a disturbance table and runs its serial-chain ABA. The
-single-run kernel runs the same loop with its stages unrolled
-(``compiled/kernel.py: closed_loop``: the right-hand side inlined at each stage).
+written once, in the Numba subset, and run by every engine with its own
+``deriv`` (the derivative at a stage state, written into ``ks[i]``) and its
+``ctx`` (what that derivative reads): the reference engine's evaluates the
+disturbance at the stage time and calls Pinocchio
+(``simulation/simulate.py: _reference_derivative``); the kernels' read the
+stage's row of their disturbance table, take the stage's angles by the
+addition theorem from ``c`` and ``ks[i-1]`` and run their serial-chain ABA
+(``compiled/kernel.py: _stage_derivative``, ``compiled/lanes_kernel.py:
+_stage_derivative``). The kernels compile it inlined where they call it
+(``compiled/kernel.py: rk4_steps_inlined``), so that their ``deriv`` is a call
+of a global compiled function, itself inlined in the single-run kernel (an
+``njit`` function passed as a value into a compiled call would make the kernel
+uncacheable, and a generator cannot be built ahead of time).
 """
 
 from __future__ import annotations
@@ -66,25 +72,24 @@ def rk4_stage(x, ks, i, hs, rows, out):
     return c
 
 
-def rk4_steps(x, ks, xs, substeps, hs, rows):
+def rk4_steps(deriv, ctx, x, ks, xs, substeps, hs, rows):
     """The loop of one control interval (module doc): ``substeps`` RK4 steps of ``hs`` s on the first
     ``rows`` rows of ``x`` (STATE_ROWS, n), in place, ``ks[0]`` holding the derivative at ``x`` on entry.
 
-    Yields ``(s, i, c, stage)`` for each evaluation of the right-hand side, in order: the driver writes
-    the derivative at the stage state into ``ks[i]`` (RK4_STAGES, STATE_ROWS, n) before it takes the next.
-    The stage state is ``x`` when ``i == 0`` (a step's start, ``s > 0``), else ``xs = x + c ks[i-1]``
-    (:func:`rk4_stage`); ``stage`` is its time within step ``s`` (:data:`STAGE_START`, :data:`STAGE_MID`,
-    :data:`STAGE_END`). Each step ends with :func:`rk4_combine`. In the Numba subset, but a generator:
-    the kernels unroll the same loop (``docs/architecture.md``, "What is not yet written once").
+    ``deriv(ctx, xs, c, kprev, s, stage, out)`` writes the derivative at the stage state ``xs`` into
+    ``out`` (``ks[i]``, shape (STATE_ROWS, n)); ``xs`` is ``x`` at a step's start (``c = 0``,
+    ``kprev = ks[0]``), else ``x + c kprev`` (:func:`rk4_stage`, ``kprev = ks[i-1]``); ``s`` is the
+    step, ``stage`` the stage's time within it (:data:`STAGE_START`, :data:`STAGE_MID`,
+    :data:`STAGE_END`). ``ks``: shape (RK4_STAGES, STATE_ROWS, n); ``xs``: shape (STATE_ROWS, n).
     """
     for s in range(substeps):
         for i in range(RK4_STAGES):
             if i == 0:
                 if s > 0:
-                    yield s, 0, 0.0, STAGE_START
+                    deriv(ctx, x, 0.0, ks[0], s, STAGE_START, ks[0])
             else:
                 c = rk4_stage(x, ks, i, hs, rows, xs)
-                yield s, i, c, RK4_STAGE_TIME[i]
+                deriv(ctx, xs, c, ks[i - 1], s, RK4_STAGE_TIME[i], ks[i])
         rk4_combine(x, ks, hs, rows)
 
 

@@ -123,9 +123,10 @@ def check_decimate(decimate: int) -> int:
     return int(decimate)
 
 
-def _reference_accel(ctx, xs, s, stage, out):
-    """The plant's right-hand side on Pinocchio: the derivative at state ``xs`` into ``out``, at stage
-    ``stage`` of RK4 step ``s``. ``ctx`` is ``[plant, disturbance, hs, tau, t0]`` with ``t0`` the
+def _reference_derivative(ctx, xs, c, kprev, s, stage, out):
+    """The plant's right-hand side on Pinocchio, the reference engine's ``deriv`` of
+    :func:`~.integrate.rk4_steps`: the derivative at state ``xs`` into ``out``, at stage ``stage`` of RK4
+    step ``s`` (``c``, ``kprev``: unused). ``ctx`` is ``[plant, disturbance, hs, tau, t0]`` with ``t0`` the
     interval's start time (s)."""
     plant, disturbance, hs, tau, t0 = ctx
     ts = t0 + s * hs
@@ -135,13 +136,6 @@ def _reference_accel(ctx, xs, s, stage, out):
     out[V] = a
     out[THETA] = xs[W]
     out[W] = alpha
-
-
-def _reference_interval(ctx, x, substeps, hs, rows, ks, xs) -> None:
-    """One control interval (:func:`~.integrate.rk4_steps` on Pinocchio's dynamics), ``ks[0]`` holding
-    the sample's derivative."""
-    for s, i, _, stage in rk4_steps(x, ks, xs, substeps, hs, rows):
-        _reference_accel(ctx, x if i == 0 else xs, s, stage, ks[i])
 
 
 def rk4_interval(plant: Plant | Robot, q: np.ndarray, v: np.ndarray, tau: np.ndarray, disturbance: Disturbance,
@@ -183,8 +177,8 @@ def rk4_interval(plant: Plant | Robot, q: np.ndarray, v: np.ndarray, tau: np.nda
         ks[0, Q], ks[0, V], ks[0, THETA] = x[V], a0, x[W]
         ks[0, W] = a0 if alpha0 is None else alpha0
     else:
-        _reference_accel(ctx, x, 0, STAGE_START, ks[0])
-    _reference_interval(ctx, x, substeps, h / substeps, 4 if flex else 2, ks, xs)
+        _reference_derivative(ctx, x, 0.0, ks[0], 0, STAGE_START, ks[0])
+    rk4_steps(_reference_derivative, ctx, x, ks, xs, substeps, h / substeps, 4 if flex else 2)
     if not flex:
         return x[Q].copy(), x[V].copy()
     rigid_motor_rows(plant.drive_array[FLEXIBLE], x)
@@ -253,7 +247,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
         true_channels(spec.code, plant.drive_array, x, chan)
         y = reader.read(chan[:spec.channels])
         tau[:] = controller.update(t, y, q_ref, v_ref, a_ref)
-        _reference_accel(ctx, x, 0, STAGE_START, k1)
+        _reference_derivative(ctx, x, 0.0, k1, 0, STAGE_START, k1)
         if k % decimate == 0:
             i = k // decimate
             res.log_row(i, q_ref, x[Q], x[V], tau)
@@ -272,7 +266,7 @@ def simulate_reference(plant: Plant | Robot, controller: Controller, reference: 
             progress(k / rows)
         if k == steps:
             break
-        _reference_interval(ctx, x, substeps, hs, state_rows, ks, xs)
+        rk4_steps(_reference_derivative, ctx, x, ks, xs, substeps, hs, state_rows)
         if flex:
             rigid_motor_rows(flexible, x)
         j, speed, finite = first_diverged(x, flex, max_speed)

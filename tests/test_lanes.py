@@ -115,14 +115,27 @@ def test_lane_dynamics_equal_the_scalar_functions_bit_for_bit(arm):
 
 @pytest.mark.parametrize("motor_side", [False, True])
 def test_lane_rhs_equals_the_scalar_rhs_bit_for_bit(motor_side):
-    """The plant's right-hand side (``kernel._rhs``: friction, drives, ABA) on a plant with rigid and
-    flexible joints, every drive parameter varied per lane."""
+    """The plant's right-hand side (``simulation/plant.py: plant_derivative``: friction, drives, ABA), as
+    the batch kernel runs it on lane rows (the ABA's lane version as its ``forward``) and as the
+    single-run kernel runs it, on a plant with rigid and flexible joints, every drive parameter varied
+    per lane."""
+    from numba import njit
+
     from ladrc.compiled import _lanes_generated as G
-    from ladrc.compiled.kernel import _rhs
-    from ladrc.compiled.model import WS_COLS, chain_array, chain_from_pinocchio
     from ladrc.compiled import dynamics as D
+    from ladrc.compiled.kernel import _aba_forward, _rhs
+    from ladrc.compiled.lanes_kernel import _aba_lanes_forward
+    from ladrc.compiled.model import WS_COLS, chain_array, chain_from_pinocchio
     from ladrc.robot import load_builtin
     from ladrc.simulation.plant import DRIVE_ROWS, FLEXIBLE
+
+    @njit
+    def lane_rhs(options, chains, drives, tau, tau_d, q, v, th, w, ws, lin, kq, kv, kth, kw, regs):
+        _rhs(_aba_lanes_forward, (chains, ws, regs), options, drives, tau, tau_d, q, v, th, w, lin, kq, kv, kth, kw)
+
+    @njit
+    def single_rhs(options, chain, drives, tau, tau_d, q, v, th, w, ws, lin, kq, kv, kth, kw):
+        _rhs(_aba_forward, (chain, ws), options, drives, tau, tau_d, q, v, th, w, lin, kq, kv, kth, kw)
 
     rng = np.random.default_rng(3)
     chain = chain_array(chain_from_pinocchio(load_builtin("paper-arm").model))
@@ -136,17 +149,16 @@ def test_lane_rhs_equals_the_scalar_rhs_bit_for_bit(motor_side):
     ws = np.zeros(n * WS_COLS * LANES)
     G.set_angles_lanes(x[0].reshape(-1).copy(), ws, np.zeros(0))
     k = np.zeros((4, n * LANES))
-    G._rhs_lanes(options, chains, drives.reshape(DRIVE_ROWS, -1).copy(), tau.reshape(-1).copy(),
-                 tau_d.reshape(-1).copy(), *(r.reshape(-1).copy() for r in x), ws, np.zeros(n * LANES), *k,
-                 np.zeros(G.RHS_REGS * LANES))
+    lane_rhs(options, chains, drives.reshape(DRIVE_ROWS, -1).copy(), tau.reshape(-1).copy(), tau_d.reshape(-1).copy(),
+             *(r.reshape(-1).copy() for r in x), ws, np.zeros(n * LANES), *k, np.zeros(G.ABA_AT_ANGLES_REGS * LANES))
     assert np.all(k != 0)  # every row written
     for lane in range(LANES):
         xl = [np.ascontiguousarray(r[:, lane]) for r in x]
         ws1 = np.zeros((n, WS_COLS))
         D.set_angles(xl[0], ws1)
         kl = np.zeros((4, n))
-        _rhs(options, chain, np.ascontiguousarray(drives[:, :, lane]), tau[:, lane].copy(), tau_d[:, lane].copy(),
-             *xl, ws1, np.zeros(n), *kl)
+        single_rhs(options, chain, np.ascontiguousarray(drives[:, :, lane]), tau[:, lane].copy(),
+                   tau_d[:, lane].copy(), *xl, ws1, np.zeros(n), *kl)
         assert np.array_equal(kl, k.reshape(4, n, LANES)[:, :, lane])
 
 

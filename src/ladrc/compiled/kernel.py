@@ -34,7 +34,7 @@ from numba import njit
 
 from ..simulation.integrate import (Q, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W, first_diverged,
                                     rigid_motor_rows, rk4_steps)
-from ..simulation.plant import FLEXIBLE, joint_sensor_torque, link_torque, motor_acceleration
+from ..simulation.plant import FLEXIBLE, joint_sensor_torque, plant_derivative
 from ..simulation.sensors import (CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor,
                                   true_channels)
 from ._jit import INLINE, JIT, register_marked
@@ -82,21 +82,19 @@ def _stage_angles(cb, sb, c, vel, qs, ws):
             ws[j, WS_SIN] = np.sin(qs[j])
 
 
+#: The plant's right-hand side (:func:`~ladrc.simulation.plant.plant_derivative`, the reference engine's:
+#: link torque, forward dynamics, motor acceleration), inlined at its sites, its ``forward`` the serial-chain
+#: ABA (:func:`_aba_forward`; the batch kernel passes the ABA's lane version).
+_rhs = njit(inline="always", **JIT)(plant_derivative)
+
+
 @njit(inline="always", **JIT)
-def _rhs(options, chain, drives, tau, tau_d, xq, xv, xth, xw, ws, lin, kq, kv, kth, kw):
-    """The plant's right-hand side at the state ``(xq, xv, xth, xw)`` whose cosines and sines are in
-    ``ws``, with the disturbance ``tau_d``, into the derivative's rows ``(kq, kv, kth, kw)``;
-    ``options``: the plant's ``(eps, viscous_only, motor_side, any_flex)`` (no arrays: the plant tuple's
-    would be reference-counted at each of the four inlined copies)."""
-    eps, viscous_only, motor_side, any_flex = options
-    link_torque(drives, eps, viscous_only, motor_side, xq, xv, xth, xw, tau, tau_d, lin)
-    aba_at_angles(chain, xv, lin, ws, kv)
-    for j in range(xq.shape[0]):
-        kq[j] = xv[j]
-    if any_flex:  # (without flexible joints the motor rows are not integrated: rows = 2)
-        motor_acceleration(drives, eps, viscous_only, motor_side, xq, xv, xth, xw, tau, kv, kw)
-        for j in range(xq.shape[0]):
-            kth[j] = xw[j]
+def _aba_forward(fctx, q, v, lin, out):
+    """The ``forward`` of :func:`~ladrc.simulation.plant.plant_derivative` in the single-run kernel: the
+    serial-chain ABA at the angles already in the workspace (:func:`.dynamics.aba_at_angles`); ``fctx``:
+    ``(chain, ws)``."""
+    chain, ws = fctx
+    aba_at_angles(chain, v, lin, ws, out)
 
 
 @njit(inline="always", **JIT)
@@ -120,7 +118,8 @@ def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
         row = k if s == 0 and stage == STAGE_START else samples + 3 * (k * substeps + s) + stage
         for j in range(xq.shape[0]):
             tau_d[j] = dist[row, j]
-    _rhs(opts, chain, drives, tau, tau_d, xq, xs[V], xs[THETA], xs[W], ws, lin, out[Q], out[V], out[THETA], out[W])
+    _rhs(_aba_forward, (chain, ws), opts, drives, tau, tau_d, xq, xs[V], xs[THETA], xs[W], lin, out[Q], out[V],
+         out[THETA], out[W])
 
 
 @njit(**JIT)

@@ -66,8 +66,6 @@ SPECS = (
     LaneSpec("link_frames", "dynamics", ("n",), _WS + (("chain", "CHAIN_COLS"),)),
     LaneSpec("aba_at_angles", "dynamics", ("n",), _WS + (("chain", "CHAIN_COLS"),)),
     LaneSpec("_stage_angles", "kernel", ("c",), _WS),
-    LaneSpec("_rhs", "kernel", ("options", "eps", "viscous_only", "motor_side", "any_flex"), _WS,
-             entrywise=("link_torque", "motor_acceleration"), inline=True),  # (a call costs as much as its work)
 )
 
 

@@ -7,8 +7,10 @@ arrays from the single-run arguments and takes the logs apart again). The per-sa
 sensor, the controllers (the registered type's declared sample, through the dispatch generated from
 the registry, :mod:`.dispatch`), the plant's friction and drives, RK4 and the divergence test loop over the
 entries of such rows as they loop over the joints of one sample, so they are called as they are (one
-definition); the plant's right-hand side (:func:`.kernel._rhs`, with the rigid-body dynamics it calls)
-and the RK4 stage angles are their lane versions generated from the single-run source (:mod:`.lanes`).
+definition), and so is the plant's right-hand side (:func:`~ladrc.simulation.plant.plant_derivative`,
+inlined as :func:`.kernel._rhs`) with the lane version of the rigid-body dynamics as its ``forward``; the
+rigid-body dynamics and the RK4 stage angles are lane versions generated from the single-run source
+(:mod:`.lanes`).
 Each lane's arithmetic is then the single run's, operation for operation: lane ``l``'s rows equal the
 single run of sample ``l`` (``tests/test_lanes.py``).
 
@@ -38,9 +40,9 @@ from ..simulation.integrate import (Q, RK4_STAGES, STAGE_START, STATE_ROWS, THET
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque
 from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor, true_channels
 from ._jit import JIT, register_marked
-from .kernel import rk4_steps_inlined
+from .kernel import _rhs, rk4_steps_inlined
 from .dispatch import dispatch_module
-from ._lanes_generated import RHS_REGS, _rhs_lanes, _stage_angles_lanes, set_angles_lanes
+from ._lanes_generated import ABA_AT_ANGLES_REGS, _stage_angles_lanes, aba_at_angles_lanes, set_angles_lanes
 from .layout import DIVERGED, LANES, OK
 from .model import WS_COLS, WS_COS, WS_SIN
 
@@ -102,6 +104,14 @@ def _lane_row(table, row, out):
                 out[j * LANES + lane] = src[j]
 
 
+@njit(inline="always", **JIT)
+def _aba_lanes_forward(fctx, q, v, lin, out):
+    """The ``forward`` of :func:`~ladrc.simulation.plant.plant_derivative` in the batch kernel: the lane
+    version of the serial-chain ABA at the angles already in the workspace; ``fctx``: ``(chain, ws, regs)``."""
+    chain, ws, regs = fctx
+    aba_at_angles_lanes(chain, v, lin, ws, out, regs)
+
+
 @njit(**JIT)
 def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
     """The batch kernel's ``deriv`` of :func:`~ladrc.simulation.integrate.rk4_steps`: the derivative at
@@ -127,8 +137,9 @@ def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
     else:
         row = samples + 3 * (k * substeps + s) + stage
     _lane_row(dist, row, dist_row)
-    _rhs_lanes((plant.eps, plant.viscous_only, plant.motor_side, plant.any_flex), plant.chain, plant.drives, tau,
-               dist_row, xs[Q], xs[V], xs[THETA], xs[W], ws, lin, out[Q], out[V], out[THETA], out[W], regs)
+    _rhs(_aba_lanes_forward, (plant.chain, ws, regs), (plant.eps, plant.viscous_only, plant.motor_side,
+         plant.any_flex), plant.drives, tau, dist_row, xs[Q], xs[V], xs[THETA], xs[W], lin, out[Q], out[V],
+         out[THETA], out[W])
 
 
 @njit(**JIT)
@@ -170,7 +181,7 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail
     y = vec[3]
     dist_row = vec[4]
     ws = np.zeros(nl * WS_COLS)
-    regs = np.zeros(RHS_REGS * LANES)
+    regs = np.zeros(ABA_AT_ANGLES_REGS * LANES)
     refb = np.zeros((3, nl))
     noiseb = np.zeros((CHANNELS, nl))
     for r in range(STATE_ROWS):

@@ -37,6 +37,7 @@ import numpy as np
 from .._subset import numba_subset
 from ..robot import Robot
 from ..robot.dynamics import forward_dynamics, mass_matrix
+from .integrate import Q, THETA, V, W
 
 FrictionSide = Literal["link", "motor"]
 
@@ -86,6 +87,31 @@ def motor_acceleration(drives, eps, viscous_only, motor_side, q, v, th, w, tau, 
             alpha[j] = ((tau[j] - transmission_torque_j(drives, j, q, v, th, w)) - f_motor) / drives[ROTOR_INERTIA, j]
         else:
             alpha[j] = a[j]
+
+
+@numba_subset
+def plant_derivative(forward, fctx, options, drives, tau, tau_d, q, v, th, w, lin, kq, kv, kth, kw):
+    """The plant's right-hand side at the state ``(q, v, th, w)`` (shape (n,) each: rad, rad/s) with the
+    joint torque ``tau`` held and the disturbance ``tau_d`` (N·m), into the derivative's rows: ``kq = v``,
+    ``kv = q̈`` and, with flexible joints (``any_flex``), ``kth = w``, ``kw = θ̈`` (without them the motor
+    rows are not written: they follow the link rows). ``lin``: scratch, shape (n,), the generalized force
+    on the links. ``options``: the plant's ``(eps, viscous_only, motor_side, any_flex)``.
+
+    The link torque (:func:`link_torque`), the forward dynamics ``forward(fctx, q, v, lin, kv)`` (the link
+    accelerations under ``lin``: Pinocchio's ABA in the reference engine, :class:`Plant`; the serial-chain
+    ABA in the kernels), then the motor acceleration (:func:`motor_acceleration`). Written for the joints
+    of one run; every line but ``forward`` loops over every entry of the rows it is given, so the batch
+    kernel runs it as it is on its lane rows with the lane version of the ABA.
+    """
+    eps, viscous_only, motor_side, any_flex = options
+    link_torque(drives, eps, viscous_only, motor_side, q, v, th, w, tau, tau_d, lin)
+    forward(fctx, q, v, lin, kv)
+    for j in range(q.shape[0]):
+        kq[j] = v[j]
+    if any_flex:
+        motor_acceleration(drives, eps, viscous_only, motor_side, q, v, th, w, tau, kv, kw)
+        for j in range(q.shape[0]):
+            kth[j] = w[j]
 
 
 @numba_subset
@@ -178,6 +204,12 @@ class Drives:
                          for j in range(w.size)])
 
 
+def _pinocchio_forward(robot: Robot, q: np.ndarray, v: np.ndarray, lin: np.ndarray, out: np.ndarray) -> None:
+    """The ``forward`` of :func:`plant_derivative` in the reference engine: Pinocchio's ABA
+    (:func:`~ladrc.robot.dynamics.forward_dynamics`) of ``robot`` into ``out`` (rad/s², shape (n,))."""
+    out[:] = forward_dynamics(robot, q, v, lin)
+
+
 class Plant:
     """Links plus drives: the equations of motion the simulator integrates.
 
@@ -209,6 +241,8 @@ class Plant:
         self.drive_array = drives.as_array()
         self._rhs = (self.drive_array, float(drives.friction_smoothing), bool(drives.viscous_only),
                      bool(self._motor_side))
+        #: The plant's options as :func:`plant_derivative` takes them: ``(eps, viscous_only, motor_side, any_flex)``.
+        self.options = self._rhs[1:] + (self.any_flexible,)
 
     def transmission_torque(self, q, v, theta, w) -> np.ndarray:
         """``tau_J = k (θ - q) + d (θ̇ - q̇)`` on flexible joints (0 elsewhere), shape (n,), N·m."""
@@ -216,9 +250,17 @@ class Plant:
         return np.array([transmission_torque_j(arr, j, q, v, theta, w) if self.flexible[j] else 0.0
                          for j in range(self.n)])
 
+    def derivative(self, x: np.ndarray, tau: np.ndarray, tau_d: np.ndarray, out: np.ndarray) -> None:
+        """The derivative of the packed state ``x`` (shape (STATE_ROWS, n), rows ``q, v, theta, w``, as in
+        :mod:`.integrate`) into ``out`` (same shape), with the torque ``tau`` held and the disturbance
+        ``tau_d`` (N·m, shape (n,)): :func:`plant_derivative` on Pinocchio's forward dynamics. Without
+        flexible joints the rows ``theta, w`` of ``out`` are not written."""
+        plant_derivative(_pinocchio_forward, self.robot, self.options, self.drive_array, tau, tau_d, x[Q], x[V],
+                         x[THETA], x[W], np.empty(self.n), out[Q], out[V], out[THETA], out[W])
+
     def accelerations(self, q: np.ndarray, v: np.ndarray, theta: np.ndarray, w: np.ndarray, tau: np.ndarray,
                       tau_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Link and motor accelerations.
+        """Link and motor accelerations (:meth:`derivative`).
 
         Parameters
         ----------
@@ -236,14 +278,10 @@ class Plant:
         a : ndarray, shape (n,), rad/s²
         alpha : ndarray, shape (n,), rad/s² (equals ``a`` on rigid joints)
         """
-        lin = np.empty(self.n)
-        link_torque(*self._rhs, q, v, theta, w, tau, tau_d, lin)
-        a = forward_dynamics(self.robot, q, v, lin)
-        if not self.any_flexible:
-            return a, a
-        alpha = np.empty(self.n)
-        motor_acceleration(*self._rhs, q, v, theta, w, tau, a, alpha)
-        return a, alpha
+        x = np.array([q, v, theta, w], dtype=float)
+        k = np.empty_like(x)
+        self.derivative(x, np.asarray(tau, dtype=float), np.asarray(tau_d, dtype=float), k)
+        return (k[V], k[V]) if not self.any_flexible else (k[V], k[W])
 
     def sensor_torque(self, q, v, theta, w, tau, a) -> np.ndarray:
         """What a joint torque sensor between drive and link reads, shape (n,), N·m.

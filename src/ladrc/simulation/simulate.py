@@ -124,18 +124,14 @@ def check_decimate(decimate: int) -> int:
 
 
 def _reference_derivative(ctx, xs, c, kprev, s, stage, out):
-    """The plant's right-hand side on Pinocchio, the reference engine's ``deriv`` of
-    :func:`~.integrate.rk4_steps`: the derivative at state ``xs`` into ``out``, at stage ``stage`` of RK4
-    step ``s`` (``c``, ``kprev``: unused). ``ctx`` is ``[plant, disturbance, hs, tau, t0]`` with ``t0`` the
+    """The reference engine's ``deriv`` of :func:`~.integrate.rk4_steps`: the derivative at state ``xs``
+    into ``out`` (:meth:`~.plant.Plant.derivative`, the right-hand side on Pinocchio), at stage ``stage``
+    of RK4 step ``s`` (``c``, ``kprev``: unused). ``ctx`` is ``[plant, disturbance, hs, tau, t0]`` with ``t0`` the
     interval's start time (s)."""
     plant, disturbance, hs, tau, t0 = ctx
     ts = t0 + s * hs
     t = ts if stage == STAGE_START else (ts + 0.5 * hs if stage == STAGE_MID else ts + hs)
-    a, alpha = plant.accelerations(xs[Q], xs[V], xs[THETA], xs[W], tau, disturbance.evaluate(t))
-    out[Q] = xs[V]
-    out[V] = a
-    out[THETA] = xs[W]
-    out[W] = alpha
+    plant.derivative(xs, tau, disturbance.evaluate(t), out)
 
 
 def rk4_interval(plant: Plant | Robot, q: np.ndarray, v: np.ndarray, tau: np.ndarray, disturbance: Disturbance,

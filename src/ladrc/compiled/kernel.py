@@ -98,6 +98,16 @@ def _aba_forward(fctx, q, v, lin, out):
 
 
 @njit(inline="always", **JIT)
+def stage_row(samples, substeps, k, s, stage):
+    """The row of a kernel's disturbance table (:func:`.simulate.prepare`) at stage ``stage`` of RK4 step
+    ``s`` of interval ``k``: the sample's row ``k`` at the interval's start, else ``samples + 3 (k substeps
+    + s) + stage`` (``samples`` rows of samples first, then three per step: its start, middle and end)."""
+    if s == 0 and stage == STAGE_START:
+        return k
+    return samples + 3 * (k * substeps + s) + stage
+
+
+@njit(inline="always", **JIT)
 def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
     """The single-run kernel's ``deriv`` of :func:`~ladrc.simulation.integrate.rk4_steps`: the derivative
     at stage ``stage`` of RK4 step ``s`` of interval ``k`` into ``out``: the stage's angles (those of
@@ -115,7 +125,7 @@ def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
     else:
         _stage_angles(cb, sb, c, kprev[Q], xq, ws)
     if not dist_const:
-        row = k if s == 0 and stage == STAGE_START else samples + 3 * (k * substeps + s) + stage
+        row = stage_row(samples, substeps, k, s, stage)
         for j in range(xq.shape[0]):
             tau_d[j] = dist[row, j]
     _rhs(_aba_forward, (chain, ws), opts, drives, tau, tau_d, xq, xs[V], xs[THETA], xs[W], lin, out[Q], out[V],

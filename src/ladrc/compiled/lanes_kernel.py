@@ -40,7 +40,7 @@ from ..simulation.integrate import (Q, RK4_STAGES, STAGE_START, STATE_ROWS, THET
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque
 from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor, true_channels
 from ._jit import JIT, register_marked
-from .kernel import _rhs, rk4_steps_inlined
+from .kernel import _rhs, rk4_steps_inlined, stage_row
 from .dispatch import dispatch_module
 from ._lanes_generated import ABA_AT_ANGLES_REGS, _stage_angles_lanes, aba_at_angles_lanes, set_angles_lanes
 from .layout import DIVERGED, LANES, OK
@@ -130,13 +130,7 @@ def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
                 sb[j * LANES + lane] = ws[(j * WS_COLS + WS_SIN) * LANES + lane]
     else:
         _stage_angles_lanes(cb, sb, c, kprev[Q], xs[Q], ws, regs)
-    if dist_const:
-        row = 0
-    elif s == 0 and stage == STAGE_START:
-        row = k
-    else:
-        row = samples + 3 * (k * substeps + s) + stage
-    _lane_row(dist, row, dist_row)
+    _lane_row(dist, 0 if dist_const else stage_row(samples, substeps, k, s, stage), dist_row)
     _rhs(_aba_lanes_forward, (plant.chain, ws, regs), (plant.eps, plant.viscous_only, plant.motor_side,
          plant.any_flex), plant.drives, tau, dist_row, xs[Q], xs[V], xs[THETA], xs[W], lin, out[Q], out[V],
          out[THETA], out[W])

@@ -7,8 +7,10 @@ arrays from the single-run arguments and takes the logs apart again). The per-sa
 sensor, the controllers (the registered type's declared sample, through the dispatch generated from
 the registry, :mod:`.dispatch`), the plant's friction and drives, RK4 and the divergence test loop over the
 entries of such rows as they loop over the joints of one sample, so they are called as they are (one
-definition); the plant's right-hand side (:func:`.kernel._rhs`, with the rigid-body dynamics it calls)
-and the RK4 stage angles are their lane versions generated from the single-run source (:mod:`.lanes`).
+definition), and so is the plant's right-hand side (:func:`~ladrc.simulation.plant.plant_derivative`,
+inlined as :func:`.kernel._rhs`) with the lane version of the rigid-body dynamics as its ``forward``; the
+rigid-body dynamics and the RK4 stage angles are lane versions generated from the single-run source
+(:mod:`.lanes`).
 Each lane's arithmetic is then the single run's, operation for operation: lane ``l``'s rows equal the
 single run of sample ``l`` (``tests/test_lanes.py``).
 
@@ -33,13 +35,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..simulation.integrate import (Q, RK4_STAGE_TIME, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W,
-                                    first_diverged, rigid_motor_rows, rk4_combine, rk4_stage)
+from ..simulation.integrate import (Q, RK4_STAGES, STAGE_START, STATE_ROWS, THETA, V, W, first_diverged,
+                                    rigid_motor_rows)
 from ..simulation.plant import FLEXIBLE, joint_sensor_torque
 from ..simulation.sensors import CHANNELS, FAST, LINK, MOTOR_LINK, MOTOR_TORQUE, SECOND, blend, read_sensor, true_channels
 from ._jit import JIT, register_marked
+from .kernel import _rhs, rk4_steps_inlined, stage_row
 from .dispatch import dispatch_module
-from ._lanes_generated import RHS_REGS, _rhs_lanes, _stage_angles_lanes, set_angles_lanes
+from ._lanes_generated import ABA_AT_ANGLES_REGS, _stage_angles_lanes, aba_at_angles_lanes, set_angles_lanes
 from .layout import DIVERGED, LANES, OK
 from .model import WS_COLS, WS_COS, WS_SIN
 
@@ -101,13 +104,23 @@ def _lane_row(table, row, out):
                 out[j * LANES + lane] = src[j]
 
 
+@njit(inline="always", **JIT)
+def _aba_lanes_forward(fctx, q, v, lin, out):
+    """The ``forward`` of :func:`~ladrc.simulation.plant.plant_derivative` in the batch kernel: the lane
+    version of the serial-chain ABA at the angles already in the workspace; ``fctx``: ``(chain, ws, regs)``."""
+    chain, ws, regs = fctx
+    aba_at_angles_lanes(chain, v, lin, ws, out, regs)
+
+
 @njit(**JIT)
-def _stage_derivative(plant, tau, dist, dist_const, samples, substeps, ws, regs, lin, dist_row, cb, sb, xs, c,
-                      kprev, k, s, stage, out):
-    """The derivative at stage ``stage`` of RK4 step ``s`` of interval ``k`` into ``out``: the stage's angles
-    (those of ``xs[Q]`` at the step's start, kept in ``cb``, ``sb``; after them by the addition theorem
-    from the previous stage's ``kprev[Q]``, :func:`.kernel._stage_angles`), its row of the disturbance
-    table, and the plant's right-hand side (:func:`.kernel._rhs`, its generated lane version)."""
+def _stage_derivative(ctx, xs, c, kprev, s, stage, out):
+    """The batch kernel's ``deriv`` of :func:`~ladrc.simulation.integrate.rk4_steps`: the derivative at
+    stage ``stage`` of RK4 step ``s`` of interval ``k`` into ``out``: the stage's angles (those of
+    ``xs[Q]`` at the step's start, kept in ``cb``, ``sb``; after them by the addition theorem from the
+    previous stage's ``kprev[Q]`` and ``c``, :func:`.kernel._stage_angles`), its row of the disturbance
+    table, and the plant's right-hand side (:func:`.kernel._rhs`, its generated lane version). ``ctx``:
+    ``(plant, tau, dist, dist_const, samples, substeps, ws, regs, lin, dist_row, cb, sb, k)``."""
+    plant, tau, dist, dist_const, samples, substeps, ws, regs, lin, dist_row, cb, sb, k = ctx
     if stage == STAGE_START:
         set_angles_lanes(xs[Q], ws, regs)
         nj = xs.shape[1] // LANES
@@ -117,15 +130,10 @@ def _stage_derivative(plant, tau, dist, dist_const, samples, substeps, ws, regs,
                 sb[j * LANES + lane] = ws[(j * WS_COLS + WS_SIN) * LANES + lane]
     else:
         _stage_angles_lanes(cb, sb, c, kprev[Q], xs[Q], ws, regs)
-    if dist_const:
-        row = 0
-    elif s == 0 and stage == STAGE_START:
-        row = k
-    else:
-        row = samples + 3 * (k * substeps + s) + stage
-    _lane_row(dist, row, dist_row)
-    _rhs_lanes((plant.eps, plant.viscous_only, plant.motor_side, plant.any_flex), plant.chain, plant.drives, tau,
-               dist_row, xs[Q], xs[V], xs[THETA], xs[W], ws, lin, out[Q], out[V], out[THETA], out[W], regs)
+    _lane_row(dist, 0 if dist_const else stage_row(samples, substeps, k, s, stage), dist_row)
+    _rhs(_aba_lanes_forward, (plant.chain, ws, regs), (plant.eps, plant.viscous_only, plant.motor_side,
+         plant.any_flex), plant.drives, tau, dist_row, xs[Q], xs[V], xs[THETA], xs[W], lin, out[Q], out[V],
+         out[THETA], out[W])
 
 
 @njit(**JIT)
@@ -167,7 +175,7 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail
     y = vec[3]
     dist_row = vec[4]
     ws = np.zeros(nl * WS_COLS)
-    regs = np.zeros(RHS_REGS * LANES)
+    regs = np.zeros(ABA_AT_ANGLES_REGS * LANES)
     refb = np.zeros((3, nl))
     noiseb = np.zeros((CHANNELS, nl))
     for r in range(STATE_ROWS):
@@ -230,8 +238,9 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail
         controller_sample(code, par, ctrl.limits, ctrl.limited, h, state, started, y, refb[0], refb[1], refb[2], tau,
                           tau_cmd)
         started = True
-        _stage_derivative(plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws, regs, lin, dist_row,
-                          cb, sb, x, 0.0, k1, k, 0, STAGE_START, k1)
+        deriv_ctx = (plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws, regs, lin, dist_row, cb, sb,
+                     k)
+        _stage_derivative(deriv_ctx, x, 0.0, k1, 0, STAGE_START, k1)
         if k % dec == 0:  # every field with rows (one with none is not logged)
             i = k // dec
             if sums.shape[0] > 0:
@@ -264,17 +273,7 @@ def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail
                 total_disturbance(code, par, k1[W] if meas == THETA else k1[V], tau, state, logs.f[i])
         if k == run.steps:
             break
-        for s in range(run.substeps):
-            for st in range(RK4_STAGES):
-                if st == 0:
-                    if s > 0:
-                        _stage_derivative(plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws,
-                                          regs, lin, dist_row, cb, sb, x, 0.0, ks[0], k, s, STAGE_START, ks[0])
-                else:
-                    c = rk4_stage(x, ks, st, hs, rows, xs)
-                    _stage_derivative(plant, tau, inputs.dist, inputs.dist_const, samples, run.substeps, ws, regs,
-                                      lin, dist_row, cb, sb, xs, c, ks[st - 1], k, s, RK4_STAGE_TIME[st], ks[st])
-            rk4_combine(x, ks, hs, rows)
+        rk4_steps_inlined(_stage_derivative, deriv_ctx, x, ks, xs, run.substeps, hs, rows)
         if plant.any_flex:
             rigid_motor_rows(plant.drives[FLEXIBLE], x)
         for lane in range(LANES):

@@ -130,3 +130,31 @@ def test_the_tuned_pid_holds_certifys_check_along_the_reference(two):
         if m.kind in ("nominal", "corner"):
             c = stability_check(with_parameters(s, "PID-HOT", r.best_full.params), m, "PID-HOT")
             assert c.max_real_s < 0 and math.isfinite(c.max_real_s)
+
+
+def test_only_the_last_final_comparison_is_noted(two, monkeypatch):
+    """After a pass along the reference the final comparison is made again: its note replaces the earlier
+    one (which said what was kept before that pass), so no note names gains the result does not hold."""
+    from types import SimpleNamespace
+
+    setup = build(load_scenario(two))
+    p = start_parameters(setup, "PID-HOT")
+    e = SimpleNamespace(params=p)
+    rounds = []
+
+    def final_choice(cands, start, best, notes):
+        rounds.append(len(rounds))
+        notes.append(f"final comparison {len(rounds)}: kept the scenario's")
+        return best, e, e
+
+    checks = iter([[_fake_check(setup, 0.1)], []])
+    monkeypatch.setattr(tune_mod, "_coordinate_search", lambda cands, start_p, passes, notes, progress: (e, e, p))
+    monkeypatch.setattr(tune_mod, "_final_choice", final_choice)
+    monkeypatch.setattr(tune_mod, "along_unstable", lambda task, params: next(checks))
+    monkeypatch.setattr(tune_mod, "_extra_pass", lambda cands, best, *args, **kwargs: best)
+    r = tune(setup, "PID-HOT", workers=1)
+    assert rounds == [0, 1]
+    said = [n for n in r.notes if n.startswith("final comparison")]
+    assert said == ["final comparison 2: kept the scenario's"]
+    assert r.notes[-1] == said[0]  # after the along-the-reference note it follows
+    assert any(n.startswith("along the whole reference") for n in r.notes)

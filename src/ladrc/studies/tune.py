@@ -1111,7 +1111,17 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
     with runs:
         cands = Candidates(task, runs, exhaustive=exhaustive)
         start, best, seed = _coordinate_search(cands, start_p, passes, notes, progress)
-        best, start_full, best_full = _final_choice(cands, start, best, notes)
+        chosen = len(notes), len(notes)  # where the final comparison's notes are: only the last one's stay
+
+        def final_choice(best: Evaluation) -> tuple[Evaluation, Evaluation, Evaluation]:
+            nonlocal chosen
+            del notes[chosen[0]:chosen[1]]  # (what an earlier comparison kept, before a pass changed it)
+            at = len(notes)
+            out = _final_choice(cands, start, best, notes)
+            chosen = at, len(notes)
+            return out
+
+        best, start_full, best_full = final_choice(best)
         for round_ in range(ALONG_ROUNDS + 1 if sc.uncertainty is not None else 0):
             bad = along_unstable(cands.task, best.params)
             if not bad:
@@ -1131,7 +1141,7 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
             cands.add_poses(times)
             best = _extra_pass(cands, best, start_p, seed, 2.0 ** (0.5 ** (passes - 1)), round_ + 1, notes, progress,
                                joints)
-            best, start_full, best_full = _final_choice(cands, start, best, notes)
+            best, start_full, best_full = final_choice(best)
     made = cands.made + 2
     if sc.uncertainty is not None:
         made = runs.made

@@ -158,3 +158,39 @@ def test_only_the_last_final_comparison_is_noted(two, monkeypatch):
     assert said == ["final comparison 2: kept the scenario's"]
     assert r.notes[-1] == said[0]  # after the along-the-reference note it follows
     assert any(n.startswith("along the whole reference") for n in r.notes)
+
+
+def test_the_extra_pass_reports_progress_within_its_total(two):
+    """progress(stage, done, total) of a pass along the reference: ``done`` counts its (joint, parameter)
+    stages, so it ends at ``total`` and never passes it (the pass's own re-judging stages are not counted)."""
+    from types import SimpleNamespace
+
+    setup = build(load_scenario(two))
+    p = start_parameters(setup, "PID-HOT")
+    task = tune_mod.Task(setup, "PID-HOT", "pid", ("kp", "ki", "kd"), 0.2, torque_bound(setup),
+                         0.05 * torque_bound(setup), 0.5, [], {})
+    best = SimpleNamespace(params=p)
+
+    class Searched:  # every candidate judged no better than the incumbent; the set widened after the pass
+        milestones: list = []
+
+        def __init__(self):
+            self.task = task
+
+        def evaluate(self, plist):
+            return [task.params_key(x) for x in plist]
+
+        def full(self, key):
+            return best
+
+        def better(self, incumbent, keys):
+            return incumbent
+
+        def widen_set(self, params):
+            return True
+
+    seen = []
+    tune_mod._extra_pass(Searched(), best, p, p, 1.2, 1, [], lambda stage, done, total: seen.append((done, total)),
+                         [1])
+    assert seen and all(0 <= done <= total == 3 for done, total in seen), seen
+    assert seen[-1] == (3, 3)

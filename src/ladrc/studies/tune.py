@@ -1190,22 +1190,11 @@ def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: lis
     appended to ``notes``."""
     t = cands.task
     setup, name = t.setup, t.name
-    steps = passes * setup.n * len(t.names)
-    stage_no = 0
-
-    def evaluate(plist: list[dict], stage: str) -> list[tuple]:
-        nonlocal stage_no, last_stage
-        if stage != last_stage and ", joint " in stage:  # (a new joint and parameter of a pass)
-            stage_no, last_stage = stage_no + 1, stage
-        keys = cands.evaluate(plist)
-        if progress is not None:
-            progress(stage, stage_no, steps)
-        return keys
-
-    last_stage = ""
+    evaluate = _counted(cands, progress, passes * setup.n * len(t.names))
     seeds = {w: model_seed(setup, name, w, t.caps if t.clip_seeds else None) for w in t.seed_omegas}
-    widened = cands.widen_set(start_p)  # (an uncertainty set: the members worst for the scenario's gains)
+    cands.widen_set(start_p)  # (an uncertainty set: the members worst for the scenario's gains)
     start = cands.full(evaluate([start_p], "scenario gains")[0])
+    widened = False  # the set widened since ``start`` was judged
     best = cands.better(start, evaluate(list(seeds.values()), "model-based seed"))
     omega = None if best is start else next(w for w, p in seeds.items()
                                             if t.params_key(p) == t.params_key(best.params))
@@ -1215,13 +1204,11 @@ def _coordinate_search(cands: Candidates, start_p: dict, passes: int, notes: lis
                      f"which does better than the scenario's gains")
         cands.milestones.append((f"the model-based seed ({omega:g} rad/s)", best))
         if cands.widen_set(best.params):
-            widened = True
-            best = cands.better(cands.full(evaluate([start_p], "scenario gains")[0]),
-                                evaluate([best.params], "model-based seed"))
+            start = cands.full(evaluate([start_p], "scenario gains")[0])
+            best = cands.better(start, evaluate([best.params], "model-based seed"))
     for pas in range(passes):
         f = 2.0 ** (0.5 ** pas)
-        best, widened = _pass(cands, best, start_p, seed, f, f"pass {pas + 1}/{passes}", pas == passes - 1, notes,
-                              evaluate)
+        best = _pass(cands, best, start_p, seed, f, f"pass {pas + 1}/{passes}", pas == passes - 1, notes, evaluate)
         cands.milestones.append((f"the incumbent after pass {pas + 1}", best))
         if cands.widen_set(best.params):  # a member worse than those searched on: searched on from now
             widened = True
@@ -1270,23 +1257,30 @@ def _extra_pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, 
     the poses :meth:`Candidates.add_poses` added; a milestone, and the set widened on its result, as after
     every pass."""
     label = f"pass along the reference {round_}/{ALONG_ROUNDS}"
-    steps = len(joints) * len(cands.task.names)
-    count = {"stage": "", "no": 0}
-
-    def evaluate(plist: list[dict], stage: str) -> list[tuple]:
-        if stage != count["stage"]:
-            count["stage"], count["no"] = stage, count["no"] + 1
-        keys = cands.evaluate(plist)
-        if progress is not None:
-            progress(stage, count["no"], steps)
-        return keys
-
+    evaluate = _counted(cands, progress, len(joints) * len(cands.task.names))
     best = cands.full(evaluate([best.params], label)[0])
-    best, _ = _pass(cands, best, start_p, seed, f, label, False, notes, evaluate, joints)
+    best = _pass(cands, best, start_p, seed, f, label, False, notes, evaluate, joints)
     cands.milestones.append((f"the incumbent after the {label}", best))
     if cands.widen_set(best.params):
         best = cands.full(evaluate([best.params], f"{label}: the set's worst member")[0])
     return best
+
+
+def _counted(cands: Candidates, progress: Progress | None, total: int) -> Callable[[list[dict], str], list[tuple]]:
+    """``evaluate(plist, stage)`` of a search: :meth:`Candidates.evaluate`, then ``progress(stage, done,
+    total)``, ``done`` the (joint, parameter) stages begun so far (those whose name has ``", joint "``; the
+    re-judging stages between them are not counted), ``total`` theirs."""
+    count = {"stage": "", "done": 0}
+
+    def evaluate(plist: list[dict], stage: str) -> list[tuple]:
+        if stage != count["stage"] and ", joint " in stage:  # (a new joint and parameter of a pass)
+            count["stage"], count["done"] = stage, count["done"] + 1
+        keys = cands.evaluate(plist)
+        if progress is not None:
+            progress(stage, count["done"], total)
+        return keys
+
+    return evaluate
 
 
 def _copy_params(p: dict) -> dict:
@@ -1295,10 +1289,10 @@ def _copy_params(p: dict) -> dict:
 
 def _pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, f: float, label: str, last: bool,
           notes: list[str], evaluate: Callable[[list[dict], str], list[tuple]],
-          joints: Sequence[int] | None = None) -> tuple[Evaluation, int]:
+          joints: Sequence[int] | None = None) -> Evaluation:
     """One pass of the coordinate search (the module docstring) with step factor ``f`` from ``best``: every
     joint (or those of ``joints``, 0-based), every parameter; ``last``: note the parameters that end on a hard
-    bound. Returns the new best and the widening steps of the last parameter searched."""
+    bound. Returns the new best."""
     t = cands.task
     kind, names, h = t.kind, t.names, t.setup.scenario.sample_time
     ctype = type_named(kind)
@@ -1343,7 +1337,7 @@ def _pass(cands: Candidates, best: Evaluation, start_p: dict, seed: dict, f: flo
                     notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_hi}); stopped there")
                 elif math.isclose(bv, lo, rel_tol=1e-9):
                     notes.append(f"joint {j + 1} {pname}: optimum at the bound {bv:.4g} ({why_lo}); stopped there")
-    return best, widened
+    return best
 
 
 def tune_models(setup: Setup, name: str | None, models: Sequence[str], **kwargs) -> TuneResult:

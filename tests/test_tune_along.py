@@ -132,9 +132,9 @@ def test_the_tuned_pid_holds_certifys_check_along_the_reference(two):
             assert c.max_real_s < 0 and math.isfinite(c.max_real_s)
 
 
-def test_only_the_last_final_comparison_is_noted(two, monkeypatch):
-    """After a pass along the reference the final comparison is made again: its note replaces the earlier
-    one (which said what was kept before that pass), so no note names gains the result does not hold."""
+def _stubbed_rounds(two, monkeypatch, unstable_rounds: int):
+    """tune over the set with the search, the final comparison and the extra pass stubbed (no runs):
+    certify's check (stubbed) unstable in the first ``unstable_rounds`` rounds; ``(result, rounds)``."""
     from types import SimpleNamespace
 
     setup = build(load_scenario(two))
@@ -147,17 +147,23 @@ def test_only_the_last_final_comparison_is_noted(two, monkeypatch):
         notes.append(f"final comparison {len(rounds)}: kept the scenario's")
         return best, e, e
 
-    checks = iter([[_fake_check(setup, 0.1)], []])
+    checks = iter([[_fake_check(setup, 0.1)]] * unstable_rounds + [[]])
     monkeypatch.setattr(tune_mod, "_coordinate_search", lambda cands, start_p, passes, notes, progress: (e, e, p))
     monkeypatch.setattr(tune_mod, "_final_choice", final_choice)
     monkeypatch.setattr(tune_mod, "along_unstable", lambda task, params: next(checks))
     monkeypatch.setattr(tune_mod, "_extra_pass", lambda cands, best, *args, **kwargs: best)
-    r = tune(setup, "PID-HOT", workers=1)
+    return tune(setup, "PID-HOT", workers=1), rounds
+
+
+def test_only_the_last_final_comparison_is_noted(two, monkeypatch):
+    """After a pass along the reference the final comparison is made again: its note replaces the earlier
+    one (which said what was kept before that pass), so no note names gains the result does not hold."""
+    r, rounds = _stubbed_rounds(two, monkeypatch, 1)
     assert rounds == [0, 1]
     said = [n for n in r.notes if n.startswith("final comparison")]
     assert said == ["final comparison 2: kept the scenario's"]
-    assert r.notes[-1] == said[0]  # after the along-the-reference note it follows
-    assert any(n.startswith("along the whole reference") for n in r.notes)
+    unstable = [i for i, n in enumerate(r.notes) if n.startswith("along the whole reference") and "are unstable" in n]
+    assert unstable and r.notes.index(said[0]) > unstable[-1]  # said after the pass it follows
 
 
 def test_the_extra_pass_reports_progress_within_its_total(two):
@@ -194,3 +200,18 @@ def test_the_extra_pass_reports_progress_within_its_total(two):
                          [1])
     assert seen and all(0 <= done <= total == 3 for done, total in seen), seen
     assert seen[-1] == (3, 3)
+
+
+@pytest.mark.parametrize("unstable_rounds", [0, 2])
+def test_gains_made_stable_along_the_reference_are_said_so(two, monkeypatch, unstable_rounds):
+    """The notes on the check along the whole reference (which ``ladrc init`` copies into the file's head)
+    end with the outcome: after the passes that made the gains stable, a note says so; gains stable at once
+    get no such note."""
+    r, _ = _stubbed_rounds(two, monkeypatch, unstable_rounds)
+    along = [n for n in r.notes if n.startswith("along the whole reference")]
+    if unstable_rounds == 0:
+        assert along == []
+    else:
+        assert len(along) == unstable_rounds + 1 and all("are unstable" in n for n in along[:-1])
+        assert along[-1] == (f"along the whole reference (ladrc certify's check) the tuned gains are stable "
+                             f"after {unstable_rounds} more pass(es)")

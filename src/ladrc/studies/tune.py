@@ -1125,6 +1125,9 @@ def tune(setup: Setup, name: str | None = None, *, duration: float | None = None
         for round_ in range(ALONG_ROUNDS + 1 if sc.uncertainty is not None else 0):
             bad = along_unstable(cands.task, best.params)
             if not bad:
+                if round_:  # (the notes above said unstable: say how it ended; ladrc init copies them)
+                    notes.append(f"along the whole reference (ladrc certify's check) the tuned gains are stable "
+                                 f"after {round_} more pass(es)")
                 break
             where = "; ".join(f"Re(s) {c.max_real_s:+.3g} 1/s at "
                               + ("the start pose" if math.isnan(c.t) else f"t = {c.t:.4g} s")

@@ -104,6 +104,16 @@ def test_resolve_reconciles_the_controller_and_checks_the_run(arm):
     with pytest.raises(InputError) as e:
         run_timing(t, arm, _Clocked(2e-3), q0, q0, 0.0105)
     _one_line(e, "controller.sample_time", "0.002")
+    # a value that is no number is the same one line, whichever check meets it first
+    for call, field, value in ((lambda: Timing.resolve(arm, q0, q0, "long", sample_time=H), "duration", "'long'"),
+                               (lambda: run_timing(t, arm, _Clocked(H), q0, q0, "long"), "duration", "'long'"),
+                               (lambda: run_timing(t, arm, _Clocked(H), q0, q0, 0.0105, sample_time="fast"),
+                                "sample_time", "'fast'"),
+                               (lambda: Timing.resolve(arm, q0, q0, 1.0, controller=_Clocked(H), sample_time="fast"),
+                                "sample_time", "'fast'")):
+        with pytest.raises(InputError) as e:
+            call()
+        _one_line(e, field, value)
     assert run_timing(t, arm, _Clocked(H), q0, q0, 0.0105, sample_time=H, substeps=2, decimate=3,
                       sensor=SensorSpec(delay_samples=4)) is t
 

@@ -43,6 +43,17 @@ def _sample_time(value: object) -> float:
     return h
 
 
+def _duration(value: object) -> float:
+    """``value`` as a finite duration ``>= 0`` (s), else an :class:`InputError` naming ``duration``."""
+    try:
+        d = float(value)
+    except (TypeError, ValueError):
+        d = math.nan
+    if not (math.isfinite(d) and d >= 0):
+        raise InputError(f"duration: must be >= 0 (s), got {value!r}")
+    return d
+
+
 def _decimate(value: object) -> int:
     return _count(value, "decimate", 1, "a positive integer")
 
@@ -71,7 +82,7 @@ def controller_sample_time(controller: object, sample_time: float | None = None)
         if sample_time is None:
             raise InputError("sample_time: the controller has no sample_time; pass one")
         return _sample_time(sample_time)
-    if sample_time is not None and float(sample_time) != float(own):
+    if sample_time is not None and _sample_time(sample_time) != float(own):
         raise InputError(f"sample_time: {sample_time!r} s was passed but the controller was built for "
                          f"{float(own)!r} s (the controller owns the sample time; leave sample_time out)")
     return _sample_time(own)
@@ -184,9 +195,7 @@ class Timing:
 
         sampling = Sampling.resolve(controller=controller, sample_time=sample_time, sensor=sensor)
         h = sampling.sample_time
-        d = float(duration)
-        if not (math.isfinite(d) and d >= 0):
-            raise InputError(f"duration: must be >= 0 (s), got {duration!r}")
+        d = _duration(duration)
         steps = int(round(d / h))
         decimate = _decimate(decimate)  # before the "auto" pilot, which may take a while
         if substeps == "auto":
@@ -240,9 +249,9 @@ class Timing:
         """Raise :class:`InputError` (one line, the argument and both values) unless the arguments of a
         run given beside this record agree with it (``None``/``"auto"``: not given)."""
         self.check_controller(controller)
-        if sample_time is not None and float(sample_time) != self.sample_time:
+        if sample_time is not None and _sample_time(sample_time) != self.sample_time:
             raise InputError(f"sample_time: {sample_time!r} s was passed with a timing for {self.sample_time!r} s")
-        if duration is not None and int(round(float(duration) / self.sample_time)) != self.steps:
+        if duration is not None and int(round(_duration(duration) / self.sample_time)) != self.steps:
             raise InputError(f"duration: {duration!r} s is not the timing's {self.steps} samples of "
                              f"{self.sample_time!r} s")
         if substeps != "auto" and substeps != self.substeps:

@@ -22,6 +22,8 @@ from typing import Literal
 import numpy as np
 
 from ..errors import InputError
+from .plant import Plant
+from .sensors import SensorSpec
 
 Substeps = int | Literal["auto"]
 
@@ -116,7 +118,8 @@ class Sampling:
                                                          "an integer >= 0"))
 
     @classmethod
-    def resolve(cls, *, controller: object = None, sample_time: float | None = None, sensor=None) -> "Sampling":
+    def resolve(cls, *, controller: object = None, sample_time: float | None = None,
+                sensor: SensorSpec | None = None) -> "Sampling":
         """The sample time (the controller's, :func:`controller_sample_time`, or ``sample_time`` without one)
         and the delay of ``sensor`` (default none), checked (one line naming the field and the value)."""
         h = controller_sample_time(controller, sample_time) if controller is not None else _sample_time(sample_time)
@@ -163,9 +166,9 @@ class Timing:
         set_(self, "delay_samples", _count(self.delay_samples, "sensors.delay_samples", 0, "an integer >= 0"))
 
     @classmethod
-    def resolve(cls, plant, q0: np.ndarray, v0: np.ndarray, duration: float, *, controller: object = None,
+    def resolve(cls, plant: Plant, q0: np.ndarray, v0: np.ndarray, duration: float, *, controller: object = None,
                 sample_time: float | None = None, substeps: Substeps = "auto", decimate: int = 1,
-                sensor=None) -> "Timing":
+                sensor: SensorSpec | None = None) -> "Timing":
         """The one constructor of a run's timing: everything resolved and checked.
 
         Parameters
@@ -245,7 +248,7 @@ class Timing:
         self.sampling.check_controller(controller, where)
 
     def check_run(self, *, controller: object, duration: float, sample_time: float | None = None,
-                  substeps: Substeps = "auto", decimate: int | None = None, sensor=None) -> None:
+                  substeps: Substeps = "auto", decimate: int | None = None, sensor: SensorSpec | None = None) -> None:
         """Raise :class:`InputError` (one line, the argument and both values) unless the arguments of a
         run given beside this record agree with it (``None``/``"auto"``: not given)."""
         self.check_controller(controller)
@@ -263,11 +266,12 @@ class Timing:
                              f"{self.delay_samples}")
 
 
-def run_timing(timing: Timing | None, plant, controller: object, q0: np.ndarray, v0: np.ndarray, duration: float,
-               *, sample_time: float | None = None, substeps: Substeps = "auto", decimate: int | None = None,
-               sensor=None) -> Timing:
+def run_timing(timing: Timing | None, plant: Plant, controller: object, q0: np.ndarray, v0: np.ndarray,
+               duration: float, *, sample_time: float | None = None, substeps: Substeps = "auto",
+               decimate: int | None = None, sensor: SensorSpec | None = None) -> Timing:
     """The timing of an engine's run: ``timing`` itself, checked against the other arguments
-    (:meth:`Timing.check_run`), or (``None``) the record :meth:`Timing.resolve` makes of them."""
+    (:meth:`Timing.check_run`), or (``None``) the record :meth:`Timing.resolve` makes of them
+    (``q0``, ``v0``: shape (n,), rad, rad/s; ``duration``: s; the rest as :meth:`Timing.resolve`'s)."""
     if timing is not None:
         if not isinstance(timing, Timing):
             raise InputError(f"timing: expected a Timing, got {type(timing).__name__}")

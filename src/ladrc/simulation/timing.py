@@ -45,12 +45,17 @@ def _sample_time(value: object) -> float:
     return h
 
 
+def _seconds(value: object, field: str) -> float:
+    """``value`` as a float (s), else an :class:`InputError` naming ``field`` (what a comparison needs)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: expected a number of seconds, got {value!r}") from None
+
+
 def _duration(value: object) -> float:
     """``value`` as a finite duration ``>= 0`` (s), else an :class:`InputError` naming ``duration``."""
-    try:
-        d = float(value)
-    except (TypeError, ValueError):
-        d = math.nan
+    d = _seconds(value, "duration")
     if not (math.isfinite(d) and d >= 0):
         raise InputError(f"duration: must be >= 0 (s), got {value!r}")
     return d
@@ -84,7 +89,7 @@ def controller_sample_time(controller: object, sample_time: float | None = None)
         if sample_time is None:
             raise InputError("sample_time: the controller has no sample_time; pass one")
         return _sample_time(sample_time)
-    if sample_time is not None and _sample_time(sample_time) != float(own):
+    if sample_time is not None and _seconds(sample_time, "sample_time") != float(own):
         raise InputError(f"sample_time: {sample_time!r} s was passed but the controller was built for "
                          f"{float(own)!r} s (the controller owns the sample time; leave sample_time out)")
     return _sample_time(own)
@@ -252,7 +257,7 @@ class Timing:
         """Raise :class:`InputError` (one line, the argument and both values) unless the arguments of a
         run given beside this record agree with it (``None``/``"auto"``: not given)."""
         self.check_controller(controller)
-        if sample_time is not None and _sample_time(sample_time) != self.sample_time:
+        if sample_time is not None and _seconds(sample_time, "sample_time") != self.sample_time:
             raise InputError(f"sample_time: {sample_time!r} s was passed with a timing for {self.sample_time!r} s")
         if duration is not None and int(round(_duration(duration) / self.sample_time)) != self.steps:
             raise InputError(f"duration: {duration!r} s is not the timing's {self.steps} samples of "

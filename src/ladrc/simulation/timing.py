@@ -22,6 +22,8 @@ from typing import Literal
 import numpy as np
 
 from ..errors import InputError
+from .plant import Plant
+from .sensors import SensorSpec
 
 Substeps = int | Literal["auto"]
 
@@ -41,6 +43,22 @@ def _sample_time(value: object) -> float:
     if not (math.isfinite(h) and h > 0):
         raise InputError(f"sample_time: must be > 0, got {h!r}")
     return h
+
+
+def _seconds(value: object, field: str) -> float:
+    """``value`` as a float (s), else an :class:`InputError` naming ``field`` (what a comparison needs)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: expected a number of seconds, got {value!r}") from None
+
+
+def _duration(value: object) -> float:
+    """``value`` as a finite duration ``>= 0`` (s), else an :class:`InputError` naming ``duration``."""
+    d = _seconds(value, "duration")
+    if not (math.isfinite(d) and d >= 0):
+        raise InputError(f"duration: must be >= 0 (s), got {value!r}")
+    return d
 
 
 def _decimate(value: object) -> int:
@@ -71,7 +89,7 @@ def controller_sample_time(controller: object, sample_time: float | None = None)
         if sample_time is None:
             raise InputError("sample_time: the controller has no sample_time; pass one")
         return _sample_time(sample_time)
-    if sample_time is not None and float(sample_time) != float(own):
+    if sample_time is not None and _seconds(sample_time, "sample_time") != float(own):
         raise InputError(f"sample_time: {sample_time!r} s was passed but the controller was built for "
                          f"{float(own)!r} s (the controller owns the sample time; leave sample_time out)")
     return _sample_time(own)
@@ -105,7 +123,8 @@ class Sampling:
                                                          "an integer >= 0"))
 
     @classmethod
-    def resolve(cls, *, controller: object = None, sample_time: float | None = None, sensor=None) -> "Sampling":
+    def resolve(cls, *, controller: object = None, sample_time: float | None = None,
+                sensor: SensorSpec | None = None) -> "Sampling":
         """The sample time (the controller's, :func:`controller_sample_time`, or ``sample_time`` without one)
         and the delay of ``sensor`` (default none), checked (one line naming the field and the value)."""
         h = controller_sample_time(controller, sample_time) if controller is not None else _sample_time(sample_time)
@@ -152,9 +171,9 @@ class Timing:
         set_(self, "delay_samples", _count(self.delay_samples, "sensors.delay_samples", 0, "an integer >= 0"))
 
     @classmethod
-    def resolve(cls, plant, q0: np.ndarray, v0: np.ndarray, duration: float, *, controller: object = None,
+    def resolve(cls, plant: Plant, q0: np.ndarray, v0: np.ndarray, duration: float, *, controller: object = None,
                 sample_time: float | None = None, substeps: Substeps = "auto", decimate: int = 1,
-                sensor=None) -> "Timing":
+                sensor: SensorSpec | None = None) -> "Timing":
         """The one constructor of a run's timing: everything resolved and checked.
 
         Parameters
@@ -184,9 +203,7 @@ class Timing:
 
         sampling = Sampling.resolve(controller=controller, sample_time=sample_time, sensor=sensor)
         h = sampling.sample_time
-        d = float(duration)
-        if not (math.isfinite(d) and d >= 0):
-            raise InputError(f"duration: must be >= 0 (s), got {duration!r}")
+        d = _duration(duration)
         steps = int(round(d / h))
         decimate = _decimate(decimate)  # before the "auto" pilot, which may take a while
         if substeps == "auto":
@@ -236,13 +253,13 @@ class Timing:
         self.sampling.check_controller(controller, where)
 
     def check_run(self, *, controller: object, duration: float, sample_time: float | None = None,
-                  substeps: Substeps = "auto", decimate: int | None = None, sensor=None) -> None:
+                  substeps: Substeps = "auto", decimate: int | None = None, sensor: SensorSpec | None = None) -> None:
         """Raise :class:`InputError` (one line, the argument and both values) unless the arguments of a
         run given beside this record agree with it (``None``/``"auto"``: not given)."""
         self.check_controller(controller)
-        if sample_time is not None and float(sample_time) != self.sample_time:
+        if sample_time is not None and _seconds(sample_time, "sample_time") != self.sample_time:
             raise InputError(f"sample_time: {sample_time!r} s was passed with a timing for {self.sample_time!r} s")
-        if duration is not None and int(round(float(duration) / self.sample_time)) != self.steps:
+        if duration is not None and int(round(_duration(duration) / self.sample_time)) != self.steps:
             raise InputError(f"duration: {duration!r} s is not the timing's {self.steps} samples of "
                              f"{self.sample_time!r} s")
         if substeps != "auto" and substeps != self.substeps:
@@ -254,11 +271,12 @@ class Timing:
                              f"{self.delay_samples}")
 
 
-def run_timing(timing: Timing | None, plant, controller: object, q0: np.ndarray, v0: np.ndarray, duration: float,
-               *, sample_time: float | None = None, substeps: Substeps = "auto", decimate: int | None = None,
-               sensor=None) -> Timing:
+def run_timing(timing: Timing | None, plant: Plant, controller: object, q0: np.ndarray, v0: np.ndarray,
+               duration: float, *, sample_time: float | None = None, substeps: Substeps = "auto",
+               decimate: int | None = None, sensor: SensorSpec | None = None) -> Timing:
     """The timing of an engine's run: ``timing`` itself, checked against the other arguments
-    (:meth:`Timing.check_run`), or (``None``) the record :meth:`Timing.resolve` makes of them."""
+    (:meth:`Timing.check_run`), or (``None``) the record :meth:`Timing.resolve` makes of them
+    (``q0``, ``v0``: shape (n,), rad, rad/s; ``duration``: s; the rest as :meth:`Timing.resolve`'s)."""
     if timing is not None:
         if not isinstance(timing, Timing):
             raise InputError(f"timing: expected a Timing, got {type(timing).__name__}")

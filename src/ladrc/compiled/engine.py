@@ -1,23 +1,26 @@
 """Where the compiled functions come from: an ahead-of-time module, or Numba's JIT.
 
-The kernel (:func:`.kernel.closed_loop`) is a Numba function. It reaches a process in one of two ways:
+The two kernels, the single-run kernel (:func:`.kernel.closed_loop`) and the studies' batch kernel
+(:func:`.lanes_kernel.closed_loop_lanes`), are Numba functions. They reach a process in one of two ways:
 
-* **JIT** (always available): ``@njit(cache=True)``. The first use in a process
-  imports Numba (~0.4 s on a 2-core machine) and loads the machine code from
-  Numba's on-disk cache (~0.3–0.6 s), or compiles it (~15–40 s) when the cache
-  is cold. The JIT functions release the GIL, so :func:`~.batch.simulate_batch`
-  runs them on several threads.
-* **AOT**: the same functions compiled once by ``numba.pycc`` into an extension
-  module kept in the user cache (``$LADRC_CACHE_DIR``, else
-  ``$XDG_CACHE_HOME/ladrc``, else ``~/.cache/ladrc``). Importing it takes
-  milliseconds and does not import Numba, which is what makes a warm
-  ``ladrc run`` start fast. :func:`ensure_aot` builds it (the command line does
-  on its first compiled run; it needs a C compiler). Its functions hold the GIL.
+* **AOT**: both compiled together by ``numba.pycc`` into one extension module, ``_ladrc_aot``, in a
+  folder ``aot-<key>`` (:func:`cache_key`). ``pip install .`` builds it into the package
+  (``ladrc/compiled/_aot/``, ``setup.py``'s build step, :func:`build_package_aot`) when a C compiler
+  is there; otherwise the first compiled command line run builds it into the user cache
+  (``$LADRC_CACHE_DIR``, else ``$XDG_CACHE_HOME/ladrc``, else ``~/.cache/ladrc``; :func:`ensure_aot`).
+  Importing it takes milliseconds and does not import Numba, which is what makes a warm ``ladrc
+  run`` start fast and a fresh install's first study need no compile. Both functions release the GIL
+  (the module is built with Numba's ``release_gil`` flag), so studies run them on threads.
+* **JIT** (always available): ``@njit(cache=True, nogil=True)``. The first use in a process imports
+  Numba (~0.4 s on a 2-core machine) and loads the machine code from Numba's on-disk cache
+  (~0.3–0.6 s), or compiles it (~15–40 s per kernel) when the cache is cold.
 
-Both run the same LLVM-compiled code with IEEE arithmetic (``fastmath`` off), and
-give bit-identical results (``tests/test_compiled.py`` checks). The cache key is a
-hash of the compiled sources, the Numba and Python versions and the CPU, so an
-edit or an upgrade builds a fresh module. ``LADRC_AOT=0`` disables the AOT module.
+Both run the same LLVM-compiled code with IEEE arithmetic (``fastmath`` off) and give bit-identical
+results (``tests/test_compiled.py``, ``tests/test_aot.py`` check). The key is a hash of the compiled
+sources (:func:`sources`, which follow the registered controller types), the Numba, NumPy and Python
+versions and the CPU, so an edit, an upgrade or another machine never loads a module built for
+something else: a module whose key does not match is not looked at. ``LADRC_AOT=0`` disables the AOT
+module.
 """
 
 from __future__ import annotations
@@ -43,14 +46,19 @@ ENGINE_SOURCES = ("compiled/dynamics.py", "compiled/kernel.py", "compiled/lanes_
                   "compiled/model_step.py", "_subset.py", "controllers/registry.py", "controllers/declaration.py",
                   "simulation/plant.py", "simulation/sensors.py", "simulation/integrate.py")
 MODULE = "_ladrc_aot"
+#: Where ``pip install .`` puts the ahead-of-time module: ``<this folder>/_aot/aot-<key>/``.
+PACKAGE_AOT = Path(__file__).resolve().parent / "_aot"
 
 
 @dataclass(frozen=True)
 class Kernels:
-    """The compiled entry points and where they come from (``"aot"`` or ``"jit"``)."""
+    """The compiled entry points and where they come from (``"aot"`` or ``"jit"``): the single-run
+    kernel and, from the ahead-of-time module, the batch kernel (``None`` for the JIT ones: the
+    batch kernel is loaded on its own, :func:`lanes_kernel`)."""
 
     closed_loop: Callable
     source: str
+    closed_loop_lanes: Callable | None = None
 
 
 _KERNELS: Kernels | None = None
@@ -130,7 +138,7 @@ def sources(types=None) -> tuple[str, ...]:
 
 def cache_key(package_root: Path | None = None, types=None) -> str:
     """Hash of :func:`sources` (of ``types``, default the kernels' types; read under ``package_root``,
-    default this package), the Numba and Python versions and the CPU (16 hex digits)."""
+    default this package), the Numba, NumPy and Python versions and the CPU (16 hex digits)."""
     from importlib.metadata import version
 
     h = hashlib.sha256()
@@ -139,6 +147,7 @@ def cache_key(package_root: Path | None = None, types=None) -> str:
         h.update(name.encode())
         h.update((root / name).read_bytes())  # (an absolute name: that file)
     h.update(version("numba").encode())
+    h.update(version("numpy").encode())  # (the module's C helpers are built against its headers)
     h.update(sys.version.encode())
     h.update(_cpu_id().encode())
     return h.hexdigest()[:16]
@@ -157,8 +166,14 @@ def jit_cache_dir() -> Path:
 
 
 def aot_dir() -> Path:
-    """The folder of this version's ahead-of-time module."""
+    """The folder of this version's ahead-of-time module in the user cache (:func:`ensure_aot` builds it)."""
     return cache_root() / f"aot-{cache_key()}"
+
+
+def aot_dirs() -> tuple[Path, Path]:
+    """Where this version's ahead-of-time module is looked for, in order: the package's (built by
+    ``pip install .``), then the user cache's (:func:`aot_dir`)."""
+    return PACKAGE_AOT / f"aot-{cache_key()}", aot_dir()
 
 
 def _aot_file(folder: Path) -> Path | None:
@@ -178,17 +193,20 @@ def _load_module(path: Path):
 
 
 def load_aot() -> Kernels | None:
-    """The ahead-of-time kernels if they are built for this version (``None`` otherwise)."""
+    """The ahead-of-time kernels if they are built for this version, in the package or the user cache
+    (:func:`aot_dirs`; ``None`` otherwise)."""
     if os.environ.get("LADRC_AOT", "1") == "0":
         return None
-    try:
-        path = _aot_file(aot_dir())
-        if path is None:
-            return None
-        mod = _load_module(path)
-        return Kernels(mod.closed_loop, "aot")
-    except Exception:  # a broken or foreign file: behave as if absent
-        return None
+    for folder in aot_dirs():
+        try:
+            path = _aot_file(folder)
+            if path is None:
+                continue
+            mod = _load_module(path)
+            return Kernels(mod.closed_loop, "aot", mod.closed_loop_lanes)
+        except Exception:  # a broken or foreign file: behave as if absent
+            continue
+    return None
 
 
 def jit_kernels() -> Kernels:
@@ -212,6 +230,20 @@ def kernels() -> Kernels:
     return _KERNELS
 
 
+def lanes_kernel() -> Callable:
+    """The batch kernel this process uses (:func:`.lanes_kernel.closed_loop_lanes`'s arguments): the
+    ahead-of-time module's if it is built (without loading the JIT single-run kernel), else the JIT one
+    (compiled at its first call when Numba's cache does not hold it). Both release the GIL."""
+    global _KERNELS
+    if _KERNELS is None:
+        _KERNELS = load_aot()
+    if _KERNELS is not None and _KERNELS.closed_loop_lanes is not None:
+        return _KERNELS.closed_loop_lanes
+    from .lanes_kernel import closed_loop_lanes
+
+    return closed_loop_lanes
+
+
 def jit_is_cached(module: str = "kernel", function: str = "closed_loop") -> bool:
     """True when Numba's on-disk cache holds ``function`` of ``ladrc.compiled.<module>`` (by default the
     single-run kernel; ``("lanes_kernel", "closed_loop_lanes")``: the batch kernel), so that its next JIT
@@ -224,11 +256,13 @@ def jit_is_cached(module: str = "kernel", function: str = "closed_loop") -> bool
 
 
 def is_ready() -> bool:
-    """True when no compilation is needed before the next compiled run (AOT module or JIT cache present)."""
+    """True when no compilation is needed before the next single run (AOT module or JIT cache present)."""
     return load_aot() is not None or jit_is_cached()
 
 
-def _signatures():
+def _signatures(lanes: bool = False):
+    """The Numba signature of the single-run kernel, or with ``lanes`` of the batch kernel (its plant's
+    chain flat, then ``status``, ``sums`` and ``tail_from``; what :func:`.lanes_pack.pack` gives)."""
     from numba.core import types as T
 
     from . import layout
@@ -236,24 +270,37 @@ def _signatures():
     A1, A2, A3 = (T.Array(T.float64, d, "C") for d in (1, 2, 3))
     b, f, i = T.boolean, T.float64, T.int64
     nt = lambda cls, *fields: T.NamedTuple(list(fields), cls)  # noqa: E731
-    loop = T.Tuple([i, i, i, f, b])(
-        nt(layout.PlantArrays, A2, A2, f, b, b, b),
-        nt(layout.ControllerArrays, i, A2, A2, b, A2, A2, A1, A1, A2, A1, A1),
-        nt(layout.SensorArrays, f, f, i, A3, i, f, f, f, A1),
-        nt(layout.Inputs, A3, b, A2),
-        nt(layout.RunSpec, A2, f, i, i, f, i),
-        nt(layout.Logs, A2, A2, A2, A2, A3, A2, A2, A2, A2, A2))
-    return loop
+    args = (nt(layout.PlantArrays, A1 if lanes else A2, A2, f, b, b, b),
+            nt(layout.ControllerArrays, i, A2, A2, b, A2, A2, A1, A1, A2, A1, A1),
+            nt(layout.SensorArrays, f, f, i, A3, i, f, f, f, A1),
+            nt(layout.Inputs, A3, b, A2),
+            nt(layout.RunSpec, A2, f, i, i, f, i),
+            nt(layout.Logs, A2, A2, A2, A2, A3, A2, A2, A2, A2, A2))
+    if lanes:
+        return i(*args, A2, A2, i)
+    return T.Tuple([i, i, i, f, b])(*args)
 
 
 def _compile(cc) -> None:
     """``cc.compile()`` (numba.pycc), with Numba's C helpers compiled by the C compiler in its own process
-    while Numba compiles the kernel, at -O1 without debug information (exceptions, the runtime's
-    allocator, typed containers: none of it in the loop; 1.5 s instead of 3.9 s here), and the kernel
-    compiled under :func:`._jit.kernel_options`."""
+    while Numba compiles the kernels, at -O1 without debug information (exceptions, the runtime's
+    allocator, typed containers: none of it in the loop; 1.5 s instead of 3.9 s here), the exported
+    functions' Python wrappers releasing the GIL around the call (Numba's ``release_gil`` flag, which
+    ``numba.pycc`` leaves off: the kernels touch no Python object), and the module compiled under
+    :func:`._jit.kernel_options`."""
     from concurrent.futures import ThreadPoolExecutor
+    from unittest import mock
+
+    from numba.pycc import compiler
 
     from ._jit import kernel_options
+
+    class _ReleaseGil(compiler.Flags):
+        __slots__ = ()
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.release_gil = True
 
     cc._extra_cflags = {os.name: ["-O1", "-g0"]}
     cc._toolchain.verbose = cc.verbose
@@ -261,7 +308,7 @@ def _compile(cc) -> None:
     try:
         with ThreadPoolExecutor(1) as pool:
             mixins = pool.submit(cc._compile_mixins, str(build / "mixins"))
-            with kernel_options():
+            with kernel_options(), mock.patch.object(compiler, "Flags", _ReleaseGil):
                 objects, exports = cc._compile_object_files(str(build))
             objects += mixins.result()
         tc = cc._toolchain
@@ -271,11 +318,28 @@ def _compile(cc) -> None:
         shutil.rmtree(build, ignore_errors=True)
 
 
-def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
-    """Compile the kernels ahead of time into ``target`` (default :func:`aot_dir`); return the module's path.
+def _lanes_entry():
+    """The batch kernel as the module exports it: a call of the JIT function
+    :func:`.lanes_kernel.closed_loop_lanes`, compiled (or loaded from Numba's cache) here first with
+    Numba's default settings (LLVM's loop vectorizer on: the lane loops are what it vectorizes), so that
+    the module's own optimization, under :func:`._jit.kernel_options`, links the vectorized code in."""
+    from .lanes_kernel import closed_loop_lanes as lanes
 
-    Takes about as long as a cold JIT compilation. The module is written to a temporary
-    folder and moved into place, so a concurrent run never sees half a module.
+    lanes.compile(_signatures(lanes=True).args)
+
+    def closed_loop_lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail_from):
+        return lanes(plant, ctrl, sensor, inputs, run, logs, status, sums, tail_from)
+
+    return closed_loop_lanes
+
+
+def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
+    """Compile both kernels ahead of time into one module in ``target`` (default :func:`aot_dir`); return
+    the module's path.
+
+    Takes about as long as the two kernels' cold JIT compilations (less when Numba's cache holds the
+    batch kernel). The module is written to a temporary folder and moved into place, so a concurrent
+    run never sees half a module.
     """
     import warnings
 
@@ -294,6 +358,7 @@ def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
             cc.target_cpu = "host"
             cc.verbose = verbose
             cc.export("closed_loop", _signatures())(kernel.closed_loop.py_func)
+            cc.export("closed_loop_lanes", _signatures(lanes=True))(_lanes_entry())
             _compile(cc)
         built = _aot_file(tmp)
         if built is None:
@@ -309,6 +374,13 @@ def build_aot(target: Path | None = None, verbose: bool = False) -> Path:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def build_package_aot(verbose: bool = False) -> Path:
+    """Build the module into this package (:data:`PACKAGE_AOT`); return the module's path. ``pip install .``
+    runs it on the package copied into its build folder (``setup.py``), with a temporary
+    ``LADRC_CACHE_DIR``."""
+    return build_aot(aot_dirs()[0], verbose=verbose)
+
+
 def ensure_aot(notify: Callable[[str], None] | None = None) -> Kernels:
     """The ahead-of-time kernels, building them first if needed (telling ``notify``); falls back to
     the JIT kernels (and says why) when they cannot be built."""
@@ -316,7 +388,7 @@ def ensure_aot(notify: Callable[[str], None] | None = None) -> Kernels:
     k = load_aot()
     if k is None and os.environ.get("LADRC_AOT", "1") != "0":
         if notify is not None:
-            notify(f"compiling the simulation kernel (first run only; cached in {cache_root()})...")
+            notify(f"compiling the simulation kernels (first run only; cached in {cache_root()})...")
         try:
             build_aot()
             k = load_aot()
@@ -330,3 +402,4 @@ def ensure_aot(notify: Callable[[str], None] | None = None) -> Kernels:
         k = jit_kernels()
     _KERNELS = k
     return k
+

@@ -341,18 +341,20 @@ def run_sample(study: Study, sample: int, values: Sequence[float], closed_loop) 
 
 
 def lanes_kernel():
-    """The batch kernel (:func:`ladrc.compiled.lanes_kernel.closed_loop_lanes`; JIT, GIL released)."""
-    from ..compiled.lanes_kernel import closed_loop_lanes
+    """The batch kernel (:func:`ladrc.compiled.lanes_kernel.closed_loop_lanes`): the ahead-of-time module's
+    when it is built, else the JIT one (:func:`ladrc.compiled.engine.lanes_kernel`; both release the
+    GIL)."""
+    from ..compiled.engine import lanes_kernel as batch_kernel
 
-    return closed_loop_lanes
+    return batch_kernel()
 
 
 def _kernel(threads: int):
-    """The single-run kernel: the JIT one on several threads (it releases the GIL), else whichever loads
-    fastest."""
-    from ..compiled.engine import jit_kernels, kernels
+    """The single-run kernel (the ahead-of-time module's or the JIT one, whichever loads fastest; both
+    release the GIL, so ``threads`` does not choose)."""
+    from ..compiled.engine import kernels
 
-    return (jit_kernels() if threads > 1 else kernels()).closed_loop
+    return kernels().closed_loop
 
 
 def use_lanes(study: Study, samples: int) -> bool:

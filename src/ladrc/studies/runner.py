@@ -2,9 +2,9 @@
 running one).
 
 * Default (no scheduler, ``workers`` not given): no Dask; the samples run in
-  this process on one thread per core (:mod:`.batch`: the single-run kernel
-  releases the GIL, what the samples share is prepared once), recorded chunk by
-  chunk by this process.
+  this process on one thread per core (:mod:`.batch`: the kernels release the
+  GIL, what the samples share is prepared once), recorded chunk by chunk by this
+  process.
 * ``workers=0``: the same in one thread, one sample after another (for
   debugging and profiling).
 * ``workers=N >= 1``: ``distributed.LocalCluster(n_workers=N, threads_per_worker=1,
@@ -251,26 +251,11 @@ def default_chunk_size(todo: int, workers: int) -> int:
     return int(min(10, max(1, todo // max(1, 8 * workers))))
 
 
-#: Seconds it takes to start the thread-safe (JIT) kernel when its cache is warm, resp. cold (a compile);
-#: :func:`default_threads` runs on threads only when that is won back.
-JIT_START_S = (1.5, 60.0)
-
-
-def default_threads(first_sample_s: float, remaining: int) -> int:
-    """Threads for the rest of an in-process study whose first sample took ``first_sample_s``: one per core,
-    unless the study is too small to win back the start of the JIT kernel (:data:`JIT_START_S`; the
-    ahead-of-time kernel holds the GIL, so only the JIT one runs on threads) or only one core is
-    available. One thread keeps whichever kernel is loaded."""
-    from ..compiled.engine import jit_is_cached, kernels
-
+def default_threads(remaining: int) -> int:
+    """Threads for an in-process study of ``remaining`` samples: one per core available (both kernels,
+    ahead-of-time or JIT, release the GIL), one for a single sample or a single core."""
     cores = available_cores()
-    if cores == 1 or remaining < 2:
-        return 1
-    if kernels().source == "jit":
-        return cores
-    serial = first_sample_s * remaining
-    start = JIT_START_S[0] if jit_is_cached() else JIT_START_S[1]
-    return cores if serial - serial / cores > 2.0 * start else 1
+    return 1 if cores == 1 or remaining < 2 else cores
 
 
 def pending_samples(study: Study, store: ResultStore) -> list[int]:
@@ -368,18 +353,11 @@ def run_sweep(study: Study, out_dir: Path, *, workers: int | None = None, schedu
                 for i in range(0, len(todo), size):
                     record(run_samples(study, todo[i:i + size], values[i:i + size]), len(todo[i:i + size]))
             else:
-                start = 0
                 lanes = use_lanes(study, len(todo))
-                if lanes:  # the batch kernel is a JIT one: threads cost nothing more to start
-                    threads = 1 if workers == 0 else available_cores()
-                elif workers is None:  # the first sample on the kernel that loads fastest says whether threads pay
-                    ts = time.perf_counter()
-                    record(run_chunk(study, todo[:1], values[:1]), 1)
-                    start = 1
-                    threads = default_threads(time.perf_counter() - ts, len(todo) - 1)
+                threads = 1 if workers == 0 else default_threads(len(todo))
                 size = chunk_size or (LANES if lanes else 1 if threads == 1
-                                      else default_chunk_size(len(todo) - start, threads))
-                for outcomes, count in iter_chunks(study, todo[start:], values[start:], threads=threads,
+                                      else default_chunk_size(len(todo), threads))
+                for outcomes, count in iter_chunks(study, todo, values, threads=threads,
                                                    chunk_size=size, lanes=lanes):
                     record(outcomes, count)
             compute = time.perf_counter() - t1

@@ -38,7 +38,8 @@ class BuildPyWithKernels(build_py):
             self.announce("ladrc: LADRC_AOT=0: the kernels are not built ahead of time", level=2)
             return
         with tempfile.TemporaryDirectory(prefix="ladrc-build-cache-") as cache:
-            env = dict(os.environ, PYTHONPATH=os.path.abspath(self.build_lib), LADRC_CACHE_DIR=cache)
+            path = os.pathsep.join([os.path.abspath(self.build_lib), *filter(None, [os.environ.get("PYTHONPATH")])])
+            env = dict(os.environ, PYTHONPATH=path, LADRC_CACHE_DIR=cache)  # (pip's build environment is on it)
             self.announce("ladrc: compiling the simulation kernels ahead of time (numba.pycc)...", level=2)
             done = subprocess.run([sys.executable, "-c", BUILD], env=env, capture_output=True, text=True)
         if done.returncode != 0:

@@ -6,10 +6,16 @@ minutes on a shared host); ``wall`` is the wall time of ``ladrc sweep paper-trac
 closing note), cluster or thread start included. E = 1 is a study that costs what its runs cost
 one after another on every core, nothing more.
 
-    python benchmarks/study_efficiency.py [--samples 200 1000] [--workers default 0 2] [--out DIR]
+    python benchmarks/study_efficiency.py [--samples 200 1000] [--workers default 0 2] [--out DIR] [--cold]
 
 Prints one JSON object per measurement and, last, a summary object. Each sweep writes to a fresh
-folder under ``--out`` (default: a temporary folder), so nothing is reused.
+folder under ``--out`` (default: a temporary folder), so nothing is reused. With ``--cold`` each sweep
+runs with an empty ``LADRC_CACHE_DIR`` (a fresh install's first study: no JIT cache, no ahead-of-time
+module in the user cache; the one ``pip install .`` built into the package, if any, is used); the
+benches keep the caller's. Each row says where the kernels came from (``kernels``: ``"package"``,
+``"user cache"`` or ``"jit"``, as the sweep's process would find them) and, beside ``E``, ``E_command``:
+the same ratio over the whole command's wall time (Python's start, the imports and the summary
+included).
 
 On a shared host the wall times move with the other load (``t_run`` by 3× within minutes here), so
 each row also gives ``E_cpu = samples × controllers × t_run_cpu / study_cpu``: the kernel's CPU
@@ -34,9 +40,20 @@ NOTE = re.compile(r"^(\d+) samples in ([0-9.]+) s \(([0-9.]+) samples/s; ([0-9.]
                   r"(?:busy ([0-9.]+) cores)?;", re.M)
 
 
-def _ladrc(*args: str) -> str:
-    out = subprocess.run([sys.executable, "-m", "ladrc", *args], capture_output=True, text=True, check=True)
+def _ladrc(*args: str, env: dict | None = None) -> str:
+    out = subprocess.run([sys.executable, "-m", "ladrc", *args], capture_output=True, text=True, check=True,
+                         env=env)
     return out.stdout
+
+
+WHERE = ("from ladrc.compiled import engine; k = engine.load_aot(); pkg = engine.aot_dirs()[0]; "
+         "print('jit' if k is None else 'package' if engine._aot_file(pkg) is not None else 'user cache')")
+
+
+def _kernels_source(env: dict | None) -> str:
+    """Where a process with ``env`` gets its kernels: the package's module, the user cache's, or the JIT."""
+    return subprocess.run([sys.executable, "-c", WHERE], capture_output=True, text=True, check=True,
+                          env=env).stdout.strip()
 
 
 def _load() -> str:
@@ -73,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, nargs="+", default=[200, 1000])
     ap.add_argument("--workers", nargs="+", default=["default"], help="'default', or --workers values")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--cold", action="store_true", help="each sweep with an empty LADRC_CACHE_DIR")
     args = ap.parse_args(argv)
     out = Path(tempfile.mkdtemp(prefix="ladrc-eff-")) if args.out is None else args.out
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
@@ -86,10 +104,12 @@ def main(argv: list[str] | None = None) -> int:
         for w in args.workers:
             folder = out / f"s{n}-w{w}"
             extra = [] if w == "default" else ["--workers", str(w)]
+            env = dict(os.environ, LADRC_CACHE_DIR=tempfile.mkdtemp(prefix="ladrc-eff-cache-")) if args.cold else None
+            source = _kernels_source(env)
             load_before = _load()
             t0 = time.perf_counter()
             text = _ladrc("sweep", "paper-tracking-robustness", "--samples", str(n), "--out", str(folder),
-                          "--no-plots", "--restart", *extra)
+                          "--no-plots", "--restart", *extra, env=env)
             command_s = time.perf_counter() - t0
             after = json.loads(_ladrc("bench", "paper-tracking").strip().splitlines()[-1])
             t_run_around = 0.5 * (t_run + after["loop_seconds_median"] / after["controllers"])
@@ -99,9 +119,11 @@ def main(argv: list[str] | None = None) -> int:
             busy = None if m.group(5) is None else float(m.group(5))
             controllers = 2
             e = ran * controllers * t_run_around / cores / wall
+            e_command = ran * controllers * t_run_around / cores / command_s
             e_cpu = None if busy is None else ran * controllers * t_cpu / (busy * compute)
-            row = {"samples": n, "workers": w, "wall_s": wall, "compute_s": compute, "command_s": command_s,
-                   "samples_per_s": rate, "busy_cores": busy, "t_run": t_run_around, "E": e, "E_cpu": e_cpu,
+            row = {"samples": n, "workers": w, "cold": args.cold, "kernels": source, "wall_s": wall,
+                   "compute_s": compute, "command_s": command_s, "samples_per_s": rate, "busy_cores": busy,
+                   "t_run": t_run_around, "E": e, "E_command": e_command, "E_cpu": e_cpu,
                    "load": [load_before, _load()]}
             rows.append(row)
             print(json.dumps(row), flush=True)

@@ -284,6 +284,35 @@ class BlockBuild:
             return self._built
 
 
+class _Builder:
+    """A thread that builds :class:`BlockBuild` s in the order they are put (:meth:`put`), each once
+    (a task that asks for a block first builds it itself; :meth:`BlockBuild.get` is locked); :meth:`stop`
+    ends it after the block in hand."""
+
+    def __init__(self) -> None:
+        import queue
+
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._stopped = False
+        self._thread = threading.Thread(target=self._run, name="ladrc-block-builder", daemon=True)
+        self._thread.start()
+
+    def put(self, built: BlockBuild) -> None:
+        self._queue.put(built)
+
+    def _run(self) -> None:
+        while True:
+            built = self._queue.get()
+            if built is None or self._stopped:
+                return
+            built.get()  # (a sample that fails to build is recorded there, never raised)
+
+    def stop(self) -> None:
+        self._stopped = True
+        self._queue.put(None)
+        self._thread.join()
+
+
 def run_block(study: Study, samples: Sequence[int], values: np.ndarray, closed_loop,
               closed_loop_lanes=None, *, controllers: Sequence[str] | None = None,
               built: BlockBuild | None = None) -> list[SampleOutcome]:
@@ -400,7 +429,10 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
     :func:`run_block`; the block's samples built once for all its controllers, :class:`BlockBuild`), so
     that the last round of tasks is short. The threads take the tasks one by one from the start to the
     end (no thread waits for a chunk to be recorded), so every core stays busy until the last task; at
-    most ``4 × threads`` chunks ahead of the one being yielded are in flight.
+    most ``4 × threads`` chunks ahead of the one being yielded are in flight. With ``lanes`` one more
+    thread builds the blocks' samples ahead, in order (Python, under the GIL, while the kernel threads
+    run without it), so that a block's tasks find its samples built instead of all waiting for one of
+    them to build them.
     """
     from ..compiled.layout import LANES
 
@@ -423,6 +455,7 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
             yield part, b - a
         return
     template(study)  # made once, before the threads start
+    builder = _Builder() if lanes else None
     with ThreadPoolExecutor(max_workers=threads) as pool:
         ahead = max(1, 4 * threads)
         futures: list[list] = []
@@ -435,7 +468,9 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
             a, b = chunks[submitted]
             blocks = []
             for u, w in tasks(a, b):
-                built = BlockBuild(study, samples[u:w], values[u:w]) if split[0] is not None else None
+                built = BlockBuild(study, samples[u:w], values[u:w]) if lanes else None
+                if builder is not None:
+                    builder.put(built)
                 blocks.append([pool.submit(run_block, study, samples[u:w], values[u:w], closed_loop, batch,
                                            controllers=names, built=built) for names in split])
             futures.append(blocks)
@@ -454,6 +489,8 @@ def iter_chunks(study: Study, samples: Sequence[int], values: np.ndarray, *, thr
                     submit_next()
                 yield part, chunks[c][1] - chunks[c][0]
         finally:
+            if builder is not None:
+                builder.stop()
             for blocks in futures:
                 for fs in blocks or ():
                     for f in fs:

@@ -4,9 +4,10 @@ that its batch kernel is the JIT one bit for bit, used by the studies, with the 
 * Lookup: the package's folder (``pip install .`` builds it there, ``setup.py``) before the user
   cache's, both named by the key; a module under another key, or ``LADRC_AOT=0``, is not looked at.
 * The key follows the sources, the Numba and NumPy versions.
-* The module built by :func:`~ladrc.compiled.engine.ensure_aot` exports both kernels; a study's blocks
-  (:func:`ladrc.studies.batch.lanes_kernel`) then run on its batch kernel, whose every logged field of
-  every lane equals the JIT batch kernel's, and a call lets other Python threads run.
+* The module :func:`~ladrc.compiled.engine.ensure_aot` finds (the installed package's) or builds exports
+  both kernels; a study's blocks (:func:`ladrc.studies.batch.lanes_kernel`) then run on its batch
+  kernel, whose every logged field of every lane equals the JIT batch kernel's, and a call lets other
+  Python threads run. Put in the package's folder, it is found with an empty user cache.
 """
 
 from __future__ import annotations
@@ -100,6 +101,12 @@ def test_the_aot_batch_kernel_gives_the_jit_results_bit_for_bit_and_releases_the
     aot = engine.ensure_aot(notes.append)
     assert aot.source == "aot" and aot.closed_loop_lanes is not None, notes
     assert batch.lanes_kernel() is aot.closed_loop_lanes  # what a study's blocks run on
+    # The same module in the package's folder (where pip install . puts it) is found with an empty user cache.
+    built = next(folder for folder in engine.aot_dirs() if engine._aot_file(folder) is not None)
+    monkeypatch.setattr(engine, "PACKAGE_AOT", tmp_path / "pkg")
+    monkeypatch.setenv("LADRC_CACHE_DIR", str(tmp_path / "empty"))
+    shutil.copytree(built, engine.aot_dirs()[0])
+    assert engine._aot_file(engine.aot_dir()) is None and engine.load_aot() is not None
     study = study_from_text(STUDY, str(tmp_path / "study.toml"), tmp_path)
     samples = list(range(study.total))
     diverged = 0

@@ -352,7 +352,7 @@ def test_the_same_study_runs_on_a_separately_started_dask_cluster(tmp_path, monk
     if not dask.exists():
         pytest.skip("the dask command is not installed next to this Python")
     study = _study(tmp_path, samples=3)
-    run_sweep(study, tmp_path / "local", workers=2)
+    run_sweep(study, tmp_path / "local", workers=0)  # (== a LocalCluster's rows: the test above)
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     logs = tmp_path / "logs"

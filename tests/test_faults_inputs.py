@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import ladrc
 from ladrc.cli.main import main
 
 from conftest import DATA, SHORT
@@ -570,13 +571,14 @@ def _read_only_mount_works(path: Path) -> bool:
     return subprocess.run(["unshare", "-m", "sh", "-c", cmd], capture_output=True).returncode == 0
 
 
-@pytest.mark.slow  # its subprocess compiles the kernel afresh (~20 s)
+@pytest.mark.slow  # a fresh process, and the warm cache it copies
 def test_a_read_only_cache_folder_is_used_without_a_traceback(tmp_path, short_scenario):
     """LADRC_CACHE_DIR on a read-only mount holding this session's warm cache: the run loads it and writes
     nothing there (no traceback; the kernel is not compiled again)."""
     assert main(["run", str(short_scenario), "--out", str(tmp_path / "warm"), "--no-plots"]) == 0  # warm cache
     cache = tmp_path / "cache"
     shutil.copytree(os.environ["LADRC_CACHE_DIR"], cache)
+    started = time.time()
     if not _read_only_mount_works(cache):
         pytest.skip("no read-only bind mount here (needs unshare -m)")
     cmd = (f"mount --bind {cache} {cache} && mount -o remount,bind,ro {cache} && "
@@ -585,4 +587,7 @@ def test_a_read_only_cache_folder_is_used_without_a_traceback(tmp_path, short_sc
                        env={**os.environ})
     assert p.returncode == 0, p.stderr[-2000:]
     assert "Traceback" not in p.stderr
+    assert "compiling" not in p.stderr  # the cache's kernels were loaded
     assert (tmp_path / "o" / "LADRC.csv").is_file()
+    package = Path(ladrc.__file__).parent
+    assert not [f for f in package.rglob("*.nbi") if f.stat().st_mtime >= started], "Numba cached beside the sources"

@@ -77,9 +77,33 @@ class _KeyedCacheLocator(UserProvidedCacheLocator):
         self = cls(py_func, py_file)
         try:
             self.ensure_cache_path()
-        except OSError:  # an unwritable cache: let Numba's other locators decide
-            return None
+        except OSError:  # an unwritable cache (a read-only mount): read it from a private copy
+            self._cache_path = str(_private_copy(Path(self._cache_path)))
+            self.ensure_cache_path()
         return self
+
+
+_PRIVATE: list[Path] = []
+
+
+def _private_copy(path: Path) -> Path:
+    """A copy of the cache folder ``path`` in a temporary folder of this process (removed at exit), which
+    the functions of an unwritable cache load from and save to: what the cache holds is loaded, not
+    compiled again, and nothing is written there or, as Numba's own fallback would, beside the sources."""
+    import atexit
+    import shutil
+    import tempfile
+
+    if not _PRIVATE:
+        _PRIVATE.append(Path(tempfile.mkdtemp(prefix="ladrc-jit-")))
+        atexit.register(shutil.rmtree, _PRIVATE[0], True)
+    copy = _PRIVATE[0] / path.parent.name / path.name
+    if not copy.exists():
+        if path.is_dir():
+            shutil.copytree(path, copy)
+        else:
+            copy.mkdir(parents=True)
+    return copy
 
 
 if _KeyedCacheLocator not in CacheImpl._locator_classes:

@@ -397,8 +397,10 @@ def z1_bare() -> Robot:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("engine", ["pinocchio", "compiled"])
-def test_auto_substeps_meets_1e6_on_the_light_z1_arm(z1_bare, engine):
+def test_auto_substeps_meets_1e6_on_the_light_z1_arm(z1_bare):
+    # On the compiled engine: the count is the run's Timing, the same for both engines
+    # (tests/test_timing.py), and the engines agree to 1e-12 rad at any count (tests/test_conformance.py).
+    engine = "compiled"
     q0, v0 = Z1_Q0, np.zeros(7)
     auto = _free_motion(z1_bare, q0, v0, "auto", engine)
     one = _free_motion(z1_bare, q0, v0, 1, engine)

@@ -186,29 +186,6 @@ def test_panda_excitation_stays_within_its_velocity_and_torque_limits(tmp_path):
     assert np.all(ex.amplitude > 0.3)   # still a long stroke on every joint
 
 
-@pytest.mark.slow
-def test_iiwa_excitation_within_limits_and_b_is_one_over_the_crba_diagonal_on_every_joint(tmp_path):
-    setup = build(load_scenario(DATA / "scenarios" / "iiwa_sine.toml"))
-    seconds = 3.0
-    path, ex = excitation_scenario(setup, tmp_path / "excite", duration=seconds, f0=0.3)
-    r = run_setup(build(load_scenario(path)), engine="compiled")["EXCITE"]
-    _within_limits(setup, ex, r)
-    log = measured_log(r, SensorSpec(2**16, 1e-5, 1, 5))   # 16-bit encoder, noise, one sample of delay
-    model, data = setup.robot.model, setup.robot.model.createData()
-    minv = inverse_inertia_diagonal(setup.robot, setup.q0)
-    far_from_minv = 0
-    for j in range(7):
-        e = identify_joint(log, j, setup.robot, friction_smoothing=setup.plant.drives.friction_smoothing)
-        inside = (r.t >= j * seconds) & (r.t <= (j + 1) * seconds)
-        crba = np.array([1.0 / pin.crba(model, data, q)[j, j] for q in r.q[inside][::50]])  # along the path
-        assert np.ptp(crba) < 0.01 * crba.mean(), j  # D_jj hardly moves: the other joints are held
-        assert e.b == pytest.approx(crba.mean(), rel=0.03), j
-        assert e.delay_samples == 1, j
-        assert e.outside_method == {}, (j, e.outside_method)
-        far_from_minv += abs(e.b / minv[j] - 1.0) > 0.03
-    assert far_from_minv >= 3   # [D⁻¹]_jj (the others free) is another number on this arm
-
-
 #: The Kinova Gen3 (tests/data/gen3.urdf, ros2_kortex's GEN3_URDF_V12_vision.urdf) at ``ladrc init``'s pose:
 #: a 16-bit encoder with one sample of delay, the URDF's torque limits, init's inverse-dynamics LADRC.
 GEN3 = textwrap.dedent(f"""

@@ -427,6 +427,7 @@ def test_every_registered_type_exports_to_the_same_controller(kind, limited, pre
             np.testing.assert_array_equal(c_val, py_val)
 
 
+@pytest.mark.slow  # over a second (its compile, or a bounded fresh process)
 def test_the_limited_runs_exercise_every_branch(workdir):
     """Saturation, rate limit, windup of the unprotected observer, integral clamp, frozen integral."""
     setup = _setup("limited", workdir)

@@ -511,6 +511,7 @@ def test_urdf_chains_that_crashed_pinocchio_are_refused_in_a_bounded_process(tmp
     _one_line(_ladrc(["run", "s.toml", "--out", "o", "--no-plots"], tmp_path, timeout=60), fragment)
 
 
+@pytest.mark.slow  # over a second (its compile, or a bounded fresh process)
 def test_analyze_with_a_1000_sample_delay_is_refused_in_a_bounded_process(tmp_path):
     """It assembled a 6000-odd-state matrix (> 600 s, 2.1 GB): now one line, under 1 GB and a minute."""
     (tmp_path / "s.toml").write_text(_edit("kd = 20", "kd = 20\n[sensors]\ndelay_samples = 1000")

@@ -77,6 +77,7 @@ def test_the_evaluations_come_in_order_at_the_documented_states():
             assert np.array_equal(xs[:2], starts[s][:2] + c * kprev[:2])
 
 
+@pytest.mark.slow  # over a second (its compile, or a bounded fresh process)
 def test_the_compiled_loop_gives_the_python_loop_bit_for_bit():
     from numba import njit
 

@@ -113,6 +113,7 @@ def test_lane_dynamics_equal_the_scalar_functions_bit_for_bit(arm):
         assert np.array_equal(ws2, stage[:, :, lane])
 
 
+@pytest.mark.slow  # over a second (its compile, or a bounded fresh process)
 @pytest.mark.parametrize("motor_side", [False, True])
 def test_lane_rhs_equals_the_scalar_rhs_bit_for_bit(motor_side):
     """The plant's right-hand side (``simulation/plant.py: plant_derivative``: friction, drives, ABA), as
@@ -266,6 +267,7 @@ def test_a_diverged_lane_neither_warns_nor_touches_the_metrics_of_the_others(stu
     assert np.array_equal(got[:, :, keep], want[:, :, keep], equal_nan=True)
 
 
+@pytest.mark.slow  # over a second (its compile, or a bounded fresh process)
 @pytest.mark.parametrize("arm", ["ur10", "xarm7"])
 def test_a_published_arm_on_the_lanes_gives_its_single_runs(tmp_path, arm):
     """The UR10 (tests/data, Gepetto example-robot-data) and the 7-joint xArm7 (xarm_ros): LADRC-FF and

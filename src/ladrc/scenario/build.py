@@ -99,8 +99,6 @@ class Setup:
     def sampling(self) -> Sampling:
         """The sample time and sensor delay of this setup's runs (:class:`~ladrc.simulation.timing.Sampling`,
         what the analysis and the C export read): :attr:`timing`'s, without working out its substeps."""
-        if "timing" in self.__dict__:
-            return self.timing.sampling
         try:
             return Sampling.resolve(sample_time=self.scenario.sample_time, sensor=self.sensor)
         except InputError as exc:
